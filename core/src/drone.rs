@@ -1,0 +1,1 @@
+//! drone (in progress)

@@ -1,0 +1,406 @@
+//! The workspace in metres, the planning grid G#, moves, the camera footprint and the
+//! pixel raster X# that images can see.
+//!
+//! The raster tiles the workspace: pixel `(i, j)` (column `i`, row `j`) is centred at
+//! `((i + 0.5) W / nx, (j + 0.5) H / ny)` metres. The grid tiles it the same way with
+//! coarser cells, and the camera's footprint over cell `(c, r)` is the block of
+//! `cam_x x cam_y` pixels `i in [c cam_x, (c + 1) cam_x)`, `j in [r cam_y, (r + 1) cam_y)`,
+//! so footprints tile the raster exactly (the paper: 25 x 25 cells, 5 x 5 pixels an image,
+//! 125 x 125 pixels).
+//!
+//! ```
+//! use qipp_core::geometry::{Cell, Move, Workspace};
+//! let ws = Workspace::paper();
+//! assert_eq!(ws.raster.len(), 125 * 125);
+//! let c = Cell::new(0, 0);
+//! assert_eq!(ws.step(c, Move::PlusX), Some(Cell::new(1, 0)));
+//! assert_eq!(ws.step(c, Move::MinusX), None); // would leave the grid
+//! ```
+
+use crate::config::{MASK_WORDS, MAX_CAMERA_SIDE, MAX_GRID_SIDE, MAX_RASTER_SIDE};
+
+/// Why a geometry could not be built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum GeometryError {
+    /// Width or height not finite and positive.
+    BadSize,
+    /// Grid side zero or above [`MAX_GRID_SIDE`].
+    GridTooLarge,
+    /// Camera side zero or above [`MAX_CAMERA_SIDE`].
+    CameraTooLarge,
+    /// Raster side zero or above [`MAX_RASTER_SIDE`].
+    RasterTooLarge,
+}
+
+/// A planning-grid cell, by column (x) and row (y).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[derive(serde::Serialize, serde::Deserialize)]
+pub struct Cell {
+    /// Column, 0 at x = 0.
+    pub col: u8,
+    /// Row, 0 at y = 0.
+    pub row: u8,
+}
+
+impl Cell {
+    /// The cell at column `col`, row `row`.
+    pub const fn new(col: u8, row: u8) -> Self {
+        Self { col, row }
+    }
+
+    /// Manhattan distance in cells (the number of moves between two cells).
+    pub fn manhattan(self, other: Cell) -> u16 {
+        (self.col as i16 - other.col as i16).unsigned_abs()
+            + (self.row as i16 - other.row as i16).unsigned_abs()
+    }
+}
+
+/// One step of a drone on the grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Move {
+    /// +x (one column right).
+    PlusX,
+    /// -x.
+    MinusX,
+    /// +y (one row up).
+    PlusY,
+    /// -y.
+    MinusY,
+}
+
+impl Move {
+    /// The four moves, in the fixed order the planner tries them.
+    pub const ALL: [Move; 4] = [Move::PlusX, Move::MinusX, Move::PlusY, Move::MinusY];
+}
+
+/// The pixel raster X#: `nx x ny` pixel centres tiling a `width x height` metre area.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Raster {
+    /// Width of the area, metres.
+    pub width_m: f64,
+    /// Height of the area, metres.
+    pub height_m: f64,
+    /// Pixel columns.
+    pub nx: usize,
+    /// Pixel rows.
+    pub ny: usize,
+}
+
+impl Raster {
+    /// A raster, checked against [`MAX_RASTER_SIDE`].
+    pub fn new(width_m: f64, height_m: f64, nx: usize, ny: usize) -> Result<Self, GeometryError> {
+        if !(width_m.is_finite() && width_m > 0.0 && height_m.is_finite() && height_m > 0.0) {
+            return Err(GeometryError::BadSize);
+        }
+        if nx == 0 || ny == 0 || nx > MAX_RASTER_SIDE || ny > MAX_RASTER_SIDE {
+            return Err(GeometryError::RasterTooLarge);
+        }
+        Ok(Self {
+            width_m,
+            height_m,
+            nx,
+            ny,
+        })
+    }
+
+    /// Number of pixels.
+    pub const fn len(&self) -> usize {
+        self.nx * self.ny
+    }
+
+    /// True when the raster has no pixels (never, once built by [`Raster::new`]).
+    pub const fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Row-major index of pixel `(i, j)`: `j * nx + i`.
+    pub const fn index(&self, i: usize, j: usize) -> usize {
+        j * self.nx + i
+    }
+
+    /// x of the centre of pixel column `i`, metres.
+    pub fn x_m(&self, i: usize) -> f64 {
+        (i as f64 + 0.5) * self.width_m / self.nx as f64
+    }
+
+    /// y of the centre of pixel row `j`, metres.
+    pub fn y_m(&self, j: usize) -> f64 {
+        (j as f64 + 0.5) * self.height_m / self.ny as f64
+    }
+
+    /// The pixel whose area holds the point `(x, y)` metres, if it is inside the raster.
+    pub fn pixel_at(&self, x_m: f64, y_m: f64) -> Option<(usize, usize)> {
+        if !(x_m >= 0.0 && y_m >= 0.0 && x_m <= self.width_m && y_m <= self.height_m) {
+            return None;
+        }
+        let i = ((x_m / self.width_m) * self.nx as f64) as usize;
+        let j = ((y_m / self.height_m) * self.ny as f64) as usize;
+        Some((i.min(self.nx - 1), j.min(self.ny - 1)))
+    }
+}
+
+/// The workspace: its raster, its planning grid and the camera that links them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Workspace {
+    /// The pixel raster X# (`cols * cam_x` by `rows * cam_y` pixels).
+    pub raster: Raster,
+    /// Grid columns.
+    pub cols: usize,
+    /// Grid rows.
+    pub rows: usize,
+    /// Camera pixels along x in one image.
+    pub cam_x: usize,
+    /// Camera pixels along y in one image.
+    pub cam_y: usize,
+}
+
+impl Workspace {
+    /// A `width x height` metre workspace with a `cols x rows` grid and a `cam_x x cam_y`
+    /// camera; the raster is `cols cam_x x rows cam_y` pixels.
+    pub fn new(
+        width_m: f64,
+        height_m: f64,
+        cols: usize,
+        rows: usize,
+        cam_x: usize,
+        cam_y: usize,
+    ) -> Result<Self, GeometryError> {
+        if cols == 0 || rows == 0 || cols > MAX_GRID_SIDE || rows > MAX_GRID_SIDE {
+            return Err(GeometryError::GridTooLarge);
+        }
+        if cam_x == 0 || cam_y == 0 || cam_x > MAX_CAMERA_SIDE || cam_y > MAX_CAMERA_SIDE {
+            return Err(GeometryError::CameraTooLarge);
+        }
+        let raster = Raster::new(width_m, height_m, cols * cam_x, rows * cam_y)?;
+        Ok(Self {
+            raster,
+            cols,
+            rows,
+            cam_x,
+            cam_y,
+        })
+    }
+
+    /// The paper's workspace: 80 m x 60 m, 25 x 25 cells, 5 x 5 pixel images, 125 x 125 raster.
+    pub fn paper() -> Self {
+        Self {
+            raster: Raster {
+                width_m: 80.0,
+                height_m: 60.0,
+                nx: 125,
+                ny: 125,
+            },
+            cols: 25,
+            rows: 25,
+            cam_x: 5,
+            cam_y: 5,
+        }
+    }
+
+    /// Number of grid cells.
+    pub const fn cells(&self) -> usize {
+        self.cols * self.rows
+    }
+
+    /// Pixels in one image.
+    pub const fn image_pixels(&self) -> usize {
+        self.cam_x * self.cam_y
+    }
+
+    /// True when `cell` is inside the grid.
+    pub fn contains(&self, cell: Cell) -> bool {
+        (cell.col as usize) < self.cols && (cell.row as usize) < self.rows
+    }
+
+    /// Row-major index of a cell: `row * cols + col`.
+    pub fn cell_index(&self, cell: Cell) -> usize {
+        cell.row as usize * self.cols + cell.col as usize
+    }
+
+    /// The cell of a row-major index, if inside the grid.
+    pub fn cell_of_index(&self, index: usize) -> Option<Cell> {
+        if index >= self.cells() {
+            return None;
+        }
+        Some(Cell::new(
+            (index % self.cols) as u8,
+            (index / self.cols) as u8,
+        ))
+    }
+
+    /// The centre of a cell, metres.
+    pub fn cell_centre_m(&self, cell: Cell) -> (f64, f64) {
+        (
+            (cell.col as f64 + 0.5) * self.raster.width_m / self.cols as f64,
+            (cell.row as f64 + 0.5) * self.raster.height_m / self.rows as f64,
+        )
+    }
+
+    /// The cell holding the point `(x, y)` metres, if inside the workspace.
+    pub fn cell_at(&self, x_m: f64, y_m: f64) -> Option<Cell> {
+        let (i, j) = self.raster.pixel_at(x_m, y_m)?;
+        Some(Cell::new((i / self.cam_x) as u8, (j / self.cam_y) as u8))
+    }
+
+    /// The cell one move away, or `None` if that leaves the grid.
+    pub fn step(&self, cell: Cell, mv: Move) -> Option<Cell> {
+        let (c, r) = (cell.col as i32, cell.row as i32);
+        let (c, r) = match mv {
+            Move::PlusX => (c + 1, r),
+            Move::MinusX => (c - 1, r),
+            Move::PlusY => (c, r + 1),
+            Move::MinusY => (c, r - 1),
+        };
+        if c < 0 || r < 0 || c as usize >= self.cols || r as usize >= self.rows {
+            return None;
+        }
+        Some(Cell::new(c as u8, r as u8))
+    }
+
+    /// The pixels `(i, j)` of the image taken over `cell`, row by row from its lower-left
+    /// corner; `k`-th pixel is `(c cam_x + k % cam_x, r cam_y + k / cam_x)`.
+    pub fn footprint(&self, cell: Cell) -> impl Iterator<Item = (usize, usize)> + '_ {
+        let i0 = cell.col as usize * self.cam_x;
+        let j0 = cell.row as usize * self.cam_y;
+        (0..self.image_pixels()).map(move |k| (i0 + k % self.cam_x, j0 + k / self.cam_x))
+    }
+}
+
+/// Which raster pixels are no-data (land, masked). Measuring one yields nothing and it is
+/// left out of every quantile. A bit set means no-data. 2 KiB, fixed.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Mask {
+    words: [u32; MASK_WORDS],
+    len: usize,
+}
+
+impl core::fmt::Debug for Mask {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "Mask {{ len: {}, no_data: {} }}",
+            self.len,
+            self.no_data_count()
+        )
+    }
+}
+
+impl Mask {
+    /// A mask of `len` pixels, all with data (`len` capped at the capacity).
+    pub fn all_data(len: usize) -> Self {
+        Self {
+            words: [0; MASK_WORDS],
+            len: len.min(MASK_WORDS * 32),
+        }
+    }
+
+    /// Pixels covered.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True when no pixel is covered.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Mark pixel `index` no-data (`true`) or data; out-of-range indices are ignored.
+    pub fn set_no_data(&mut self, index: usize, no_data: bool) {
+        if index >= self.len {
+            return;
+        }
+        let (w, b) = (index / 32, index % 32);
+        if no_data {
+            self.words[w] |= 1 << b;
+        } else {
+            self.words[w] &= !(1 << b);
+        }
+    }
+
+    /// True when pixel `index` is no-data; out-of-range indices count as no-data.
+    pub fn is_no_data(&self, index: usize) -> bool {
+        if index >= self.len {
+            return true;
+        }
+        self.words[index / 32] & (1 << (index % 32)) != 0
+    }
+
+    /// Number of no-data pixels.
+    pub fn no_data_count(&self) -> usize {
+        self.words.iter().map(|w| w.count_ones() as usize).sum()
+    }
+
+    /// Number of data pixels.
+    pub fn data_count(&self) -> usize {
+        self.len - self.no_data_count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn footprints_tile_the_raster() {
+        let ws = Workspace::paper();
+        let mut seen = [0u8; 125 * 125];
+        for r in 0..25 {
+            for c in 0..25 {
+                for (i, j) in ws.footprint(Cell::new(c, r)) {
+                    seen[ws.raster.index(i, j)] += 1;
+                }
+            }
+        }
+        assert!(seen.iter().all(|&s| s == 1));
+    }
+
+    #[test]
+    fn centres_and_lookups_agree() {
+        let ws = Workspace::paper();
+        assert_eq!(ws.raster.x_m(0), 0.32);
+        assert_eq!(ws.cell_centre_m(Cell::new(0, 0)), (1.6, 1.2));
+        assert_eq!(ws.cell_at(1.6, 1.2), Some(Cell::new(0, 0)));
+        assert_eq!(ws.cell_at(80.0, 60.0), Some(Cell::new(24, 24)));
+        assert_eq!(ws.cell_at(-0.1, 3.0), None);
+        assert_eq!(ws.cell_at(f64::NAN, 3.0), None);
+    }
+
+    #[test]
+    fn capacities_are_errors() {
+        assert_eq!(
+            Workspace::new(80.0, 60.0, 65, 25, 5, 5),
+            Err(GeometryError::GridTooLarge)
+        );
+        assert_eq!(
+            Workspace::new(80.0, 60.0, 25, 25, 9, 5),
+            Err(GeometryError::CameraTooLarge)
+        );
+        assert_eq!(
+            Workspace::new(80.0, 60.0, 26, 25, 5, 5),
+            Err(GeometryError::RasterTooLarge)
+        );
+        assert_eq!(
+            Workspace::new(-1.0, 60.0, 25, 25, 5, 5),
+            Err(GeometryError::BadSize)
+        );
+        assert_eq!(
+            Workspace::new(80.0, 60.0, 25, 25, 5, 5),
+            Ok(Workspace::paper())
+        );
+    }
+
+    #[test]
+    fn mask_counts() {
+        let mut m = Mask::all_data(100);
+        m.set_no_data(3, true);
+        m.set_no_data(99, true);
+        m.set_no_data(100, true);
+        assert_eq!(m.no_data_count(), 2);
+        assert!(m.is_no_data(100));
+        m.set_no_data(3, false);
+        assert_eq!(m.data_count(), 99);
+    }
+}

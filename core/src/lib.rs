@@ -1,0 +1,39 @@
+//! # qipp-core
+//!
+//! The onboard part of qipp: what a drone's companion computer runs to decide where to
+//! fly next so that its team learns the *quantiles* of a lake field (algae concentration)
+//! as well as possible.
+//!
+//! `#![no_std]`, no `alloc`, no `unsafe`, no panics on any input: every fallible call
+//! returns a typed error. All storage is fixed at compile time (see [`config`]) and owned
+//! by the caller, so the firmware can put every structure in a `static` and the host can
+//! put it in a `Box`.
+//!
+//! | module | concept |
+//! | --- | --- |
+//! | [`config`] | every capacity, with its default and why |
+//! | [`geometry`] | workspace (metres), planning grid, moves, camera footprint, pixel raster, no-data mask |
+//! | [`gp`] | squared-exponential kernel and the sparse, separable, fixed-size GP belief |
+//! | [`quantile`] | numpy-linear quantiles and Maritz-Jarrett standard errors |
+//! | [`objective`] | the paper's quantile standard-error objective |
+//! | [`pomcpow`] | a bounded POMCPOW solver behind a small generative problem interface |
+//! | [`ipp`] | informative path planning: the lake problem on the solver's interface |
+//! | [`wire`] | observation frames exchanged between drones (postcard + CRC + MAC) |
+//! | [`drone`] | the onboard agent: belief, budget, plan, ingest, estimate |
+#![no_std]
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
+
+pub mod config;
+pub mod drone;
+pub mod geometry;
+pub mod gp;
+pub mod ipp;
+pub mod objective;
+pub mod pomcpow;
+pub mod quantile;
+pub mod wire;

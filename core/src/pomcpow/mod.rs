@@ -1,0 +1,1 @@
+//! POMCPOW (in progress)

@@ -1,0 +1,1 @@
+//! Exact dense GP (in progress).
