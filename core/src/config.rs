@@ -56,9 +56,11 @@ pub const MJ_WINDOW: usize = 384;
 /// Most drones in a team that a receiver tracks (replay windows, frame sender ids).
 pub const MAX_DRONES: usize = 16;
 
-/// Most cells one planning step can reach and cache (a diamond of radius `depth`
-/// around the drone: 2 d^2 + 2 d + 1 = 41 cells for the paper's depth 4; 113 for 7).
-pub const MAX_PLAN_CELLS: usize = 113;
+/// Most cells one planning step caches (1,240 bytes each). Depth `d` can reach a diamond
+/// of `2 d^2 + 2 d + 1` cells around the drone: 41 for the paper's depth 4, so all of
+/// them fit. Deeper searches visit more only if they wander: an imagined image at a
+/// cell beyond the cache earns no reward (defined, tested behaviour at capacity).
+pub const MAX_PLAN_CELLS: usize = 48;
 
 /// Deepest planning horizon (the paper's is 4).
-pub const MAX_DEPTH: usize = 7;
+pub const MAX_DEPTH: usize = 6;

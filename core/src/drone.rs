@@ -1,1 +1,389 @@
-//! drone (in progress)
+//! The onboard agent: one drone's belief, budget and position; it plans its next cell,
+//! ingests its own images and the frames its teammates send, and reports its quantile
+//! estimate.
+//!
+//! A mission, as the firmware and the host simulator run it:
+//! 1. [`Drone::reset`] at the start cell; [`Drone::observe`] the first image (an image
+//!    is taken at the start and after every move, so a budget of `B` steps gives
+//!    `B + 1` images); broadcast the returned frame.
+//! 2. While [`Drone::budget_left`] > 0: [`Drone::plan`], [`Drone::move_to`] the planned
+//!    cell, [`Drone::observe`], broadcast; [`Drone::receive`] whatever frames arrive.
+//! 3. [`Drone::estimate`] gives the quantiles of its GP mean over the lake.
+//!
+//! The drone ingests its own image through the same quantised codes its frame carries,
+//! so every drone that holds the same frames holds the same data.
+
+use crate::config::MAX_IMAGE_PIXELS;
+use crate::geometry::{Cell, Mask, Workspace};
+use crate::gp::{GpError, GpSettings, SparseGp};
+use crate::ipp::{CellSet, Imagine, IppError, IppProblem, IppState, IppView};
+use crate::objective::{Objective, ObjectiveError, ObjectiveSettings};
+use crate::pomcpow::{Pomcpow, PomcpowSettings, SearchError, Tree};
+use crate::quantile::QuantileSet;
+use crate::wire::{ObservationFrame, WireError};
+use rand_core::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+/// Tree arena sizes of the drone's planner. 100 queries of depth 4 add at most 400
+/// observation nodes and particles; action nodes are bounded by the widening
+/// (`k_a N^alpha_a` <= 16 per node) in practice far below 512.
+pub const PLAN_ACTION_NODES: usize = 512;
+/// Observation-node arena of the drone's planner.
+pub const PLAN_OBS_NODES: usize = 512;
+/// Particle arena of the drone's planner.
+pub const PLAN_PARTICLES: usize = 512;
+
+/// The drone's search tree.
+pub type PlanTree = Tree<IppState, Cell, f32, PLAN_ACTION_NODES, PLAN_OBS_NODES, PLAN_PARTICLES>;
+
+/// What a drone is told before a mission.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DroneSettings {
+    /// This drone's id in the team, `< MAX_DRONES`.
+    pub id: u8,
+    /// The GP's hyper-parameters.
+    pub gp: GpSettings,
+    /// The objective's settings.
+    pub objective: ObjectiveSettings,
+    /// The planner's settings.
+    pub planner: PomcpowSettings,
+    /// Discount of the planning problem. Paper: 0.8.
+    pub discount: f64,
+    /// How imagined images are drawn.
+    pub imagine: Imagine,
+    /// Steps this drone may take.
+    pub budget: u16,
+    /// The quantiles to estimate.
+    pub quantiles: QuantileSet,
+}
+
+impl Default for DroneSettings {
+    fn default() -> Self {
+        Self {
+            id: 0,
+            gp: GpSettings::default(),
+            objective: ObjectiveSettings::default(),
+            planner: PomcpowSettings::DEFAULT,
+            discount: 0.8,
+            imagine: Imagine::Sample,
+            budget: 15,
+            quantiles: QuantileSet::quartiles(),
+        }
+    }
+}
+
+/// Why a drone call failed. Nothing the drone holds is changed by a failed call.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum DroneError {
+    /// From the GP.
+    Gp(GpError),
+    /// From the objective.
+    Objective(ObjectiveError),
+    /// From the planning problem.
+    Ipp(IppError),
+    /// From the search.
+    Search(SearchError),
+    /// From a frame.
+    Wire(WireError),
+    /// [`Drone::reset`] has not succeeded yet.
+    NotReset,
+    /// The start cell is outside the grid or not allowed.
+    BadStart,
+    /// The move is not to an allowed neighbour.
+    BadMove,
+    /// The budget is spent: the drone stays and stops measuring.
+    BudgetSpent,
+    /// An image of the wrong size, or a frame whose camera or cell does not fit this
+    /// workspace.
+    BadImage,
+}
+
+impl From<GpError> for DroneError {
+    fn from(e: GpError) -> Self {
+        Self::Gp(e)
+    }
+}
+impl From<ObjectiveError> for DroneError {
+    fn from(e: ObjectiveError) -> Self {
+        Self::Objective(e)
+    }
+}
+impl From<IppError> for DroneError {
+    fn from(e: IppError) -> Self {
+        Self::Ipp(e)
+    }
+}
+impl From<SearchError> for DroneError {
+    fn from(e: SearchError) -> Self {
+        Self::Search(e)
+    }
+}
+impl From<WireError> for DroneError {
+    fn from(e: WireError) -> Self {
+        Self::Wire(e)
+    }
+}
+
+/// What one planning step decided.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct PlanOutcome {
+    /// The cell to move to next.
+    pub next: Cell,
+    /// Its Q value.
+    pub q: f64,
+    /// The tree filled up during the search.
+    pub tree_full: bool,
+    /// Simulations run.
+    pub queries: u32,
+    /// Generative steps (imagined images) evaluated.
+    pub steps: u32,
+    /// Cells whose per-step cache entry was built.
+    pub cells: u32,
+    /// Observation nodes used.
+    pub obs_nodes: usize,
+    /// Action nodes used.
+    pub action_nodes: usize,
+    /// Particles used.
+    pub particles: usize,
+}
+
+/// One drone. About 290 KB with the default capacities (GP 100 KB, planner tree,
+/// objective raster, cell cache); build it in place ([`Drone::EMPTY`] then
+/// [`Drone::reset`]).
+pub struct Drone {
+    settings: DroneSettings,
+    ws: Workspace,
+    mask: Mask,
+    gp: SparseGp,
+    objective: Objective,
+    problem: IppProblem,
+    tree: PlanTree,
+    cell: Cell,
+    budget_left: u16,
+    seq: u32,
+    step: u16,
+    base_stale: bool,
+    /// `None` until [`Drone::reset`] (an RNG cannot be built in a `const`).
+    rng: Option<Xoshiro256PlusPlus>,
+    images: u32,
+}
+
+impl Drone {
+    /// An unset drone.
+    pub const EMPTY: Self = Self {
+        settings: DroneSettings {
+            id: 0,
+            gp: GpSettings {
+                lengthscale_m: 12.0,
+                signal_var: 1.0,
+                noise_sd: 0.05,
+                prior_mean: 0.0,
+                features_x: 0,
+                features_y: 0,
+            },
+            objective: ObjectiveSettings { variance_weight: 0.0, stride: 5 },
+            planner: PomcpowSettings::DEFAULT,
+            discount: 0.8,
+            imagine: Imagine::Sample,
+            budget: 0,
+            quantiles: QuantileSet::EMPTY,
+        },
+        ws: Workspace {
+            raster: crate::geometry::Raster { width_m: 1.0, height_m: 1.0, nx: 1, ny: 1 },
+            cols: 1,
+            rows: 1,
+            cam_x: 1,
+            cam_y: 1,
+        },
+        mask: Mask::EMPTY,
+        gp: SparseGp::EMPTY,
+        objective: Objective::EMPTY,
+        problem: IppProblem::EMPTY,
+        tree: PlanTree::new(),
+        cell: Cell::new(0, 0),
+        budget_left: 0,
+        seq: 0,
+        step: 0,
+        base_stale: true,
+        rng: None,
+        images: 0,
+    };
+
+    /// Sets up a mission: settings, workspace, no-data mask, the cells this drone may
+    /// enter, its start cell and the seed of its planner's RNG. The belief starts at
+    /// the prior. On error the drone must be reset again before use.
+    pub fn reset(
+        &mut self,
+        settings: &DroneSettings,
+        ws: &Workspace,
+        mask: &Mask,
+        allowed: &CellSet,
+        start: Cell,
+        seed: u64,
+    ) -> Result<(), DroneError> {
+        if !ws.contains(start) || !allowed.contains(start) {
+            return Err(DroneError::BadStart);
+        }
+        settings.planner.validate().map_err(|b| DroneError::Search(SearchError::BadSettings(b)))?;
+        self.gp.reset(settings.gp, ws.raster.width_m, ws.raster.height_m)?;
+        self.objective.reset(&ws.raster, mask, settings.objective.stride, &self.gp, &settings.quantiles)?;
+        self.problem.configure(
+            ws,
+            allowed,
+            settings.imagine,
+            settings.objective.variance_weight,
+            settings.discount,
+            &self.gp,
+        )?;
+        self.settings = settings.clone();
+        self.ws = *ws;
+        self.mask = mask.clone();
+        self.cell = start;
+        self.budget_left = settings.budget;
+        self.seq = 0;
+        self.step = 0;
+        self.base_stale = false;
+        self.rng = Some(Xoshiro256PlusPlus::seed_from_u64(seed));
+        self.images = 0;
+        Ok(())
+    }
+
+    /// This drone's id.
+    pub fn id(&self) -> u8 {
+        self.settings.id
+    }
+
+    /// Where it is.
+    pub fn cell(&self) -> Cell {
+        self.cell
+    }
+
+    /// Steps it may still take.
+    pub fn budget_left(&self) -> u16 {
+        self.budget_left
+    }
+
+    /// Mission step (moves made so far).
+    pub fn step(&self) -> u16 {
+        self.step
+    }
+
+    /// Images absorbed into its belief (its own and received).
+    pub fn images(&self) -> u32 {
+        self.images
+    }
+
+    /// Its belief (read only).
+    pub fn belief(&self) -> &SparseGp {
+        &self.gp
+    }
+
+    /// Its settings.
+    pub fn settings(&self) -> &DroneSettings {
+        &self.settings
+    }
+
+    /// Takes in its own image at its current cell: `pixels` are the footprint's values
+    /// in [`Workspace::footprint`] order, NaN for no-data. Returns the frame to send.
+    pub fn observe(&mut self, pixels: &[f64]) -> Result<ObservationFrame, DroneError> {
+        if pixels.len() != self.ws.image_pixels() {
+            return Err(DroneError::BadImage);
+        }
+        let frame = ObservationFrame::from_values(
+            self.settings.id,
+            self.seq,
+            self.step,
+            self.cell,
+            self.ws.cam_x as u8,
+            self.ws.cam_y as u8,
+            pixels,
+        )?;
+        self.absorb_frame(&frame)?;
+        self.seq = self.seq.wrapping_add(1);
+        Ok(frame)
+    }
+
+    /// Takes in a teammate's image. Duplicate and replay rejection is the receive
+    /// path's job ([`crate::wire`]); this absorbs whatever it is given.
+    pub fn receive(&mut self, frame: &ObservationFrame) -> Result<usize, DroneError> {
+        self.absorb_frame(frame)
+    }
+
+    fn absorb_frame(&mut self, frame: &ObservationFrame) -> Result<usize, DroneError> {
+        if frame.cam_x() as usize != self.ws.cam_x
+            || frame.cam_y() as usize != self.ws.cam_y
+            || !self.ws.contains(frame.cell)
+        {
+            return Err(DroneError::BadImage);
+        }
+        let mut points = [(0.0, 0.0, f64::NAN); MAX_IMAGE_PIXELS];
+        let raster = self.ws.raster;
+        for (((i, j), v), p) in self.ws.footprint(frame.cell).zip(frame.values()).zip(points.iter_mut()) {
+            let masked = self.mask.is_no_data(raster.index(i, j));
+            *p = (raster.x_m(i), raster.y_m(j), if masked { f64::NAN } else { v.unwrap_or(f64::NAN) });
+        }
+        let n = self.gp.absorb_points(&points[..self.ws.image_pixels()])?;
+        self.images += 1;
+        self.base_stale = true;
+        Ok(n)
+    }
+
+    /// Plans the next cell with POMCPOW from the current belief (does not move).
+    pub fn plan(&mut self) -> Result<PlanOutcome, DroneError> {
+        if self.budget_left == 0 {
+            return Err(DroneError::BudgetSpent);
+        }
+        self.refresh_base()?;
+        let depth = self.settings.planner.max_depth;
+        self.problem.prepare(self.cell, depth)?;
+        let root = self.problem.root_state(self.cell, self.budget_left, &self.objective);
+        let mut planner = Pomcpow::new(self.settings.planner, &mut self.tree)?;
+        let mut view =
+            IppView { problem: &mut self.problem, gp: &self.gp, mask: &self.mask, objective: &mut self.objective };
+        let rng = self.rng.as_mut().ok_or(DroneError::NotReset)?;
+        let plan = planner.plan(&mut view, &[root], rng)?;
+        Ok(PlanOutcome {
+            next: plan.action,
+            q: plan.q,
+            tree_full: plan.tree_full,
+            queries: plan.queries_run,
+            steps: self.problem.steps,
+            cells: self.problem.misses,
+            obs_nodes: plan.obs_nodes,
+            action_nodes: plan.action_nodes,
+            particles: plan.particles,
+        })
+    }
+
+    /// Moves one step to `next`, an allowed neighbour, spending one step of budget.
+    pub fn move_to(&mut self, next: Cell) -> Result<(), DroneError> {
+        if self.budget_left == 0 {
+            return Err(DroneError::BudgetSpent);
+        }
+        if next.manhattan(self.cell) != 1 || !self.ws.contains(next) || !self.problem.allowed().contains(next) {
+            return Err(DroneError::BadMove);
+        }
+        self.cell = next;
+        self.budget_left -= 1;
+        self.step = self.step.saturating_add(1);
+        Ok(())
+    }
+
+    fn refresh_base(&mut self) -> Result<(), DroneError> {
+        if self.base_stale {
+            self.objective.set_base(&self.gp)?;
+            self.base_stale = false;
+        }
+        Ok(())
+    }
+
+    /// The drone's quantile estimate, the quantiles of its GP mean over the objective
+    /// raster, into `out[..|Q|]`; returns |Q|.
+    pub fn estimate(&mut self, out: &mut [f64]) -> Result<usize, DroneError> {
+        self.refresh_base()?;
+        self.objective.base_quantiles(out)?;
+        Ok(self.settings.quantiles.len().min(out.len()))
+    }
+}

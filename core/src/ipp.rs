@@ -1,1 +1,547 @@
-//! ipp (in progress)
+//! Informative path planning: the lake problem on the POMCPOW solver's interface.
+//!
+//! * State: the drone's cell, its remaining budget, and the imagined images along the
+//!   simulated path (cell and a standard-normal draw each, at most `MAX_DEPTH`), plus the
+//!   standard errors of the imagined mean so far. The belief itself is never copied:
+//!   every imagined quantity is a low-rank correction of the drone's real belief,
+//!   recomputed from the path.
+//! * Actions: the neighbouring cells the drone may enter (inside the grid and its
+//!   allowed region).
+//! * Observation: the imagined image, drawn from the GP's predictive distribution.
+//! * Reward: the quantile standard-error objective ([`crate::objective`]).
+//!
+//! # Imagined images
+//! An imagined image over cell `c` is absorbed as its *footprint mean*: one scalar
+//! observation `y = a_c^T v + e` of the mean of the latent field over the image's data
+//! pixels, with noise variance `sigma^2 / n_c`. At the paper's scales the 25 pixels of an
+//! image span 3.2 m x 2.4 m, a quarter of the 12 m lengthscale (prior correlation above
+//! 0.96 across the footprint), so almost all of an image's information is its mean; the
+//! exact 25-pixel update is what real images get. This makes imagining rank one: with
+//! `g_c = A^-1 a_c` cached per cell once per planning step (one pair of triangular
+//! solves), an imagined image at depth `k` costs `O(k D)` for the path conditioning plus
+//! one grid evaluation of the mean change. The variance term is `n_c` times the posterior
+//! variance of the footprint mean, a lower bound on the pixels' summed variance that is
+//! within a few per cent of it at these scales.
+//!
+//! `Imagine::Mean` draws no noise (the imagined image equals the predicted mean); then
+//! the GP mean does not move and only the variance term rewards a stop. The default,
+//! `Imagine::Sample`, draws from the predictive distribution.
+
+use crate::config::{MAX_DEPTH, MAX_FEATURES, MAX_GRID_SIDE, MAX_PLAN_CELLS, MAX_QUANTILES};
+use crate::geometry::{Cell, Mask, Move, Workspace};
+use crate::gp::{AxisTable, SparseGp};
+use crate::objective::{objective_value, Objective, ObjectiveError};
+use crate::pomcpow::Problem;
+use rand_core::RngCore;
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+/// How imagined images are drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Imagine {
+    /// A draw from the GP's predictive distribution (mean plus predictive noise).
+    Sample,
+    /// The predicted mean (no draw).
+    Mean,
+}
+
+/// One imagined image on a simulated path.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Imagined {
+    /// Index of the cell in the plan cache.
+    pub slot: u8,
+    /// The standard-normal draw that made the image (0 for `Imagine::Mean`).
+    pub z: f32,
+}
+
+/// A simulated state of the drone.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IppState {
+    /// Where the drone is.
+    pub cell: Cell,
+    /// Steps it may still take.
+    pub budget: u16,
+    /// Imagined images so far on this simulated path.
+    pub depth: u8,
+    /// The imagined images, `path[..depth]`.
+    pub path: [Imagined; MAX_DEPTH],
+    /// Standard errors of the imagined mean after `path`, one per quantile.
+    pub se: [f32; MAX_QUANTILES],
+}
+
+/// Per-cell quantities of the real belief, computed once per planning step.
+#[derive(Clone)]
+struct CellEntry {
+    cell: Cell,
+    /// Data pixels in the footprint.
+    n: u16,
+    /// `g = A^-1 a`.
+    g: [f64; MAX_FEATURES],
+}
+
+impl CellEntry {
+    const EMPTY: Self = Self {
+        cell: Cell::new(0, 0),
+        n: 0,
+        g: [0.0; MAX_FEATURES],
+    };
+}
+
+const CACHE_SIDE: usize = 2 * MAX_DEPTH + 1;
+const NO_SLOT: u8 = u8::MAX;
+
+/// Cells allowed to a drone (its partition; all cells by default). 512 bytes.
+#[derive(Clone, PartialEq, Eq)]
+pub struct CellSet {
+    words: [u64; MAX_GRID_SIDE * MAX_GRID_SIDE / 64],
+}
+
+impl CellSet {
+    /// Every cell allowed.
+    pub const ALL: Self = Self {
+        words: [u64::MAX; MAX_GRID_SIDE * MAX_GRID_SIDE / 64],
+    };
+    /// No cell allowed.
+    pub const NONE: Self = Self {
+        words: [0; MAX_GRID_SIDE * MAX_GRID_SIDE / 64],
+    };
+
+    fn bit(cell: Cell) -> (usize, u64) {
+        let k = cell.row as usize * MAX_GRID_SIDE + cell.col as usize;
+        (k / 64, 1u64 << (k % 64))
+    }
+
+    /// Allows or forbids `cell` (cells beyond `MAX_GRID_SIDE` are ignored).
+    pub fn set(&mut self, cell: Cell, allowed: bool) {
+        let (w, b) = Self::bit(cell);
+        if let Some(word) = self.words.get_mut(w) {
+            if allowed {
+                *word |= b;
+            } else {
+                *word &= !b;
+            }
+        }
+    }
+
+    /// True when `cell` is allowed.
+    pub fn contains(&self, cell: Cell) -> bool {
+        let (w, b) = Self::bit(cell);
+        self.words.get(w).is_some_and(|word| word & b != 0)
+    }
+}
+
+/// The IPP problem: the real belief (borrowed), the objective raster and the per-step
+/// cell cache. Built per planning step by [`IppProblem::prepare`].
+pub struct IppProblem {
+    ws: Workspace,
+    allowed: CellSet,
+    imagine: Imagine,
+    variance_weight: f64,
+    discount: f64,
+    noise_var: f64,
+    /// Per-cell mean axis features over the footprint's columns / rows.
+    cell_fx: AxisTable<MAX_GRID_SIDE>,
+    cell_fy: AxisTable<MAX_GRID_SIDE>,
+    root: Cell,
+    slot_of: [u8; CACHE_SIDE * CACHE_SIDE],
+    cache: [CellEntry; MAX_PLAN_CELLS],
+    cached: usize,
+    /// Cache misses this step (for profiling).
+    pub misses: u32,
+    /// Generative steps this step (for profiling).
+    pub steps: u32,
+}
+
+/// Why a planning step could not be prepared.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum IppError {
+    /// Depth zero or above [`MAX_DEPTH`].
+    TooDeep,
+    /// From the objective.
+    Objective(ObjectiveError),
+}
+
+impl From<ObjectiveError> for IppError {
+    fn from(e: ObjectiveError) -> Self {
+        Self::Objective(e)
+    }
+}
+
+impl IppProblem {
+    /// An unset problem.
+    pub const EMPTY: Self = Self {
+        ws: Workspace {
+            raster: crate::geometry::Raster {
+                width_m: 1.0,
+                height_m: 1.0,
+                nx: 1,
+                ny: 1,
+            },
+            cols: 1,
+            rows: 1,
+            cam_x: 1,
+            cam_y: 1,
+        },
+        allowed: CellSet::ALL,
+        imagine: Imagine::Sample,
+        variance_weight: 0.0,
+        discount: 0.8,
+        noise_var: 0.0025,
+        cell_fx: AxisTable::EMPTY,
+        cell_fy: AxisTable::EMPTY,
+        root: Cell::new(0, 0),
+        slot_of: [NO_SLOT; CACHE_SIDE * CACHE_SIDE],
+        cache: [CellEntry::EMPTY; MAX_PLAN_CELLS],
+        cached: 0,
+        misses: 0,
+        steps: 0,
+    };
+
+    /// Sets the workspace, the allowed cells and the planner's constants for a belief
+    /// with `gp`'s settings. Call once per mission (and when the GP settings change).
+    pub fn configure(
+        &mut self,
+        ws: &Workspace,
+        allowed: &CellSet,
+        imagine: Imagine,
+        variance_weight: f64,
+        discount: f64,
+        gp: &SparseGp,
+    ) -> Result<(), IppError> {
+        let gp_err = |e| IppError::Objective(ObjectiveError::Gp(e));
+        self.ws = *ws;
+        self.allowed = allowed.clone();
+        self.imagine = imagine;
+        self.variance_weight = variance_weight;
+        self.discount = discount;
+        let sd = gp.settings().noise_sd;
+        self.noise_var = sd * sd;
+        // Footprint-mean axis features: average the pixel features over a cell's columns.
+        let r = ws.raster;
+        let mean_axis = |axis: &crate::gp::AxisFactor,
+                         first: usize,
+                         count: usize,
+                         coord: &dyn Fn(usize) -> f64,
+                         out: &mut [f64]| {
+            let mut tmp = [0.0; crate::gp::MAX_AXIS];
+            out.iter_mut().for_each(|o| *o = 0.0);
+            for p in first..first + count {
+                axis.eval(coord(p), &mut tmp);
+                for (o, t) in out.iter_mut().zip(&tmp) {
+                    *o += t / count as f64;
+                }
+            }
+        };
+        let mut cx = [[0.0; crate::gp::MAX_AXIS]; MAX_GRID_SIDE];
+        for (c, row) in cx.iter_mut().enumerate().take(ws.cols) {
+            mean_axis(gp.axis_x(), c * ws.cam_x, ws.cam_x, &|i| r.x_m(i), row);
+        }
+        let mut cy = [[0.0; crate::gp::MAX_AXIS]; MAX_GRID_SIDE];
+        for (c, row) in cy.iter_mut().enumerate().take(ws.rows) {
+            mean_axis(gp.axis_y(), c * ws.cam_y, ws.cam_y, &|j| r.y_m(j), row);
+        }
+        self.cell_fx.set_rows(&cx[..ws.cols]).map_err(gp_err)?;
+        self.cell_fy.set_rows(&cy[..ws.rows]).map_err(gp_err)?;
+        Ok(())
+    }
+
+    /// The cells the drone may enter.
+    pub fn allowed(&self) -> &CellSet {
+        &self.allowed
+    }
+
+    /// Starts a planning step from `root`: forgets the cell cache. The objective raster
+    /// must already hold the real belief's base (see [`Objective::set_base`]).
+    pub fn prepare(&mut self, root: Cell, depth: usize) -> Result<(), IppError> {
+        if depth == 0 || depth > MAX_DEPTH {
+            return Err(IppError::TooDeep);
+        }
+        self.root = root;
+        self.slot_of = [NO_SLOT; CACHE_SIDE * CACHE_SIDE];
+        self.cached = 0;
+        self.misses = 0;
+        self.steps = 0;
+        Ok(())
+    }
+
+    /// The root state for a drone at `cell` with `budget` steps left and the objective's
+    /// base standard errors.
+    pub fn root_state(&self, cell: Cell, budget: u16, objective: &Objective) -> IppState {
+        let mut se = [0.0f32; MAX_QUANTILES];
+        for (s, b) in se.iter_mut().zip(objective.se_base()) {
+            *s = *b as f32;
+        }
+        IppState {
+            cell,
+            budget,
+            depth: 0,
+            path: [Imagined::default(); MAX_DEPTH],
+            se,
+        }
+    }
+
+    /// The footprint-mean feature vector `a_c` of `cell` into `out`, and the number of
+    /// data pixels in its footprint.
+    fn footprint_features(
+        &self,
+        cell: Cell,
+        gp: &SparseGp,
+        mask: &Mask,
+        out: &mut [f64; MAX_FEATURES],
+    ) -> u16 {
+        let (dx, dy) = (gp.axis_x().len(), gp.axis_y().len());
+        let s = libm::sqrt(gp.settings().signal_var);
+        let raster = self.ws.raster;
+        let mut n = 0u16;
+        let mut all = true;
+        for (i, j) in self.ws.footprint(cell) {
+            if mask.is_no_data(raster.index(i, j)) {
+                all = false;
+            } else {
+                n += 1;
+            }
+        }
+        if all {
+            let (fx, fy) = (
+                self.cell_fx.row(cell.col as usize),
+                self.cell_fy.row(cell.row as usize),
+            );
+            crate::gp::outer(&fx[..dx], &fy[..dy], s, &mut out[..dx * dy]);
+            return n;
+        }
+        out.iter_mut().for_each(|o| *o = 0.0);
+        if n == 0 {
+            return 0;
+        }
+        let mut phi = [0.0; MAX_FEATURES];
+        for (i, j) in self.ws.footprint(cell) {
+            if mask.is_no_data(raster.index(i, j)) {
+                continue;
+            }
+            if gp
+                .feature_vector(raster.x_m(i), raster.y_m(j), &mut phi)
+                .is_ok()
+            {
+                for (o, p) in out.iter_mut().zip(&phi[..dx * dy]) {
+                    *o += p / n as f64;
+                }
+            }
+        }
+        n
+    }
+
+    /// The cache slot of `cell`, filling it on first use.
+    fn slot(&mut self, cell: Cell, gp: &SparseGp, mask: &Mask) -> Option<u8> {
+        let dc = cell.col as isize - self.root.col as isize + MAX_DEPTH as isize;
+        let dr = cell.row as isize - self.root.row as isize + MAX_DEPTH as isize;
+        if dc < 0 || dr < 0 || dc as usize >= CACHE_SIDE || dr as usize >= CACHE_SIDE {
+            return None;
+        }
+        let k = dr as usize * CACHE_SIDE + dc as usize;
+        let existing = *self.slot_of.get(k)?;
+        if existing != NO_SLOT {
+            return Some(existing);
+        }
+        if self.cached >= MAX_PLAN_CELLS {
+            return None;
+        }
+        let mut a = [0.0; MAX_FEATURES];
+        let n = self.footprint_features(cell, gp, mask, &mut a);
+        let entry = &mut self.cache[self.cached];
+        entry.cell = cell;
+        entry.n = n;
+        entry.g = a;
+        gp.solve(&mut entry.g);
+        let slot = self.cached as u8;
+        self.slot_of[k] = slot;
+        self.cached += 1;
+        self.misses += 1;
+        Some(slot)
+    }
+
+    /// Imagines an image at `cell` after the images `path` and returns
+    /// `(reward, z, se_after)`. `z` is drawn from `rng` unless `Imagine::Mean`.
+    #[allow(clippy::too_many_arguments)]
+    fn imagine_at(
+        &mut self,
+        s: &IppState,
+        cell: Cell,
+        gp: &SparseGp,
+        mask: &Mask,
+        objective: &mut Objective,
+        rng: &mut Xoshiro256PlusPlus,
+        se_after: &mut [f64; MAX_QUANTILES],
+    ) -> Option<(f64, Imagined)> {
+        self.steps += 1;
+        let d = gp.features();
+        let depth = (s.depth as usize).min(MAX_DEPTH);
+        let new_slot = self.slot(cell, gp, mask)?;
+        // Path conditioning: u_i = g'_i / sqrt(S'_i), g'_i = g_i - sum_{l<i} u_l (u_l^T a_i).
+        let mut u = [[0.0; MAX_FEATURES]; MAX_DEPTH + 1];
+        let mut delta = [0.0; MAX_FEATURES];
+        let mut a = [0.0; MAX_FEATURES];
+        let mut last = (0.0, 0u16);
+        for step in 0..=depth {
+            let (slot, z) = if step < depth {
+                (s.path[step].slot, s.path[step].z as f64)
+            } else {
+                (new_slot, 0.0)
+            };
+            let entry = self.cache.get(slot as usize)?;
+            let (entry_cell, n) = (entry.cell, entry.n);
+            if n == 0 {
+                if step == depth {
+                    last = (0.0, 0);
+                }
+                continue;
+            }
+            let _ = self.footprint_features(entry_cell, gp, mask, &mut a);
+            let (head, tail) = u.split_at_mut(step);
+            let ui = &mut tail[0];
+            ui[..d].copy_from_slice(&self.cache[slot as usize].g[..d]);
+            for ul in head.iter() {
+                let proj: f64 = ul[..d].iter().zip(&a[..d]).map(|(x, y)| x * y).sum();
+                for (x, y) in ui[..d].iter_mut().zip(&ul[..d]) {
+                    *x -= proj * y;
+                }
+            }
+            let var_mean: f64 = ui[..d]
+                .iter()
+                .zip(&a[..d])
+                .map(|(x, y)| x * y)
+                .sum::<f64>()
+                .max(0.0);
+            let s_pred = var_mean + self.noise_var / n as f64;
+            let inv = 1.0 / libm::sqrt(s_pred);
+            ui[..d].iter_mut().for_each(|x| *x *= inv);
+            if step < depth {
+                for (dl, x) in delta[..d].iter_mut().zip(&ui[..d]) {
+                    *dl += x * z;
+                }
+            } else {
+                last = (var_mean, n);
+            }
+        }
+        let z = match self.imagine {
+            Imagine::Mean => 0.0,
+            Imagine::Sample => standard_normal(rng),
+        };
+        let sig = libm::sqrt(gp.settings().signal_var);
+        let un = &u[depth];
+        for (dl, x) in delta[..d].iter_mut().zip(&un[..d]) {
+            *dl = sig * (*dl + x * z);
+        }
+        let q = objective.quantiles().len();
+        objective
+            .se_with_delta(gp, &delta[..d], &mut se_after[..q])
+            .ok()?;
+        let mut before = [0.0; MAX_QUANTILES];
+        for (b, s) in before.iter_mut().zip(&s.se) {
+            *b = *s as f64;
+        }
+        let (var_mean, n) = last;
+        let reward = objective_value(
+            &before[..q],
+            &se_after[..q],
+            n as f64 * var_mean,
+            self.variance_weight,
+        );
+        Some((
+            reward,
+            Imagined {
+                slot: new_slot,
+                z: z as f32,
+            },
+        ))
+    }
+}
+
+/// A standard normal draw (Box-Muller on two 53-bit uniforms).
+pub fn standard_normal(rng: &mut Xoshiro256PlusPlus) -> f64 {
+    let u1 = ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+    let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+    libm::sqrt(-2.0 * libm::log(u1)) * libm::cos(2.0 * core::f64::consts::PI * u2)
+}
+
+/// The problem as the solver sees it: the IPP problem with the borrowed real belief.
+pub struct IppView<'a> {
+    /// The per-step problem state.
+    pub problem: &'a mut IppProblem,
+    /// The real belief (read only).
+    pub gp: &'a SparseGp,
+    /// The no-data mask.
+    pub mask: &'a Mask,
+    /// The objective raster holding the real belief's base.
+    pub objective: &'a mut Objective,
+}
+
+impl Problem for IppView<'_> {
+    type State = IppState;
+    type Action = Cell;
+    type Obs = f32;
+
+    fn discount(&self) -> f64 {
+        self.problem.discount
+    }
+
+    fn is_terminal(&self, s: &IppState) -> bool {
+        s.budget == 0 || s.depth as usize >= MAX_DEPTH
+    }
+
+    fn actions(&self, s: &IppState, out: &mut [Cell]) -> usize {
+        let mut n = 0;
+        for mv in Move::ALL {
+            if let Some(c) = self.problem.ws.step(s.cell, mv) {
+                if self.problem.allowed.contains(c) {
+                    if let Some(o) = out.get_mut(n) {
+                        *o = c;
+                        n += 1;
+                    }
+                }
+            }
+        }
+        n
+    }
+
+    fn step(
+        &mut self,
+        s: &IppState,
+        a: Cell,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> (IppState, f32, f64) {
+        let mut se = [0.0; MAX_QUANTILES];
+        let mut next = *s;
+        next.cell = a;
+        next.budget = s.budget.saturating_sub(1);
+        match self
+            .problem
+            .imagine_at(s, a, self.gp, self.mask, self.objective, rng, &mut se)
+        {
+            Some((reward, im)) => {
+                if let Some(p) = next.path.get_mut(s.depth as usize) {
+                    *p = im;
+                }
+                next.depth = s.depth.saturating_add(1);
+                for (n, v) in next.se.iter_mut().zip(&se) {
+                    *n = *v as f32;
+                }
+                (next, im.z, reward)
+            }
+            // Outside the cache (cannot happen within the planning depth) or an objective
+            // error: no reward, and the path does not grow.
+            None => {
+                next.depth = s.depth.saturating_add(1).min(MAX_DEPTH as u8);
+                (next, 0.0, 0.0)
+            }
+        }
+    }
+
+    fn obs_weight(&self, _s: &IppState, _a: Cell, _sp: &IppState, _o: &f32) -> f64 {
+        1.0
+    }
+
+    fn estimate_value(&mut self, s: &IppState, depth: usize, rng: &mut Xoshiro256PlusPlus) -> f64 {
+        crate::pomcpow::random_rollout(self, s, depth, rng)
+    }
+}

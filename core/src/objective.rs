@@ -1,1 +1,305 @@
-//! objective (in progress)
+//! The paper's quantile standard-error objective,
+//! `f(X_i) = d / |Q| + c * sum_{x_j in X_i} sigma^2(x_j)`, with
+//! `d = || se(mu_before(X#), Q) - se(mu_after(X#), Q) ||_1`: how much one more image would
+//! change the Maritz-Jarrett standard errors of the quantiles of the GP mean over the
+//! lake, plus an exploration bonus on the image's latent variance.
+//!
+//! # The objective raster
+//! The standard errors are taken over the GP mean on the *objective raster*: the data
+//! pixels of X# on a stride (`stride` pixels apart in x and y, starting at `stride / 2`).
+//! With the default stride 5 on the paper's raster that is the centre pixel of every
+//! camera footprint, 625 points; stride 1 is the literal X# (15,625 points, a host-only
+//! capacity). The mean is smooth at the 12 m lengthscale (pixels are 0.64 m), so the
+//! strided quantiles differ from the full-raster ones by far less than the estimation
+//! error; the cost is 25 times lower.
+//!
+//! # Hot path
+//! [`ObjectiveRaster::set_base`] evaluates the current mean once per real step, sorts it
+//! and computes `se_before`. Each imagined image then costs one grid evaluation of the
+//! *change* of the mean (`ny Dx Dy + nx ny Dx` flops), an insertion sort starting from
+//! the base order (O(n + inversions), since one image moves few ranks), and the
+//! Maritz-Jarrett sums over each quantile's precomputed weight window.
+
+use crate::config::{MAX_OBJECTIVE_POINTS, MAX_QUANTILES, MJ_WINDOW};
+use crate::geometry::{Mask, Raster};
+use crate::gp::{AxisTable, GpError, SparseGp};
+use crate::quantile::{quantile_sorted, MjWeights, QuantileError, QuantileSet};
+
+/// Why the objective could not be set up or evaluated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ObjectiveError {
+    /// Stride zero, or the strided raster exceeds the capacity.
+    TooManyPoints,
+    /// No data pixel on the objective raster.
+    NoData,
+    /// From the GP.
+    Gp(GpError),
+    /// From the quantiles.
+    Quantile(QuantileError),
+}
+
+impl From<GpError> for ObjectiveError {
+    fn from(e: GpError) -> Self {
+        Self::Gp(e)
+    }
+}
+
+impl From<QuantileError> for ObjectiveError {
+    fn from(e: QuantileError) -> Self {
+        Self::Quantile(e)
+    }
+}
+
+/// The objective's settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectiveSettings {
+    /// `c`, the weight of the summed latent variance of the image's pixels. The paper
+    /// does not state its value; see the README for how the default was chosen.
+    pub variance_weight: f64,
+    /// Objective-raster stride in pixels (1 = every pixel of X#).
+    pub stride: usize,
+}
+
+impl Default for ObjectiveSettings {
+    fn default() -> Self {
+        Self {
+            variance_weight: DEFAULT_VARIANCE_WEIGHT,
+            stride: 5,
+        }
+    }
+}
+
+/// Default `c`. The standard-error change `d / |Q|` of one image is of order 1e-3 and
+/// the variance sum of a fresh 25-pixel image is up to 25 s2, so `c` must be small for
+/// the quantile term to matter at all.
+pub const DEFAULT_VARIANCE_WEIGHT: f64 = 1e-4;
+
+/// Side capacity of the objective raster's axis tables.
+pub const OBJECTIVE_SIDE: usize = 64;
+
+/// `d / |Q| + c * var_sum`: the paper's objective from its two parts.
+pub fn objective_value(se_before: &[f64], se_after: &[f64], variance_sum: f64, c: f64) -> f64 {
+    let q = se_before.len().max(1) as f64;
+    let d: f64 = se_before
+        .iter()
+        .zip(se_after)
+        .map(|(a, b)| libm::fabs(a - b))
+        .sum();
+    d / q + c * variance_sum
+}
+
+/// The strided raster of GP means on which standard errors are taken, with its sorted
+/// base order and Maritz-Jarrett weights. `P` points, `S` columns/rows, `W` weights per
+/// quantile. [`Objective`] is the planner's instance (about 60 KB).
+#[derive(Clone)]
+pub struct ObjectiveRaster<const P: usize, const S: usize, const W: usize> {
+    tx: AxisTable<S>,
+    ty: AxisTable<S>,
+    /// Grid index (`j * nx + i` of the strided grid) of each data point.
+    data: [u16; P],
+    n_data: usize,
+    /// Scratch: the whole strided grid.
+    grid: [f64; P],
+    /// Base mean at the data points.
+    base: [f64; P],
+    /// Data points in ascending order of the base mean.
+    order: [u16; P],
+    /// Scratch: sorted values.
+    sorted: [f64; P],
+    quantiles: QuantileSet,
+    weights: [MjWeights<W>; MAX_QUANTILES],
+    se_base: [f64; MAX_QUANTILES],
+}
+
+/// The planner's objective raster: up to 1,024 points (stride >= 4 on the paper's raster).
+pub type Objective = ObjectiveRaster<MAX_OBJECTIVE_POINTS, OBJECTIVE_SIDE, MJ_WINDOW>;
+
+impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
+    /// An unset objective raster.
+    pub const EMPTY: Self = Self {
+        tx: AxisTable::EMPTY,
+        ty: AxisTable::EMPTY,
+        data: [0; P],
+        n_data: 0,
+        grid: [0.0; P],
+        base: [0.0; P],
+        order: [0; P],
+        sorted: [0.0; P],
+        quantiles: QuantileSet::EMPTY,
+        weights: [MjWeights::EMPTY; MAX_QUANTILES],
+        se_base: [0.0; MAX_QUANTILES],
+    };
+
+    /// Chooses the strided points of `raster` that `mask` says have data, precomputes
+    /// their axis features for `gp` and the Maritz-Jarrett weights of `quantiles`.
+    pub fn reset(
+        &mut self,
+        raster: &Raster,
+        mask: &Mask,
+        stride: usize,
+        gp: &SparseGp,
+        quantiles: &QuantileSet,
+    ) -> Result<(), ObjectiveError> {
+        if stride == 0 {
+            return Err(ObjectiveError::TooManyPoints);
+        }
+        let off = stride / 2;
+        let nx = raster.nx.saturating_sub(off).div_ceil(stride);
+        let ny = raster.ny.saturating_sub(off).div_ceil(stride);
+        if nx == 0 || ny == 0 || nx > S || ny > S || nx * ny > P || nx * ny > u16::MAX as usize {
+            return Err(ObjectiveError::TooManyPoints);
+        }
+        self.tx
+            .fill(gp.axis_x(), (0..nx).map(|a| raster.x_m(off + a * stride)))?;
+        self.ty
+            .fill(gp.axis_y(), (0..ny).map(|b| raster.y_m(off + b * stride)))?;
+        self.n_data = 0;
+        for b in 0..ny {
+            for a in 0..nx {
+                if !mask.is_no_data(raster.index(off + a * stride, off + b * stride)) {
+                    self.data[self.n_data] = (b * nx + a) as u16;
+                    self.n_data += 1;
+                }
+            }
+        }
+        if self.n_data == 0 {
+            return Err(ObjectiveError::NoData);
+        }
+        self.quantiles = quantiles.clone();
+        for (w, &p) in self.weights.iter_mut().zip(quantiles.as_slice()) {
+            *w = MjWeights::new(self.n_data, p)?;
+        }
+        self.set_base(gp)
+    }
+
+    /// Number of data points on the objective raster.
+    pub fn len(&self) -> usize {
+        self.n_data
+    }
+
+    /// True when no point has data (never after a successful reset).
+    pub fn is_empty(&self) -> bool {
+        self.n_data == 0
+    }
+
+    /// The quantile set.
+    pub fn quantiles(&self) -> &QuantileSet {
+        &self.quantiles
+    }
+
+    /// Standard errors of the base mean, one per quantile.
+    pub fn se_base(&self) -> &[f64] {
+        &self.se_base[..self.quantiles.len()]
+    }
+
+    /// Evaluates the GP mean at the data points, sorts it and computes `se_before`.
+    /// Call after every real change of the belief.
+    pub fn set_base(&mut self, gp: &SparseGp) -> Result<(), ObjectiveError> {
+        let n = self.n_data;
+        gp.eval_grid(
+            gp.mean_weights(),
+            gp.settings().prior_mean,
+            &self.tx,
+            &self.ty,
+            &mut self.grid,
+        )?;
+        for (b, &g) in self.base[..n].iter_mut().zip(&self.data[..n]) {
+            *b = self.grid[g as usize];
+        }
+        for (k, o) in self.order[..n].iter_mut().enumerate() {
+            *o = k as u16;
+        }
+        let base = &self.base;
+        self.order[..n].sort_unstable_by(|&a, &b| base[a as usize].total_cmp(&base[b as usize]));
+        for (s, &o) in self.sorted[..n].iter_mut().zip(&self.order[..n]) {
+            *s = self.base[o as usize];
+        }
+        let mut se = [0.0; MAX_QUANTILES];
+        self.se_of_sorted(&mut se)?;
+        self.se_base = se;
+        Ok(())
+    }
+
+    /// Standard errors of the mean changed by the weight change `delta_w`
+    /// (`mu + (fx (x) fy)^T delta_w`), into `se_out[..|Q|]`.
+    pub fn se_with_delta(
+        &mut self,
+        gp: &SparseGp,
+        delta_w: &[f64],
+        se_out: &mut [f64],
+    ) -> Result<(), ObjectiveError> {
+        let n = self.n_data;
+        gp.eval_grid(delta_w, 0.0, &self.tx, &self.ty, &mut self.grid)?;
+        for (s, &o) in self.sorted[..n].iter_mut().zip(&self.order[..n]) {
+            let o = o as usize;
+            *s = self.base[o] + self.grid[self.data[o] as usize];
+        }
+        sort_nearly_sorted(&mut self.sorted[..n]);
+        self.se_of_sorted(se_out)
+    }
+
+    fn se_of_sorted(&self, se_out: &mut [f64]) -> Result<(), ObjectiveError> {
+        let sorted = &self.sorted[..self.n_data];
+        for (out, w) in se_out.iter_mut().zip(&self.weights[..self.quantiles.len()]) {
+            *out = w.se(sorted)?;
+        }
+        Ok(())
+    }
+
+    /// The quantiles of the base mean (the drone's own estimate, the paper's
+    /// `quantiles(mu(X#), Q)`), into `out[..|Q|]`.
+    pub fn base_quantiles(&self, out: &mut [f64]) -> Result<(), ObjectiveError> {
+        let mut sorted_base = [0.0; P];
+        let n = self.n_data;
+        for (s, &o) in sorted_base[..n].iter_mut().zip(&self.order[..n]) {
+            *s = self.base[o as usize];
+        }
+        for (o, &p) in out.iter_mut().zip(self.quantiles.as_slice()) {
+            *o = quantile_sorted(&sorted_base[..n], p)?;
+        }
+        Ok(())
+    }
+}
+
+/// Insertion sort, which is O(n + inversions) on the almost-sorted values an imagined
+/// image produces; falls back to the library's unstable sort after `8 n` moves.
+fn sort_nearly_sorted(v: &mut [f64]) {
+    let budget = 8 * v.len();
+    let mut moves = 0;
+    for k in 1..v.len() {
+        let x = v[k];
+        let mut j = k;
+        while j > 0 && v[j - 1] > x {
+            v[j] = v[j - 1];
+            j -= 1;
+            moves += 1;
+        }
+        v[j] = x;
+        if moves > budget {
+            v.sort_unstable_by(f64::total_cmp);
+            return;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearly_sorted_sorts() {
+        let mut v = [1.0, 2.0, 1.5, 3.0, 0.0, 5.0, 4.0];
+        sort_nearly_sorted(&mut v);
+        assert_eq!(v, [0.0, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0]);
+        let mut w: [f64; 64] = core::array::from_fn(|k| (64 - k) as f64);
+        sort_nearly_sorted(&mut w);
+        assert!(w.windows(2).all(|p| p[0] <= p[1]));
+    }
+
+    #[test]
+    fn objective_value_is_l1_over_q_plus_variance() {
+        let f = objective_value(&[0.1, 0.2, 0.3], &[0.12, 0.1, 0.3], 2.0, 0.5);
+        assert!((f - ((0.02 + 0.1) / 3.0 + 1.0)).abs() < 1e-15);
+    }
+}

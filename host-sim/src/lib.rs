@@ -4,7 +4,13 @@
 //! simulation, the study runner, its statistics, figures and report, and the `qipp` CLI.
 #![forbid(unsafe_code)]
 
+pub mod bench;
+pub mod cli;
 pub mod dataset;
 pub mod figures;
+pub mod mission;
+pub mod output;
 pub mod reference;
 pub mod stats;
+pub mod study;
+pub mod team;

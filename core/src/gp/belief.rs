@@ -1,0 +1,320 @@
+//! The sparse GP belief: information-form posterior over the inducing-feature weights.
+
+use super::features::{AxisFactor, MAX_AXIS};
+use super::{GpError, GpSettings, PackedCholesky};
+use crate::config::MAX_FEATURES;
+
+/// Axis features precomputed for a list of coordinates (a raster's columns or rows), so
+/// that grid evaluations cost no exponentials. `N` is the capacity in coordinates:
+/// `N * MAX_AXIS * 8` bytes (1.8 KB per 16 coordinates).
+#[derive(Clone)]
+pub struct AxisTable<const N: usize> {
+    n: usize,
+    f: [[f64; MAX_AXIS]; N],
+}
+
+impl<const N: usize> AxisTable<N> {
+    /// An empty table.
+    pub const EMPTY: Self = Self {
+        n: 0,
+        f: [[0.0; MAX_AXIS]; N],
+    };
+
+    /// Fills the table with the axis features of `coords` (metres); extra coordinates
+    /// beyond `N` are an error.
+    pub fn fill(
+        &mut self,
+        axis: &AxisFactor,
+        coords: impl Iterator<Item = f64>,
+    ) -> Result<(), GpError> {
+        self.n = 0;
+        for t in coords {
+            let row = self.f.get_mut(self.n).ok_or(GpError::BufferTooSmall)?;
+            axis.eval(t, row);
+            self.n += 1;
+        }
+        Ok(())
+    }
+
+    /// Sets the rows directly (e.g. averaged axis features); more than `N` is an error.
+    pub fn set_rows(&mut self, rows: &[[f64; MAX_AXIS]]) -> Result<(), GpError> {
+        let dst = self
+            .f
+            .get_mut(..rows.len())
+            .ok_or(GpError::BufferTooSmall)?;
+        dst.copy_from_slice(rows);
+        self.n = rows.len();
+        Ok(())
+    }
+
+    /// Coordinates held.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Axis feature row of coordinate `k` (all `MAX_AXIS` slots; only the axis's first
+    /// `d` are meaningful).
+    pub fn row(&self, k: usize) -> &[f64; MAX_AXIS] {
+        &self.f[k.min(N.saturating_sub(1))]
+    }
+}
+
+/// The sparse GP belief (see the [module docs](super) for the model, costs and memory).
+///
+/// About 100 KB, fixed; build it in place with [`SparseGp::reset`] (in a `static` on the
+/// firmware, a `Box` on the host).
+///
+/// ```
+/// use qipp_core::gp::{GpSettings, SparseGp};
+/// let mut gp = Box::new(SparseGp::EMPTY);
+/// gp.reset(GpSettings::default(), 80.0, 60.0).unwrap();
+/// gp.absorb_points(&[(40.0, 30.0, 0.8), (41.0, 30.0, 0.7)]).unwrap();
+/// assert!((gp.mean_at(40.5, 30.0) - 0.75).abs() < 0.05);
+/// assert!(gp.variance_at(40.5, 30.0) < 0.01);
+/// assert!(gp.variance_at(0.0, 0.0) > 0.9); // far from the data: about the prior
+/// ```
+#[derive(Clone)]
+pub struct SparseGp {
+    settings: GpSettings,
+    ax: AxisFactor,
+    ay: AxisFactor,
+    chol: PackedCholesky,
+    /// `b = sigma^-2 Phi^T (y - m0)`.
+    b: [f64; MAX_FEATURES],
+    /// Mean weights `sqrt(s2) A^-1 b`: the mean is `m0 + (fx (x) fy)^T w`.
+    w: [f64; MAX_FEATURES],
+    absorbed: u64,
+}
+
+impl SparseGp {
+    /// An unset belief (no features); call [`SparseGp::reset`] before use.
+    pub const EMPTY: Self = Self {
+        settings: GpSettings {
+            lengthscale_m: 12.0,
+            signal_var: 1.0,
+            noise_sd: 0.05,
+            prior_mean: 0.0,
+            features_x: 0,
+            features_y: 0,
+        },
+        ax: AxisFactor::EMPTY,
+        ay: AxisFactor::EMPTY,
+        chol: PackedCholesky::EMPTY,
+        b: [0.0; MAX_FEATURES],
+        w: [0.0; MAX_FEATURES],
+        absorbed: 0,
+    };
+
+    /// Sets the hyper-parameters and the `width x height` metre workspace, and forgets
+    /// all data (the prior). On error the belief is left unchanged.
+    pub fn reset(
+        &mut self,
+        settings: GpSettings,
+        width_m: f64,
+        height_m: f64,
+    ) -> Result<(), GpError> {
+        settings.validate()?;
+        let ax = AxisFactor::new(settings.features_x, width_m, settings.lengthscale_m)?;
+        let ay = AxisFactor::new(settings.features_y, height_m, settings.lengthscale_m)?;
+        self.settings = settings;
+        self.ax = ax;
+        self.ay = ay;
+        self.chol
+            .set_identity(settings.features_x * settings.features_y);
+        self.b = [0.0; MAX_FEATURES];
+        self.w = [0.0; MAX_FEATURES];
+        self.absorbed = 0;
+        Ok(())
+    }
+
+    /// Forgets all data, keeping the settings.
+    pub fn clear(&mut self) {
+        self.chol.set_identity(self.features());
+        self.b = [0.0; MAX_FEATURES];
+        self.w = [0.0; MAX_FEATURES];
+        self.absorbed = 0;
+    }
+
+    /// The hyper-parameters.
+    pub fn settings(&self) -> &GpSettings {
+        &self.settings
+    }
+
+    /// The x axis factor.
+    pub fn axis_x(&self) -> &AxisFactor {
+        &self.ax
+    }
+
+    /// The y axis factor.
+    pub fn axis_y(&self) -> &AxisFactor {
+        &self.ay
+    }
+
+    /// Number of features D = Dx Dy. Feature `a Dy + b` pairs x coordinate `a`, y `b`.
+    pub fn features(&self) -> usize {
+        self.ax.len() * self.ay.len()
+    }
+
+    /// Pixels absorbed so far (no-data pixels are not counted).
+    pub fn absorbed(&self) -> u64 {
+        self.absorbed
+    }
+
+    /// The mean weights `w`: `mu(x) = m0 + (fx(x) (x) fy(y))^T w`.
+    pub fn mean_weights(&self) -> &[f64] {
+        &self.w[..self.features()]
+    }
+
+    /// The feature vector `phi(x, y) = sqrt(s2) fx (x) fy` into `out[..D]`.
+    pub fn feature_vector(&self, x_m: f64, y_m: f64, out: &mut [f64]) -> Result<(), GpError> {
+        let (dx, dy) = (self.ax.len(), self.ay.len());
+        let out = out.get_mut(..dx * dy).ok_or(GpError::BufferTooSmall)?;
+        let mut fx = [0.0; MAX_AXIS];
+        let mut fy = [0.0; MAX_AXIS];
+        self.ax.eval(x_m, &mut fx);
+        self.ay.eval(y_m, &mut fy);
+        let s = libm::sqrt(self.settings.signal_var);
+        outer(&fx[..dx], &fy[..dy], s, out);
+        Ok(())
+    }
+
+    /// Absorbs measured points `(x m, y m, value)`; a NaN value is no-data and skipped.
+    /// Returns how many were absorbed. A non-finite coordinate or infinite value is an
+    /// error, and then nothing of this call is absorbed.
+    pub fn absorb_points(&mut self, points: &[(f64, f64, f64)]) -> Result<usize, GpError> {
+        if points
+            .iter()
+            .any(|&(x, y, v)| !x.is_finite() || !y.is_finite() || v.is_infinite())
+        {
+            return Err(GpError::NotFinite);
+        }
+        let d = self.features();
+        let (m0, var_n) = (
+            self.settings.prior_mean,
+            self.settings.noise_sd * self.settings.noise_sd,
+        );
+        let inv_sd = 1.0 / self.settings.noise_sd;
+        let mut phi = [0.0; MAX_FEATURES];
+        let mut n = 0;
+        for &(x, y, v) in points {
+            if v.is_nan() {
+                continue;
+            }
+            self.feature_vector(x, y, &mut phi)?;
+            let r = (v - m0) / var_n;
+            for (bj, pj) in self.b[..d].iter_mut().zip(&phi[..d]) {
+                *bj += pj * r;
+            }
+            phi[..d].iter_mut().for_each(|p| *p *= inv_sd);
+            self.chol.rank1_update(&mut phi);
+            n += 1;
+        }
+        if n > 0 {
+            self.absorbed += n as u64;
+            self.refresh_weights();
+        }
+        Ok(n)
+    }
+
+    fn refresh_weights(&mut self) {
+        let d = self.features();
+        self.w[..d].copy_from_slice(&self.b[..d]);
+        self.chol.solve(&mut self.w);
+        let s = libm::sqrt(self.settings.signal_var);
+        self.w[..d].iter_mut().for_each(|w| *w *= s);
+    }
+
+    /// `v <- A^-1 v` (posterior covariance of the whitened weights times `v`).
+    pub fn solve(&self, v: &mut [f64]) {
+        self.chol.solve(v);
+    }
+
+    /// `v <- L^-1 v`, so that `|L^-1 phi|^2 = phi^T A^-1 phi`.
+    pub fn solve_lower(&self, v: &mut [f64]) {
+        self.chol.solve_lower(v);
+    }
+
+    /// Posterior mean at `(x, y)` metres.
+    pub fn mean_at(&self, x_m: f64, y_m: f64) -> f64 {
+        let (dx, dy) = (self.ax.len(), self.ay.len());
+        let mut fx = [0.0; MAX_AXIS];
+        let mut fy = [0.0; MAX_AXIS];
+        self.ax.eval(x_m, &mut fx);
+        self.ay.eval(y_m, &mut fy);
+        self.settings.prior_mean + bilinear(&self.w[..dx * dy], &fx[..dx], &fy[..dy])
+    }
+
+    /// Posterior latent variance (without measurement noise) at `(x, y)` metres.
+    pub fn variance_at(&self, x_m: f64, y_m: f64) -> f64 {
+        let mut phi = [0.0; MAX_FEATURES];
+        if self.feature_vector(x_m, y_m, &mut phi).is_err() {
+            return self.settings.signal_var;
+        }
+        self.variance_of_features(&mut phi)
+    }
+
+    /// Latent variance for a feature vector `phi` (from [`SparseGp::feature_vector`]);
+    /// `phi` is used as scratch.
+    pub fn variance_of_features(&self, phi: &mut [f64]) -> f64 {
+        let d = self.features();
+        let Some(phi) = phi.get_mut(..d) else {
+            return self.settings.signal_var;
+        };
+        let prior_kept: f64 = phi.iter().map(|p| p * p).sum();
+        self.chol.solve_lower(phi);
+        let post: f64 = phi.iter().map(|p| p * p).sum();
+        ((self.settings.signal_var - prior_kept).max(0.0) + post).max(0.0)
+    }
+
+    /// Mean over a grid: `out[j * nx + i] = mu(x_i, y_j)` for the coordinates of `tx`
+    /// (nx) and `ty` (ny), with the weights `weights` (the belief's own
+    /// [`SparseGp::mean_weights`] or a change of them) and offset `base` (the prior mean,
+    /// or 0 for a change). Cost `ny Dx Dy + nx ny Dx`.
+    pub fn eval_grid<const NX: usize, const NY: usize>(
+        &self,
+        weights: &[f64],
+        base: f64,
+        tx: &AxisTable<NX>,
+        ty: &AxisTable<NY>,
+        out: &mut [f64],
+    ) -> Result<(), GpError> {
+        let (dx, dy) = (self.ax.len(), self.ay.len());
+        let (nx, ny) = (tx.len(), ty.len());
+        let weights = weights.get(..dx * dy).ok_or(GpError::BufferTooSmall)?;
+        let out = out.get_mut(..nx * ny).ok_or(GpError::BufferTooSmall)?;
+        let mut t = [0.0; MAX_AXIS];
+        for (j, out_row) in out.chunks_exact_mut(nx).enumerate() {
+            let fy = &ty.row(j)[..dy];
+            for (ta, wrow) in t.iter_mut().zip(weights.chunks_exact(dy)) {
+                *ta = wrow.iter().zip(fy).map(|(w, f)| w * f).sum();
+            }
+            for (i, o) in out_row.iter_mut().enumerate() {
+                let fx = &tx.row(i)[..dx];
+                *o = base + fx.iter().zip(&t[..dx]).map(|(a, b)| a * b).sum::<f64>();
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The outer product `out[a dy + b] = s fx[a] fy[b]` (a 2-D feature vector from two axes).
+pub fn outer(fx: &[f64], fy: &[f64], s: f64, out: &mut [f64]) {
+    for (row, &xa) in out.chunks_exact_mut(fy.len().max(1)).zip(fx) {
+        for (o, &yb) in row.iter_mut().zip(fy) {
+            *o = s * xa * yb;
+        }
+    }
+}
+
+/// `fx^T W fy` for `W` stored row-major `Dx x Dy`.
+pub(crate) fn bilinear(w: &[f64], fx: &[f64], fy: &[f64]) -> f64 {
+    w.chunks_exact(fy.len().max(1))
+        .zip(fx)
+        .map(|(row, &xa)| xa * row.iter().zip(fy).map(|(a, b)| a * b).sum::<f64>())
+        .sum()
+}

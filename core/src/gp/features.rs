@@ -1,0 +1,117 @@
+//! One axis of the separable Nystrom features: inducing coordinates and the Cholesky
+//! factor of their 1-D kernel matrix.
+
+use super::GpError;
+use crate::config::{MAX_FEATURES_X, MAX_FEATURES_Y};
+
+/// Most inducing coordinates on either axis.
+pub const MAX_AXIS: usize = if MAX_FEATURES_X > MAX_FEATURES_Y {
+    MAX_FEATURES_X
+} else {
+    MAX_FEATURES_Y
+};
+
+/// Inducing coordinates `u_0..u_{d-1}` evenly over `[0, extent]` and the lower Cholesky
+/// factor `L` of `K_ab = exp(-(u_a - u_b)^2 / (2 l^2)) + jitter`. The axis feature of a
+/// coordinate `t` is `L^-1 k(u, t)`; 2-D features are outer products of two axes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AxisFactor {
+    d: usize,
+    inv_two_l2: f64,
+    u: [f64; MAX_AXIS],
+    l: [[f64; MAX_AXIS]; MAX_AXIS],
+}
+
+impl AxisFactor {
+    /// An unset axis (d = 0).
+    pub const EMPTY: Self = Self {
+        d: 0,
+        inv_two_l2: 0.0,
+        u: [0.0; MAX_AXIS],
+        l: [[0.0; MAX_AXIS]; MAX_AXIS],
+    };
+
+    /// `d` inducing coordinates over `[0, extent_m]` for lengthscale `l_m`. The jitter
+    /// starts at 1e-10 and grows tenfold up to 1e-4 until the factorisation succeeds.
+    pub fn new(d: usize, extent_m: f64, l_m: f64) -> Result<Self, GpError> {
+        if !(2..=MAX_AXIS).contains(&d) {
+            return Err(GpError::TooManyFeatures);
+        }
+        if !(extent_m.is_finite() && extent_m > 0.0 && l_m.is_finite() && l_m > 0.0) {
+            return Err(GpError::BadSettings);
+        }
+        let spacing = extent_m / (d - 1) as f64;
+        if spacing > l_m {
+            return Err(GpError::SpacingTooCoarse);
+        }
+        let mut me = Self::EMPTY;
+        me.d = d;
+        me.inv_two_l2 = 1.0 / (2.0 * l_m * l_m);
+        for (a, u) in me.u.iter_mut().take(d).enumerate() {
+            *u = a as f64 * spacing;
+        }
+        let mut jitter = 1e-10;
+        while jitter <= 1e-4 {
+            if me.factor(jitter) {
+                return Ok(me);
+            }
+            jitter *= 10.0;
+        }
+        Err(GpError::IllConditioned)
+    }
+
+    fn factor(&mut self, jitter: f64) -> bool {
+        let d = self.d;
+        for i in 0..d {
+            for j in 0..=i {
+                let du = self.u[i] - self.u[j];
+                let mut s =
+                    libm::exp(-du * du * self.inv_two_l2) + if i == j { jitter } else { 0.0 };
+                for k in 0..j {
+                    s -= self.l[i][k] * self.l[j][k];
+                }
+                if i == j {
+                    if !(s > 0.0) {
+                        return false;
+                    }
+                    self.l[i][i] = libm::sqrt(s);
+                } else {
+                    self.l[i][j] = s / self.l[j][j];
+                }
+            }
+        }
+        true
+    }
+
+    /// Number of inducing coordinates.
+    pub fn len(&self) -> usize {
+        self.d
+    }
+
+    /// True when unset.
+    pub fn is_empty(&self) -> bool {
+        self.d == 0
+    }
+
+    /// The inducing coordinates, metres.
+    pub fn coords(&self) -> &[f64] {
+        &self.u[..self.d]
+    }
+
+    /// Writes the axis feature `L^-1 k(u, t)` of coordinate `t` (metres) into `out[..d]`.
+    pub fn eval(&self, t: f64, out: &mut [f64]) {
+        let d = self.d;
+        let out = match out.get_mut(..d) {
+            Some(o) => o,
+            None => return,
+        };
+        for a in 0..d {
+            let du = t - self.u[a];
+            let mut s = libm::exp(-du * du * self.inv_two_l2);
+            for (k, ok) in out.iter().enumerate().take(a) {
+                s -= self.l[a][k] * ok;
+            }
+            out[a] = s / self.l[a][a];
+        }
+    }
+}

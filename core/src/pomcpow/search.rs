@@ -1,0 +1,397 @@
+//! The planner: `plan` runs `tree_queries` simulations from root particles (POMCPOW.jl
+//! `planner2.jl`), each `simulate` following Algorithm 2 of Sunberg & Kochenderfer
+//! (2018) and `solver2.jl`, on the caller's bounded [`Tree`].
+
+use core::fmt;
+
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+use super::criteria::{select_final, select_ucb};
+use super::problem::{uniform_f64, uniform_index, Problem, MAX_ACTIONS};
+use super::settings::{BadSetting, PomcpowSettings};
+use super::tree::Tree;
+
+/// The outcome of one search.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Plan<A> {
+    /// The root action chosen by the final criterion.
+    pub action: A,
+    /// Its Q: the mean discounted return of the simulations through it.
+    pub q: f64,
+    /// Its visit count `N(ha)`.
+    pub visits: u32,
+    /// The tree ran out of room for a node or particle at least once; the search went
+    /// on without growing it there.
+    pub tree_full: bool,
+    /// Action nodes used.
+    pub action_nodes: usize,
+    /// Observation nodes used (root included).
+    pub obs_nodes: usize,
+    /// Particles used.
+    pub particles: usize,
+    /// Simulations run: `tree_queries` less the draws of terminal root particles.
+    pub queries_run: u32,
+}
+
+/// Why a search could not run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum SearchError {
+    /// The root state has no actions.
+    NoActions,
+    /// No root particles were given.
+    EmptyBelief,
+    /// Every root particle is terminal: there is nothing to plan.
+    AllTerminal,
+    /// A setting, the problem's discount or a tree capacity is out of range.
+    BadSettings(BadSetting),
+}
+
+impl fmt::Display for SearchError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SearchError::NoActions => f.write_str("the root state has no actions"),
+            SearchError::EmptyBelief => f.write_str("no root particles"),
+            SearchError::AllTerminal => f.write_str("every root particle is terminal"),
+            SearchError::BadSettings(b) => write!(f, "setting out of range: {b:?}"),
+        }
+    }
+}
+
+impl core::error::Error for SearchError {}
+
+/// A POMCPOW planner over a caller-owned tree.
+///
+/// The tree keeps the last search for inspection ([`Pomcpow::tree`]) until the next
+/// [`plan`](Pomcpow::plan), which starts a fresh one.
+pub struct Pomcpow<'t, S, A, O, const ACTION_NODES: usize, const OBS_NODES: usize, const PARTICLES: usize>
+{
+    settings: PomcpowSettings,
+    tree: &'t mut Tree<S, A, O, ACTION_NODES, OBS_NODES, PARTICLES>,
+}
+
+impl<'t, S, A, O, const NA: usize, const NO: usize, const NP: usize> Pomcpow<'t, S, A, O, NA, NO, NP>
+where
+    S: Copy,
+    A: Copy + PartialEq + Default,
+    O: Copy,
+{
+    /// A planner with `settings` searching in `tree`. Fails with
+    /// [`SearchError::BadSettings`] if a setting or a capacity is out of range.
+    pub fn new(
+        settings: PomcpowSettings,
+        tree: &'t mut Tree<S, A, O, NA, NO, NP>,
+    ) -> Result<Self, SearchError> {
+        settings.validate().map_err(SearchError::BadSettings)?;
+        if !Tree::<S, A, O, NA, NO, NP>::capacities_ok() {
+            return Err(SearchError::BadSettings(BadSetting::Capacity));
+        }
+        Ok(Self { settings, tree })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &PomcpowSettings {
+        &self.settings
+    }
+
+    /// The tree of the last search (read-only).
+    pub fn tree(&self) -> &Tree<S, A, O, NA, NO, NP> {
+        self.tree
+    }
+
+    /// Searches from the belief given by equally weighted `root_particles` (one particle
+    /// for a belief MDP) and returns the chosen root action.
+    ///
+    /// All randomness comes from `rng`: the same seed, problem and particles give the
+    /// same plan, bit for bit. Never allocates; a full arena stops the tree growing
+    /// (reported in [`Plan::tree_full`]) but not the search.
+    pub fn plan<P>(
+        &mut self,
+        problem: &mut P,
+        root_particles: &[S],
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Result<Plan<A>, SearchError>
+    where
+        P: Problem<State = S, Action = A, Obs = O>,
+    {
+        let gamma = problem.discount();
+        if !(0.0..=1.0).contains(&gamma) {
+            return Err(SearchError::BadSettings(BadSetting::Discount));
+        }
+        if root_particles.is_empty() {
+            return Err(SearchError::EmptyBelief);
+        }
+        let Some(first_live) = root_particles.iter().find(|s| !problem.is_terminal(s)) else {
+            return Err(SearchError::AllTerminal);
+        };
+        let mut buf = [A::default(); MAX_ACTIONS];
+        if problem.actions(first_live, &mut buf) == 0 {
+            return Err(SearchError::NoActions);
+        }
+        if !self.tree.reset() {
+            return Err(SearchError::BadSettings(BadSetting::Capacity));
+        }
+
+        let mut search = Search {
+            settings: &self.settings,
+            tree: self.tree,
+            problem,
+            rng,
+            gamma,
+            r_min: f64::INFINITY,
+            r_max: f64::NEG_INFINITY,
+        };
+        let root = Tree::<S, A, O, NA, NO, NP>::ROOT as u32;
+        let mut queries_run = 0u32;
+        for _ in 0..search.settings.tree_queries {
+            let i = match root_particles.len() {
+                1 => 0,
+                n => uniform_index(search.rng, n),
+            };
+            let Some(s) = root_particles.get(i) else {
+                continue;
+            };
+            if search.problem.is_terminal(s) {
+                continue;
+            }
+            search.simulate(root, *s, search.settings.max_depth);
+            queries_run += 1;
+        }
+
+        let tree = &*self.tree;
+        let best = select_final(tree, self.settings.final_criterion).ok_or(SearchError::NoActions)?;
+        let node = tree.anode(best).ok_or(SearchError::NoActions)?;
+        let action = node.action.ok_or(SearchError::NoActions)?;
+        Ok(Plan {
+            action,
+            q: node.q,
+            visits: node.n,
+            tree_full: tree.is_full(),
+            action_nodes: tree.action_nodes_used(),
+            obs_nodes: tree.obs_nodes_used(),
+            particles: tree.particles_used(),
+            queries_run,
+        })
+    }
+}
+
+/// One search in progress: the borrowed tree, problem and RNG, and the reward range
+/// seen so far (for the normalised UCB).
+struct Search<'a, P: Problem, const NA: usize, const NO: usize, const NP: usize> {
+    settings: &'a PomcpowSettings,
+    tree: &'a mut Tree<P::State, P::Action, P::Obs, NA, NO, NP>,
+    problem: &'a mut P,
+    rng: &'a mut Xoshiro256PlusPlus,
+    gamma: f64,
+    r_min: f64,
+    r_max: f64,
+}
+
+impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P, NA, NO, NP> {
+    /// Value of a leaf state with `d` steps left: 0 if none are left or `s` is
+    /// terminal, else the problem's estimate.
+    fn leaf_value(&mut self, s: &P::State, d: usize) -> f64 {
+        if d == 0 || self.problem.is_terminal(s) {
+            0.0
+        } else {
+            self.problem.estimate_value(s, d, self.rng)
+        }
+    }
+
+    /// The UCB scale: `1 / (r_max - r_min)` when normalising and two different
+    /// rewards have been seen, else 1.
+    fn ucb_scale(&self) -> f64 {
+        let range = self.r_max - self.r_min;
+        if self.settings.normalise_ucb && range.is_finite() && range > 0.0 {
+            1.0 / range
+        } else {
+            1.0
+        }
+    }
+
+    fn see_reward(&mut self, r: f64) {
+        if r.is_finite() {
+            self.r_min = self.r_min.min(r);
+            self.r_max = self.r_max.max(r);
+        }
+    }
+
+    /// Action progressive widening at `h` for particle `s`: adds the first action of
+    /// `actions(s)` that is not a child yet, if `#children <= k_a N(h)^alpha_a`.
+    /// Returns false if `s` has no actions at all (a dead end).
+    fn widen_actions(&mut self, h: u32, s: &P::State) -> bool {
+        let Some(node) = self.tree.onode(h) else {
+            return false;
+        };
+        if node.exhausted {
+            return true;
+        }
+        let limit = self.settings.k_action * libm::pow(node.n as f64, self.settings.alpha_action);
+        if node.n_actions as f64 > limit {
+            return true;
+        }
+        let tried = node.n_actions as usize;
+        let mut buf = [P::Action::default(); MAX_ACTIONS];
+        let n = self.problem.actions(s, &mut buf).min(MAX_ACTIONS);
+        let Some(offered) = buf.get(..n) else {
+            return false;
+        };
+        if offered.is_empty() {
+            return false;
+        }
+        let is_child = |tree: &Tree<P::State, P::Action, P::Obs, NA, NO, NP>, a: &P::Action| {
+            tree.action_links(h)
+                .any(|id| tree.anode(id as u32).and_then(|c| c.action).is_some_and(|b| b == *a))
+        };
+        // The usual case: the same action list every visit, so the next untried action
+        // is the one at index `tried`.
+        let next = match offered.get(tried) {
+            Some(a) if !is_child(self.tree, a) => Some(*a),
+            _ => offered.iter().find(|a| !is_child(self.tree, a)).copied(),
+        };
+        match next {
+            Some(a) => {
+                // A full arena sets the tree's full flag; the search goes on with the
+                // existing children.
+                let _ = self.tree.add_action(h, a);
+            }
+            None => {
+                if let Some(node) = self.tree.onode_mut(h) {
+                    node.exhausted = true;
+                }
+            }
+        }
+        true
+    }
+
+    /// Picks an observation child of `ha` with probability proportional to its count
+    /// `M(hao)`. `None` when `ha` has no children.
+    fn sample_obs_child(&mut self, ha: u32) -> Option<u32> {
+        let total = self.tree.anode(ha)?.m_total;
+        if total == 0 {
+            return None;
+        }
+        let mut k = uniform_index(self.rng, total as usize) as u64;
+        let mut last = None;
+        for id in self.tree.obs_links(ha) {
+            let m = self.tree.onode(id as u32).map_or(0, |n| n.m) as u64;
+            last = Some(id as u32);
+            if k < m {
+                return last;
+            }
+            k -= m;
+        }
+        last
+    }
+
+    /// The existing observation child of `ha` equal to `o`, if any.
+    fn find_obs_child(&self, ha: u32, o: &P::Obs) -> Option<u32> {
+        self.tree.obs_links(ha).find_map(|id| {
+            let node = self.tree.onode(id as u32)?;
+            let label = node.obs.as_ref()?;
+            self.problem.obs_equal(label, o).then_some(id as u32)
+        })
+    }
+
+    /// One POMCPOW simulation from observation node `h` in state `s` with `d` steps
+    /// left; returns the discounted return. Recursion depth is at most `max_depth`
+    /// (<= `MAX_DEPTH`).
+    fn simulate(&mut self, h: u32, s: P::State, d: usize) -> f64 {
+        if d == 0 || self.problem.is_terminal(&s) {
+            return 0.0;
+        }
+        if !self.widen_actions(h, &s) {
+            return 0.0;
+        }
+        let scale = self.ucb_scale();
+        let Some(ha) = select_ucb(self.tree, h, self.settings.ucb_c, scale) else {
+            // No action child and no room for one: a frontier.
+            return self.leaf_value(&s, d);
+        };
+        let Some((a, n_ha, n_obs)) = self
+            .tree
+            .anode(ha)
+            .and_then(|n| Some((n.action?, n.n, n.n_obs)))
+        else {
+            return self.leaf_value(&s, d);
+        };
+
+        let (sp, o, r) = self.problem.step(&s, a, self.rng);
+        self.see_reward(r);
+
+        // Observation progressive widening.
+        let mut new_child = None;
+        let limit = self.settings.k_observation
+            * libm::pow(n_ha as f64, self.settings.alpha_observation);
+        if n_obs as f64 <= limit {
+            let repeat = if self.settings.check_repeat_obs {
+                self.find_obs_child(ha, &o)
+            } else {
+                None
+            };
+            match repeat {
+                Some(c) => {
+                    // Only the count grows. The child to descend is then drawn by count
+                    // below, independently of `sp` (as POMCPOW.jl does): descending into
+                    // `c` itself would weight `sp` by Z twice (once by generating `o`
+                    // from it, once by `obs_weight`) and make the belief overconfident.
+                    if let Some(node) = self.tree.onode_mut(c) {
+                        node.m += 1;
+                    }
+                    if let Some(node) = self.tree.anode_mut(ha) {
+                        node.m_total += 1;
+                    }
+                }
+                None => {
+                    let w = clean_weight(self.problem.obs_weight(&s, a, &sp, &o));
+                    // `None` when full: fall back to an existing child below.
+                    new_child = self.tree.add_obs(ha, o, sp, r, w);
+                }
+            }
+        }
+
+        let ret = if new_child.is_some() {
+            r + self.gamma * self.leaf_value(&sp, d - 1)
+        } else {
+            match self.sample_obs_child(ha) {
+                None => {
+                    // First visit of `ha` with a full tree: a frontier.
+                    r + self.gamma * self.leaf_value(&sp, d - 1)
+                }
+                Some(hao) => {
+                    if let Some(label) = self.tree.onode(hao).and_then(|n| n.obs) {
+                        let w = clean_weight(self.problem.obs_weight(&s, a, &sp, &label));
+                        if w > 0.0 {
+                            // A full particle arena sets the full flag; the belief
+                            // keeps its existing particles.
+                            let _ = self.tree.push_particle(hao, sp, r, w);
+                        }
+                    }
+                    let u = uniform_f64(self.rng);
+                    // No usable weight (all zero): go on with the fresh sample.
+                    let (sp2, r2) = self.tree.sample_particle(hao, u).unwrap_or((sp, r));
+                    r2 + self.gamma * self.simulate(hao, sp2, d - 1)
+                }
+            }
+        };
+
+        if let Some(node) = self.tree.anode_mut(ha) {
+            node.n = node.n.saturating_add(1);
+            node.q += (ret - node.q) / node.n as f64;
+        }
+        if let Some(node) = self.tree.onode_mut(h) {
+            node.n = node.n.saturating_add(1);
+        }
+        ret
+    }
+}
+
+/// A particle weight as stored: negative, NaN and infinite weights become 0.
+fn clean_weight(w: f64) -> f64 {
+    if w.is_finite() && w > 0.0 {
+        w
+    } else {
+        0.0
+    }
+}

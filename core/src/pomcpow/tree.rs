@@ -1,0 +1,547 @@
+//! The bounded search tree: three fixed-capacity arenas (action nodes, observation
+//! nodes, belief particles) indexed by `u32` node ids, children and particles as
+//! intrusive singly linked lists (`first` / `next`), so no node owns a `Vec`.
+//!
+//! The caller owns the tree (smoltcp style): [`Tree::new`] is a `const fn`, so firmware
+//! can put one in a `static`, and the host can put one in a `Box`. A search resets it in
+//! O(1) (only the fill counters) and leaves it readable afterwards through the
+//! inspection accessors below.
+//!
+//! New children and particles are pushed at the front of their list, so every list runs
+//! from the newest to the oldest entry; node ids grow with creation time.
+
+use core::iter::FusedIterator;
+
+/// "No node": the end of a linked list.
+pub(crate) const NIL: u32 = u32::MAX;
+
+/// Default action-node capacity.
+pub const DEFAULT_ACTION_NODES: usize = 1024;
+/// Default observation-node capacity (the root is observation node 0).
+pub const DEFAULT_OBS_NODES: usize = 512;
+/// Default particle capacity (the root belief is not stored here: it is the caller's
+/// slice).
+pub const DEFAULT_PARTICLES: usize = 1024;
+
+/// A tree with the default capacities.
+pub type DefaultTree<S, A, O> =
+    Tree<S, A, O, DEFAULT_ACTION_NODES, DEFAULT_OBS_NODES, DEFAULT_PARTICLES>;
+
+/// An action node `ha`: statistics of taking `a` after history `h`.
+#[derive(Clone, Copy)]
+pub(crate) struct ActionNode<A> {
+    /// Running mean of the returns through this node.
+    pub(crate) q: f64,
+    /// Visits `N(ha)`.
+    pub(crate) n: u32,
+    /// Newest observation child, or `NIL`.
+    pub(crate) first_obs: u32,
+    /// Next (older) action child of the same parent, or `NIL`.
+    pub(crate) next: u32,
+    /// Number of observation children.
+    pub(crate) n_obs: u32,
+    /// Sum of the children's generation counts `M(hao)`.
+    pub(crate) m_total: u32,
+    /// The action (`None` only in unused slots).
+    pub(crate) action: Option<A>,
+}
+
+impl<A> ActionNode<A> {
+    const EMPTY: Self = Self {
+        q: 0.0,
+        n: 0,
+        first_obs: NIL,
+        next: NIL,
+        n_obs: 0,
+        m_total: 0,
+        action: None,
+    };
+}
+
+/// An observation node `hao` (a history): its belief particles and action children.
+#[derive(Clone, Copy)]
+pub(crate) struct ObsNode<O> {
+    /// Sum of the particle weights.
+    pub(crate) weight_sum: f64,
+    /// Visits `N(h)` (simulations that went on from here to an action child).
+    pub(crate) n: u32,
+    /// Newest action child, or `NIL`.
+    pub(crate) first_action: u32,
+    /// Next (older) observation child of the same parent action node, or `NIL`.
+    pub(crate) next: u32,
+    /// Number of action children.
+    pub(crate) n_actions: u32,
+    /// Generation count `M(hao)`: how often widening produced this observation.
+    pub(crate) m: u32,
+    /// Newest particle, or `NIL`.
+    pub(crate) first_particle: u32,
+    /// Number of particles.
+    pub(crate) n_particles: u32,
+    /// Every action `actions()` offered here is already a child: stop asking.
+    pub(crate) exhausted: bool,
+    /// The observation (`None` for the root and unused slots).
+    pub(crate) obs: Option<O>,
+}
+
+impl<O> ObsNode<O> {
+    const EMPTY: Self = Self {
+        weight_sum: 0.0,
+        n: 0,
+        first_action: NIL,
+        next: NIL,
+        n_actions: 0,
+        m: 0,
+        first_particle: NIL,
+        n_particles: 0,
+        exhausted: false,
+        obs: None,
+    };
+}
+
+/// A weighted belief particle: a next state `s'` and the reward `r` that led to it.
+#[derive(Clone, Copy)]
+pub(crate) struct Particle<S> {
+    pub(crate) reward: f64,
+    pub(crate) weight: f64,
+    /// Next (older) particle of the same node, or `NIL`.
+    pub(crate) next: u32,
+    /// The state (`None` only in unused slots).
+    pub(crate) state: Option<S>,
+}
+
+impl<S> Particle<S> {
+    const EMPTY: Self = Self {
+        reward: 0.0,
+        weight: 0.0,
+        next: NIL,
+        state: None,
+    };
+}
+
+/// The POMCPOW tree over states `S`, actions `A` and observations `O`, with room for
+/// `ACTION_NODES` action nodes, `OBS_NODES` observation nodes (root included) and
+/// `PARTICLES` belief particles.
+///
+/// Its size is exactly
+/// `ACTION_NODES * a + OBS_NODES * o + PARTICLES * p + 16` bytes (on 32- and 64-bit
+/// targets), with `a = round8(28 + size_of::<Option<A>>())`,
+/// `o = round8(37 + size_of::<Option<O>>())` and
+/// `p = round8(20 + size_of::<Option<S>>())` (padding to 8 for the `f64` fields), which
+/// [`Tree::BYTES`] gives and `tests/pomcpow_props.rs` checks. For one-byte actions and
+/// observations and states up to 3 bytes (a = 32, o = 40, p = 24), the default
+/// capacities take **77,840 bytes**; with 16-byte states (p = 40, e.g. two `f64`s) they
+/// take 94,224 bytes.
+pub struct Tree<S, A, O, const ACTION_NODES: usize, const OBS_NODES: usize, const PARTICLES: usize>
+{
+    pub(crate) actions: [ActionNode<A>; ACTION_NODES],
+    pub(crate) obs: [ObsNode<O>; OBS_NODES],
+    pub(crate) particles: [Particle<S>; PARTICLES],
+    pub(crate) actions_used: u32,
+    pub(crate) obs_used: u32,
+    pub(crate) particles_used: u32,
+    pub(crate) full: bool,
+}
+
+impl<S, A, O, const NA: usize, const NO: usize, const NP: usize> Default for Tree<S, A, O, NA, NO, NP>
+where
+    S: Copy,
+    A: Copy,
+    O: Copy,
+{
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<S, A, O, const NA: usize, const NO: usize, const NP: usize> Tree<S, A, O, NA, NO, NP>
+where
+    S: Copy,
+    A: Copy,
+    O: Copy,
+{
+    /// `core::mem::size_of` of this tree, in bytes.
+    pub const BYTES: usize = core::mem::size_of::<Self>();
+
+    /// An empty tree (no root yet; a search creates it). `const`, so it can initialise
+    /// a `static`.
+    pub const fn new() -> Self {
+        Self {
+            actions: [ActionNode::EMPTY; NA],
+            obs: [ObsNode::EMPTY; NO],
+            particles: [Particle::EMPTY; NP],
+            actions_used: 0,
+            obs_used: 0,
+            particles_used: 0,
+            full: false,
+        }
+    }
+
+    /// Whether every capacity is at least 1 and below `u32::MAX` (ids are `u32`, with
+    /// `u32::MAX` reserved for "none").
+    pub(crate) const fn capacities_ok() -> bool {
+        let max = NIL as usize;
+        NA >= 1 && NO >= 1 && NP >= 1 && NA < max && NO < max && NP < max
+    }
+
+    /// Empties the tree and creates the root (observation node 0). False only when the
+    /// observation arena has no room for it.
+    pub(crate) fn reset(&mut self) -> bool {
+        self.actions_used = 0;
+        self.obs_used = 0;
+        self.particles_used = 0;
+        self.full = false;
+        match self.obs.get_mut(0) {
+            Some(root) => {
+                *root = ObsNode::EMPTY;
+                self.obs_used = 1;
+                true
+            }
+            None => false,
+        }
+    }
+
+    pub(crate) fn anode(&self, id: u32) -> Option<&ActionNode<A>> {
+        self.actions.get(id as usize)
+    }
+
+    pub(crate) fn anode_mut(&mut self, id: u32) -> Option<&mut ActionNode<A>> {
+        self.actions.get_mut(id as usize)
+    }
+
+    pub(crate) fn onode(&self, id: u32) -> Option<&ObsNode<O>> {
+        self.obs.get(id as usize)
+    }
+
+    pub(crate) fn onode_mut(&mut self, id: u32) -> Option<&mut ObsNode<O>> {
+        self.obs.get_mut(id as usize)
+    }
+
+    /// Adds action child `a` to observation node `h`. `None` (and the full flag) when
+    /// the action arena is full.
+    pub(crate) fn add_action(&mut self, h: u32, a: A) -> Option<u32> {
+        let id = self.actions_used;
+        let old_first = self.onode(h)?.first_action;
+        let Some(slot) = self.actions.get_mut(id as usize) else {
+            self.full = true;
+            return None;
+        };
+        *slot = ActionNode {
+            action: Some(a),
+            next: old_first,
+            ..ActionNode::EMPTY
+        };
+        self.actions_used += 1;
+        if let Some(parent) = self.onode_mut(h) {
+            parent.first_action = id;
+            parent.n_actions += 1;
+        }
+        Some(id)
+    }
+
+    /// Adds observation child `o` of action node `ha`, with count `M = 1` and its first
+    /// particle. `None` (and the full flag) when either arena is full; then nothing is
+    /// added.
+    pub(crate) fn add_obs(&mut self, ha: u32, o: O, s: S, r: f64, w: f64) -> Option<u32> {
+        let id = self.obs_used;
+        let pid = self.particles_used;
+        let old_first = self.anode(ha)?.first_obs;
+        if id as usize >= NO || pid as usize >= NP {
+            self.full = true;
+            return None;
+        }
+        let slot = self.obs.get_mut(id as usize)?;
+        *slot = ObsNode {
+            next: old_first,
+            m: 1,
+            obs: Some(o),
+            ..ObsNode::EMPTY
+        };
+        self.obs_used += 1;
+        self.push_particle(id, s, r, w);
+        if let Some(parent) = self.anode_mut(ha) {
+            parent.first_obs = id;
+            parent.n_obs += 1;
+            parent.m_total += 1;
+        }
+        Some(id)
+    }
+
+    /// Appends particle `(s, r)` with weight `w` to observation node `h`. False (and the
+    /// full flag) when the particle arena is full.
+    pub(crate) fn push_particle(&mut self, h: u32, s: S, r: f64, w: f64) -> bool {
+        let id = self.particles_used;
+        let Some(node) = self.obs.get_mut(h as usize) else {
+            return false;
+        };
+        let Some(slot) = self.particles.get_mut(id as usize) else {
+            self.full = true;
+            return false;
+        };
+        *slot = Particle {
+            reward: r,
+            weight: w,
+            next: node.first_particle,
+            state: Some(s),
+        };
+        node.first_particle = id;
+        node.n_particles += 1;
+        node.weight_sum += w;
+        self.particles_used += 1;
+        true
+    }
+
+    /// Draws a particle of `h` with probability proportional to its weight, given
+    /// `u` uniform in `[0, 1)`. Walks the node's list: O(particles of `h`). `None` when
+    /// `h` has no particle or its weights do not sum to a positive finite number.
+    pub(crate) fn sample_particle(&self, h: u32, u: f64) -> Option<(S, f64)> {
+        let node = self.onode(h)?;
+        let total = node.weight_sum;
+        if !(total.is_finite() && total > 0.0) {
+            return None;
+        }
+        let target = u * total;
+        let mut acc = 0.0;
+        let mut last = None;
+        for p in self.particle_list(node.first_particle) {
+            if let Some(s) = p.state {
+                acc += p.weight;
+                last = Some((s, p.reward));
+                if target < acc {
+                    return last;
+                }
+            }
+        }
+        // Rounding left `target` just above the running sum: the last particle.
+        last
+    }
+
+    fn particle_list(&self, first: u32) -> ParticleLinks<'_, S> {
+        ParticleLinks {
+            particles: &self.particles,
+            next: first,
+            budget: NP,
+        }
+    }
+
+    // ---- read-only inspection -------------------------------------------------------
+
+    /// Id of the root observation node (always 0).
+    pub const ROOT: usize = 0;
+
+    /// Action nodes in use.
+    pub fn action_nodes_used(&self) -> usize {
+        self.actions_used as usize
+    }
+
+    /// Observation nodes in use (the root included).
+    pub fn obs_nodes_used(&self) -> usize {
+        self.obs_used as usize
+    }
+
+    /// Particles in use.
+    pub fn particles_used(&self) -> usize {
+        self.particles_used as usize
+    }
+
+    /// Whether the last search wanted a node or particle it had no room for.
+    pub fn is_full(&self) -> bool {
+        self.full
+    }
+
+    /// Action node `id`, if in use.
+    pub fn action_node(&self, id: usize) -> Option<ActionNodeInfo<A>> {
+        if id >= self.action_nodes_used() {
+            return None;
+        }
+        let n = self.actions.get(id)?;
+        Some(ActionNodeInfo {
+            action: n.action?,
+            visits: n.n,
+            q: n.q,
+            children: n.n_obs,
+            generated: n.m_total,
+        })
+    }
+
+    /// Observation node `id`, if in use (`id` 0 is the root).
+    pub fn obs_node(&self, id: usize) -> Option<ObsNodeInfo<O>> {
+        if id >= self.obs_nodes_used() {
+            return None;
+        }
+        let n = self.obs.get(id)?;
+        Some(ObsNodeInfo {
+            obs: n.obs,
+            visits: n.n,
+            children: n.n_actions,
+            generated: n.m,
+            particles: n.n_particles,
+            weight_sum: n.weight_sum,
+        })
+    }
+
+    /// Ids of the action children of observation node `id`, newest first (empty if `id`
+    /// is not in use).
+    pub fn action_children(&self, id: usize) -> ActionChildren<'_, A> {
+        let first = match self.obs_node(id) {
+            Some(_) => self.obs.get(id).map_or(NIL, |n| n.first_action),
+            None => NIL,
+        };
+        ActionChildren {
+            nodes: &self.actions,
+            next: first,
+            budget: NA,
+        }
+    }
+
+    /// Ids of the observation children of action node `id`, newest first.
+    pub fn obs_children(&self, id: usize) -> ObsChildren<'_, O> {
+        let first = match self.action_node(id) {
+            Some(_) => self.actions.get(id).map_or(NIL, |n| n.first_obs),
+            None => NIL,
+        };
+        ObsChildren {
+            nodes: &self.obs,
+            next: first,
+            budget: NO,
+        }
+    }
+
+    /// The particles `(state, reward, weight)` of observation node `id`, newest first.
+    pub fn particles(&self, id: usize) -> Particles<'_, S> {
+        let first = match self.obs_node(id) {
+            Some(_) => self.obs.get(id).map_or(NIL, |n| n.first_particle),
+            None => NIL,
+        };
+        Particles {
+            links: self.particle_list(first),
+        }
+    }
+}
+
+/// What [`Tree::action_node`] reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActionNodeInfo<A> {
+    /// The action.
+    pub action: A,
+    /// Visits `N(ha)`.
+    pub visits: u32,
+    /// Mean return `Q(ha)`.
+    pub q: f64,
+    /// Observation children.
+    pub children: u32,
+    /// Sum of the children's generation counts.
+    pub generated: u32,
+}
+
+/// What [`Tree::obs_node`] reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObsNodeInfo<O> {
+    /// The observation (`None` for the root).
+    pub obs: Option<O>,
+    /// Visits `N(h)`.
+    pub visits: u32,
+    /// Action children.
+    pub children: u32,
+    /// Generation count `M(hao)` (0 for the root).
+    pub generated: u32,
+    /// Belief particles stored.
+    pub particles: u32,
+    /// Sum of their weights.
+    pub weight_sum: f64,
+}
+
+/// Iterator over the action children of an observation node ([`Tree::action_children`]).
+pub struct ActionChildren<'a, A> {
+    nodes: &'a [ActionNode<A>],
+    next: u32,
+    budget: usize,
+}
+
+impl<A> Iterator for ActionChildren<'_, A> {
+    type Item = usize;
+    fn next(&mut self) -> Option<usize> {
+        // `budget` bounds the walk by the arena size even if a list were corrupt.
+        self.budget = self.budget.checked_sub(1)?;
+        let id = self.next;
+        let node = self.nodes.get(id as usize)?;
+        self.next = node.next;
+        Some(id as usize)
+    }
+}
+
+impl<A> FusedIterator for ActionChildren<'_, A> {}
+
+/// Iterator over the observation children of an action node ([`Tree::obs_children`]).
+pub struct ObsChildren<'a, O> {
+    nodes: &'a [ObsNode<O>],
+    next: u32,
+    budget: usize,
+}
+
+impl<O> Iterator for ObsChildren<'_, O> {
+    type Item = usize;
+    fn next(&mut self) -> Option<usize> {
+        self.budget = self.budget.checked_sub(1)?;
+        let id = self.next;
+        let node = self.nodes.get(id as usize)?;
+        self.next = node.next;
+        Some(id as usize)
+    }
+}
+
+impl<O> FusedIterator for ObsChildren<'_, O> {}
+
+/// Walks a particle list.
+pub(crate) struct ParticleLinks<'a, S> {
+    particles: &'a [Particle<S>],
+    next: u32,
+    budget: usize,
+}
+
+impl<'a, S> Iterator for ParticleLinks<'a, S> {
+    type Item = &'a Particle<S>;
+    fn next(&mut self) -> Option<&'a Particle<S>> {
+        self.budget = self.budget.checked_sub(1)?;
+        let p = self.particles.get(self.next as usize)?;
+        self.next = p.next;
+        Some(p)
+    }
+}
+
+/// Iterator over the particles `(state, reward, weight)` of an observation node
+/// ([`Tree::particles`]).
+pub struct Particles<'a, S> {
+    links: ParticleLinks<'a, S>,
+}
+
+impl<S: Copy> Iterator for Particles<'_, S> {
+    type Item = (S, f64, f64);
+    fn next(&mut self) -> Option<(S, f64, f64)> {
+        let p = self.links.next()?;
+        Some((p.state?, p.reward, p.weight))
+    }
+}
+
+/// Internal child walks used by the search (same bounds as the public iterators).
+impl<S, A, O, const NA: usize, const NO: usize, const NP: usize> Tree<S, A, O, NA, NO, NP>
+where
+    S: Copy,
+    A: Copy,
+    O: Copy,
+{
+    pub(crate) fn action_links(&self, h: u32) -> ActionChildren<'_, A> {
+        ActionChildren {
+            nodes: &self.actions,
+            next: self.onode(h).map_or(NIL, |n| n.first_action),
+            budget: NA,
+        }
+    }
+
+    pub(crate) fn obs_links(&self, ha: u32) -> ObsChildren<'_, O> {
+        ObsChildren {
+            nodes: &self.obs,
+            next: self.anode(ha).map_or(NIL, |n| n.first_obs),
+            budget: NO,
+        }
+    }
+}

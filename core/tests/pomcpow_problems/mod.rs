@@ -1,0 +1,333 @@
+//! Test problems for the POMCPOW solver: Tiger, a corridor MDP, and a wide random
+//! problem that exercises progressive widening.
+#![allow(dead_code)]
+
+use qipp_core::pomcpow::{random_rollout, uniform_f64, uniform_index, Problem, MAX_ACTIONS};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+// ---- Tiger (Kaelbling, Littman & Cassandra 1998) -------------------------------------
+
+/// Where the tiger is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TigerState {
+    /// Behind the left door.
+    Left,
+    /// Behind the right door.
+    Right,
+}
+
+/// Tiger actions, in the order the solver tries them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TigerAction {
+    /// Listen (-1, 85 % accurate).
+    #[default]
+    Listen,
+    /// Open the left door.
+    OpenLeft,
+    /// Open the right door.
+    OpenRight,
+}
+
+/// What the agent hears.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TigerObs {
+    /// A growl from the left.
+    HearLeft,
+    /// A growl from the right.
+    HearRight,
+}
+
+/// How the Tiger problem values a new leaf.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TigerLeaf {
+    /// Uniform random actions to the horizon.
+    RandomRollout,
+    /// Zero.
+    Zero,
+    /// Listen to the horizon: `-(1 - gamma^d) / (1 - gamma)` (a lower bound).
+    Listen,
+    /// Knowing the tiger, open the other door every step: `10 (1 - gamma^d) / (1 - gamma)`
+    /// (an upper bound).
+    Clairvoyant,
+}
+
+/// The classic Tiger POMDP: listen -1 (accuracy 0.85), the tiger's door -100, the other
+/// +10; opening a door resets the tiger uniformly and yields an uninformative growl.
+pub struct Tiger {
+    /// Listening accuracy.
+    pub accuracy: f64,
+    /// Discount.
+    pub gamma: f64,
+    /// Leaf estimate.
+    pub leaf: TigerLeaf,
+}
+
+impl Tiger {
+    /// Discount 0.95, accuracy 0.85, random rollouts.
+    pub fn new() -> Self {
+        Self {
+            accuracy: 0.85,
+            gamma: 0.95,
+            leaf: TigerLeaf::RandomRollout,
+        }
+    }
+}
+
+fn uniform_tiger(rng: &mut Xoshiro256PlusPlus) -> TigerState {
+    if uniform_index(rng, 2) == 0 {
+        TigerState::Left
+    } else {
+        TigerState::Right
+    }
+}
+
+impl Problem for Tiger {
+    type State = TigerState;
+    type Action = TigerAction;
+    type Obs = TigerObs;
+
+    fn discount(&self) -> f64 {
+        self.gamma
+    }
+
+    fn is_terminal(&self, _: &TigerState) -> bool {
+        false
+    }
+
+    fn actions(&self, _: &TigerState, out: &mut [TigerAction]) -> usize {
+        let all = [
+            TigerAction::Listen,
+            TigerAction::OpenLeft,
+            TigerAction::OpenRight,
+        ];
+        for (o, a) in out.iter_mut().zip(all) {
+            *o = a;
+        }
+        all.len().min(out.len())
+    }
+
+    fn step(
+        &mut self,
+        s: &TigerState,
+        a: TigerAction,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> (TigerState, TigerObs, f64) {
+        match a {
+            TigerAction::Listen => {
+                let correct = uniform_f64(rng) < self.accuracy;
+                let o = match (s, correct) {
+                    (TigerState::Left, true) | (TigerState::Right, false) => TigerObs::HearLeft,
+                    _ => TigerObs::HearRight,
+                };
+                (*s, o, -1.0)
+            }
+            TigerAction::OpenLeft | TigerAction::OpenRight => {
+                let eaten = matches!(
+                    (a, s),
+                    (TigerAction::OpenLeft, TigerState::Left)
+                        | (TigerAction::OpenRight, TigerState::Right)
+                );
+                let r = if eaten { -100.0 } else { 10.0 };
+                let sp = uniform_tiger(rng);
+                let o = if uniform_index(rng, 2) == 0 {
+                    TigerObs::HearLeft
+                } else {
+                    TigerObs::HearRight
+                };
+                (sp, o, r)
+            }
+        }
+    }
+
+    fn obs_weight(&self, _: &TigerState, a: TigerAction, sp: &TigerState, o: &TigerObs) -> f64 {
+        match a {
+            TigerAction::Listen => {
+                let hears_true = matches!(
+                    (sp, o),
+                    (TigerState::Left, TigerObs::HearLeft) | (TigerState::Right, TigerObs::HearRight)
+                );
+                if hears_true {
+                    self.accuracy
+                } else {
+                    1.0 - self.accuracy
+                }
+            }
+            _ => 0.5,
+        }
+    }
+
+    fn estimate_value(&mut self, s: &TigerState, depth: usize, rng: &mut Xoshiro256PlusPlus) -> f64 {
+        match self.leaf {
+            TigerLeaf::RandomRollout => random_rollout(self, s, depth, rng),
+            TigerLeaf::Zero => 0.0,
+            TigerLeaf::Listen => -geometric(self.gamma, depth),
+            TigerLeaf::Clairvoyant => 10.0 * geometric(self.gamma, depth),
+        }
+    }
+
+    fn obs_equal(&self, a: &TigerObs, b: &TigerObs) -> bool {
+        a == b
+    }
+}
+
+/// `1 + g + ... + g^(d-1)`.
+pub fn geometric(g: f64, d: usize) -> f64 {
+    (0..d).map(|i| g.powi(i as i32)).sum()
+}
+
+/// Exact finite-horizon Tiger value by recursion over the reachable beliefs (the belief
+/// space value iteration, done on the belief tree from `b`): returns `V_h(b)` and the
+/// three action values `Q_h(b, a)` in the order Listen, OpenLeft, OpenRight. `b` is
+/// P(tiger left).
+pub fn tiger_exact(t: &Tiger, b: f64, h: usize) -> (f64, [f64; 3]) {
+    if h == 0 {
+        return (0.0, [0.0; 3]);
+    }
+    let p = t.accuracy;
+    let g = t.gamma;
+    // Listen: P(hear left) and the two posteriors.
+    let p_hl = p * b + (1.0 - p) * (1.0 - b);
+    let b_hl = p * b / p_hl;
+    let b_hr = (1.0 - p) * b / (1.0 - p_hl);
+    let listen = -1.0
+        + g * (p_hl * tiger_exact(t, b_hl, h - 1).0 + (1.0 - p_hl) * tiger_exact(t, b_hr, h - 1).0);
+    let reset = g * tiger_exact(t, 0.5, h - 1).0;
+    let open_left = b * -100.0 + (1.0 - b) * 10.0 + reset;
+    let open_right = b * 10.0 + (1.0 - b) * -100.0 + reset;
+    let q = [listen, open_left, open_right];
+    (listen.max(open_left).max(open_right), q)
+}
+
+// ---- Corridor MDP ----------------------------------------------------------------------
+
+/// Corridor moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Walk {
+    /// One cell left (stays at 0).
+    #[default]
+    Left,
+    /// Stay.
+    Stay,
+    /// One cell right.
+    Right,
+}
+
+/// Cells `0..=goal`; reaching `goal` pays `+10` and ends the episode, every other step
+/// costs 1; a move succeeds with probability `1 - slip` (else the agent stays). The
+/// optimal first action from any cell is `Right`.
+pub struct Corridor {
+    /// The goal cell.
+    pub goal: i32,
+    /// Probability that a move fails.
+    pub slip: f64,
+}
+
+impl Problem for Corridor {
+    type State = i32;
+    type Action = Walk;
+    type Obs = ();
+
+    fn discount(&self) -> f64 {
+        0.95
+    }
+    fn is_terminal(&self, s: &i32) -> bool {
+        *s >= self.goal
+    }
+    fn actions(&self, _: &i32, out: &mut [Walk]) -> usize {
+        let all = [Walk::Left, Walk::Stay, Walk::Right];
+        for (o, a) in out.iter_mut().zip(all) {
+            *o = a;
+        }
+        all.len().min(out.len())
+    }
+    fn step(&mut self, s: &i32, a: Walk, rng: &mut Xoshiro256PlusPlus) -> (i32, (), f64) {
+        let moved = uniform_f64(rng) >= self.slip;
+        let sp = match (a, moved) {
+            (Walk::Left, true) => (*s - 1).max(0),
+            (Walk::Right, true) => *s + 1,
+            _ => *s,
+        };
+        (sp, (), if sp >= self.goal { 10.0 } else { -1.0 })
+    }
+    fn obs_weight(&self, _: &i32, _: Walk, _: &i32, _: &()) -> f64 {
+        1.0
+    }
+    fn estimate_value(&mut self, s: &i32, depth: usize, rng: &mut Xoshiro256PlusPlus) -> f64 {
+        random_rollout(self, s, depth, rng)
+    }
+    fn obs_equal(&self, _: &(), _: &()) -> bool {
+        true
+    }
+}
+
+/// Exact optimal value of the corridor from cell `s` with `h` steps left (always-right
+/// is optimal), by finite-horizon value iteration over cells.
+pub fn corridor_exact(c: &Corridor, s: i32, h: usize) -> f64 {
+    // V[h][cell]
+    let n = (c.goal + 1) as usize;
+    let mut v = vec![0.0f64; n];
+    for _ in 0..h {
+        let mut nv = vec![0.0f64; n];
+        for cell in 0..c.goal {
+            let value = |sp: i32, v: &[f64]| {
+                if sp >= c.goal {
+                    10.0
+                } else {
+                    -1.0 + 0.95 * v[sp as usize]
+                }
+            };
+            let stay = value(cell, &v);
+            let left = (1.0 - c.slip) * value((cell - 1).max(0), &v) + c.slip * stay;
+            let right = (1.0 - c.slip) * value(cell + 1, &v) + c.slip * stay;
+            nv[cell as usize] = left.max(stay).max(right);
+        }
+        v = nv;
+    }
+    v[s as usize]
+}
+
+// ---- Wide: many actions, continuous observations --------------------------------------
+
+/// A problem with `n_actions` actions and (almost) never-repeating observations, so both
+/// widening bounds bind: the state is a counter, rewards and observations are random.
+pub struct Wide {
+    /// Actions offered in every state (at most `MAX_ACTIONS`).
+    pub n_actions: usize,
+    /// Episode length (states at or past it are terminal).
+    pub horizon: u32,
+}
+
+impl Problem for Wide {
+    type State = u32;
+    type Action = u8;
+    type Obs = u64;
+
+    fn discount(&self) -> f64 {
+        0.9
+    }
+    fn is_terminal(&self, s: &u32) -> bool {
+        *s >= self.horizon
+    }
+    fn actions(&self, _: &u32, out: &mut [u8]) -> usize {
+        let n = self.n_actions.min(out.len()).min(MAX_ACTIONS);
+        for (i, o) in out.iter_mut().take(n).enumerate() {
+            *o = i as u8;
+        }
+        n
+    }
+    fn step(&mut self, s: &u32, a: u8, rng: &mut Xoshiro256PlusPlus) -> (u32, u64, f64) {
+        let o = rand_core::RngCore::next_u64(rng);
+        let r = uniform_f64(rng) + a as f64 * 0.01;
+        (*s + 1, o, r)
+    }
+    fn obs_weight(&self, _: &u32, _: u8, _: &u32, o: &u64) -> f64 {
+        // Some variety in the weights, some zero.
+        (o % 4) as f64 * 0.5
+    }
+    fn estimate_value(&mut self, s: &u32, depth: usize, rng: &mut Xoshiro256PlusPlus) -> f64 {
+        random_rollout(self, s, depth, rng)
+    }
+    fn obs_equal(&self, a: &u64, b: &u64) -> bool {
+        a == b
+    }
+}

@@ -1,0 +1,373 @@
+//! One mission of a team over a field: start cells, budgets, rounds of plan / move /
+//! image / broadcast, the simulated channel, and the score.
+//!
+//! Order: round 0, every drone takes an image at its start cell and broadcasts it.
+//! Then in each round every drone with budget left, in id order, plans, moves one cell,
+//! takes an image and broadcasts it; frames are delivered at once (or lost). A drone
+//! whose budget is spent stays where it is and stops measuring. The mission ends when
+//! every budget is spent. The estimate is the quantiles (numpy linear) of every value
+//! measured by any drone, pooled; the score is the RMSE over Q against the quantiles of
+//! the field's data pixels over the whole raster.
+
+use crate::dataset::Field;
+use crate::team::{budgets, partitions, start_cells, BudgetType};
+use qipp_core::drone::{Drone, DroneError, DroneSettings};
+use qipp_core::geometry::{Cell, Move, Workspace};
+use qipp_core::ipp::{standard_normal, CellSet};
+use qipp_core::quantile::{quantile_sorted, QuantileSet};
+use qipp_core::wire::{ObservationFrame, MAX_FRAME_LEN};
+use rand_core::{RngCore, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+use std::time::Instant;
+
+/// How drones plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Planner {
+    /// POMCPOW on the quantile standard-error objective (the paper's).
+    Pomcpow,
+    /// A random walk (uniform over allowed neighbours).
+    Random,
+    /// A boustrophedon sweep: along x to the edge, one row in y, back.
+    Lawnmower,
+}
+
+/// Inter-drone communication.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Comm {
+    /// No frames are sent; each drone has its own model.
+    None,
+    /// Each frame reaches each other drone with probability
+    /// `1 / (1 + exp(eta (distance - r)))`, distance in metres between the two drones.
+    Stochastic {
+        /// Steepness, 1/m. Paper: 0.5.
+        eta: f64,
+        /// Distance where the success probability is 1/2, m. Paper: 10.
+        r: f64,
+    },
+    /// Every frame reaches every drone at once: one shared model.
+    Full,
+    /// Each drone is confined to its Voronoi region; no frames.
+    Partitioned,
+}
+
+impl Comm {
+    /// The paper's stochastic channel.
+    pub const PAPER_STOCHASTIC: Comm = Comm::Stochastic { eta: 0.5, r: 10.0 };
+
+    /// Name as in flags and CSV.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Comm::None => "none",
+            Comm::Stochastic { .. } => "stochastic",
+            Comm::Full => "full",
+            Comm::Partitioned => "partitioned",
+        }
+    }
+
+    /// Parses `none|stochastic|full|partitioned`.
+    pub fn parse(s: &str) -> Result<Comm, String> {
+        match s {
+            "none" => Ok(Comm::None),
+            "stochastic" => Ok(Comm::PAPER_STOCHASTIC),
+            "full" => Ok(Comm::Full),
+            "partitioned" => Ok(Comm::Partitioned),
+            _ => Err(format!("unknown communication '{s}' (want none, stochastic, full or partitioned)")),
+        }
+    }
+}
+
+/// Everything a mission needs besides the field.
+#[derive(Debug, Clone)]
+pub struct MissionConfig {
+    /// Team size.
+    pub robots: usize,
+    /// Total budget `B_T` (steps).
+    pub budget: u16,
+    /// How `B_T` is split.
+    pub budget_type: BudgetType,
+    /// Communication.
+    pub comm: Comm,
+    /// Start spread alpha in [0, 1].
+    pub spread: f64,
+    /// How drones plan.
+    pub planner: Planner,
+    /// Mission seed: starts, noise, channel, planners all derive from it.
+    pub seed: u64,
+    /// The drones' settings (id and budget are set per drone).
+    pub drone: DroneSettings,
+    /// Measurement noise standard deviation added to each pixel.
+    pub noise_sd: f64,
+}
+
+/// One drone's log.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RobotLog {
+    /// Drone id.
+    pub id: u8,
+    /// Its budget.
+    pub budget: u16,
+    /// Cells visited, start first, as `[col, row]`.
+    pub path: Vec<[u8; 2]>,
+    /// Wall time of each planning step, milliseconds.
+    pub plan_ms: Vec<f64>,
+    /// Planning steps whose tree filled up.
+    pub tree_full_steps: u32,
+}
+
+/// What a mission produced.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct MissionResult {
+    /// Quantiles of the field over the raster's data pixels.
+    pub true_values: Vec<f64>,
+    /// Quantiles of the pooled measured values.
+    pub estimated_values: Vec<f64>,
+    /// RMSE over the quantiles.
+    pub rmse: f64,
+    /// Pixel values measured (no-data excluded), all drones.
+    pub measurements: usize,
+    /// Images taken.
+    pub images: usize,
+    /// Frames sent and delivered.
+    pub frames_sent: usize,
+    /// Frames delivered (decoded and absorbed by a receiver).
+    pub frames_delivered: usize,
+    /// Per-drone logs.
+    pub robots: Vec<RobotLog>,
+    /// Region of each cell (row-major), when partitioned.
+    pub regions: Option<Vec<u8>>,
+}
+
+/// Why a mission failed.
+#[derive(Debug)]
+pub enum MissionError {
+    /// A setting is out of range.
+    Config(String),
+    /// A drone call failed.
+    Drone(u8, DroneError),
+}
+
+impl std::fmt::Display for MissionError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MissionError::Config(s) => f.write_str(s),
+            MissionError::Drone(id, e) => write!(f, "drone {id}: {e:?}"),
+        }
+    }
+}
+
+impl std::error::Error for MissionError {}
+
+/// Derives an independent stream for `purpose` from the mission seed (SplitMix64).
+pub fn stream(seed: u64, purpose: u64) -> Xoshiro256PlusPlus {
+    let mut z = seed ^ purpose.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    Xoshiro256PlusPlus::seed_from_u64(z ^ (z >> 31))
+}
+
+/// True quantiles of a field over its data pixels.
+pub fn true_quantiles(field: &Field, q: &QuantileSet) -> Vec<f64> {
+    let mut v: Vec<f64> = field.values.iter().copied().filter(|x| !x.is_nan()).collect();
+    v.sort_by(f64::total_cmp);
+    q.as_slice().iter().map(|&p| quantile_sorted(&v, p).unwrap_or(f64::NAN)).collect()
+}
+
+/// Runs one mission.
+pub fn run_mission(field: &Field, ws: &Workspace, cfg: &MissionConfig) -> Result<MissionResult, MissionError> {
+    let n = cfg.robots;
+    if n == 0 || n > qipp_core::config::MAX_DRONES {
+        return Err(MissionError::Config(format!(
+            "robots must be 1 to {}, got {n}",
+            qipp_core::config::MAX_DRONES
+        )));
+    }
+    if !(0.0..=1.0).contains(&cfg.spread) {
+        return Err(MissionError::Config(format!("spread must be in [0, 1], got {}", cfg.spread)));
+    }
+    if field.nx != ws.raster.nx || field.ny != ws.raster.ny {
+        return Err(MissionError::Config("field and workspace rasters differ".into()));
+    }
+    let mask = field.mask();
+    let spread = if cfg.comm == Comm::Partitioned { 1.0 } else { cfg.spread };
+    let starts = start_cells(ws, n, spread, &mut stream(cfg.seed, 1));
+    let budget = budgets(cfg.budget, n, cfg.budget_type);
+    let (allowed, regions) = if cfg.comm == Comm::Partitioned {
+        let (sets, owner) = partitions(ws, &starts);
+        (sets, Some(owner))
+    } else {
+        (vec![CellSet::ALL; n], None)
+    };
+    let mut noise = stream(cfg.seed, 2);
+    let mut channel = stream(cfg.seed, 3);
+    let mut walk = stream(cfg.seed, 4);
+    let mut drones: Vec<Box<Drone>> = Vec::with_capacity(n);
+    for k in 0..n {
+        let mut d = Box::new(Drone::EMPTY);
+        let mut s = cfg.drone.clone();
+        s.id = k as u8;
+        s.budget = budget[k];
+        let planner_seed = stream(cfg.seed, 100 + k as u64).next_u64();
+        d.reset(&s, ws, &mask, &allowed[k], starts[k], planner_seed).map_err(|e| MissionError::Drone(k as u8, e))?;
+        drones.push(d);
+    }
+    let mut logs: Vec<RobotLog> = (0..n)
+        .map(|k| RobotLog {
+            id: k as u8,
+            budget: budget[k],
+            path: vec![[starts[k].col, starts[k].row]],
+            plan_ms: vec![],
+            tree_full_steps: 0,
+        })
+        .collect();
+    let mut measured: Vec<f64> = Vec::new();
+    let mut stats = (0usize, 0usize, 0usize);
+    let mut sweep: Vec<(i8, i8)> = vec![(1, 1); n];
+    // Round 0: images at the start cells.
+    for k in 0..n {
+        image_and_broadcast(field, ws, cfg, &mut drones, k, &mut noise, &mut channel, &mut measured, &mut stats)?;
+    }
+    loop {
+        let mut moved = false;
+        for k in 0..n {
+            if drones[k].budget_left() == 0 {
+                continue;
+            }
+            let t0 = Instant::now();
+            let next = match cfg.planner {
+                Planner::Pomcpow => match drones[k].plan() {
+                    Ok(p) => {
+                        if p.tree_full {
+                            logs[k].tree_full_steps += 1;
+                        }
+                        Some(p.next)
+                    }
+                    Err(DroneError::Search(qipp_core::pomcpow::SearchError::NoActions)) => None,
+                    Err(e) => return Err(MissionError::Drone(k as u8, e)),
+                },
+                Planner::Random => random_neighbour(ws, &allowed[k], drones[k].cell(), &mut walk),
+                Planner::Lawnmower => lawnmower_next(ws, &allowed[k], drones[k].cell(), &mut sweep[k]),
+            };
+            logs[k].plan_ms.push(t0.elapsed().as_secs_f64() * 1e3);
+            let Some(next) = next else {
+                continue;
+            };
+            drones[k].move_to(next).map_err(|e| MissionError::Drone(k as u8, e))?;
+            logs[k].path.push([next.col, next.row]);
+            moved = true;
+            image_and_broadcast(field, ws, cfg, &mut drones, k, &mut noise, &mut channel, &mut measured, &mut stats)?;
+        }
+        if !moved {
+            break;
+        }
+    }
+    let true_values = true_quantiles(field, &cfg.drone.quantiles);
+    measured.sort_by(f64::total_cmp);
+    let estimated_values: Vec<f64> = cfg
+        .drone
+        .quantiles
+        .as_slice()
+        .iter()
+        .map(|&p| quantile_sorted(&measured, p).unwrap_or(f64::NAN))
+        .collect();
+    let rmse = (true_values.iter().zip(&estimated_values).map(|(a, b)| (a - b).powi(2)).sum::<f64>()
+        / true_values.len().max(1) as f64)
+        .sqrt();
+    Ok(MissionResult {
+        true_values,
+        estimated_values,
+        rmse,
+        measurements: measured.len(),
+        images: stats.0,
+        frames_sent: stats.1,
+        frames_delivered: stats.2,
+        robots: logs,
+        regions,
+    })
+}
+
+/// Drone `k` images its cell, absorbs it, and the channel carries the frame to others.
+#[allow(clippy::too_many_arguments)]
+fn image_and_broadcast(
+    field: &Field,
+    ws: &Workspace,
+    cfg: &MissionConfig,
+    drones: &mut [Box<Drone>],
+    k: usize,
+    noise: &mut Xoshiro256PlusPlus,
+    channel: &mut Xoshiro256PlusPlus,
+    measured: &mut Vec<f64>,
+    stats: &mut (usize, usize, usize),
+) -> Result<(), MissionError> {
+    let cell = drones[k].cell();
+    let pixels: Vec<f64> = ws
+        .footprint(cell)
+        .map(|(i, j)| match field.value(i, j) {
+            Some(v) => v + cfg.noise_sd * standard_normal(noise),
+            None => f64::NAN,
+        })
+        .collect();
+    let frame = drones[k].observe(&pixels).map_err(|e| MissionError::Drone(k as u8, e))?;
+    measured.extend(frame.values().flatten());
+    stats.0 += 1;
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    let len = frame.encode(&mut buf).map_err(|e| MissionError::Drone(k as u8, DroneError::Wire(e)))?;
+    let bytes = &buf[..len];
+    let (sx, sy) = ws.cell_centre_m(cell);
+    for m in 0..drones.len() {
+        if m == k {
+            continue;
+        }
+        let deliver = match cfg.comm {
+            Comm::None | Comm::Partitioned => false,
+            Comm::Full => true,
+            Comm::Stochastic { eta, r } => {
+                let (rx, ry) = ws.cell_centre_m(drones[m].cell());
+                let dist = ((sx - rx).powi(2) + (sy - ry).powi(2)).sqrt();
+                let p = 1.0 / (1.0 + (eta * (dist - r)).exp());
+                let u = (channel.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+                u < p
+            }
+        };
+        if matches!(cfg.comm, Comm::Full | Comm::Stochastic { .. }) {
+            stats.1 += 1;
+        }
+        if deliver {
+            let received = ObservationFrame::decode(bytes).map_err(|e| MissionError::Drone(m as u8, DroneError::Wire(e)))?;
+            drones[m].receive(&received).map_err(|e| MissionError::Drone(m as u8, e))?;
+            stats.2 += 1;
+        }
+    }
+    Ok(())
+}
+
+fn random_neighbour(ws: &Workspace, allowed: &CellSet, cell: Cell, rng: &mut Xoshiro256PlusPlus) -> Option<Cell> {
+    let options: Vec<Cell> =
+        Move::ALL.iter().filter_map(|&m| ws.step(cell, m)).filter(|c| allowed.contains(*c)).collect();
+    if options.is_empty() {
+        return None;
+    }
+    let k = ((rng.next_u64() as u128 * options.len() as u128) >> 64) as usize;
+    Some(options[k])
+}
+
+/// Boustrophedon: keep going along x in the sweep direction; at an edge (or the region's
+/// edge) step one row in y and turn; at a y edge reverse the y direction.
+fn lawnmower_next(ws: &Workspace, allowed: &CellSet, cell: Cell, dir: &mut (i8, i8)) -> Option<Cell> {
+    let ok = |c: Option<Cell>| c.filter(|c| allowed.contains(*c));
+    let along = |d: i8| if d > 0 { Move::PlusX } else { Move::MinusX };
+    let across = |d: i8| if d > 0 { Move::PlusY } else { Move::MinusY };
+    if let Some(c) = ok(ws.step(cell, along(dir.0))) {
+        return Some(c);
+    }
+    for _ in 0..2 {
+        if let Some(c) = ok(ws.step(cell, across(dir.1))) {
+            dir.0 = -dir.0;
+            return Some(c);
+        }
+        dir.1 = -dir.1;
+    }
+    dir.0 = -dir.0;
+    ok(ws.step(cell, along(dir.0)))
+}
