@@ -262,10 +262,12 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
     }
 }
 
-/// Insertion sort, which is O(n + inversions) on the almost-sorted values an imagined
-/// image produces; falls back to the library's unstable sort after `8 n` moves.
+/// Insertion sort, which is O(n + inversions) on the almost-sorted values a small
+/// imagined change produces; after `n` moves (the change reorders much of the raster)
+/// it falls back to sorting order-preserving integer keys of the values, which is
+/// several times faster than comparing floats.
 fn sort_nearly_sorted(v: &mut [f64]) {
-    let budget = 8 * v.len();
+    let budget = v.len();
     let mut moves = 0;
     for k in 1..v.len() {
         let x = v[k];
@@ -277,15 +279,58 @@ fn sort_nearly_sorted(v: &mut [f64]) {
         }
         v[j] = x;
         if moves > budget {
-            v.sort_unstable_by(f64::total_cmp);
+            sort_by_keys(v);
             return;
         }
+    }
+}
+
+/// The IEEE-754 total order as unsigned integers: flip all bits of negatives, the sign
+/// bit of positives.
+fn order_key(x: f64) -> u64 {
+    let b = x.to_bits();
+    if b >> 63 == 1 {
+        !b
+    } else {
+        b | (1 << 63)
+    }
+}
+
+fn from_order_key(k: u64) -> f64 {
+    f64::from_bits(if k >> 63 == 1 { k & !(1 << 63) } else { !k })
+}
+
+fn sort_by_keys(v: &mut [f64]) {
+    // Reinterpret in place through the key transform: sort the keys, transform back.
+    let mut keys = [0u64; MAX_OBJECTIVE_POINTS];
+    if v.len() > keys.len() {
+        v.sort_unstable_by(f64::total_cmp);
+        return;
+    }
+    for (k, x) in keys.iter_mut().zip(v.iter()) {
+        *k = order_key(*x);
+    }
+    let keys = &mut keys[..v.len()];
+    keys.sort_unstable();
+    for (x, k) in v.iter_mut().zip(keys.iter()) {
+        *x = from_order_key(*k);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn order_keys_round_trip_and_order() {
+        let xs = [-3.5, -0.0, 0.0, 1e-300, 2.0, f64::MAX, -f64::MAX];
+        for &x in &xs {
+            assert_eq!(from_order_key(order_key(x)).to_bits(), x.to_bits());
+        }
+        let mut v = xs;
+        sort_by_keys(&mut v);
+        assert_eq!(v, [-f64::MAX, -3.5, -0.0, 0.0, 1e-300, 2.0, f64::MAX]);
+    }
 
     #[test]
     fn nearly_sorted_sorts() {

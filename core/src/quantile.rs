@@ -586,10 +586,7 @@ mod tests {
         assert_eq!(quantile_sorted(&x, 0.75), Ok(5.0));
         assert_eq!(quantile_sorted(&[7.0], 0.3), Ok(7.0));
         assert_eq!(quantile_sorted(&[], 0.3), Err(QuantileError::Empty));
-        assert_eq!(
-            quantile_sorted(&x, 1.5),
-            Err(QuantileError::BadProbability)
-        );
+        assert_eq!(quantile_sorted(&x, 1.5), Err(QuantileError::BadProbability));
         assert_eq!(
             quantile_sorted(&x, f64::NAN),
             Err(QuantileError::BadProbability)
@@ -670,7 +667,7 @@ mod tests {
             let total: f64 = w.weights().iter().sum();
             assert!((total + w.tail_mass() - 1.0).abs() < 1e-13);
             assert!(w.tail_mass() < 2e-17);
-            assert!(w.start() + w.len() <= n && w.len() >= 1);
+            assert!(w.start() + w.len() <= n && !w.is_empty());
             assert_eq!(w.n(), n);
             assert_eq!(w.p(), p);
         }

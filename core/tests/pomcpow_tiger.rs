@@ -9,7 +9,7 @@ use qipp_core::pomcpow::{Plan, Pomcpow, PomcpowSettings, Tree};
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-type TigerTree = Tree<TigerState, TigerAction, TigerObs, 16384, 8192, 32768>;
+type TigerTree = Tree<TigerState, TigerAction, TigerObs, 32768, 32768, 262144>;
 
 /// One tree for the whole file (1.9 MB: in a static, not on a test thread's stack).
 static TREE: Mutex<TigerTree> = Mutex::new(Tree::new());
@@ -35,25 +35,24 @@ fn explore() {
         println!("h={h} V={v:.4} Q={q:?}");
     }
     let b2 = 0.85f64.powi(2) / (0.85f64.powi(2) + 0.15f64.powi(2));
-    for depth in [3usize, 4, 6] {
+    for depth in [4usize, 6] {
     let (v, qx) = tiger_exact(&t, b2, depth);
     let (v0, _) = tiger_exact(&t, 0.5, depth);
     println!("H={depth} V*={v:.3} {qx:?} V0={v0:.3}");
-    for c in [0.1, 0.25, 0.5, 1.414] {
-    for leaf in [TigerLeaf::RandomRollout, TigerLeaf::Zero, TigerLeaf::Listen, TigerLeaf::Clairvoyant] {
-        for q in [5000u32, 20000] {
-            let mut right = 0; let mut listen0 = 0; let mut q0 = vec![]; let mut q2 = vec![];
+    for c in [0.25, 0.5, 1.0, 1.414] {
+    for leaf in [TigerLeaf::RandomRollout, TigerLeaf::Zero] {
+        for q in [20000u32, 50000] {
+            let mut right = 0; let mut q2 = vec![]; let mut full = false;
+            let t0 = std::time::Instant::now();
             for seed in 0..8 {
                 let mut tiger = Tiger { leaf, ..Tiger::new() };
                 let s = PomcpowSettings { tree_queries: q, max_depth: depth, ucb_c: c, ..PomcpowSettings::DEFAULT };
                 let p = tiger_plan(&mut tiger, &belief(97, 3), s, seed);
                 if p.action == TigerAction::OpenRight { right += 1; }
+                full |= p.tree_full;
                 q2.push(format!("{:.1}", p.q));
-                let p = tiger_plan(&mut tiger, &belief(50, 50), s, seed);
-                if p.action == TigerAction::Listen { listen0 += 1; }
-                q0.push(format!("{:.1}", p.q));
             }
-            println!("H={depth} c={c} {leaf:?} q={q} right={right}/8 listen0={listen0}/8 q2={} q0={}", q2.join(" "), q0.join(" "));
+            println!("H={depth} c={c} {leaf:?} q={q} right={right}/8 full={full} {:?} q2={}", t0.elapsed() / 8, q2.join(" "));
         }
     }
     }

@@ -203,7 +203,11 @@ fn betainc_matches_mpmath() {
     let mut worst = (0.0f64, 0.0, 0.0, 0.0);
     let (mut scipy_worst, mut tiny_worst) = (0.0f64, 0.0f64);
     for g in grid {
-        let (a, b, x) = (from_bits(&g["a_bits"]), from_bits(&g["b_bits"]), from_bits(&g["x_bits"]));
+        let (a, b, x) = (
+            from_bits(&g["a_bits"]),
+            from_bits(&g["b_bits"]),
+            from_bits(&g["x_bits"]),
+        );
         let want = g["value"].as_f64().expect("value");
         let got = betainc(a, b, x);
         let err = (got - want).abs() / want;

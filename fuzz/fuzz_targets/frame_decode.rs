@@ -23,7 +23,9 @@ fuzz_target!(|data: &[u8]| {
         let Ok(frame) = ObservationFrame::decode_verified(data, key, policy) else {
             continue;
         };
-        let signed = Frame::new_checked(data).map(|f| f.is_signed()).unwrap_or(false);
+        let signed = Frame::new_checked(data)
+            .map(|f| f.is_signed())
+            .unwrap_or(false);
         let mut buf = [0u8; MAX_FRAME_LEN];
         let n = if signed {
             frame.encode_signed(&KEY, &mut buf)

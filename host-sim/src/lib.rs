@@ -4,6 +4,7 @@
 //! simulation, the study runner, its statistics, figures and report, and the `qipp` CLI.
 #![forbid(unsafe_code)]
 
+pub mod analysis;
 pub mod bench;
 pub mod cli;
 pub mod dataset;

@@ -114,6 +114,12 @@ pub struct RobotLog {
     pub plan_ms: Vec<f64>,
     /// Planning steps whose tree filled up.
     pub tree_full_steps: u32,
+    /// Frames this drone received, in order: `(own images taken before it, frame bytes)`.
+    /// Replaying them at the same points reproduces its mission (the firmware does).
+    #[serde(skip)]
+    pub received: Vec<(u16, Vec<u8>)>,
+    /// Quantile estimate of its own GP mean at the end (the paper's per-robot estimate).
+    pub own_estimate: Vec<f64>,
 }
 
 /// What a mission produced.
@@ -199,7 +205,6 @@ pub fn run_mission(field: &Field, ws: &Workspace, cfg: &MissionConfig) -> Result
     } else {
         (vec![CellSet::ALL; n], None)
     };
-    let mut noise = stream(cfg.seed, 2);
     let mut channel = stream(cfg.seed, 3);
     let mut walk = stream(cfg.seed, 4);
     let mut drones: Vec<Box<Drone>> = Vec::with_capacity(n);
@@ -219,6 +224,8 @@ pub fn run_mission(field: &Field, ws: &Workspace, cfg: &MissionConfig) -> Result
             path: vec![[starts[k].col, starts[k].row]],
             plan_ms: vec![],
             tree_full_steps: 0,
+            received: vec![],
+            own_estimate: vec![],
         })
         .collect();
     let mut measured: Vec<f64> = Vec::new();
@@ -226,7 +233,7 @@ pub fn run_mission(field: &Field, ws: &Workspace, cfg: &MissionConfig) -> Result
     let mut sweep: Vec<(i8, i8)> = vec![(1, 1); n];
     // Round 0: images at the start cells.
     for k in 0..n {
-        image_and_broadcast(field, ws, cfg, &mut drones, k, &mut noise, &mut channel, &mut measured, &mut stats)?;
+        image_and_broadcast(field, ws, cfg, &mut drones, &mut logs, k, &mut channel, &mut measured, &mut stats)?;
     }
     loop {
         let mut moved = false;
@@ -256,11 +263,16 @@ pub fn run_mission(field: &Field, ws: &Workspace, cfg: &MissionConfig) -> Result
             drones[k].move_to(next).map_err(|e| MissionError::Drone(k as u8, e))?;
             logs[k].path.push([next.col, next.row]);
             moved = true;
-            image_and_broadcast(field, ws, cfg, &mut drones, k, &mut noise, &mut channel, &mut measured, &mut stats)?;
+            image_and_broadcast(field, ws, cfg, &mut drones, &mut logs, k, &mut channel, &mut measured, &mut stats)?;
         }
         if !moved {
             break;
         }
+    }
+    for (d, log) in drones.iter_mut().zip(logs.iter_mut()) {
+        let mut est = [0.0; qipp_core::config::MAX_QUANTILES];
+        let q = d.estimate(&mut est).map_err(|e| MissionError::Drone(d.id(), e))?;
+        log.own_estimate = est[..q].to_vec();
     }
     let true_values = true_quantiles(field, &cfg.drone.quantiles);
     measured.sort_by(f64::total_cmp);
@@ -294,20 +306,14 @@ fn image_and_broadcast(
     ws: &Workspace,
     cfg: &MissionConfig,
     drones: &mut [Box<Drone>],
+    logs: &mut [RobotLog],
     k: usize,
-    noise: &mut Xoshiro256PlusPlus,
     channel: &mut Xoshiro256PlusPlus,
     measured: &mut Vec<f64>,
     stats: &mut (usize, usize, usize),
 ) -> Result<(), MissionError> {
     let cell = drones[k].cell();
-    let pixels: Vec<f64> = ws
-        .footprint(cell)
-        .map(|(i, j)| match field.value(i, j) {
-            Some(v) => v + cfg.noise_sd * standard_normal(noise),
-            None => f64::NAN,
-        })
-        .collect();
+    let pixels = camera_image(field, ws, cell, cfg.noise_sd, cfg.seed, k as u8, drones[k].step());
     let frame = drones[k].observe(&pixels).map_err(|e| MissionError::Drone(k as u8, e))?;
     measured.extend(frame.values().flatten());
     stats.0 += 1;
@@ -336,10 +342,29 @@ fn image_and_broadcast(
         if deliver {
             let received = ObservationFrame::decode(bytes).map_err(|e| MissionError::Drone(m as u8, DroneError::Wire(e)))?;
             drones[m].receive(&received).map_err(|e| MissionError::Drone(m as u8, e))?;
+            logs[m].received.push((drones[m].step() + 1, bytes.to_vec()));
             stats.2 += 1;
         }
     }
     Ok(())
+}
+
+/// The image drone `drone` takes over `cell` at its mission step `step`: the field's
+/// values plus N(0, noise_sd^2) noise drawn from the stream of (seed, drone, step), so
+/// an image does not depend on what other drones did (the firmware replays it).
+pub fn camera_image(field: &Field, ws: &Workspace, cell: Cell, noise_sd: f64, seed: u64, drone: u8, step: u16) -> Vec<f64> {
+    let mut noise = stream(seed, image_stream(drone, step));
+    ws.footprint(cell)
+        .map(|(i, j)| match field.value(i, j) {
+            Some(v) => v + noise_sd * standard_normal(&mut noise),
+            None => f64::NAN,
+        })
+        .collect()
+}
+
+/// The stream purpose of drone `drone`'s image at step `step`.
+pub fn image_stream(drone: u8, step: u16) -> u64 {
+    (1 << 32) | (u64::from(drone) << 16) | u64::from(step)
 }
 
 fn random_neighbour(ws: &Workspace, allowed: &CellSet, cell: Cell, rng: &mut Xoshiro256PlusPlus) -> Option<Cell> {

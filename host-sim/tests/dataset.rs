@@ -6,8 +6,8 @@ use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
 use qipp_sim::dataset::{
-    builtin, builtin_names, fit, load, load_raw, read_npy, read_png, read_tiff, synthetic,
-    Channel, DatasetError, Field, Fit, LoadOptions, Normalise, RawGrid,
+    builtin, builtin_names, fit, load, load_raw, read_npy, read_png, read_tiff, synthetic, Channel,
+    DatasetError, Field, Fit, LoadOptions, Normalise, RawGrid,
 };
 use rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -30,7 +30,11 @@ fn expected(rows: usize, cols: usize, float: bool) -> Vec<f64> {
     for r in 0..rows {
         for c in 0..cols {
             let x = (10 * r + c) as f64 + if float { 0.5 } else { 0.0 };
-            v.push(if float && (r, c) == (1, 2) { f64::NAN } else { x });
+            v.push(if float && (r, c) == (1, 2) {
+                f64::NAN
+            } else {
+                x
+            });
         }
     }
     v
@@ -39,8 +43,7 @@ fn expected(rows: usize, cols: usize, float: bool) -> Vec<f64> {
 /// Equal including NaN positions.
 fn same(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len()
-        && a
-            .iter()
+        && a.iter()
             .zip(b)
             .all(|(x, y)| (x.is_nan() && y.is_nan()) || x == y)
 }
@@ -57,7 +60,11 @@ fn npy_written_by_numpy() {
     ] {
         let g = read_npy(&read_fixture(name), name, None).unwrap();
         assert_eq!((g.rows, g.cols), (3, 4), "{name}");
-        assert!(same(&g.values, &expected(3, 4, float)), "{name}: {:?}", g.values);
+        assert!(
+            same(&g.values, &expected(3, 4, float)),
+            "{name}: {:?}",
+            g.values
+        );
     }
     for name in ["u1.npy", "u2.npy"] {
         let g = read_npy(&read_fixture(name), name, None).unwrap();
@@ -88,7 +95,10 @@ fn npy_rejects_clearly() {
         "{e}"
     );
     let e = read_npy(&read_fixture("f4_3d.npy"), "c.npy", None).unwrap_err();
-    assert_eq!(e.to_string(), "c.npy: shape (2, 2, 2) is 3-D (want a 2-D grid)");
+    assert_eq!(
+        e.to_string(),
+        "c.npy: shape (2, 2, 2) is 3-D (want a 2-D grid)"
+    );
     let e = read_npy(b"PK\x03\x04 not numpy", "z.npy", None).unwrap_err();
     assert_eq!(e.to_string(), "z.npy: not a NumPy .npy file (bad magic)");
     let mut v9 = read_fixture("f4_c.npy");
@@ -345,8 +355,8 @@ fn png_channels_alpha_and_luminance() {
     assert!(e.is_err());
 
     // 16-bit gray keeps its scale; colour channels are errors; user no-data applies.
-    let g16 = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(3, 1, vec![0u16, 300, 65535])
-        .unwrap();
+    let g16 =
+        image::ImageBuffer::<image::Luma<u16>, _>::from_raw(3, 1, vec![0u16, 300, 65535]).unwrap();
     let bytes = png_bytes(image::DynamicImage::ImageLuma16(g16));
     let g = read_png(&bytes, "g.png", None, Some(0.0)).unwrap();
     assert!(g.values[0].is_nan());
@@ -357,7 +367,10 @@ fn png_channels_alpha_and_luminance() {
         "g.png: channel r: a gray image has no colour channels"
     );
     let e = read_png(&bytes, "g.png", Some(Channel::A), None).unwrap_err();
-    assert_eq!(e.to_string(), "g.png: channel a: a gray image has no alpha channel");
+    assert_eq!(
+        e.to_string(),
+        "g.png: channel a: a gray image has no alpha channel"
+    );
     let e = read_png(b"\x89PNG\r\n\x1a\nbroken", "b.png", None, None).unwrap_err();
     assert!(e.to_string().starts_with("b.png: PNG"), "{e}");
 }
@@ -399,7 +412,10 @@ fn load_dispatches_by_extension_and_checks_options() {
         ..Default::default()
     };
     let e = load(p.to_str().unwrap(), &with_band, 4, 4).unwrap_err();
-    assert!(e.to_string().ends_with("band applies to TIFF files only"), "{e}");
+    assert!(
+        e.to_string().ends_with("band applies to TIFF files only"),
+        "{e}"
+    );
     let e = load("data/x.jpg", &LoadOptions::default(), 4, 4).unwrap_err();
     assert_eq!(
         e.to_string(),
@@ -442,7 +458,7 @@ fn fit_puts_the_top_row_at_max_y() {
     assert_eq!(f.value(0, 5), Some(0.0)); // top-left pixel = file's first cell
     assert_eq!(f.value(7, 0), Some(11.0)); // bottom-right = last cell
     assert_eq!(f.value(3, 3), Some(5.0)); // row 1 from top (j 2..=3), column 1
-    // Downsampling picks the cell under each pixel centre.
+                                          // Downsampling picks the cell under each pixel centre.
     let g = raw(4, 4);
     let f = fit(&g, 2, 2, Fit::Stretch).unwrap();
     assert_eq!(f.values, [13.0, 15.0, 5.0, 7.0]);
@@ -509,15 +525,23 @@ fn normalisation() {
     Normalise::MinMax.apply(&mut f).unwrap();
     assert!(same(&f.values, &[0.0, f64::NAN, 1.0, 0.5]));
     let mut f = mk(vec![255.0, 51.0]);
-    "divide:255".parse::<Normalise>().unwrap().apply(&mut f).unwrap();
+    "divide:255"
+        .parse::<Normalise>()
+        .unwrap()
+        .apply(&mut f)
+        .unwrap();
     assert_eq!(f.values, [1.0, 0.2]);
     let mut f = mk(vec![7.0, 9.0]);
     "none".parse::<Normalise>().unwrap().apply(&mut f).unwrap();
     assert_eq!(f.values, [7.0, 9.0]);
-    let e = Normalise::MinMax.apply(&mut mk(vec![3.0, f64::NAN, 3.0])).unwrap_err();
+    let e = Normalise::MinMax
+        .apply(&mut mk(vec![3.0, f64::NAN, 3.0]))
+        .unwrap_err();
     assert!(matches!(e, DatasetError::Constant { value, .. } if value == 3.0));
     assert!(e.to_string().contains("constant field"), "{e}");
-    let e = Normalise::MinMax.apply(&mut mk(vec![f64::NAN])).unwrap_err();
+    let e = Normalise::MinMax
+        .apply(&mut mk(vec![f64::NAN]))
+        .unwrap_err();
     assert!(matches!(e, DatasetError::NoData { .. }));
     let e = "divide:zero".parse::<Normalise>().unwrap_err();
     assert_eq!(
@@ -598,7 +622,10 @@ fn synthetic_matches_an_independent_implementation() {
         assert!(close(lo, case["min"].as_f64().unwrap()), "seed {seed} min");
         assert!(close(hi, case["max"].as_f64().unwrap()), "seed {seed} max");
         for p in case["pixels"].as_array().unwrap() {
-            let (i, j) = (p["i"].as_u64().unwrap() as usize, p["j"].as_u64().unwrap() as usize);
+            let (i, j) = (
+                p["i"].as_u64().unwrap() as usize,
+                p["j"].as_u64().unwrap() as usize,
+            );
             match p["value"].as_f64() {
                 None => assert_eq!(f.value(i, j), None, "seed {seed} ({i}, {j})"),
                 Some(v) => assert!(

@@ -247,3 +247,23 @@ fn bad_specs_are_errors() {
     assert!(matches!(path_plot(&stem, &spec), Err(FigureError::Spec(_))));
     assert!(!dir.path().join("bad.svg").exists());
 }
+
+#[test]
+fn degenerate_groups_render() {
+    // One value, constant values, and a category with only NaN (drawn as no box).
+    let mut spec = BoxPlotSpec::new("Degenerate groups", "setting");
+    spec.categories = vec!["one".into(), "flat".into(), "empty".into()];
+    spec.data = vec![
+        ("one".into(), None, 0.2),
+        ("flat".into(), None, 0.2),
+        ("flat".into(), None, 0.2),
+        ("empty".into(), None, f64::NAN),
+    ];
+    spec.brackets = vec![("one".into(), "flat".into(), None, "ns".into())];
+    render_and_check(
+        "box_degenerate",
+        |s| box_plot(s, &spec),
+        spec.size,
+        &["Degenerate groups", "ns", "empty"],
+    );
+}

@@ -11,6 +11,9 @@ use crate::config::MAX_FEATURES;
 pub struct AxisTable<const N: usize> {
     n: usize,
     f: [[f64; MAX_AXIS]; N],
+    /// The same, transposed (feature-major), so grid evaluation runs over contiguous
+    /// coordinates and vectorises.
+    t: [[f64; N]; MAX_AXIS],
 }
 
 impl<const N: usize> AxisTable<N> {
@@ -18,6 +21,7 @@ impl<const N: usize> AxisTable<N> {
     pub const EMPTY: Self = Self {
         n: 0,
         f: [[0.0; MAX_AXIS]; N],
+        t: [[0.0; N]; MAX_AXIS],
     };
 
     /// Fills the table with the axis features of `coords` (metres); extra coordinates
@@ -33,6 +37,7 @@ impl<const N: usize> AxisTable<N> {
             axis.eval(t, row);
             self.n += 1;
         }
+        self.transpose();
         Ok(())
     }
 
@@ -44,7 +49,16 @@ impl<const N: usize> AxisTable<N> {
             .ok_or(GpError::BufferTooSmall)?;
         dst.copy_from_slice(rows);
         self.n = rows.len();
+        self.transpose();
         Ok(())
+    }
+
+    fn transpose(&mut self) {
+        for (k, row) in self.f.iter().enumerate().take(self.n) {
+            for (a, v) in row.iter().enumerate() {
+                self.t[a][k] = *v;
+            }
+        }
     }
 
     /// Coordinates held.
@@ -293,9 +307,11 @@ impl SparseGp {
             for (ta, wrow) in t.iter_mut().zip(weights.chunks_exact(dy)) {
                 *ta = wrow.iter().zip(fy).map(|(w, f)| w * f).sum();
             }
-            for (i, o) in out_row.iter_mut().enumerate() {
-                let fx = &tx.row(i)[..dx];
-                *o = base + fx.iter().zip(&t[..dx]).map(|(a, b)| a * b).sum::<f64>();
+            out_row.iter_mut().for_each(|o| *o = base);
+            for (ta, col) in t[..dx].iter().zip(&tx.t) {
+                for (o, f) in out_row.iter_mut().zip(&col[..nx]) {
+                    *o += ta * f;
+                }
             }
         }
         Ok(())

@@ -1,8 +1,6 @@
 //! Built-in datasets: seeded synthetic lakes and a real field compiled into the binary.
 
-use super::{
-    check_raster, fit, read_npy, synthetic, DatasetError, Field, Fit, Result,
-};
+use super::{check_raster, fit, read_npy, synthetic, DatasetError, Field, Fit, Result};
 
 /// NOAA GLERL GLCFS significant wave height over Lake St. Clair (m), north up, NaN = land;
 /// made by `host-sim/data/make_builtin.py` (provenance in `host-sim/data/NOTICE.md`).
@@ -60,11 +58,14 @@ pub(super) fn lookup(spec: &str) -> Result<Option<Builtin>> {
         return Ok(Some(Builtin::StClair));
     }
     if let Some(seed) = spec.strip_prefix("synthetic:") {
-        let seed = seed.trim().parse::<u64>().map_err(|_| DatasetError::Parse {
-            what: "synthetic seed",
-            input: spec.to_string(),
-            expected: "synthetic:SEED with SEED an integer 0..=18446744073709551615",
-        })?;
+        let seed = seed
+            .trim()
+            .parse::<u64>()
+            .map_err(|_| DatasetError::Parse {
+                what: "synthetic seed",
+                input: spec.to_string(),
+                expected: "synthetic:SEED with SEED an integer 0..=18446744073709551615",
+            })?;
         return synthetic(seed, spec);
     }
     Ok(None)

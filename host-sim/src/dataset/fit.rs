@@ -145,7 +145,10 @@ pub fn fit(raw: &RawGrid, nx: usize, ny: usize, how: Fit) -> Result<Field> {
         ny,
         values,
         name: raw.source.clone(),
-        source: format!("{}; {} x {} grid, fit {how}", raw.source, raw.rows, raw.cols),
+        source: format!(
+            "{}; {} x {} grid, fit {how}",
+            raw.source, raw.rows, raw.cols
+        ),
     })
 }
 
@@ -155,9 +158,15 @@ mod tests {
 
     #[test]
     fn nearest_is_centre_sampling() {
-        assert_eq!((0..4).map(|t| nearest(t, 4, 4)).collect::<Vec<_>>(), [0, 1, 2, 3]);
+        assert_eq!(
+            (0..4).map(|t| nearest(t, 4, 4)).collect::<Vec<_>>(),
+            [0, 1, 2, 3]
+        );
         assert_eq!((0..2).map(|t| nearest(t, 2, 4)).collect::<Vec<_>>(), [1, 3]);
-        assert_eq!((0..4).map(|t| nearest(t, 4, 2)).collect::<Vec<_>>(), [0, 0, 1, 1]);
+        assert_eq!(
+            (0..4).map(|t| nearest(t, 4, 2)).collect::<Vec<_>>(),
+            [0, 0, 1, 1]
+        );
         assert_eq!(nearest(124, 125, 1), 0);
     }
 
@@ -166,7 +175,13 @@ mod tests {
         for s in ["stretch", "crop:1,2,3,4"] {
             assert_eq!(s.parse::<Fit>().unwrap().to_string(), s);
         }
-        for s in ["crop:1,2,3", "crop:1,2,0,4", "crop:a,b,c,d", "fill", "crop:1,2,3,4,5"] {
+        for s in [
+            "crop:1,2,3",
+            "crop:1,2,0,4",
+            "crop:a,b,c,d",
+            "fill",
+            "crop:1,2,3,4,5",
+        ] {
             assert!(s.parse::<Fit>().is_err(), "{s}");
         }
     }

@@ -7,8 +7,8 @@
 //!
 //! 1. **Read** the file into a [`RawGrid`] (`rows x cols`, row 0 = the first row stored in the
 //!    file, i.e. the top of the image). Any non-finite value is no-data, and so is any value
-//!    equal to the user's `nodata` (compared in `f32` for `f32` data, so `-9999` matches the
-//!    `f32` `-9999.0`).
+//!    equal to the user's `nodata` (also compared in `f32` for `f32` data, so `0.1` matches
+//!    a stored `f32` `0.1`).
 //!    * `.npy` ([`read_npy`]): versions 1, 2 and 3; dtypes `<f4 >f4 <f8 >f8` and also `|u1`,
 //!      `<u2`, `>u2` (read as their integer values); C or Fortran order; shape 2-D
 //!      `(rows, cols)`. Anything else (other dtypes, structured dtypes, 1-D or 3-D shapes,
@@ -18,7 +18,8 @@
 //!      (42113, ASCII) is no-data as well as the user's `nodata`. `band` K (1-based): when the
 //!      first image has several samples per pixel (RGB/RGBA), K picks the sample of that
 //!      image; otherwise K picks the K-th image (page, IFD) of the file, whose first sample
-//!      is read. Default 1. Orientation must be top-left (tag 274 absent or 1).
+//!      is read. Default 1. Planar (separate) images: any band from strips, band 1 only
+//!      from tiles. Orientation must be top-left (tag 274 absent or 1).
 //!      Multi-sample *grayscale* TIFFs (GDAL's usual multi-band layout) are refused with a
 //!      hint: the `tiff` 0.9 decoder cannot read them.
 //!    * `.png` ([`read_png`]): 8 or 16 bits, gray, gray+alpha, RGB, RGBA (palette images are
@@ -284,7 +285,10 @@ impl RawGrid {
         if r >= self.rows || c >= self.cols {
             return f64::NAN;
         }
-        self.values.get(r * self.cols + c).copied().unwrap_or(f64::NAN)
+        self.values
+            .get(r * self.cols + c)
+            .copied()
+            .unwrap_or(f64::NAN)
     }
 }
 
@@ -353,7 +357,8 @@ fn reject(file: &str, what: &str, applies: &str) -> DatasetError {
 /// `opts.nodata` (a band for a PNG, or a channel for a TIFF, is an error).
 pub fn load_raw(path: &Path, opts: &LoadOptions) -> Result<RawGrid> {
     let file = path.display().to_string();
-    let format = format_of(path).ok_or_else(|| DatasetError::UnknownFormat { file: file.clone() })?;
+    let format =
+        format_of(path).ok_or_else(|| DatasetError::UnknownFormat { file: file.clone() })?;
     if opts.band.is_some() && format != Format::Tiff {
         return Err(reject(&file, "band", "TIFF files"));
     }
@@ -419,4 +424,18 @@ pub fn load(spec: &str, opts: &LoadOptions, nx: usize, ny: usize) -> Result<Fiel
     opts.normalise.apply(&mut field)?;
     field.source = format!("{}; normalise {}", field.source, opts.normalise);
     Ok(field)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nodata_matches_f32_storage() {
+        let stored = 0.1f32 as f64;
+        assert!(is_nodata(stored, Some(0.1), true));
+        assert!(!is_nodata(stored, Some(0.1), false));
+        assert!(is_nodata(f64::INFINITY, None, false));
+        assert!(!is_nodata(3.0, Some(f64::NAN), false));
+    }
 }

@@ -131,7 +131,15 @@ mod tests {
         for s in ["minmax", "none", "divide:255", "divide:0.5"] {
             assert_eq!(s.parse::<Normalise>().unwrap().to_string(), s);
         }
-        for s in ["divide:0", "divide:-1", "divide:nan", "divide:inf", "divide:", "max", ""] {
+        for s in [
+            "divide:0",
+            "divide:-1",
+            "divide:nan",
+            "divide:inf",
+            "divide:",
+            "max",
+            "",
+        ] {
             assert!(s.parse::<Normalise>().is_err(), "{s}");
         }
     }

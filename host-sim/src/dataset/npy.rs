@@ -122,7 +122,10 @@ impl Parser<'_> {
                 self.pos += 1;
                 Ok(())
             }
-            Some(x) => Err(format!("expected '{c}' at character {}, found '{x}'", self.pos)),
+            Some(x) => Err(format!(
+                "expected '{c}' at character {}, found '{x}'",
+                self.pos
+            )),
             None => Err(format!("expected '{c}', found the end of the header")),
         }
     }
@@ -210,7 +213,11 @@ impl Parser<'_> {
             }
             Some(c) if c.is_ascii_alphabetic() => {
                 let start = self.pos;
-                while self.s.get(self.pos).is_some_and(|c| c.is_ascii_alphanumeric()) {
+                while self
+                    .s
+                    .get(self.pos)
+                    .is_some_and(|c| c.is_ascii_alphanumeric())
+                {
                     self.pos += 1;
                 }
                 let word: String = self.s[start..self.pos].iter().collect();
@@ -401,7 +408,10 @@ mod tests {
 
     #[test]
     fn python2_longs_and_u2() {
-        let data: Vec<u8> = [1u16, 2, 3, 65535].iter().flat_map(|v| v.to_be_bytes()).collect();
+        let data: Vec<u8> = [1u16, 2, 3, 65535]
+            .iter()
+            .flat_map(|v| v.to_be_bytes())
+            .collect();
         let b = npy(
             "{'descr': '>u2', 'fortran_order': False, 'shape': (2L, 2L), }",
             &data,
@@ -414,13 +424,19 @@ mod tests {
 
     #[test]
     fn messages_name_file_and_problem() {
-        let b = npy("{'descr': '<i2', 'fortran_order': False, 'shape': (1, 1), }", &[0, 0]);
+        let b = npy(
+            "{'descr': '<i2', 'fortran_order': False, 'shape': (1, 1), }",
+            &[0, 0],
+        );
         assert_eq!(
             read_npy(&b, "data/x.npy", None).unwrap_err().to_string(),
             "data/x.npy: unsupported dtype '<i2' (want float32 or float64: '<f4', '>f4', \
              '<f8', '>f8'; '|u1', '<u2', '>u2' are also read)"
         );
-        let b = npy("{'descr': '<f8', 'fortran_order': False, 'shape': (4,), }", &[0; 32]);
+        let b = npy(
+            "{'descr': '<f8', 'fortran_order': False, 'shape': (4,), }",
+            &[0; 32],
+        );
         let e = read_npy(&b, "v.npy", None).unwrap_err().to_string();
         assert_eq!(e, "v.npy: shape (4,) is 1-D (want a 2-D grid)");
         let b = npy(

@@ -157,7 +157,12 @@ pub fn read_png(
     }
 }
 
-fn read(bytes: &[u8], file: &str, channel: Option<Channel>, nodata: Option<f64>) -> Result<RawGrid> {
+fn read(
+    bytes: &[u8],
+    file: &str,
+    channel: Option<Channel>,
+    nodata: Option<f64>,
+) -> Result<RawGrid> {
     let err = |message: String| DatasetError::Format {
         file: file.to_string(),
         message,
@@ -176,10 +181,14 @@ fn read(bytes: &[u8], file: &str, channel: Option<Channel>, nodata: Option<f64>)
             "{cols} x {rows} image is empty or more than {MAX_GRID_CELLS} pixels"
         )));
     }
-    let (data, layout) = samples(img).ok_or_else(|| err("unsupported PNG pixel type".to_string()))?;
+    let (data, layout) =
+        samples(img).ok_or_else(|| err("unsupported PNG pixel type".to_string()))?;
     let nch = layout.channels();
     if data.len() != n * nch {
-        return Err(err(format!("decoded {} samples for {cols} x {rows} x {nch}", data.len())));
+        return Err(err(format!(
+            "decoded {} samples for {cols} x {rows} x {nch}",
+            data.len()
+        )));
     }
     let channel = channel.unwrap_or_default();
     let colour = matches!(layout, Layout::Rgb | Layout::Rgba);

@@ -16,7 +16,12 @@ use super::{is_nodata, DatasetError, RawGrid, Result, MAX_GRID_CELLS};
 
 /// Read band `band` (see the module docs) of a TIFF's bytes into a grid. Non-finite values,
 /// the GDAL_NODATA value and `nodata` become no-data.
-pub fn read_tiff(bytes: &[u8], file: &str, band: Option<u32>, nodata: Option<f64>) -> Result<RawGrid> {
+pub fn read_tiff(
+    bytes: &[u8],
+    file: &str,
+    band: Option<u32>,
+    nodata: Option<f64>,
+) -> Result<RawGrid> {
     // The decoder is not ours: a panic on hostile bytes becomes an error too.
     match catch_unwind(AssertUnwindSafe(|| read(bytes, file, band, nodata))) {
         Ok(r) => r,
@@ -65,11 +70,11 @@ fn read(bytes: &[u8], file: &str, band: Option<u32>, nodata: Option<f64>) -> Res
         (band as usize - 1, 0usize)
     };
     if page > 0 && dec.seek_to_image(page).is_err() {
-            let mut pages = 1;
-            let mut d2 = Decoder::new(Cursor::new(bytes)).map_err(terr)?;
-            while d2.more_images() && d2.next_image().is_ok() {
-                pages += 1;
-            }
+        let mut pages = 1;
+        let mut d2 = Decoder::new(Cursor::new(bytes)).map_err(terr)?;
+        while d2.more_images() && d2.next_image().is_ok() {
+            pages += 1;
+        }
         return Err(opt_err(format!(
             "band {band}: the file has {pages} image(s) of one sample each"
         )));
@@ -128,7 +133,10 @@ fn read(bytes: &[u8], file: &str, band: Option<u32>, nodata: Option<f64>) -> Res
             let s = dec.get_tag_ascii_string(Tag::GdalNodata).map_err(terr)?;
             let t = s.trim_matches(|c: char| c == '\0' || c.is_whitespace());
             Some(t.parse::<f64>().map_err(|_| {
-                err(format!("GDAL_NODATA tag '{}' is not a number", t.escape_default()))
+                err(format!(
+                    "GDAL_NODATA tag '{}' is not a number",
+                    t.escape_default()
+                ))
             })?)
         }
     };

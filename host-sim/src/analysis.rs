@@ -1,0 +1,537 @@
+//! From the study's rows to its comparisons (one-sided Wilcoxon signed-rank tests on
+//! paired runs), figures (box plots, example paths) and report (the paper's findings,
+//! one by one, with our statistics).
+
+use crate::cli::{CliError, CliResult, PlannerArgs};
+use crate::dataset::Field;
+use crate::figures::{box_plot, path_plot, BoxPlotSpec, PathPlotSpec, RegionGrid};
+use crate::stats::{box_stats, lower_error_test, median, stars, BoxStats};
+use crate::study::{mission_config, Key, Row};
+use std::collections::{BTreeMap, HashMap};
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// One comparison of the study.
+#[derive(Debug, Clone)]
+pub struct Comparison {
+    /// Group, e.g. `spread/none`, `budget`, `budget-type`, `comm`.
+    pub experiment: String,
+    /// `all` or a team size.
+    pub robots: String,
+    /// Setting whose error is expected higher.
+    pub a: String,
+    /// Setting whose error is tested lower.
+    pub b: String,
+    /// Pairs used (non-zero differences).
+    pub n: usize,
+    /// Pairs found.
+    pub pairs: usize,
+    /// scipy's statistic (R+ of a - b).
+    pub statistic: f64,
+    /// One-sided p-value ("error under b is lower than under a"); NaN when no test.
+    pub p_value: f64,
+    /// Stars.
+    pub stars: &'static str,
+    /// Box summary of `a`.
+    pub box_a: Option<BoxStats>,
+    /// Box summary of `b`.
+    pub box_b: Option<BoxStats>,
+}
+
+/// A group of the study: which rows, which column varies, which pairs are tested, and
+/// which team sizes the aggregate covers.
+struct Group {
+    name: &'static str,
+    experiment: &'static str,
+    comm_filter: Option<&'static str>,
+    setting: fn(&Key) -> String,
+    pairs: &'static [(&'static str, &'static str)],
+    sizes: &'static [usize],
+    aggregate: &'static [usize],
+}
+
+fn groups() -> Vec<Group> {
+    vec![
+        Group {
+            name: "spread/none",
+            experiment: "spread",
+            comm_filter: Some("none"),
+            setting: |k| k.spread.clone(),
+            pairs: &[("0", "0.33"), ("0.33", "0.66"), ("0.66", "1"), ("0", "1")],
+            sizes: &[2, 4, 8],
+            aggregate: &[2, 4, 8],
+        },
+        Group {
+            name: "spread/stochastic",
+            experiment: "spread",
+            comm_filter: Some("stochastic"),
+            setting: |k| k.spread.clone(),
+            pairs: &[("0", "0.33"), ("0.33", "0.66"), ("0.66", "1"), ("0", "1")],
+            sizes: &[2, 4, 8],
+            aggregate: &[2, 4, 8],
+        },
+        Group {
+            name: "budget",
+            experiment: "budget",
+            comm_filter: None,
+            setting: |k| k.budget.to_string(),
+            pairs: &[("10", "15"), ("15", "30"), ("10", "30")],
+            sizes: &[1, 2, 4, 8],
+            aggregate: &[1, 2, 4, 8],
+        },
+        Group {
+            name: "budget-type",
+            experiment: "budget-type",
+            comm_filter: None,
+            setting: |k| k.budget_type.clone(),
+            pairs: &[("shared", "complete")],
+            sizes: &[2, 4, 8],
+            aggregate: &[2, 4, 8],
+        },
+        Group {
+            name: "comm",
+            experiment: "comm",
+            comm_filter: None,
+            setting: |k| k.comm.clone(),
+            pairs: &[
+                ("none", "stochastic"),
+                ("none", "full"),
+                ("stochastic", "full"),
+                ("none", "partitioned"),
+                ("stochastic", "partitioned"),
+                ("full", "partitioned"),
+                ("partitioned", "stochastic"),
+                ("partitioned", "full"),
+            ],
+            sizes: &[2, 4, 8],
+            aggregate: &[2, 4, 8],
+        },
+    ]
+}
+
+/// The columns a pair must share: everything but the group's setting.
+fn pair_key(k: &Key, group: &Group) -> String {
+    let mut k = k.clone();
+    match group.experiment {
+        "spread" => k.spread.clear(),
+        "budget" => k.budget = 0,
+        "budget-type" => k.budget_type.clear(),
+        _ => {
+            k.comm.clear();
+            k.spread.clear();
+        }
+    }
+    format!("{k:?}")
+}
+
+fn rows_of<'a>(rows: &'a [Row], g: &Group) -> Vec<&'a Row> {
+    rows.iter()
+        .filter(|r| r.experiment == g.experiment && g.comm_filter.is_none_or(|c| r.key.comm == c))
+        .collect()
+}
+
+/// All comparisons the study makes.
+pub fn compare(rows: &[Row]) -> Vec<Comparison> {
+    let mut out = Vec::new();
+    for g in groups() {
+        let rs = rows_of(rows, &g);
+        let mut scopes: Vec<(String, Vec<usize>)> = vec![("all".into(), g.aggregate.to_vec())];
+        scopes.extend(g.sizes.iter().map(|&n| (n.to_string(), vec![n])));
+        for (scope, sizes) in scopes {
+            for &(a, b) in g.pairs {
+                let mut by_pair: BTreeMap<String, (Option<f64>, Option<f64>)> = BTreeMap::new();
+                for r in rs.iter().filter(|r| sizes.contains(&r.key.robots)) {
+                    let s = (g.setting)(&r.key);
+                    let e = by_pair.entry(pair_key(&r.key, &g)).or_default();
+                    if s == a {
+                        e.0 = Some(r.rmse);
+                    } else if s == b {
+                        e.1 = Some(r.rmse);
+                    }
+                }
+                let (xa, xb): (Vec<f64>, Vec<f64>) =
+                    by_pair.values().filter_map(|&(x, y)| Some((x?, y?))).unzip();
+                let (n, statistic, p) = match lower_error_test(&xa, &xb) {
+                    Ok(w) => (w.n, w.statistic, w.p_value),
+                    Err(_) => (0, f64::NAN, f64::NAN),
+                };
+                out.push(Comparison {
+                    experiment: g.name.into(),
+                    robots: scope.clone(),
+                    a: a.into(),
+                    b: b.into(),
+                    n,
+                    pairs: xa.len(),
+                    statistic,
+                    p_value: p,
+                    stars: stars(p),
+                    box_a: box_stats(&xa),
+                    box_b: box_stats(&xb),
+                });
+            }
+        }
+    }
+    out
+}
+
+/// stats.csv text.
+pub fn stats_csv(cs: &[Comparison]) -> String {
+    let mut s = String::from(
+        "experiment,robots,a,b,n,statistic,p_value,stars,pairs,median_a,median_b,q3_a,q3_b,max_a,max_b\n",
+    );
+    let f = |b: &Option<BoxStats>, which: fn(&BoxStats) -> f64| b.as_ref().map(which).map_or(String::new(), |v| format!("{v:.6}"));
+    for c in cs {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            c.experiment,
+            c.robots,
+            c.a,
+            c.b,
+            c.n,
+            if c.statistic.is_nan() { String::new() } else { c.statistic.to_string() },
+            if c.p_value.is_nan() { String::new() } else { format!("{:.6e}", c.p_value) },
+            c.stars,
+            c.pairs,
+            f(&c.box_a, |b| b.median),
+            f(&c.box_b, |b| b.median),
+            f(&c.box_a, |b| b.q3),
+            f(&c.box_b, |b| b.q3),
+            f(&c.box_a, |b| b.max),
+            f(&c.box_b, |b| b.max),
+        );
+    }
+    s
+}
+
+fn find<'a>(cs: &'a [Comparison], exp: &str, robots: &str, a: &str, b: &str) -> Option<&'a Comparison> {
+    cs.iter().find(|c| c.experiment == exp && c.robots == robots && c.a == a && c.b == b)
+}
+
+/// Figures written, as (file stem relative to the study folder, caption).
+pub type Figures = Vec<(String, String)>;
+
+/// Writes the box plots and example paths.
+pub fn figures(
+    out: &Path,
+    rows: &[Row],
+    cs: &[Comparison],
+    fields: &BTreeMap<String, Field>,
+    planner: &PlannerArgs,
+) -> CliResult<Figures> {
+    let dir = out.join("figures");
+    std::fs::create_dir_all(&dir).map_err(|e| CliError(format!("{}: {e}", dir.display())))?;
+    let mut figs = Vec::new();
+    let fig_err = |e: crate::figures::FigureError| CliError(format!("figure: {e:?}"));
+    for g in groups() {
+        let rs = rows_of(rows, &g);
+        if rs.is_empty() {
+            continue;
+        }
+        let mut cats: Vec<String> = Vec::new();
+        for &(a, b) in g.pairs {
+            for s in [a, b] {
+                if !cats.iter().any(|c| c == s) {
+                    cats.push(s.to_string());
+                }
+            }
+        }
+        if g.experiment == "spread" || g.experiment == "budget" {
+            cats.sort_by(|x, y| x.parse::<f64>().unwrap_or(0.0).total_cmp(&y.parse::<f64>().unwrap_or(0.0)));
+        }
+        let label = match g.experiment {
+            "spread" => "initial location spread (alpha)",
+            "budget" => "total budget B_T (steps)",
+            "budget-type" => "budget type",
+            _ => "communication",
+        };
+        let stem = g.name.replace('/', "-");
+        // Aggregated.
+        let mut spec = BoxPlotSpec::new(format!("RMSE vs {label} ({}, N in {:?})", g.name, g.aggregate), label);
+        spec.categories = cats.clone();
+        spec.data = rs
+            .iter()
+            .filter(|r| g.aggregate.contains(&r.key.robots))
+            .map(|r| ((g.setting)(&r.key), None, r.rmse))
+            .collect();
+        spec.brackets = cs
+            .iter()
+            .filter(|c| c.experiment == g.name && c.robots == "all" && bracket_pair(&g, &c.a, &c.b))
+            .map(|c| (c.a.clone(), c.b.clone(), None, c.stars.to_string()))
+            .collect();
+        box_plot(&dir.join(format!("{stem}-all")), &spec).map_err(fig_err)?;
+        figs.push((format!("figures/{stem}-all"), format!("{}: all team sizes {:?} pooled", g.name, g.aggregate)));
+        // By team size.
+        let mut spec = BoxPlotSpec::new(format!("RMSE vs {label} by team size ({})", g.name), label);
+        spec.categories = cats.clone();
+        let mut sizes: Vec<usize> = g.sizes.to_vec();
+        if g.experiment == "comm" || g.experiment == "budget-type" {
+            sizes.insert(0, 1);
+        }
+        spec.hues = sizes.iter().map(|n| format!("N={n}")).collect();
+        spec.hue_label = "team".into();
+        spec.data = rs
+            .iter()
+            .filter(|r| sizes.contains(&r.key.robots))
+            .map(|r| ((g.setting)(&r.key), Some(format!("N={}", r.key.robots)), r.rmse))
+            .collect();
+        spec.brackets = cs
+            .iter()
+            .filter(|c| c.experiment == g.name && c.robots != "all" && bracket_pair(&g, &c.a, &c.b) && c.p_value <= 0.05)
+            .map(|c| (c.a.clone(), c.b.clone(), Some(format!("N={}", c.robots)), c.stars.to_string()))
+            .take(12)
+            .collect();
+        box_plot(&dir.join(format!("{stem}-by-n")), &spec).map_err(fig_err)?;
+        figs.push((format!("figures/{stem}-by-n"), format!("{}: by team size (significant brackets only)", g.name)));
+    }
+    // Example paths: the first dataset, quantile set and seed of the study.
+    if let Some(first) = rows.first() {
+        let base = &first.key;
+        let examples = [
+            ("paths-budget-10", 4, 10, "stochastic", "0.66", "4 robots, B_T = 10, stochastic"),
+            ("paths-budget-30", 4, 30, "stochastic", "0.66", "4 robots, B_T = 30, stochastic"),
+            ("paths-partitioned", 8, 15, "partitioned", "1", "8 robots, partitioned"),
+            ("paths-none", 8, 15, "none", "0.66", "8 robots, no communication"),
+        ];
+        for (stem, n, b, comm, spread, title) in examples {
+            let key = Key {
+                robots: n,
+                budget: b,
+                comm: comm.into(),
+                spread: spread.into(),
+                budget_type: "complete".into(),
+                seed: 0,
+                ..base.clone()
+            };
+            let Some(field) = fields.get(&key.dataset) else { continue };
+            let ws = crate::cli::paper_workspace();
+            let cfg = mission_config(&key, planner)?;
+            let res = crate::mission::run_mission(field, &ws, &cfg).map_err(|e| CliError(e.to_string()))?;
+            let mut spec = PathPlotSpec::new(
+                format!("{title} ({}, {}, seed 0, RMSE {:.4})", key.dataset, key.quantiles, res.rmse),
+                field.nx,
+                field.ny,
+                field.values.clone(),
+                (ws.raster.width_m, ws.raster.height_m),
+            );
+            spec.paths = res
+                .robots
+                .iter()
+                .map(|r| r.path.iter().map(|&[c, rr]| ws.cell_centre_m(qipp_core::geometry::Cell::new(c, rr))).collect())
+                .collect();
+            spec.regions = res.regions.as_ref().map(|ids| RegionGrid {
+                cols: ws.cols,
+                rows: ws.rows,
+                ids: ids.iter().map(|&x| x as u32).collect(),
+            });
+            path_plot(&dir.join(stem), &spec).map_err(fig_err)?;
+            figs.push((format!("figures/{stem}"), title.to_string()));
+        }
+    }
+    Ok(figs)
+}
+
+/// Which pairs get a bracket in the figures: adjacent settings (as the paper's bars).
+fn bracket_pair(g: &Group, a: &str, b: &str) -> bool {
+    match g.experiment {
+        "spread" => !(a == "0" && b == "1"),
+        "budget" => !(a == "10" && b == "30"),
+        "comm" => matches!((a, b), ("none", "stochastic") | ("stochastic", "full") | ("none", "partitioned")),
+        _ => true,
+    }
+}
+
+fn fmt_p(c: Option<&Comparison>) -> String {
+    match c {
+        Some(c) if !c.p_value.is_nan() => format!("T = {}, p = {:.2e} ({}), n = {}", c.statistic, c.p_value, c.stars, c.n),
+        Some(c) => format!("no test (n = {})", c.pairs),
+        None => "not run".into(),
+    }
+}
+
+fn stat_of(rows: &[Row], f: impl Fn(&Row) -> bool) -> Option<BoxStats> {
+    let v: Vec<f64> = rows.iter().filter(|r| f(r)).map(|r| r.rmse).collect();
+    box_stats(&v)
+}
+
+fn sig(c: Option<&Comparison>) -> bool {
+    c.is_some_and(|c| c.p_value <= 0.05)
+}
+
+/// report.md text.
+pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &PlannerArgs) -> String {
+    let mut s = String::new();
+    let datasets: Vec<String> = rows.iter().map(|r| r.key.dataset.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+    let qsets: Vec<String> = rows.iter().map(|r| r.key.quantiles.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+    let seeds = rows.iter().map(|r| r.key.seed + 1).max().unwrap_or(0);
+    let _ = writeln!(s, "# qipp study report\n");
+    let _ = writeln!(s, "## Settings\n");
+    let _ = writeln!(s, "| setting | value |\n| --- | --- |");
+    let _ = writeln!(s, "| datasets | {} |", datasets.join(", "));
+    let _ = writeln!(s, "| quantile sets | {} |", qsets.join("; "));
+    let _ = writeln!(s, "| seeds per setting | {seeds} |");
+    let _ = writeln!(s, "| runs (rows) | {} |", rows.len());
+    let _ = writeln!(s, "| workspace | 80 m x 60 m, 25 x 25 cells, 5 x 5 px images, 125 x 125 raster |");
+    let _ = writeln!(
+        s,
+        "| planner | POMCPOW, {} queries, depth {}, discount {}, objective stride {}, c = {}, imagine {} |",
+        planner.queries, planner.depth, planner.discount, planner.stride, planner.variance_weight, planner.imagine
+    );
+    let _ = writeln!(
+        s,
+        "| GP | lengthscale {} m, signal variance {}, noise {}, prior mean {} |",
+        planner.gp.lengthscale, planner.gp.signal_var, planner.gp.noise, planner.gp.prior_mean
+    );
+    let _ = writeln!(s, "| sensor noise | {} |", planner.sensor_noise);
+    let _ = writeln!(s, "| tests | one-sided Wilcoxon signed-rank, H1: error under b < error under a, pairs share every other column |\n");
+
+    let _ = writeln!(s, "## Findings of the paper, one by one\n");
+    let _ = writeln!(s, "| # | paper's finding | our statistics | reproduced? |\n| --- | --- | --- | --- |");
+    // F1
+    let med = |exp: &str, comm: &str, spread: &str, n: Option<usize>| {
+        stat_of(rows, |r| r.experiment == exp && r.key.comm == comm && r.key.spread == spread && n.is_none_or(|n| r.key.robots == n)).map(|b| b.median)
+    };
+    let meds: Vec<Option<f64>> = ["0", "0.33", "0.66", "1"].iter().map(|a| med("spread", "none", a, None)).collect();
+    let f1_all = find(cs, "spread/none", "all", "0.33", "0.66");
+    let f1_2 = find(cs, "spread/none", "2", "0.33", "0.66");
+    let f1_4 = find(cs, "spread/none", "4", "0.33", "0.66");
+    let monotone = meds.windows(2).all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b <= a));
+    let diminishing = match (meds[1], meds[2], meds[3]) {
+        (Some(a), Some(b), Some(c)) => (b - c) < (a - b),
+        _ => false,
+    };
+    let hits = [monotone, diminishing, sig(f1_all), sig(f1_2), sig(f1_4)].iter().filter(|x| **x).count();
+    let _ = writeln!(
+        s,
+        "| 1 | Error falls as alpha grows, with diminishing returns; without communication the drop from alpha 0.33 to 0.66 is significant (T = 266, p <= 0.001), also within N = 2 and 4 | medians (none) by alpha 0/0.33/0.66/1: {}; monotone: {monotone}; diminishing: {diminishing}; 0.33 vs 0.66 all N: {}; N = 2: {}; N = 4: {} | {} |",
+        fmt_meds(&meds),
+        fmt_p(f1_all),
+        fmt_p(f1_2),
+        fmt_p(f1_4),
+        verdict(hits, 5)
+    );
+    // F2
+    let effect: Vec<Option<f64>> = [2usize, 4, 8]
+        .iter()
+        .map(|&n| Some(med("spread", "none", "0", Some(n))? - med("spread", "none", "1", Some(n))?))
+        .collect();
+    let growing = effect.windows(2).all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b >= a));
+    let _ = writeln!(
+        s,
+        "| 2 | The larger the team, the more alpha matters without communication | median(alpha 0) - median(alpha 1), none, N = 2/4/8: {}; grows with N: {growing} | {} |",
+        fmt_meds(&effect),
+        if growing { "yes" } else if effect.last().copied().flatten() > effect.first().copied().flatten() { "partly (N = 8 > N = 2)" } else { "no" }
+    );
+    // F3
+    let bmed = |n: usize, b: u16| stat_of(rows, |r| r.experiment == "budget" && r.key.robots == n && r.key.budget == b);
+    let by_n: Vec<Option<f64>> = [1usize, 2, 4, 8].iter().map(|&n| bmed(n, 15).map(|b| b.median)).collect();
+    let more_robots = by_n.windows(2).all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b <= a));
+    let bmax = |b: u16| stat_of(rows, |r| r.experiment == "budget" && r.key.budget == b);
+    let (b10, b30) = (bmax(10), bmax(30));
+    let max_drop = match (&b10, &b30) {
+        (Some(a), Some(b)) => (a.max - b.max, a.median - b.median),
+        _ => (f64::NAN, f64::NAN),
+    };
+    let f3_hits = usize::from(more_robots) + usize::from(max_drop.0 > 0.0) + usize::from(max_drop.0 > max_drop.1);
+    let _ = writeln!(
+        s,
+        "| 3 | More robots lowers error; a larger B_T mostly helps through lower maximum error | median at B_T = 15 for N = 1/2/4/8: {}; falls with N: {more_robots}; B_T 10 -> 30: max falls by {:.4}, median by {:.4}; 10 vs 30: {} | {} |",
+        fmt_meds(&by_n),
+        max_drop.0,
+        max_drop.1,
+        fmt_p(find(cs, "budget", "all", "10", "30")),
+        verdict(f3_hits, 3)
+    );
+    // F4
+    let f4 = find(cs, "budget-type", "all", "shared", "complete");
+    let similar = f4.is_some_and(|c| match (&c.box_a, &c.box_b) {
+        (Some(a), Some(b)) => (a.median - b.median).abs() <= 0.25 * b.median.max(1e-12),
+        _ => false,
+    });
+    let shared8 = stat_of(rows, |r| r.experiment == "budget-type" && r.key.budget_type == "shared" && r.key.robots == 8);
+    let single = stat_of(rows, |r| r.experiment == "budget-type" && r.key.robots == 1);
+    let max_lower = matches!((&shared8, &single), (Some(a), Some(b)) if a.max < b.max);
+    let _ = writeln!(
+        s,
+        "| 4 | Shared and complete budgets give similar medians; more robots lowers maximum error even at a fixed total path length (N = 8 with 2 steps each) | shared vs complete: {}, medians {} vs {}; max error shared N = 8: {} vs N = 1: {} | {} |",
+        fmt_p(f4),
+        f4.and_then(|c| c.box_a.as_ref()).map_or("-".into(), |b| format!("{:.4}", b.median)),
+        f4.and_then(|c| c.box_b.as_ref()).map_or("-".into(), |b| format!("{:.4}", b.median)),
+        shared8.as_ref().map_or("-".into(), |b| format!("{:.4}", b.max)),
+        single.as_ref().map_or("-".into(), |b| format!("{:.4}", b.max)),
+        verdict(usize::from(similar) + usize::from(max_lower), 2)
+    );
+    // F5
+    let cq = |comm: &str, n: usize| stat_of(rows, |r| r.experiment == "comm" && r.key.comm == comm && r.key.robots == n);
+    let mut gaps = Vec::new();
+    let mut lower_q3 = 0;
+    for n in [2usize, 4, 8] {
+        if let (Some(none), Some(st), Some(full)) = (cq("none", n), cq("stochastic", n), cq("full", n)) {
+            gaps.push((n, none.q3 - st.q3.min(full.q3), none.max - st.max.min(full.max)));
+            if st.q3 <= none.q3 || full.q3 <= none.q3 {
+                lower_q3 += 1;
+            }
+        }
+    }
+    let most_for_8 = gaps.last().is_some_and(|g| g.0 == 8 && gaps.iter().all(|h| h.1 <= g.1));
+    let part_ok = [("partitioned", "stochastic"), ("partitioned", "full")]
+        .iter()
+        .all(|(a, b)| find(cs, "comm", "all", a, b).is_some_and(|c| c.p_value > 0.05));
+    let _ = writeln!(
+        s,
+        "| 5 | Communication lowers the upper quartile and maximum error, most for N = 8; partitioning does about as well as stochastic or full communication | Q3 and max of none minus the better of stochastic/full, by N: {}; none vs stochastic (all N): {}; stochastic or full not worse than partitioned: partitioned vs stochastic {}, vs full {} | {} |",
+        gaps.iter().map(|(n, q, m)| format!("N={n}: Q3 {q:+.4}, max {m:+.4}")).collect::<Vec<_>>().join("; "),
+        fmt_p(find(cs, "comm", "all", "none", "stochastic")),
+        fmt_p(find(cs, "comm", "all", "partitioned", "stochastic")),
+        fmt_p(find(cs, "comm", "all", "partitioned", "full")),
+        verdict(usize::from(lower_q3 == gaps.len() && !gaps.is_empty()) + usize::from(most_for_8) + usize::from(part_ok), 3)
+    );
+    let _ = writeln!(s, "\n'yes' = every part of the finding holds here, 'partly' = some, 'no' = none. Stars: *** p <= 1e-3, ** p <= 1e-2, * p <= 5e-2, ns otherwise.\n");
+    let _ = writeln!(s, "## Figures\n");
+    for (stem, caption) in figs {
+        let _ = writeln!(s, "### {caption}\n\n![{caption}]({stem}.png)\n\n([SVG]({stem}.svg))\n");
+    }
+    let _ = writeln!(s, "## Median RMSE by setting\n");
+    let _ = writeln!(s, "| experiment | setting | N | runs | median | Q3 | max |\n| --- | --- | --- | --- | --- | --- | --- |");
+    let mut table: BTreeMap<(String, String, usize), Vec<f64>> = BTreeMap::new();
+    for r in rows {
+        let setting = match r.experiment.as_str() {
+            "spread" => format!("{} alpha={}", r.key.comm, r.key.spread),
+            "budget" => format!("B_T={}", r.key.budget),
+            "budget-type" => r.key.budget_type.clone(),
+            _ => r.key.comm.clone(),
+        };
+        table.entry((r.experiment.clone(), setting, r.key.robots)).or_default().push(r.rmse);
+    }
+    for ((e, setting, n), v) in &table {
+        if let Some(b) = box_stats(v) {
+            let _ = writeln!(s, "| {e} | {setting} | {n} | {} | {:.4} | {:.4} | {:.4} |", b.n, b.median, b.q3, b.max);
+        }
+    }
+    let _ = writeln!(s, "\nAll comparisons are in `stats.csv`; every run is in `runs.csv`.");
+    let _ = median(&[]);
+    s
+}
+
+fn verdict(hits: usize, of: usize) -> &'static str {
+    if hits == of {
+        "yes"
+    } else if hits == 0 {
+        "no"
+    } else {
+        "partly"
+    }
+}
+
+fn fmt_meds(v: &[Option<f64>]) -> String {
+    v.iter().map(|m| m.map_or("-".into(), |m| format!("{m:.4}"))).collect::<Vec<_>>().join(" / ")
+}
+
+/// Groups rows by experiment (for tests).
+pub fn count_by_experiment(rows: &[Row]) -> HashMap<String, usize> {
+    let mut m = HashMap::new();
+    for r in rows {
+        *m.entry(r.experiment.clone()).or_insert(0) += 1;
+    }
+    m
+}
