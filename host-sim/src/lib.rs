@@ -9,6 +9,7 @@ pub mod bench;
 pub mod cli;
 pub mod dataset;
 pub mod figures;
+pub mod fixture;
 pub mod mission;
 pub mod output;
 pub mod reference;

@@ -97,11 +97,11 @@ pub fn partitions(ws: &Workspace, starts: &[Cell]) -> (Vec<CellSet>, Vec<u8>) {
     let sites: Vec<(f64, f64)> = starts.iter().map(|&c| ws.cell_centre_m(c)).collect();
     let mut sets = vec![CellSet::NONE; starts.len()];
     let mut owner = vec![0u8; ws.cells()];
-    for k in 0..ws.cells() {
+    for (k, own) in owner.iter_mut().enumerate() {
         let Some(cell) = ws.cell_of_index(k) else { continue };
         let (x, y) = ws.cell_centre_m(cell);
         let r = nearest(&sites, x, y);
-        owner[k] = r as u8;
+        *own = r as u8;
         sets[r].set(cell, true);
     }
     for (set, &s) in sets.iter_mut().zip(starts) {

@@ -71,7 +71,7 @@ impl AxisFactor {
                     s -= self.l[i][k] * self.l[j][k];
                 }
                 if i == j {
-                    if !(s > 0.0) {
+                    if s.is_nan() || s <= 0.0 {
                         return false;
                     }
                     self.l[i][i] = libm::sqrt(s);

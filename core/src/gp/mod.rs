@@ -103,8 +103,10 @@ impl GpSettings {
     /// Checks finiteness and positivity.
     pub fn validate(&self) -> Result<(), GpError> {
         let pos = |v: f64| v.is_finite() && v > 0.0;
-        if !(pos(self.lengthscale_m) && pos(self.signal_var) && pos(self.noise_sd))
-            || !self.prior_mean.is_finite()
+        if !(pos(self.lengthscale_m)
+            && pos(self.signal_var)
+            && pos(self.noise_sd)
+            && self.prior_mean.is_finite())
         {
             return Err(GpError::BadSettings);
         }

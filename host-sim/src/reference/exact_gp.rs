@@ -27,7 +27,7 @@
 //! # Ok::<(), qipp_sim::reference::exact_gp::ExactGpError>(())
 //! ```
 
-use nalgebra::{Cholesky, DMatrix, DVector};
+use nalgebra::{Cholesky, DMatrix, DMatrixView, DVector};
 use rayon::prelude::*;
 use std::fmt;
 
@@ -77,7 +77,7 @@ impl fmt::Display for ExactGpError {
 
 impl std::error::Error for ExactGpError {}
 
-/// The factorised system, valid until the next observation is added.
+/// The factorised system of the first `l.nrows()` observations.
 #[derive(Debug, Clone)]
 struct Fit {
     /// Lower Cholesky factor of `K + (noise^2 + jitter) I`.
@@ -90,11 +90,11 @@ struct Fit {
 
 /// The exact dense GP over observations at positions in metres.
 ///
-/// Observations accumulate with [`add`](Self::add); the Cholesky factorisation is done
-/// lazily by the first prediction after a change (or explicitly by [`fit`](Self::fit)),
-/// costing `O(n^3)` for `n` observations. Predictions cost `O(n^2)` a point; the batch
-/// [`predict_many`](Self::predict_many) uses blocked matrix products on all cores
-/// (15,625 points against 3,000 observations in seconds).
+/// Observations accumulate with [`add`](Self::add); the Cholesky factor is brought up to
+/// date lazily by the first prediction after a change (or explicitly by
+/// [`fit`](Self::fit)): `O(n^3)` once, then `O(n^2)` per observation added. Predictions
+/// cost `O(n^2)` a point; the batch [`predict_many`](Self::predict_many) uses blocked
+/// matrix products on all cores.
 #[derive(Debug, Clone)]
 pub struct ExactGp {
     settings: ExactGpSettings,
@@ -108,6 +108,27 @@ const CHUNK: usize = 256;
 
 /// Rows per block of the blocked triangular solve.
 const BLOCK: usize = 128;
+
+/// Observations per block of the blocked Cholesky factorisation in [`ExactGp::fit`].
+pub const FIT_BLOCK: usize = 256;
+
+/// `m <- L^-1 m` for lower-triangular `L` with a positive diagonal, a block of rows at a
+/// time: each block subtracts the rows already solved (one matrix product) and then
+/// solves its small diagonal block.
+fn forward_substitute(l: &DMatrixView<'_, f64>, m: &mut DMatrix<f64>) {
+    let n = l.nrows();
+    for r0 in (0..n).step_by(BLOCK) {
+        let rb = BLOCK.min(n - r0);
+        let (solved, mut rows) = m.rows_range_pair_mut(0..r0, r0..r0 + rb);
+        if r0 > 0 {
+            rows.gemm(-1.0, &l.view((r0, 0), (rb, r0)), &solved, 1.0);
+        }
+        // A Cholesky factor's diagonal is positive, so this solve cannot fail.
+        let _ = l
+            .view((r0, r0), (rb, rb))
+            .solve_lower_triangular_mut(&mut rows);
+    }
+}
 
 impl ExactGp {
     /// Relative diagonal jitter of the one retry when `K + noise^2 I` does not factorise
@@ -144,7 +165,6 @@ impl ExactGp {
         }
         self.pos.push((x_m, y_m));
         self.values.push(value);
-        self.fit = None;
         true
     }
 
@@ -166,45 +186,79 @@ impl ExactGp {
         self.values.is_empty()
     }
 
-    /// Diagonal jitter the current factorisation needed (0 normally), or `None` if not
-    /// factorised yet.
+    /// Diagonal jitter the last factorisation needed (0 normally), or `None` before the
+    /// first.
     pub fn jitter(&self) -> Option<f64> {
         self.fit.as_ref().map(|f| f.jitter)
     }
 
     /// Factorises `K + noise^2 I` if observations changed since the last call.
     ///
-    /// If the Cholesky factorisation fails it is retried once with
-    /// [`JITTER`](Self::JITTER)` * signal_var` added to the diagonal, then
+    /// The lower Cholesky factor is grown a block of [`FIT_BLOCK`] observations at a time
+    /// (left-looking blocked Cholesky: matrix products plus one small factorisation a
+    /// block), so observations added after a fit only cost `O(n^2)` each, not a new
+    /// `O(n^3)` factorisation. If a block does not factorise, the whole factor is rebuilt
+    /// once with [`JITTER`](Self::JITTER)` * signal_var` added to the diagonal, then
     /// [`ExactGpError::NotPositiveDefinite`] is returned.
     pub fn fit(&mut self) -> Result<(), ExactGpError> {
-        if self.fit.is_some() {
+        let n = self.len();
+        if self.fit.as_ref().is_some_and(|f| f.l.nrows() == n) {
             return Ok(());
         }
-        let s = self.settings;
-        let n = self.pos.len();
-        let noise2 = s.noise_sd * s.noise_sd;
-        let k = DMatrix::from_fn(n, n, |i, j| self.kernel(self.pos[i], self.pos[j]));
-        let mut result = None;
-        for jitter in [0.0, Self::JITTER * s.signal_var] {
-            let mut kd = k.clone();
-            for i in 0..n {
-                kd[(i, i)] += noise2 + jitter;
-            }
-            if let Some(chol) = Cholesky::new(kd) {
-                result = Some((chol, jitter));
-                break;
-            }
+        let old = self.fit.take();
+        let grown = old.and_then(|f| self.grow(Some(&f.l), f.jitter).map(|l| (l, f.jitter)));
+        let (l, jitter) = match grown {
+            Some(done) => done,
+            None => [0.0, Self::JITTER * self.settings.signal_var]
+                .into_iter()
+                .find_map(|j| self.grow(None, j).map(|l| (l, j)))
+                .ok_or(ExactGpError::NotPositiveDefinite { observations: n })?,
+        };
+        let m0 = self.settings.prior_mean;
+        let resid = DVector::from_iterator(n, self.values.iter().map(|v| v - m0));
+        let mut alpha = l
+            .solve_lower_triangular(&resid)
+            .ok_or(ExactGpError::NotPositiveDefinite { observations: n })?;
+        if !l.tr_solve_lower_triangular_mut(&mut alpha) {
+            return Err(ExactGpError::NotPositiveDefinite { observations: n });
         }
-        let (chol, jitter) = result.ok_or(ExactGpError::NotPositiveDefinite { observations: n })?;
-        let resid = DVector::from_iterator(n, self.values.iter().map(|v| v - s.prior_mean));
-        let alpha = chol.solve(&resid);
-        self.fit = Some(Fit {
-            l: chol.unpack(),
-            alpha,
-            jitter,
-        });
+        self.fit = Some(Fit { l, alpha, jitter });
         Ok(())
+    }
+
+    /// The lower Cholesky factor of `K + (noise^2 + jitter) I` over all observations,
+    /// extending `done` (the factor of the first observations) if given; `None` if a
+    /// block is not positive definite.
+    fn grow(&self, done: Option<&DMatrix<f64>>, jitter: f64) -> Option<DMatrix<f64>> {
+        let n = self.len();
+        let diag = self.settings.noise_sd * self.settings.noise_sd + jitter;
+        let mut l = DMatrix::zeros(n, n);
+        let mut n0 = 0;
+        if let Some(d) = done {
+            n0 = d.nrows();
+            l.view_mut((0, 0), (n0, n0)).copy_from(d);
+        }
+        while n0 < n {
+            let k = FIT_BLOCK.min(n - n0);
+            // B = L11^-1 K12, S = K22 + diag I - B^T B = C C^T.
+            let mut b = DMatrix::from_fn(n0, k, |i, j| self.kernel(self.pos[i], self.pos[n0 + j]));
+            forward_substitute(&l.view((0, 0), (n0, n0)), &mut b);
+            let bt = b.transpose();
+            let mut s = DMatrix::from_fn(k, k, |i, j| {
+                let kij = self.kernel(self.pos[n0 + i], self.pos[n0 + j]);
+                if i == j {
+                    kij + diag
+                } else {
+                    kij
+                }
+            });
+            s.gemm(-1.0, &bt, &b, 1.0);
+            let c = Cholesky::new(s)?.unpack();
+            l.view_mut((n0, 0), (k, n0)).copy_from(&bt);
+            l.view_mut((n0, n0), (k, k)).copy_from(&c);
+            n0 += k;
+        }
+        Some(l)
     }
 
     /// Posterior `(mean, latent variance)` at `(x_m, y_m)` metres; fits first if needed.
@@ -237,19 +291,7 @@ impl ExactGp {
         let n = self.pos.len();
         let mut ks = DMatrix::from_fn(n, points.len(), |i, j| self.kernel(self.pos[i], points[j]));
         let means = ks.tr_mul(&fit.alpha);
-        // ks <- L^-1 ks, one block of rows at a time.
-        for r0 in (0..n).step_by(BLOCK) {
-            let rb = BLOCK.min(n - r0);
-            let (done, mut rows) = ks.rows_range_pair_mut(0..r0, r0..r0 + rb);
-            if r0 > 0 {
-                rows.gemm(-1.0, &fit.l.view((r0, 0), (rb, r0)), &done, 1.0);
-            }
-            // The diagonal of a Cholesky factor is positive: the solve cannot fail.
-            let _ = fit
-                .l
-                .view((r0, r0), (rb, rb))
-                .solve_lower_triangular_mut(&mut rows);
-        }
+        forward_substitute(&fit.l.view((0, 0), (n, n)), &mut ks);
         points
             .iter()
             .enumerate()
@@ -327,6 +369,31 @@ mod tests {
         for (&(x, y), &(m, v)) in pts.iter().zip(&batch).step_by(37) {
             let (m1, v1) = gp.predict(x, y).unwrap();
             assert!((m - m1).abs() < 1e-12 && (v - v1).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn growing_the_factor_matches_a_fresh_fit() {
+        let obs = |i: usize| {
+            let (x, y) = (
+                (i * 7919 % 800) as f64 * 0.1,
+                (i * 104_729 % 600) as f64 * 0.1,
+            );
+            (x, y, (x / 7.0).cos() * 0.2 + 0.5)
+        };
+        let mut grown = ExactGp::new(settings()).unwrap();
+        grown.add_many((0..300).map(obs));
+        grown.fit().unwrap();
+        grown.add_many((300..700).map(obs));
+        let mut fresh = ExactGp::new(settings()).unwrap();
+        fresh.add_many((0..700).map(obs));
+        let pts: Vec<(f64, f64)> = (0..50).map(|i| (i as f64 * 1.6, i as f64 * 1.2)).collect();
+        let (a, b) = (
+            grown.predict_many(&pts).unwrap(),
+            fresh.predict_many(&pts).unwrap(),
+        );
+        for (p, q) in a.iter().zip(&b) {
+            assert!((p.0 - q.0).abs() < 1e-10 && (p.1 - q.1).abs() < 1e-10);
         }
     }
 

@@ -1,0 +1,219 @@
+//! One drone's whole mission on a Cortex-M7: the field and the frames its two teammates
+//! sent (recorded by host-sim, `fixtures/`) are in flash; it plans every step with
+//! POMCPOW on the sparse GP, moves, images, ingests the frames, and logs its path, its
+//! quantile estimate, the instructions each planning step took and its memory profile.
+//!
+//! Lines starting with `@` are for machines (tests/firmware_qemu.rs, profile.sh);
+//! f64 values are logged with their exact bits.
+#![no_std]
+#![no_main]
+// The only `unsafe` is inside `cortex_m::singleton!` (the one static Drone); the
+// firmware's own `unsafe` lives in the library, each with its justification.
+#![deny(unsafe_code)]
+
+use qipp_core::config::{MAX_IMAGE_PIXELS, MAX_QUANTILES};
+use qipp_core::drone::{Drone, DroneSettings, PlanOutcome};
+use qipp_core::geometry::{Cell, Mask, Workspace};
+use qipp_core::ipp::{standard_normal, CellSet};
+use qipp_core::wire::{Policy, Receiver};
+use qipp_firmware_example::{self as fw, fixture, memory, Counter};
+use rand_core::RngCore;
+
+/// Longest mission this build logs a path for (budget + 1 cells).
+const MAX_PATH: usize = 64;
+
+#[cortex_m_rt::entry]
+fn main() -> ! {
+    let Some(mut cp) = cortex_m::Peripherals::take() else { defmt::panic!("peripherals taken twice") };
+    let mut counter = Counter::start(cp.SYST, &mut cp.DCB, &mut cp.DWT);
+    let (expected, measured) = counter.calibrate(1_000_000);
+    defmt::info!("@calibration loop {=u64} instructions, counter {=u64} {=str}", expected, measured, Counter::UNIT);
+    defmt::info!(
+        "mission: dataset {=str}, seed {=u64}, drone {=u8} of {=u8}, budget {=u16}, {=usize} recorded frames",
+        fixture::DATASET,
+        fixture::SEED,
+        fixture::DRONE,
+        fixture::TEAM,
+        fixture::BUDGET,
+        fixture::FRAMES
+    );
+
+    // The drone (about 360 KiB): one static, built in place at boot.
+    let Some(drone) = cortex_m::singleton!(: Drone = Drone::EMPTY) else { defmt::panic!("drone taken twice") };
+
+    let ws = Workspace::paper();
+    if (ws.raster.nx, ws.raster.ny) != (fixture::NX, fixture::NY) {
+        defmt::panic!("fixture raster {=usize} x {=usize} is not the paper's", fixture::NX, fixture::NY);
+    }
+    let mut mask = Mask::all_data(ws.raster.len());
+    for j in 0..ws.raster.ny {
+        for i in 0..ws.raster.nx {
+            if fw::field_value(i, j).is_none() {
+                mask.set_no_data(ws.raster.index(i, j), true);
+            }
+        }
+    }
+    defmt::info!("field: {=usize} of {=usize} pixels with data", mask.data_count(), mask.len());
+
+    let settings = DroneSettings { id: fixture::DRONE, budget: fixture::BUDGET, ..DroneSettings::default() };
+    let planner_seed = fw::stream(fixture::SEED, 100 + u64::from(fixture::DRONE)).next_u64();
+    if planner_seed != fixture::PLANNER_SEED {
+        defmt::panic!("planner seed {=u64:#x} differs from host-sim's {=u64:#x}", planner_seed, fixture::PLANNER_SEED);
+    }
+    let start = Cell::new(fixture::START_COL, fixture::START_ROW);
+    if let Err(e) = drone.reset(&settings, &ws, &mask, &CellSet::ALL, start, planner_seed) {
+        defmt::panic!("reset: {}", e);
+    }
+
+    // The receive path a real drone runs: unsigned frames from teammates 1..TEAM only.
+    let team = ((1u32 << fixture::TEAM) - 1) & !(1 << fixture::DRONE);
+    let mut rx = Receiver::new(None, Policy::AcceptUnsigned, team).expect_camera(ws.cam_x as u8, ws.cam_y as u8);
+    let mut frames = fw::frames().peekable();
+
+    let mut path = [Cell::new(0, 0); MAX_PATH];
+    let mut path_len = 0;
+    let mut plan_counts = [0u64; MAX_PATH];
+    let mut plans = 0;
+    let mut images: u16 = 0;
+    let mut received = 0u32;
+    loop {
+        // Image the current cell, then take in whatever arrived since the last image.
+        let cell = drone.cell();
+        if path_len < MAX_PATH {
+            path[path_len] = cell;
+            path_len += 1;
+        }
+        let mut pixels = [f64::NAN; MAX_IMAGE_PIXELS];
+        let n = camera(&ws, cell, drone.step(), &mut pixels);
+        if let Err(e) = drone.observe(&pixels[..n]) {
+            defmt::panic!("observe: {}", e);
+        }
+        images += 1;
+        while let Some(&(tag, bytes)) = frames.peek() {
+            if tag > images {
+                break;
+            }
+            frames.next();
+            match rx.receive(bytes) {
+                Ok(frame) => match drone.receive(&frame) {
+                    Ok(_) => received += 1,
+                    Err(e) => defmt::panic!("receive: {}", e),
+                },
+                Err(e) => defmt::panic!("frame tagged {=u16} rejected: {}", tag, e),
+            }
+        }
+        if drone.budget_left() == 0 {
+            break;
+        }
+
+        let t0 = counter.read();
+        let outcome: Result<PlanOutcome, _> = drone.plan();
+        let spent = counter.read() - t0;
+        let plan = match outcome {
+            Ok(p) => p,
+            Err(e) => defmt::panic!("plan: {}", e),
+        };
+        if plans < MAX_PATH {
+            plan_counts[plans] = spent;
+        }
+        defmt::info!(
+            "@step {=u16}: cell ({=u8}, {=u8}) -> ({=u8}, {=u8}), plan {=u64} {=str}, q {=f64} bits {=u64:#018x}, tree_full {=bool}, queries {=u32}, steps {=u32}, nodes a{=usize} o{=usize} p{=usize}",
+            drone.step(),
+            cell.col,
+            cell.row,
+            plan.next.col,
+            plan.next.row,
+            spent,
+            Counter::UNIT,
+            plan.q,
+            plan.q.to_bits(),
+            plan.tree_full,
+            plan.queries,
+            plan.steps,
+            plan.action_nodes,
+            plan.obs_nodes,
+            plan.particles
+        );
+        plans += 1;
+        if let Err(e) = drone.move_to(plan.next) {
+            defmt::panic!("move: {}", e);
+        }
+    }
+    if frames.next().is_some() {
+        defmt::panic!("frames left over after the last image");
+    }
+
+    let mut est = [0.0; MAX_QUANTILES];
+    let q = match drone.estimate(&mut est) {
+        Ok(q) => q,
+        Err(e) => defmt::panic!("estimate: {}", e),
+    };
+
+    // Results, for the host test.
+    defmt::info!("@frames received {=u32}, rx dropped {=u32}", received, rx.counters().dropped());
+    for (k, c) in path[..path_len].iter().enumerate() {
+        defmt::info!("@path {=usize} ({=u8}, {=u8})", k, c.col, c.row);
+    }
+    for (k, (p, v)) in settings.quantiles.as_slice().iter().zip(&est[..q]).enumerate() {
+        defmt::info!("@estimate {=usize} p {=f64} value {=f64} bits {=u64:#018x}", k, *p, *v, v.to_bits());
+    }
+
+    // Timing.
+    let counts = &mut plan_counts[..plans.min(MAX_PATH)];
+    counts.sort_unstable();
+    let median = match counts.len() {
+        0 => 0,
+        n if n % 2 == 1 => counts[n / 2],
+        n => (counts[n / 2 - 1] + counts[n / 2]) / 2,
+    };
+    let max = counts.last().copied().unwrap_or(0);
+    let total: u64 = counts.iter().sum();
+    defmt::info!(
+        "@timing plans {=usize} median {=u64} max {=u64} total {=u64} {=str}",
+        counts.len(),
+        median,
+        max,
+        total,
+        Counter::UNIT
+    );
+
+    // Memory.
+    let s = memory::sections();
+    let stack = memory::stack_use();
+    defmt::info!(
+        "@memory flash {=u32} (vectors {=u32} text {=u32} rodata {=u32} data-image {=u32}), static-ram {=u32} (data {=u32} bss {=u32} uninit {=u32}), stack-peak {=u32} of {=u32} reserved, drone {=usize}",
+        s.flash(),
+        s.vectors,
+        s.text,
+        s.rodata,
+        s.data,
+        s.static_ram(),
+        s.data,
+        s.bss,
+        s.uninit,
+        stack.peak,
+        stack.reserved,
+        core::mem::size_of::<Drone>()
+    );
+    if stack.reached_bottom {
+        defmt::panic!("the stack reached the statics: overflow");
+    }
+    defmt::info!("@done");
+    fw::exit()
+}
+
+/// The drone's own image over `cell` at its step `step`, as host-sim's `camera_image`
+/// computes it: the field plus `NOISE_SD` times a standard normal from the image's own
+/// stream, drawn for data pixels only; NaN for no-data. Returns the pixel count.
+fn camera(ws: &Workspace, cell: Cell, step: u16, out: &mut [f64; MAX_IMAGE_PIXELS]) -> usize {
+    let mut noise = fw::stream(fixture::SEED, fw::image_stream(fixture::DRONE, step));
+    let mut n = 0;
+    for ((i, j), px) in ws.footprint(cell).zip(out.iter_mut()) {
+        *px = match fw::field_value(i, j) {
+            Some(v) => v + fixture::NOISE_SD * standard_normal(&mut noise),
+            None => f64::NAN,
+        };
+        n += 1;
+    }
+    n
+}
