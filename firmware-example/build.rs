@@ -83,8 +83,9 @@ fn fixture_source(dir: &Path) -> String {
         ("field_scale", "u16", "A field code `c` is the value `c / field_scale`; `0xFFFF` is no-data."),
         ("frames", "usize", "Number of recorded frames."),
     ] {
+        let name = if k == "frames" { "FRAME_COUNT".to_string() } else { k.to_uppercase() };
         let _ = writeln!(s, "/// {doc}");
-        let _ = writeln!(s, "pub const {}: {ty} = {};", k.to_uppercase(), int(k));
+        let _ = writeln!(s, "pub const {name}: {ty} = {};", int(k));
     }
     let _ = writeln!(s, "/// Camera noise standard deviation (exact bits).");
     let _ = writeln!(s, "pub const NOISE_SD: f64 = f64::from_bits({:#018x});", int("noise_sd_bits"));

@@ -183,7 +183,10 @@ impl Drone {
                 features_x: 0,
                 features_y: 0,
             },
-            objective: ObjectiveSettings { variance_weight: 0.0, stride: 5 },
+            objective: ObjectiveSettings {
+                variance_weight: 0.0,
+                stride: 5,
+            },
             planner: PomcpowSettings::DEFAULT,
             discount: 0.8,
             imagine: Imagine::Sample,
@@ -191,7 +194,12 @@ impl Drone {
             quantiles: QuantileSet::EMPTY,
         },
         ws: Workspace {
-            raster: crate::geometry::Raster { width_m: 1.0, height_m: 1.0, nx: 1, ny: 1 },
+            raster: crate::geometry::Raster {
+                width_m: 1.0,
+                height_m: 1.0,
+                nx: 1,
+                ny: 1,
+            },
             cols: 1,
             rows: 1,
             cam_x: 1,
@@ -226,9 +234,19 @@ impl Drone {
         if !ws.contains(start) || !allowed.contains(start) {
             return Err(DroneError::BadStart);
         }
-        settings.planner.validate().map_err(|b| DroneError::Search(SearchError::BadSettings(b)))?;
-        self.gp.reset(settings.gp, ws.raster.width_m, ws.raster.height_m)?;
-        self.objective.reset(&ws.raster, mask, settings.objective.stride, &self.gp, &settings.quantiles)?;
+        settings
+            .planner
+            .validate()
+            .map_err(|b| DroneError::Search(SearchError::BadSettings(b)))?;
+        self.gp
+            .reset(settings.gp, ws.raster.width_m, ws.raster.height_m)?;
+        self.objective.reset(
+            &ws.raster,
+            mask,
+            settings.objective.stride,
+            &self.gp,
+            &settings.quantiles,
+        )?;
         self.problem.configure(
             ws,
             allowed,
@@ -320,9 +338,22 @@ impl Drone {
         }
         let mut points = [(0.0, 0.0, f64::NAN); MAX_IMAGE_PIXELS];
         let raster = self.ws.raster;
-        for (((i, j), v), p) in self.ws.footprint(frame.cell).zip(frame.values()).zip(points.iter_mut()) {
+        for (((i, j), v), p) in self
+            .ws
+            .footprint(frame.cell)
+            .zip(frame.values())
+            .zip(points.iter_mut())
+        {
             let masked = self.mask.is_no_data(raster.index(i, j));
-            *p = (raster.x_m(i), raster.y_m(j), if masked { f64::NAN } else { v.unwrap_or(f64::NAN) });
+            *p = (
+                raster.x_m(i),
+                raster.y_m(j),
+                if masked {
+                    f64::NAN
+                } else {
+                    v.unwrap_or(f64::NAN)
+                },
+            );
         }
         let n = self.gp.absorb_points(&points[..self.ws.image_pixels()])?;
         self.images += 1;
@@ -338,10 +369,16 @@ impl Drone {
         self.refresh_base()?;
         let depth = self.settings.planner.max_depth;
         self.problem.prepare(self.cell, depth)?;
-        let root = self.problem.root_state(self.cell, self.budget_left, &self.objective);
+        let root = self
+            .problem
+            .root_state(self.cell, self.budget_left, &self.objective);
         let mut planner = Pomcpow::new(self.settings.planner, &mut self.tree)?;
-        let mut view =
-            IppView { problem: &mut self.problem, gp: &self.gp, mask: &self.mask, objective: &mut self.objective };
+        let mut view = IppView {
+            problem: &mut self.problem,
+            gp: &self.gp,
+            mask: &self.mask,
+            objective: &mut self.objective,
+        };
         let rng = self.rng.as_mut().ok_or(DroneError::NotReset)?;
         let plan = planner.plan(&mut view, &[root], rng)?;
         Ok(PlanOutcome {
@@ -362,7 +399,10 @@ impl Drone {
         if self.budget_left == 0 {
             return Err(DroneError::BudgetSpent);
         }
-        if next.manhattan(self.cell) != 1 || !self.ws.contains(next) || !self.problem.allowed().contains(next) {
+        if next.manhattan(self.cell) != 1
+            || !self.ws.contains(next)
+            || !self.problem.allowed().contains(next)
+        {
             return Err(DroneError::BadMove);
         }
         self.cell = next;

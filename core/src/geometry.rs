@@ -290,7 +290,10 @@ impl core::fmt::Debug for Mask {
 
 impl Mask {
     /// A mask of no pixels.
-    pub const EMPTY: Self = Self { words: [0; MASK_WORDS], len: 0 };
+    pub const EMPTY: Self = Self {
+        words: [0; MASK_WORDS],
+        len: 0,
+    };
 
     /// A mask of `len` pixels, all with data (`len` capped at the capacity).
     pub fn all_data(len: usize) -> Self {

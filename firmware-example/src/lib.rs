@@ -119,6 +119,9 @@ impl Counter {
         {
             syst.enable_interrupt();
             syst.enable_counter();
+            // The cleared counter reads 0 until its first reload (which raises no
+            // exception): wait for it, so that counts only ever grow.
+            while SYST::get_current() == 0 {}
         }
         #[cfg(feature = "hw")]
         {
@@ -204,9 +207,8 @@ pub mod memory {
     /// What `cortex-m-rt` paints the stack with at reset (its `paint-stack` feature).
     pub const STACK_PAINT: u32 = 0xCCCC_CCCC;
 
-    // Section bounds from cortex-m-rt's link.x. Only their addresses are used; the
-    // symbols are never read through.
-    #[allow(unsafe_code)]
+    // Section bounds from cortex-m-rt's link.x. Only their addresses are taken (a
+    // safe operation); the symbols are never read through.
     extern "C" {
         static __vector_table: u32;
         static __stext: u32;
@@ -260,21 +262,15 @@ pub mod memory {
     }
 
     /// The linker's section sizes.
-    #[allow(unsafe_code)]
     pub fn sections() -> Sections {
-        // SAFETY: only the addresses of the linker symbols are taken (never a read
-        // through them); taking the address of an extern static is an `unsafe`
-        // operation in this edition.
-        unsafe {
-            Sections {
-                vectors: addr!(__stext) - addr!(__vector_table),
-                text: addr!(__etext) - addr!(__stext),
-                rodata: addr!(__erodata) - addr!(__srodata),
-                data: addr!(__edata) - addr!(__sdata),
-                bss: addr!(__ebss) - addr!(__sbss),
-                uninit: addr!(__euninit) - addr!(__suninit),
-                stack_reserved: addr!(_stack_start) - addr!(_stack_end),
-            }
+        Sections {
+            vectors: addr!(__stext) - addr!(__vector_table),
+            text: addr!(__etext) - addr!(__stext),
+            rodata: addr!(__erodata) - addr!(__srodata),
+            data: addr!(__edata) - addr!(__sdata),
+            bss: addr!(__ebss) - addr!(__sbss),
+            uninit: addr!(__euninit) - addr!(__suninit),
+            stack_reserved: addr!(_stack_start) - addr!(_stack_end),
         }
     }
 
@@ -293,8 +289,7 @@ pub mod memory {
     /// Scans the painted stack from its bottom for the first word that lost its paint.
     #[allow(unsafe_code)]
     pub fn stack_use() -> StackUse {
-        // SAFETY: addresses only, as in `sections`.
-        let (top, bottom) = unsafe { (addr!(_stack_start), addr!(_stack_end)) };
+        let (top, bottom) = (addr!(_stack_start), addr!(_stack_end));
         let sp = cortex_m::register::msp::read();
         let mut a = bottom;
         while a < sp {

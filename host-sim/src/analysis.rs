@@ -149,8 +149,10 @@ pub fn compare(rows: &[Row]) -> Vec<Comparison> {
                         e.1 = Some(r.rmse);
                     }
                 }
-                let (xa, xb): (Vec<f64>, Vec<f64>) =
-                    by_pair.values().filter_map(|&(x, y)| Some((x?, y?))).unzip();
+                let (xa, xb): (Vec<f64>, Vec<f64>) = by_pair
+                    .values()
+                    .filter_map(|&(x, y)| Some((x?, y?)))
+                    .unzip();
                 let (n, statistic, p) = match lower_error_test(&xa, &xb) {
                     Ok(w) => (w.n, w.statistic, w.p_value),
                     Err(_) => (0, f64::NAN, f64::NAN),
@@ -179,7 +181,11 @@ pub fn stats_csv(cs: &[Comparison]) -> String {
     let mut s = String::from(
         "experiment,robots,a,b,n,statistic,p_value,stars,pairs,median_a,median_b,q3_a,q3_b,max_a,max_b\n",
     );
-    let f = |b: &Option<BoxStats>, which: fn(&BoxStats) -> f64| b.as_ref().map(which).map_or(String::new(), |v| format!("{v:.6}"));
+    let f = |b: &Option<BoxStats>, which: fn(&BoxStats) -> f64| {
+        b.as_ref()
+            .map(which)
+            .map_or(String::new(), |v| format!("{v:.6}"))
+    };
     for c in cs {
         let _ = writeln!(
             s,
@@ -189,8 +195,16 @@ pub fn stats_csv(cs: &[Comparison]) -> String {
             c.a,
             c.b,
             c.n,
-            if c.statistic.is_nan() { String::new() } else { c.statistic.to_string() },
-            if c.p_value.is_nan() { String::new() } else { format!("{:.6e}", c.p_value) },
+            if c.statistic.is_nan() {
+                String::new()
+            } else {
+                c.statistic.to_string()
+            },
+            if c.p_value.is_nan() {
+                String::new()
+            } else {
+                format!("{:.6e}", c.p_value)
+            },
             c.stars,
             c.pairs,
             f(&c.box_a, |b| b.median),
@@ -204,8 +218,15 @@ pub fn stats_csv(cs: &[Comparison]) -> String {
     s
 }
 
-fn find<'a>(cs: &'a [Comparison], exp: &str, robots: &str, a: &str, b: &str) -> Option<&'a Comparison> {
-    cs.iter().find(|c| c.experiment == exp && c.robots == robots && c.a == a && c.b == b)
+fn find<'a>(
+    cs: &'a [Comparison],
+    exp: &str,
+    robots: &str,
+    a: &str,
+    b: &str,
+) -> Option<&'a Comparison> {
+    cs.iter()
+        .find(|c| c.experiment == exp && c.robots == robots && c.a == a && c.b == b)
 }
 
 /// Figures written, as (file stem relative to the study folder, caption).
@@ -237,7 +258,11 @@ pub fn figures(
             }
         }
         if g.experiment == "spread" || g.experiment == "budget" {
-            cats.sort_by(|x, y| x.parse::<f64>().unwrap_or(0.0).total_cmp(&y.parse::<f64>().unwrap_or(0.0)));
+            cats.sort_by(|x, y| {
+                x.parse::<f64>()
+                    .unwrap_or(0.0)
+                    .total_cmp(&y.parse::<f64>().unwrap_or(0.0))
+            });
         }
         let label = match g.experiment {
             "spread" => "initial location spread (alpha)",
@@ -247,7 +272,10 @@ pub fn figures(
         };
         let stem = g.name.replace('/', "-");
         // Aggregated.
-        let mut spec = BoxPlotSpec::new(format!("RMSE vs {label} ({}, N in {:?})", g.name, g.aggregate), label);
+        let mut spec = BoxPlotSpec::new(
+            format!("RMSE vs {label} ({}, N in {:?})", g.name, g.aggregate),
+            label,
+        );
         spec.categories = cats.clone();
         spec.data = rs
             .iter()
@@ -260,9 +288,13 @@ pub fn figures(
             .map(|c| (c.a.clone(), c.b.clone(), None, c.stars.to_string()))
             .collect();
         box_plot(&dir.join(format!("{stem}-all")), &spec).map_err(fig_err)?;
-        figs.push((format!("figures/{stem}-all"), format!("{}: all team sizes {:?} pooled", g.name, g.aggregate)));
+        figs.push((
+            format!("figures/{stem}-all"),
+            format!("{}: all team sizes {:?} pooled", g.name, g.aggregate),
+        ));
         // By team size.
-        let mut spec = BoxPlotSpec::new(format!("RMSE vs {label} by team size ({})", g.name), label);
+        let mut spec =
+            BoxPlotSpec::new(format!("RMSE vs {label} by team size ({})", g.name), label);
         spec.categories = cats.clone();
         let mut sizes: Vec<usize> = g.sizes.to_vec();
         if g.experiment == "comm" || g.experiment == "budget-type" {
@@ -273,25 +305,74 @@ pub fn figures(
         spec.data = rs
             .iter()
             .filter(|r| sizes.contains(&r.key.robots))
-            .map(|r| ((g.setting)(&r.key), Some(format!("N={}", r.key.robots)), r.rmse))
+            .map(|r| {
+                (
+                    (g.setting)(&r.key),
+                    Some(format!("N={}", r.key.robots)),
+                    r.rmse,
+                )
+            })
             .collect();
         spec.brackets = cs
             .iter()
-            .filter(|c| c.experiment == g.name && c.robots != "all" && bracket_pair(&g, &c.a, &c.b) && c.p_value <= 0.05)
-            .map(|c| (c.a.clone(), c.b.clone(), Some(format!("N={}", c.robots)), c.stars.to_string()))
+            .filter(|c| {
+                c.experiment == g.name
+                    && c.robots != "all"
+                    && bracket_pair(&g, &c.a, &c.b)
+                    && c.p_value <= 0.05
+            })
+            .map(|c| {
+                (
+                    c.a.clone(),
+                    c.b.clone(),
+                    Some(format!("N={}", c.robots)),
+                    c.stars.to_string(),
+                )
+            })
             .take(12)
             .collect();
         box_plot(&dir.join(format!("{stem}-by-n")), &spec).map_err(fig_err)?;
-        figs.push((format!("figures/{stem}-by-n"), format!("{}: by team size (significant brackets only)", g.name)));
+        figs.push((
+            format!("figures/{stem}-by-n"),
+            format!("{}: by team size (significant brackets only)", g.name),
+        ));
     }
     // Example paths: the first dataset, quantile set and seed of the study.
     if let Some(first) = rows.first() {
         let base = &first.key;
         let examples = [
-            ("paths-budget-10", 4, 10, "stochastic", "0.66", "4 robots, B_T = 10, stochastic"),
-            ("paths-budget-30", 4, 30, "stochastic", "0.66", "4 robots, B_T = 30, stochastic"),
-            ("paths-partitioned", 8, 15, "partitioned", "1", "8 robots, partitioned"),
-            ("paths-none", 8, 15, "none", "0.66", "8 robots, no communication"),
+            (
+                "paths-budget-10",
+                4,
+                10,
+                "stochastic",
+                "0.66",
+                "4 robots, B_T = 10, stochastic",
+            ),
+            (
+                "paths-budget-30",
+                4,
+                30,
+                "stochastic",
+                "0.66",
+                "4 robots, B_T = 30, stochastic",
+            ),
+            (
+                "paths-partitioned",
+                8,
+                15,
+                "partitioned",
+                "1",
+                "8 robots, partitioned",
+            ),
+            (
+                "paths-none",
+                8,
+                15,
+                "none",
+                "0.66",
+                "8 robots, no communication",
+            ),
         ];
         for (stem, n, b, comm, spread, title) in examples {
             let key = Key {
@@ -303,12 +384,18 @@ pub fn figures(
                 seed: 0,
                 ..base.clone()
             };
-            let Some(field) = fields.get(&key.dataset) else { continue };
+            let Some(field) = fields.get(&key.dataset) else {
+                continue;
+            };
             let ws = crate::cli::paper_workspace();
             let cfg = mission_config(&key, planner)?;
-            let res = crate::mission::run_mission(field, &ws, &cfg).map_err(|e| CliError(e.to_string()))?;
+            let res = crate::mission::run_mission(field, &ws, &cfg)
+                .map_err(|e| CliError(e.to_string()))?;
             let mut spec = PathPlotSpec::new(
-                format!("{title} ({}, {}, seed 0, RMSE {:.4})", key.dataset, key.quantiles, res.rmse),
+                format!(
+                    "{title} ({}, {}, seed 0, RMSE {:.4})",
+                    key.dataset, key.quantiles, res.rmse
+                ),
                 field.nx,
                 field.ny,
                 field.values.clone(),
@@ -317,7 +404,12 @@ pub fn figures(
             spec.paths = res
                 .robots
                 .iter()
-                .map(|r| r.path.iter().map(|&[c, rr]| ws.cell_centre_m(qipp_core::geometry::Cell::new(c, rr))).collect())
+                .map(|r| {
+                    r.path
+                        .iter()
+                        .map(|&[c, rr]| ws.cell_centre_m(qipp_core::geometry::Cell::new(c, rr)))
+                        .collect()
+                })
                 .collect();
             spec.regions = res.regions.as_ref().map(|ids| RegionGrid {
                 cols: ws.cols,
@@ -336,14 +428,20 @@ fn bracket_pair(g: &Group, a: &str, b: &str) -> bool {
     match g.experiment {
         "spread" => !(a == "0" && b == "1"),
         "budget" => !(a == "10" && b == "30"),
-        "comm" => matches!((a, b), ("none", "stochastic") | ("stochastic", "full") | ("none", "partitioned")),
+        "comm" => matches!(
+            (a, b),
+            ("none", "stochastic") | ("stochastic", "full") | ("none", "partitioned")
+        ),
         _ => true,
     }
 }
 
 fn fmt_p(c: Option<&Comparison>) -> String {
     match c {
-        Some(c) if !c.p_value.is_nan() => format!("T = {}, p = {:.2e} ({}), n = {}", c.statistic, c.p_value, c.stars, c.n),
+        Some(c) if !c.p_value.is_nan() => format!(
+            "T = {}, p = {:.2e} ({}), n = {}",
+            c.statistic, c.p_value, c.stars, c.n
+        ),
         Some(c) => format!("no test (n = {})", c.pairs),
         None => "not run".into(),
     }
@@ -361,8 +459,18 @@ fn sig(c: Option<&Comparison>) -> bool {
 /// report.md text.
 pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &PlannerArgs) -> String {
     let mut s = String::new();
-    let datasets: Vec<String> = rows.iter().map(|r| r.key.dataset.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
-    let qsets: Vec<String> = rows.iter().map(|r| r.key.quantiles.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+    let datasets: Vec<String> = rows
+        .iter()
+        .map(|r| r.key.dataset.clone())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    let qsets: Vec<String> = rows
+        .iter()
+        .map(|r| r.key.quantiles.clone())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
     let seeds = rows.iter().map(|r| r.key.seed + 1).max().unwrap_or(0);
     let _ = writeln!(s, "# qipp study report\n");
     let _ = writeln!(s, "## Settings\n");
@@ -371,7 +479,10 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
     let _ = writeln!(s, "| quantile sets | {} |", qsets.join("; "));
     let _ = writeln!(s, "| seeds per setting | {seeds} |");
     let _ = writeln!(s, "| runs (rows) | {} |", rows.len());
-    let _ = writeln!(s, "| workspace | 80 m x 60 m, 25 x 25 cells, 5 x 5 px images, 125 x 125 raster |");
+    let _ = writeln!(
+        s,
+        "| workspace | 80 m x 60 m, 25 x 25 cells, 5 x 5 px images, 125 x 125 raster |"
+    );
     let _ = writeln!(
         s,
         "| planner | POMCPOW, {} queries, depth {}, discount {}, objective stride {}, c = {}, imagine {} |",
@@ -386,21 +497,38 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
     let _ = writeln!(s, "| tests | one-sided Wilcoxon signed-rank, H1: error under b < error under a, pairs share every other column |\n");
 
     let _ = writeln!(s, "## Findings of the paper, one by one\n");
-    let _ = writeln!(s, "| # | paper's finding | our statistics | reproduced? |\n| --- | --- | --- | --- |");
+    let _ = writeln!(
+        s,
+        "| # | paper's finding | our statistics | reproduced? |\n| --- | --- | --- | --- |"
+    );
     // F1
     let med = |exp: &str, comm: &str, spread: &str, n: Option<usize>| {
-        stat_of(rows, |r| r.experiment == exp && r.key.comm == comm && r.key.spread == spread && n.is_none_or(|n| r.key.robots == n)).map(|b| b.median)
+        stat_of(rows, |r| {
+            r.experiment == exp
+                && r.key.comm == comm
+                && r.key.spread == spread
+                && n.is_none_or(|n| r.key.robots == n)
+        })
+        .map(|b| b.median)
     };
-    let meds: Vec<Option<f64>> = ["0", "0.33", "0.66", "1"].iter().map(|a| med("spread", "none", a, None)).collect();
+    let meds: Vec<Option<f64>> = ["0", "0.33", "0.66", "1"]
+        .iter()
+        .map(|a| med("spread", "none", a, None))
+        .collect();
     let f1_all = find(cs, "spread/none", "all", "0.33", "0.66");
     let f1_2 = find(cs, "spread/none", "2", "0.33", "0.66");
     let f1_4 = find(cs, "spread/none", "4", "0.33", "0.66");
-    let monotone = meds.windows(2).all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b <= a));
+    let monotone = meds
+        .windows(2)
+        .all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b <= a));
     let diminishing = match (meds[1], meds[2], meds[3]) {
         (Some(a), Some(b), Some(c)) => (b - c) < (a - b),
         _ => false,
     };
-    let hits = [monotone, diminishing, sig(f1_all), sig(f1_2), sig(f1_4)].iter().filter(|x| **x).count();
+    let hits = [monotone, diminishing, sig(f1_all), sig(f1_2), sig(f1_4)]
+        .iter()
+        .filter(|x| **x)
+        .count();
     let _ = writeln!(
         s,
         "| 1 | Error falls as alpha grows, with diminishing returns; without communication the drop from alpha 0.33 to 0.66 is significant (T = 266, p <= 0.001), also within N = 2 and 4 | medians (none) by alpha 0/0.33/0.66/1: {}; monotone: {monotone}; diminishing: {diminishing}; 0.33 vs 0.66 all N: {}; N = 2: {}; N = 4: {} | {} |",
@@ -415,7 +543,9 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
         .iter()
         .map(|&n| Some(med("spread", "none", "0", Some(n))? - med("spread", "none", "1", Some(n))?))
         .collect();
-    let growing = effect.windows(2).all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b >= a));
+    let growing = effect
+        .windows(2)
+        .all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b >= a));
     let _ = writeln!(
         s,
         "| 2 | The larger the team, the more alpha matters without communication | median(alpha 0) - median(alpha 1), none, N = 2/4/8: {}; grows with N: {growing} | {} |",
@@ -423,16 +553,27 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
         if growing { "yes" } else if effect.last().copied().flatten() > effect.first().copied().flatten() { "partly (N = 8 > N = 2)" } else { "no" }
     );
     // F3
-    let bmed = |n: usize, b: u16| stat_of(rows, |r| r.experiment == "budget" && r.key.robots == n && r.key.budget == b);
-    let by_n: Vec<Option<f64>> = [1usize, 2, 4, 8].iter().map(|&n| bmed(n, 15).map(|b| b.median)).collect();
-    let more_robots = by_n.windows(2).all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b <= a));
+    let bmed = |n: usize, b: u16| {
+        stat_of(rows, |r| {
+            r.experiment == "budget" && r.key.robots == n && r.key.budget == b
+        })
+    };
+    let by_n: Vec<Option<f64>> = [1usize, 2, 4, 8]
+        .iter()
+        .map(|&n| bmed(n, 15).map(|b| b.median))
+        .collect();
+    let more_robots = by_n
+        .windows(2)
+        .all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b <= a));
     let bmax = |b: u16| stat_of(rows, |r| r.experiment == "budget" && r.key.budget == b);
     let (b10, b30) = (bmax(10), bmax(30));
     let max_drop = match (&b10, &b30) {
         (Some(a), Some(b)) => (a.max - b.max, a.median - b.median),
         _ => (f64::NAN, f64::NAN),
     };
-    let f3_hits = usize::from(more_robots) + usize::from(max_drop.0 > 0.0) + usize::from(max_drop.0 > max_drop.1);
+    let f3_hits = usize::from(more_robots)
+        + usize::from(max_drop.0 > 0.0)
+        + usize::from(max_drop.0 > max_drop.1);
     let _ = writeln!(
         s,
         "| 3 | More robots lowers error; a larger B_T mostly helps through lower maximum error | median at B_T = 15 for N = 1/2/4/8: {}; falls with N: {more_robots}; B_T 10 -> 30: max falls by {:.4}, median by {:.4}; 10 vs 30: {} | {} |",
@@ -448,7 +589,9 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
         (Some(a), Some(b)) => (a.median - b.median).abs() <= 0.25 * b.median.max(1e-12),
         _ => false,
     });
-    let shared8 = stat_of(rows, |r| r.experiment == "budget-type" && r.key.budget_type == "shared" && r.key.robots == 8);
+    let shared8 = stat_of(rows, |r| {
+        r.experiment == "budget-type" && r.key.budget_type == "shared" && r.key.robots == 8
+    });
     let single = stat_of(rows, |r| r.experiment == "budget-type" && r.key.robots == 1);
     let max_lower = matches!((&shared8, &single), (Some(a), Some(b)) if a.max < b.max);
     let _ = writeln!(
@@ -462,18 +605,30 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
         verdict(usize::from(similar) + usize::from(max_lower), 2)
     );
     // F5
-    let cq = |comm: &str, n: usize| stat_of(rows, |r| r.experiment == "comm" && r.key.comm == comm && r.key.robots == n);
+    let cq = |comm: &str, n: usize| {
+        stat_of(rows, |r| {
+            r.experiment == "comm" && r.key.comm == comm && r.key.robots == n
+        })
+    };
     let mut gaps = Vec::new();
     let mut lower_q3 = 0;
     for n in [2usize, 4, 8] {
-        if let (Some(none), Some(st), Some(full)) = (cq("none", n), cq("stochastic", n), cq("full", n)) {
-            gaps.push((n, none.q3 - st.q3.min(full.q3), none.max - st.max.min(full.max)));
+        if let (Some(none), Some(st), Some(full)) =
+            (cq("none", n), cq("stochastic", n), cq("full", n))
+        {
+            gaps.push((
+                n,
+                none.q3 - st.q3.min(full.q3),
+                none.max - st.max.min(full.max),
+            ));
             if st.q3 <= none.q3 || full.q3 <= none.q3 {
                 lower_q3 += 1;
             }
         }
     }
-    let most_for_8 = gaps.last().is_some_and(|g| g.0 == 8 && gaps.iter().all(|h| h.1 <= g.1));
+    let most_for_8 = gaps
+        .last()
+        .is_some_and(|g| g.0 == 8 && gaps.iter().all(|h| h.1 <= g.1));
     let part_ok = [("partitioned", "stochastic"), ("partitioned", "full")]
         .iter()
         .all(|(a, b)| find(cs, "comm", "all", a, b).is_some_and(|c| c.p_value > 0.05));
@@ -489,7 +644,10 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
     let _ = writeln!(s, "\n'yes' = every part of the finding holds here, 'partly' = some, 'no' = none. Stars: *** p <= 1e-3, ** p <= 1e-2, * p <= 5e-2, ns otherwise.\n");
     let _ = writeln!(s, "## Figures\n");
     for (stem, caption) in figs {
-        let _ = writeln!(s, "### {caption}\n\n![{caption}]({stem}.png)\n\n([SVG]({stem}.svg))\n");
+        let _ = writeln!(
+            s,
+            "### {caption}\n\n![{caption}]({stem}.png)\n\n([SVG]({stem}.svg))\n"
+        );
     }
     let _ = writeln!(s, "## Median RMSE by setting\n");
     let _ = writeln!(s, "| experiment | setting | N | runs | median | Q3 | max |\n| --- | --- | --- | --- | --- | --- | --- |");
@@ -501,14 +659,24 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
             "budget-type" => r.key.budget_type.clone(),
             _ => r.key.comm.clone(),
         };
-        table.entry((r.experiment.clone(), setting, r.key.robots)).or_default().push(r.rmse);
+        table
+            .entry((r.experiment.clone(), setting, r.key.robots))
+            .or_default()
+            .push(r.rmse);
     }
     for ((e, setting, n), v) in &table {
         if let Some(b) = box_stats(v) {
-            let _ = writeln!(s, "| {e} | {setting} | {n} | {} | {:.4} | {:.4} | {:.4} |", b.n, b.median, b.q3, b.max);
+            let _ = writeln!(
+                s,
+                "| {e} | {setting} | {n} | {} | {:.4} | {:.4} | {:.4} |",
+                b.n, b.median, b.q3, b.max
+            );
         }
     }
-    let _ = writeln!(s, "\nAll comparisons are in `stats.csv`; every run is in `runs.csv`.");
+    let _ = writeln!(
+        s,
+        "\nAll comparisons are in `stats.csv`; every run is in `runs.csv`."
+    );
     let _ = median(&[]);
     s
 }
@@ -524,7 +692,10 @@ fn verdict(hits: usize, of: usize) -> &'static str {
 }
 
 fn fmt_meds(v: &[Option<f64>]) -> String {
-    v.iter().map(|m| m.map_or("-".into(), |m| format!("{m:.4}"))).collect::<Vec<_>>().join(" / ")
+    v.iter()
+        .map(|m| m.map_or("-".into(), |m| format!("{m:.4}")))
+        .collect::<Vec<_>>()
+        .join(" / ")
 }
 
 /// Groups rows by experiment (for tests).

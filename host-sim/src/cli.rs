@@ -70,7 +70,10 @@ enum Command {
 pub fn parse_pair<T: std::str::FromStr>(s: &str, what: &str) -> CliResult<(T, T)> {
     let bad = || CliError(format!("--{what} '{s}': want WxH, e.g. 80x60"));
     let (a, b) = s.split_once('x').ok_or_else(bad)?;
-    Ok((a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?))
+    Ok((
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    ))
 }
 
 /// The GP's settings as flags.
@@ -164,12 +167,21 @@ impl DatasetArgs {
         Ok(LoadOptions {
             band: self.band,
             channel: match &self.channel {
-                Some(c) => Some(c.parse().map_err(|e: dataset::DatasetError| CliError(e.to_string()))?),
+                Some(c) => Some(
+                    c.parse()
+                        .map_err(|e: dataset::DatasetError| CliError(e.to_string()))?,
+                ),
                 None => None,
             },
             nodata: self.nodata,
-            fit: self.fit.parse().map_err(|e: dataset::DatasetError| CliError(e.to_string()))?,
-            normalise: self.normalise.parse().map_err(|e: dataset::DatasetError| CliError(e.to_string()))?,
+            fit: self
+                .fit
+                .parse()
+                .map_err(|e: dataset::DatasetError| CliError(e.to_string()))?,
+            normalise: self
+                .normalise
+                .parse()
+                .map_err(|e: dataset::DatasetError| CliError(e.to_string()))?,
         })
     }
 }
@@ -205,7 +217,11 @@ pub struct PlannerArgs {
 impl PlannerArgs {
     /// Drone settings for quantile set `q`.
     pub fn drone(&self, q: QuantileSet) -> CliResult<DroneSettings> {
-        let planner = PomcpowSettings { tree_queries: self.queries, max_depth: self.depth, ..PomcpowSettings::DEFAULT };
+        let planner = PomcpowSettings {
+            tree_queries: self.queries,
+            max_depth: self.depth,
+            ..PomcpowSettings::DEFAULT
+        };
         planner.validate().map_err(|b| {
             CliError(format!(
                 "planner setting out of range ({b:?}): --queries must be >= 1, --depth 1..={}",
@@ -216,21 +232,34 @@ impl PlannerArgs {
             return err(format!("--discount {} must be in [0, 1]", self.discount));
         }
         if !(self.variance_weight.is_finite() && self.variance_weight >= 0.0) {
-            return err(format!("--variance-weight {} must be finite and >= 0", self.variance_weight));
+            return err(format!(
+                "--variance-weight {} must be finite and >= 0",
+                self.variance_weight
+            ));
         }
         if self.stride == 0 {
             return err("--stride must be >= 1");
         }
         if !(self.sensor_noise.is_finite() && self.sensor_noise >= 0.0) {
-            return err(format!("--sensor-noise {} must be finite and >= 0", self.sensor_noise));
+            return err(format!(
+                "--sensor-noise {} must be finite and >= 0",
+                self.sensor_noise
+            ));
         }
         Ok(DroneSettings {
             id: 0,
             gp: self.gp.settings()?,
-            objective: ObjectiveSettings { variance_weight: self.variance_weight, stride: self.stride },
+            objective: ObjectiveSettings {
+                variance_weight: self.variance_weight,
+                stride: self.stride,
+            },
             planner,
             discount: self.discount,
-            imagine: if self.imagine == "mean" { Imagine::Mean } else { Imagine::Sample },
+            imagine: if self.imagine == "mean" {
+                Imagine::Mean
+            } else {
+                Imagine::Sample
+            },
             budget: 0,
             quantiles: q,
         })
@@ -271,7 +300,11 @@ pub fn quantiles_name(q: &QuantileSet) -> String {
     } else if *q == QuantileSet::extrema() {
         "extrema".into()
     } else {
-        q.as_slice().iter().map(|p| p.to_string()).collect::<Vec<_>>().join(",")
+        q.as_slice()
+            .iter()
+            .map(|p| p.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
     }
 }
 
@@ -337,7 +370,9 @@ pub fn parse_planner(s: &str) -> CliResult<Planner> {
         "pomcpow" => Ok(Planner::Pomcpow),
         "random" => Ok(Planner::Random),
         "lawnmower" => Ok(Planner::Lawnmower),
-        _ => err(format!("--planner '{s}': want pomcpow, random or lawnmower")),
+        _ => err(format!(
+            "--planner '{s}': want pomcpow, random or lawnmower"
+        )),
     }
 }
 
@@ -345,7 +380,11 @@ fn run_cmd(a: &RunArgs) -> CliResult {
     let ws = paper_workspace();
     let q = parse_quantiles(&a.quantiles)?;
     if a.robots == 0 || a.robots > qipp_core::config::MAX_DRONES {
-        return err(format!("--robots {}: must be 1 to {}", a.robots, qipp_core::config::MAX_DRONES));
+        return err(format!(
+            "--robots {}: must be 1 to {}",
+            a.robots,
+            qipp_core::config::MAX_DRONES
+        ));
     }
     if a.budget == 0 {
         return err("--budget 0: the budget must be at least 1 step");
@@ -412,7 +451,8 @@ fn run_cmd(a: &RunArgs) -> CliResult {
 /// Reads `x,y,value` CSV; errors name the file and line.
 pub fn read_obs_csv(path: &Path) -> CliResult<Vec<(f64, f64, f64)>> {
     let name = path.display();
-    let text = std::fs::read_to_string(path).map_err(|e| CliError(format!("{name}: cannot read: {e}")))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| CliError(format!("{name}: cannot read: {e}")))?;
     let mut lines = text.lines().enumerate();
     let header = loop {
         match lines.next() {
@@ -421,7 +461,10 @@ pub fn read_obs_csv(path: &Path) -> CliResult<Vec<(f64, f64, f64)>> {
             None => return err(format!("{name}: empty file (want a header x,y,value)")),
         }
     };
-    let cols: Vec<String> = header.split(',').map(|s| s.trim().to_ascii_lowercase()).collect();
+    let cols: Vec<String> = header
+        .split(',')
+        .map(|s| s.trim().to_ascii_lowercase())
+        .collect();
     if cols != ["x", "y", "value"] {
         return err(format!("{name}:1: header is '{header}', want 'x,y,value'"));
     }
@@ -433,17 +476,23 @@ pub fn read_obs_csv(path: &Path) -> CliResult<Vec<(f64, f64, f64)>> {
         }
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
         if f.len() != 3 {
-            return err(format!("{name}:{line_no}: {} fields, want 3 (x,y,value)", f.len()));
+            return err(format!(
+                "{name}:{line_no}: {} fields, want 3 (x,y,value)",
+                f.len()
+            ));
         }
         let num = |s: &str, what: &str| -> CliResult<f64> {
-            s.parse::<f64>().map_err(|_| CliError(format!("{name}:{line_no}: {what} '{s}' is not a number")))
+            s.parse::<f64>()
+                .map_err(|_| CliError(format!("{name}:{line_no}: {what} '{s}' is not a number")))
         };
         let (x, y, v) = (num(f[0], "x")?, num(f[1], "y")?, num(f[2], "value")?);
         if !x.is_finite() || !y.is_finite() {
             return err(format!("{name}:{line_no}: x and y must be finite"));
         }
         if v.is_infinite() {
-            return err(format!("{name}:{line_no}: value is infinite (use nan for no-data)"));
+            return err(format!(
+                "{name}:{line_no}: value is infinite (use nan for no-data)"
+            ));
         }
         out.push((x, y, v));
     }
@@ -473,17 +522,35 @@ fn map_cmd(a: &MapArgs) -> CliResult {
     }
     let gs = a.gp.settings()?;
     crate::output::check_writable(&a.out)?;
-    let pixels: Vec<(f64, f64)> =
-        (0..ny).flat_map(|j| (0..nx).map(move |i| (i, j))).map(|(i, j)| (raster.x_m(i), raster.y_m(j))).collect();
+    let pixels: Vec<(f64, f64)> = (0..ny)
+        .flat_map(|j| (0..nx).map(move |i| (i, j)))
+        .map(|(i, j)| (raster.x_m(i), raster.y_m(j)))
+        .collect();
     let mv: Vec<(f64, f64)> = if a.model == "exact" {
-        return err("pending");
+        use crate::reference::exact_gp::{ExactGp, ExactGpSettings};
+        let mut gp = ExactGp::new(ExactGpSettings {
+            lengthscale_m: gs.lengthscale_m,
+            signal_var: gs.signal_var,
+            noise_sd: gs.noise_sd,
+            prior_mean: gs.prior_mean,
+        })
+        .map_err(|e| CliError(format!("exact GP: {e}")))?;
+        gp.add_many(obs.iter().copied());
+        gp.predict_many(&pixels)
+            .map_err(|e| CliError(format!("exact GP: {e}")))?
     } else {
         let mut gp = Box::new(SparseGp::EMPTY);
         gp.reset(gs, w, h).map_err(|e| {
-            CliError(format!("sparse GP: {e:?} (the inducing grid must be finer than the lengthscale)"))
+            CliError(format!(
+                "sparse GP: {e:?} (the inducing grid must be finer than the lengthscale)"
+            ))
         })?;
-        gp.absorb_points(&obs).map_err(|e| CliError(format!("sparse GP: {e:?}")))?;
-        pixels.iter().map(|&(x, y)| (gp.mean_at(x, y), gp.variance_at(x, y))).collect()
+        gp.absorb_points(&obs)
+            .map_err(|e| CliError(format!("sparse GP: {e:?}")))?;
+        pixels
+            .iter()
+            .map(|&(x, y)| (gp.mean_at(x, y), gp.variance_at(x, y)))
+            .collect()
     };
     let mut text = String::with_capacity(pixels.len() * 48);
     text.push_str("x,y,mean,variance\n");
@@ -496,7 +563,8 @@ fn map_cmd(a: &MapArgs) -> CliResult {
 /// Reads one number a line (`nan` = no-data); errors name the file and line.
 pub fn read_values(path: &Path) -> CliResult<Vec<f64>> {
     let name = path.display();
-    let text = std::fs::read_to_string(path).map_err(|e| CliError(format!("{name}: cannot read: {e}")))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| CliError(format!("{name}: cannot read: {e}")))?;
     let mut out = Vec::new();
     let mut lines = 0;
     for (k, line) in text.lines().enumerate() {
@@ -505,7 +573,9 @@ pub fn read_values(path: &Path) -> CliResult<Vec<f64>> {
             continue;
         }
         lines += 1;
-        let v: f64 = t.parse().map_err(|_| CliError(format!("{name}:{}: '{t}' is not a number", k + 1)))?;
+        let v: f64 = t
+            .parse()
+            .map_err(|_| CliError(format!("{name}:{}: '{t}' is not a number", k + 1)))?;
         if v.is_infinite() {
             return err(format!("{name}:{}: value is infinite", k + 1));
         }
@@ -528,8 +598,10 @@ fn quantiles_cmd(a: &QuantilesArgs) -> CliResult {
     v.sort_by(f64::total_cmp);
     println!("q,value,se");
     for &p in q.as_slice() {
-        let val = quantile_sorted(&v, p).map_err(|e| CliError(format!("{}: {e:?}", a.values.display())))?;
-        let se = mj_se_sorted(&v, p).map_err(|e| CliError(format!("{}: {e:?}", a.values.display())))?;
+        let val = quantile_sorted(&v, p)
+            .map_err(|e| CliError(format!("{}: {e:?}", a.values.display())))?;
+        let se =
+            mj_se_sorted(&v, p).map_err(|e| CliError(format!("{}: {e:?}", a.values.display())))?;
         println!("{p},{val},{se}");
     }
     Ok(())

@@ -24,7 +24,9 @@
 //!   exact f64 bits.
 
 use crate::dataset::{load, Field, LoadOptions};
-use crate::mission::{camera_image, run_mission, stream, Comm, MissionConfig, MissionResult, Planner};
+use crate::mission::{
+    camera_image, run_mission, stream, Comm, MissionConfig, MissionResult, Planner,
+};
 use crate::team::BudgetType;
 use qipp_core::config::MAX_QUANTILES;
 use qipp_core::drone::{Drone, DroneSettings};
@@ -66,10 +68,10 @@ impl Default for FixtureConfig {
     fn default() -> Self {
         Self {
             dataset: "st-clair".into(),
-            seed: 3,
+            seed: 5,
             robots: 3,
             budget: 15,
-            spread: 0.2,
+            spread: 0.1,
             comm: Comm::PAPER_STOCHASTIC,
             noise_sd: 0.05,
             drone: 0,
@@ -79,7 +81,11 @@ impl Default for FixtureConfig {
 
 /// Paper settings (the drone's defaults) with this drone's id and budget.
 pub fn drone_settings(id: u8, budget: u16) -> DroneSettings {
-    DroneSettings { id, budget, ..DroneSettings::default() }
+    DroneSettings {
+        id,
+        budget,
+        ..DroneSettings::default()
+    }
 }
 
 /// What one drone did, as the firmware logs it.
@@ -128,7 +134,9 @@ pub fn quantise(field: &Field) -> Result<Vec<u16>, String> {
             } else if (0.0..=1.0).contains(&v) {
                 Ok((v * f64::from(FIELD_SCALE)).round() as u16)
             } else {
-                Err(format!("field value {v} outside [0, 1]: the fixture needs a min-max normalised field"))
+                Err(format!(
+                    "field value {v} outside [0, 1]: the fixture needs a min-max normalised field"
+                ))
             }
         })
         .collect()
@@ -140,16 +148,33 @@ pub fn dequantise(codes: &[u16], nx: usize, ny: usize, name: &str) -> Field {
     Field {
         nx,
         ny,
-        values: codes.iter().map(|&c| if c == NO_DATA { f64::NAN } else { f64::from(c) / f64::from(FIELD_SCALE) }).collect(),
+        values: codes
+            .iter()
+            .map(|&c| {
+                if c == NO_DATA {
+                    f64::NAN
+                } else {
+                    f64::from(c) / f64::from(FIELD_SCALE)
+                }
+            })
+            .collect(),
         name: name.into(),
-        source: format!("{name}, quantised to u16 (value = code / {FIELD_SCALE}) for the firmware fixture"),
+        source: format!(
+            "{name}, quantised to u16 (value = code / {FIELD_SCALE}) for the firmware fixture"
+        ),
     }
 }
 
 /// Runs the team mission and the replay, and checks that they agree.
 pub fn build(cfg: &FixtureConfig) -> Result<Fixture, String> {
     let ws = Workspace::paper();
-    let raw = load(&cfg.dataset, &LoadOptions::default(), ws.raster.nx, ws.raster.ny).map_err(|e| e.to_string())?;
+    let raw = load(
+        &cfg.dataset,
+        &LoadOptions::default(),
+        ws.raster.nx,
+        ws.raster.ny,
+    )
+    .map_err(|e| e.to_string())?;
     let codes = quantise(&raw)?;
     let field = dequantise(&codes, raw.nx, raw.ny, &raw.name);
     let mission_cfg = MissionConfig {
@@ -165,18 +190,36 @@ pub fn build(cfg: &FixtureConfig) -> Result<Fixture, String> {
     };
     let mission = run_mission(&field, &ws, &mission_cfg).map_err(|e| e.to_string())?;
     let k = usize::from(cfg.drone);
-    let log = mission.robots.get(k).ok_or_else(|| format!("no drone {k} in a team of {}", cfg.robots))?;
+    let log = mission
+        .robots
+        .get(k)
+        .ok_or_else(|| format!("no drone {k} in a team of {}", cfg.robots))?;
     let start = Cell::new(log.path[0][0], log.path[0][1]);
     let planner_seed = stream(cfg.seed, 100 + u64::from(cfg.drone)).next_u64();
     let replay = replay(&field, &ws, cfg, start, planner_seed, &log.received)?;
     let host_path: Vec<Cell> = log.path.iter().map(|p| Cell::new(p[0], p[1])).collect();
     if replay.path != host_path {
-        return Err(format!("replay path {:?} differs from the mission's {:?}", replay.path, host_path));
+        return Err(format!(
+            "replay path {:?} differs from the mission's {:?}",
+            replay.path, host_path
+        ));
     }
     if bits(&replay.estimate) != bits(&log.own_estimate) {
-        return Err(format!("replay estimate {:?} differs from the mission's {:?}", replay.estimate, log.own_estimate));
+        return Err(format!(
+            "replay estimate {:?} differs from the mission's {:?}",
+            replay.estimate, log.own_estimate
+        ));
     }
-    Ok(Fixture { config: cfg.clone(), codes, field, start, planner_seed, frames: log.received.clone(), mission, replay })
+    Ok(Fixture {
+        config: cfg.clone(),
+        codes,
+        field,
+        start,
+        planner_seed,
+        frames: log.received.clone(),
+        mission,
+        replay,
+    })
 }
 
 /// Drone `cfg.drone` alone: reset at `start`; image; ingest the frames tagged with the
@@ -192,13 +235,33 @@ pub fn replay(
 ) -> Result<DroneRun, String> {
     let mut d = Box::new(Drone::EMPTY);
     let err = |what: &str, e: qipp_core::drone::DroneError| format!("replay: {what}: {e:?}");
-    d.reset(&drone_settings(cfg.drone, cfg.budget), ws, &field.mask(), &CellSet::ALL, start, planner_seed)
-        .map_err(|e| err("reset", e))?;
-    let mut run = DroneRun { path: vec![start], plan_q: vec![], tree_full: vec![], estimate: vec![] };
+    d.reset(
+        &drone_settings(cfg.drone, cfg.budget),
+        ws,
+        &field.mask(),
+        &CellSet::ALL,
+        start,
+        planner_seed,
+    )
+    .map_err(|e| err("reset", e))?;
+    let mut run = DroneRun {
+        path: vec![start],
+        plan_q: vec![],
+        tree_full: vec![],
+        estimate: vec![],
+    };
     let mut next_frame = 0;
     let mut images: u16 = 0;
     loop {
-        let pixels = camera_image(field, ws, d.cell(), cfg.noise_sd, cfg.seed, cfg.drone, d.step());
+        let pixels = camera_image(
+            field,
+            ws,
+            d.cell(),
+            cfg.noise_sd,
+            cfg.seed,
+            cfg.drone,
+            d.step(),
+        );
         d.observe(&pixels).map_err(|e| err("observe", e))?;
         images += 1;
         while let Some((tag, bytes)) = frames.get(next_frame) {
@@ -206,9 +269,12 @@ pub fn replay(
                 break;
             }
             if *tag < images {
-                return Err(format!("replay: frame {next_frame} tagged {tag} arrived out of order"));
+                return Err(format!(
+                    "replay: frame {next_frame} tagged {tag} arrived out of order"
+                ));
             }
-            let frame = ObservationFrame::decode(bytes).map_err(|e| format!("replay: frame {next_frame}: {e:?}"))?;
+            let frame = ObservationFrame::decode(bytes)
+                .map_err(|e| format!("replay: frame {next_frame}: {e:?}"))?;
             d.receive(&frame).map_err(|e| err("receive", e))?;
             next_frame += 1;
         }
@@ -222,7 +288,10 @@ pub fn replay(
         run.path.push(plan.next);
     }
     if next_frame != frames.len() {
-        return Err(format!("replay: {} frames left over (tags beyond the last image)", frames.len() - next_frame));
+        return Err(format!(
+            "replay: {} frames left over (tags beyond the last image)",
+            frames.len() - next_frame
+        ));
     }
     let mut est = [0.0; MAX_QUANTILES];
     let n = d.estimate(&mut est).map_err(|e| err("estimate", e))?;
@@ -255,7 +324,9 @@ pub fn decode_frames(mut bytes: &[u8]) -> Result<Vec<(u16, Vec<u8>)>, String> {
         }
         let tag = u16::from_le_bytes([bytes[0], bytes[1]]);
         let len = usize::from(u16::from_le_bytes([bytes[2], bytes[3]]));
-        let body = bytes.get(4..4 + len).ok_or("frames.bin: truncated record")?;
+        let body = bytes
+            .get(4..4 + len)
+            .ok_or("frames.bin: truncated record")?;
         out.push((tag, body.to_vec()));
         bytes = &bytes[4 + len..];
     }
@@ -272,15 +343,24 @@ pub fn decode_field(bytes: &[u8]) -> Result<Vec<u16>, String> {
     if bytes.len() % 2 != 0 {
         return Err("field.bin: odd length".into());
     }
-    Ok(bytes.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect())
+    Ok(bytes
+        .chunks_exact(2)
+        .map(|b| u16::from_le_bytes([b[0], b[1]]))
+        .collect())
 }
 
 /// `mission.txt`.
 pub fn mission_text(fx: &Fixture) -> String {
     let c = &fx.config;
     let mut s = String::new();
-    let _ = writeln!(s, "# Made by host-sim's make-firmware-fixture; read by firmware-example/build.rs.");
-    let _ = writeln!(s, "# Regenerate: cargo run --release -p qipp-sim --bin make-firmware-fixture");
+    let _ = writeln!(
+        s,
+        "# Made by host-sim's make-firmware-fixture; read by firmware-example/build.rs."
+    );
+    let _ = writeln!(
+        s,
+        "# Regenerate: cargo run --release -p qipp-sim --bin make-firmware-fixture"
+    );
     let _ = writeln!(s, "dataset = {}", c.dataset);
     let _ = writeln!(s, "seed = {}", c.seed);
     let _ = writeln!(s, "team = {}", c.robots);
@@ -289,7 +369,12 @@ pub fn mission_text(fx: &Fixture) -> String {
     let _ = writeln!(s, "start_col = {}", fx.start.col);
     let _ = writeln!(s, "start_row = {}", fx.start.row);
     let _ = writeln!(s, "planner_seed = {:#018x}", fx.planner_seed);
-    let _ = writeln!(s, "noise_sd_bits = {:#018x}  # {}", c.noise_sd.to_bits(), c.noise_sd);
+    let _ = writeln!(
+        s,
+        "noise_sd_bits = {:#018x}  # {}",
+        c.noise_sd.to_bits(),
+        c.noise_sd
+    );
     let _ = writeln!(s, "nx = {}", fx.field.nx);
     let _ = writeln!(s, "ny = {}", fx.field.ny);
     let _ = writeln!(s, "field_scale = {FIELD_SCALE}");
@@ -302,7 +387,10 @@ pub fn parse_mission_text(text: &str) -> Vec<(String, String)> {
     text.lines()
         .map(|l| l.split('#').next().unwrap_or("").trim())
         .filter(|l| !l.is_empty())
-        .filter_map(|l| l.split_once('=').map(|(k, v)| (k.trim().to_string(), v.trim().to_string())))
+        .filter_map(|l| {
+            l.split_once('=')
+                .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
+        })
         .collect()
 }
 
@@ -355,7 +443,10 @@ pub fn write(dir: &Path, fx: &Fixture) -> std::io::Result<()> {
     if let Some(o) = json.as_object_mut() {
         o.remove("host_plan_ms");
     }
-    std::fs::write(dir.join("expected.json"), serde_json::to_string_pretty(&json)? + "\n")?;
+    std::fs::write(
+        dir.join("expected.json"),
+        serde_json::to_string_pretty(&json)? + "\n",
+    )?;
     Ok(())
 }
 
@@ -377,10 +468,16 @@ pub struct StoredFixture {
 
 /// Reads `field.bin`, `frames.bin` and `mission.txt` from `dir`.
 pub fn read(dir: &Path) -> Result<StoredFixture, String> {
-    let rd = |f: &str| std::fs::read(dir.join(f)).map_err(|e| format!("{}: {e}", dir.join(f).display()));
+    let rd =
+        |f: &str| std::fs::read(dir.join(f)).map_err(|e| format!("{}: {e}", dir.join(f).display()));
     let text = String::from_utf8(rd("mission.txt")?).map_err(|e| e.to_string())?;
     let kv = parse_mission_text(&text);
-    let get = |k: &str| kv.iter().find(|(a, _)| a == k).map(|(_, v)| v.clone()).ok_or(format!("mission.txt: no {k}"));
+    let get = |k: &str| {
+        kv.iter()
+            .find(|(a, _)| a == k)
+            .map(|(_, v)| v.clone())
+            .ok_or(format!("mission.txt: no {k}"))
+    };
     let int = |k: &str| -> Result<u64, String> {
         let v = get(k)?;
         match v.strip_prefix("0x") {
@@ -395,7 +492,10 @@ pub fn read(dir: &Path) -> Result<StoredFixture, String> {
     }
     let codes = decode_field(&rd("field.bin")?)?;
     if codes.len() != nx * ny {
-        return Err(format!("field.bin holds {} codes, want {nx} x {ny}", codes.len()));
+        return Err(format!(
+            "field.bin holds {} codes, want {nx} x {ny}",
+            codes.len()
+        ));
     }
     let dataset = get("dataset")?;
     let config = FixtureConfig {
@@ -418,5 +518,12 @@ pub fn read(dir: &Path) -> Result<StoredFixture, String> {
 
 /// Replays a stored fixture (what the firmware must reproduce).
 pub fn replay_stored(fx: &StoredFixture) -> Result<DroneRun, String> {
-    replay(&fx.field, &Workspace::paper(), &fx.config, fx.start, fx.planner_seed, &fx.frames)
+    replay(
+        &fx.field,
+        &Workspace::paper(),
+        &fx.config,
+        fx.start,
+        fx.planner_seed,
+        &fx.frames,
+    )
 }

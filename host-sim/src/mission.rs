@@ -73,7 +73,9 @@ impl Comm {
             "stochastic" => Ok(Comm::PAPER_STOCHASTIC),
             "full" => Ok(Comm::Full),
             "partitioned" => Ok(Comm::Partitioned),
-            _ => Err(format!("unknown communication '{s}' (want none, stochastic, full or partitioned)")),
+            _ => Err(format!(
+                "unknown communication '{s}' (want none, stochastic, full or partitioned)"
+            )),
         }
     }
 }
@@ -175,13 +177,25 @@ pub fn stream(seed: u64, purpose: u64) -> Xoshiro256PlusPlus {
 
 /// True quantiles of a field over its data pixels.
 pub fn true_quantiles(field: &Field, q: &QuantileSet) -> Vec<f64> {
-    let mut v: Vec<f64> = field.values.iter().copied().filter(|x| !x.is_nan()).collect();
+    let mut v: Vec<f64> = field
+        .values
+        .iter()
+        .copied()
+        .filter(|x| !x.is_nan())
+        .collect();
     v.sort_by(f64::total_cmp);
-    q.as_slice().iter().map(|&p| quantile_sorted(&v, p).unwrap_or(f64::NAN)).collect()
+    q.as_slice()
+        .iter()
+        .map(|&p| quantile_sorted(&v, p).unwrap_or(f64::NAN))
+        .collect()
 }
 
 /// Runs one mission.
-pub fn run_mission(field: &Field, ws: &Workspace, cfg: &MissionConfig) -> Result<MissionResult, MissionError> {
+pub fn run_mission(
+    field: &Field,
+    ws: &Workspace,
+    cfg: &MissionConfig,
+) -> Result<MissionResult, MissionError> {
     let n = cfg.robots;
     if n == 0 || n > qipp_core::config::MAX_DRONES {
         return Err(MissionError::Config(format!(
@@ -190,13 +204,22 @@ pub fn run_mission(field: &Field, ws: &Workspace, cfg: &MissionConfig) -> Result
         )));
     }
     if !(0.0..=1.0).contains(&cfg.spread) {
-        return Err(MissionError::Config(format!("spread must be in [0, 1], got {}", cfg.spread)));
+        return Err(MissionError::Config(format!(
+            "spread must be in [0, 1], got {}",
+            cfg.spread
+        )));
     }
     if field.nx != ws.raster.nx || field.ny != ws.raster.ny {
-        return Err(MissionError::Config("field and workspace rasters differ".into()));
+        return Err(MissionError::Config(
+            "field and workspace rasters differ".into(),
+        ));
     }
     let mask = field.mask();
-    let spread = if cfg.comm == Comm::Partitioned { 1.0 } else { cfg.spread };
+    let spread = if cfg.comm == Comm::Partitioned {
+        1.0
+    } else {
+        cfg.spread
+    };
     let starts = start_cells(ws, n, spread, &mut stream(cfg.seed, 1));
     let budget = budgets(cfg.budget, n, cfg.budget_type);
     let (allowed, regions) = if cfg.comm == Comm::Partitioned {
@@ -214,7 +237,8 @@ pub fn run_mission(field: &Field, ws: &Workspace, cfg: &MissionConfig) -> Result
         s.id = k as u8;
         s.budget = budget[k];
         let planner_seed = stream(cfg.seed, 100 + k as u64).next_u64();
-        d.reset(&s, ws, &mask, &allowed[k], starts[k], planner_seed).map_err(|e| MissionError::Drone(k as u8, e))?;
+        d.reset(&s, ws, &mask, &allowed[k], starts[k], planner_seed)
+            .map_err(|e| MissionError::Drone(k as u8, e))?;
         drones.push(d);
     }
     let mut logs: Vec<RobotLog> = (0..n)
@@ -233,7 +257,17 @@ pub fn run_mission(field: &Field, ws: &Workspace, cfg: &MissionConfig) -> Result
     let mut sweep: Vec<(i8, i8)> = vec![(1, 1); n];
     // Round 0: images at the start cells.
     for k in 0..n {
-        image_and_broadcast(field, ws, cfg, &mut drones, &mut logs, k, &mut channel, &mut measured, &mut stats)?;
+        image_and_broadcast(
+            field,
+            ws,
+            cfg,
+            &mut drones,
+            &mut logs,
+            k,
+            &mut channel,
+            &mut measured,
+            &mut stats,
+        )?;
     }
     loop {
         let mut moved = false;
@@ -254,16 +288,30 @@ pub fn run_mission(field: &Field, ws: &Workspace, cfg: &MissionConfig) -> Result
                     Err(e) => return Err(MissionError::Drone(k as u8, e)),
                 },
                 Planner::Random => random_neighbour(ws, &allowed[k], drones[k].cell(), &mut walk),
-                Planner::Lawnmower => lawnmower_next(ws, &allowed[k], drones[k].cell(), &mut sweep[k]),
+                Planner::Lawnmower => {
+                    lawnmower_next(ws, &allowed[k], drones[k].cell(), &mut sweep[k])
+                }
             };
             logs[k].plan_ms.push(t0.elapsed().as_secs_f64() * 1e3);
             let Some(next) = next else {
                 continue;
             };
-            drones[k].move_to(next).map_err(|e| MissionError::Drone(k as u8, e))?;
+            drones[k]
+                .move_to(next)
+                .map_err(|e| MissionError::Drone(k as u8, e))?;
             logs[k].path.push([next.col, next.row]);
             moved = true;
-            image_and_broadcast(field, ws, cfg, &mut drones, &mut logs, k, &mut channel, &mut measured, &mut stats)?;
+            image_and_broadcast(
+                field,
+                ws,
+                cfg,
+                &mut drones,
+                &mut logs,
+                k,
+                &mut channel,
+                &mut measured,
+                &mut stats,
+            )?;
         }
         if !moved {
             break;
@@ -271,7 +319,9 @@ pub fn run_mission(field: &Field, ws: &Workspace, cfg: &MissionConfig) -> Result
     }
     for (d, log) in drones.iter_mut().zip(logs.iter_mut()) {
         let mut est = [0.0; qipp_core::config::MAX_QUANTILES];
-        let q = d.estimate(&mut est).map_err(|e| MissionError::Drone(d.id(), e))?;
+        let q = d
+            .estimate(&mut est)
+            .map_err(|e| MissionError::Drone(d.id(), e))?;
         log.own_estimate = est[..q].to_vec();
     }
     let true_values = true_quantiles(field, &cfg.drone.quantiles);
@@ -283,7 +333,11 @@ pub fn run_mission(field: &Field, ws: &Workspace, cfg: &MissionConfig) -> Result
         .iter()
         .map(|&p| quantile_sorted(&measured, p).unwrap_or(f64::NAN))
         .collect();
-    let rmse = (true_values.iter().zip(&estimated_values).map(|(a, b)| (a - b).powi(2)).sum::<f64>()
+    let rmse = (true_values
+        .iter()
+        .zip(&estimated_values)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
         / true_values.len().max(1) as f64)
         .sqrt();
     Ok(MissionResult {
@@ -313,12 +367,24 @@ fn image_and_broadcast(
     stats: &mut (usize, usize, usize),
 ) -> Result<(), MissionError> {
     let cell = drones[k].cell();
-    let pixels = camera_image(field, ws, cell, cfg.noise_sd, cfg.seed, k as u8, drones[k].step());
-    let frame = drones[k].observe(&pixels).map_err(|e| MissionError::Drone(k as u8, e))?;
+    let pixels = camera_image(
+        field,
+        ws,
+        cell,
+        cfg.noise_sd,
+        cfg.seed,
+        k as u8,
+        drones[k].step(),
+    );
+    let frame = drones[k]
+        .observe(&pixels)
+        .map_err(|e| MissionError::Drone(k as u8, e))?;
     measured.extend(frame.values().flatten());
     stats.0 += 1;
     let mut buf = [0u8; MAX_FRAME_LEN];
-    let len = frame.encode(&mut buf).map_err(|e| MissionError::Drone(k as u8, DroneError::Wire(e)))?;
+    let len = frame
+        .encode(&mut buf)
+        .map_err(|e| MissionError::Drone(k as u8, DroneError::Wire(e)))?;
     let bytes = &buf[..len];
     let (sx, sy) = ws.cell_centre_m(cell);
     for m in 0..drones.len() {
@@ -340,9 +406,14 @@ fn image_and_broadcast(
             stats.1 += 1;
         }
         if deliver {
-            let received = ObservationFrame::decode(bytes).map_err(|e| MissionError::Drone(m as u8, DroneError::Wire(e)))?;
-            drones[m].receive(&received).map_err(|e| MissionError::Drone(m as u8, e))?;
-            logs[m].received.push((drones[m].step() + 1, bytes.to_vec()));
+            let received = ObservationFrame::decode(bytes)
+                .map_err(|e| MissionError::Drone(m as u8, DroneError::Wire(e)))?;
+            drones[m]
+                .receive(&received)
+                .map_err(|e| MissionError::Drone(m as u8, e))?;
+            logs[m]
+                .received
+                .push((drones[m].step() + 1, bytes.to_vec()));
             stats.2 += 1;
         }
     }
@@ -352,7 +423,15 @@ fn image_and_broadcast(
 /// The image drone `drone` takes over `cell` at its mission step `step`: the field's
 /// values plus N(0, noise_sd^2) noise drawn from the stream of (seed, drone, step), so
 /// an image does not depend on what other drones did (the firmware replays it).
-pub fn camera_image(field: &Field, ws: &Workspace, cell: Cell, noise_sd: f64, seed: u64, drone: u8, step: u16) -> Vec<f64> {
+pub fn camera_image(
+    field: &Field,
+    ws: &Workspace,
+    cell: Cell,
+    noise_sd: f64,
+    seed: u64,
+    drone: u8,
+    step: u16,
+) -> Vec<f64> {
     let mut noise = stream(seed, image_stream(drone, step));
     ws.footprint(cell)
         .map(|(i, j)| match field.value(i, j) {
@@ -367,9 +446,17 @@ pub fn image_stream(drone: u8, step: u16) -> u64 {
     (1 << 32) | (u64::from(drone) << 16) | u64::from(step)
 }
 
-fn random_neighbour(ws: &Workspace, allowed: &CellSet, cell: Cell, rng: &mut Xoshiro256PlusPlus) -> Option<Cell> {
-    let options: Vec<Cell> =
-        Move::ALL.iter().filter_map(|&m| ws.step(cell, m)).filter(|c| allowed.contains(*c)).collect();
+fn random_neighbour(
+    ws: &Workspace,
+    allowed: &CellSet,
+    cell: Cell,
+    rng: &mut Xoshiro256PlusPlus,
+) -> Option<Cell> {
+    let options: Vec<Cell> = Move::ALL
+        .iter()
+        .filter_map(|&m| ws.step(cell, m))
+        .filter(|c| allowed.contains(*c))
+        .collect();
     if options.is_empty() {
         return None;
     }
@@ -379,7 +466,12 @@ fn random_neighbour(ws: &Workspace, allowed: &CellSet, cell: Cell, rng: &mut Xos
 
 /// Boustrophedon: keep going along x in the sweep direction; at an edge (or the region's
 /// edge) step one row in y and turn; at a y edge reverse the y direction.
-fn lawnmower_next(ws: &Workspace, allowed: &CellSet, cell: Cell, dir: &mut (i8, i8)) -> Option<Cell> {
+fn lawnmower_next(
+    ws: &Workspace,
+    allowed: &CellSet,
+    cell: Cell,
+    dir: &mut (i8, i8),
+) -> Option<Cell> {
     let ok = |c: Option<Cell>| c.filter(|c| allowed.contains(*c));
     let along = |d: i8| if d > 0 { Move::PlusX } else { Move::MinusX };
     let across = |d: i8| if d > 0 { Move::PlusY } else { Move::MinusY };

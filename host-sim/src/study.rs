@@ -120,27 +120,33 @@ fn spreads() -> [&'static str; 4] {
 }
 
 /// The study's rows in canonical order (results not yet filled).
-pub fn enumerate(experiments: &[&str], datasets: &[String], qsets: &[String], seeds: u64) -> Vec<(String, Key)> {
+pub fn enumerate(
+    experiments: &[&str],
+    datasets: &[String],
+    qsets: &[String],
+    seeds: u64,
+) -> Vec<(String, Key)> {
     let mut out = Vec::new();
     for exp in experiments {
         for ds in datasets {
             for q in qsets {
                 for seed in 0..seeds {
-                    let mut push = |robots: usize, budget: u16, bt: &str, comm: &str, spread: &str| {
-                        out.push((
-                            exp.to_string(),
-                            Key {
-                                dataset: ds.clone(),
-                                quantiles: q.clone(),
-                                robots,
-                                budget,
-                                budget_type: bt.into(),
-                                comm: comm.into(),
-                                spread: spread.into(),
-                                seed,
-                            },
-                        ))
-                    };
+                    let mut push =
+                        |robots: usize, budget: u16, bt: &str, comm: &str, spread: &str| {
+                            out.push((
+                                exp.to_string(),
+                                Key {
+                                    dataset: ds.clone(),
+                                    quantiles: q.clone(),
+                                    robots,
+                                    budget,
+                                    budget_type: bt.into(),
+                                    comm: comm.into(),
+                                    spread: spread.into(),
+                                    seed,
+                                },
+                            ))
+                        };
                     match *exp {
                         "spread" => {
                             for comm in ["none", "stochastic"] {
@@ -273,9 +279,16 @@ pub fn read_journal(path: &Path) -> HashMap<Key, Row> {
 }
 
 fn parse_shard(s: &str) -> CliResult<(usize, usize)> {
-    let bad = || CliError(format!("--shard '{s}': want I/N with 1 <= I <= N, e.g. 2/8"));
+    let bad = || {
+        CliError(format!(
+            "--shard '{s}': want I/N with 1 <= I <= N, e.g. 2/8"
+        ))
+    };
     let (i, n) = s.split_once('/').ok_or_else(bad)?;
-    let (i, n): (usize, usize) = (i.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+    let (i, n): (usize, usize) = (
+        i.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
     if n == 0 || i == 0 || i > n {
         return Err(bad());
     }
@@ -302,14 +315,27 @@ fn experiments_of(s: &str) -> CliResult<Vec<&'static str>> {
 
 fn datasets_of(s: &Option<String>) -> Vec<String> {
     match s {
-        Some(s) => s.split(',').map(|x| x.trim().to_string()).filter(|x| !x.is_empty()).collect(),
-        None => dataset::builtin_names().iter().map(|(n, _)| n.to_string()).collect(),
+        Some(s) => s
+            .split(',')
+            .map(|x| x.trim().to_string())
+            .filter(|x| !x.is_empty())
+            .collect(),
+        None => dataset::builtin_names()
+            .iter()
+            .map(|(n, _)| n.to_string())
+            .collect(),
     }
 }
 
 fn qsets_of(s: &str) -> CliResult<Vec<String>> {
     let mut out = Vec::new();
-    for part in s.split(';').flat_map(|p| if p.contains("quartiles") || p.contains("extrema") { p.split(',').map(str::to_string).collect::<Vec<_>>() } else { vec![p.to_string()] }) {
+    for part in s.split(';').flat_map(|p| {
+        if p.contains("quartiles") || p.contains("extrema") {
+            p.split(',').map(str::to_string).collect::<Vec<_>>()
+        } else {
+            vec![p.to_string()]
+        }
+    }) {
         let q = parse_quantiles(part.trim())?;
         out.push(quantiles_name(&q));
     }
@@ -321,7 +347,8 @@ fn load_fields(datasets: &[String], opts: &LoadOptions) -> CliResult<BTreeMap<St
     let ws = crate::cli::paper_workspace();
     let mut out = BTreeMap::new();
     for d in datasets {
-        let f = dataset::load(d, opts, ws.raster.nx, ws.raster.ny).map_err(|e| CliError(e.to_string()))?;
+        let f = dataset::load(d, opts, ws.raster.nx, ws.raster.ny)
+            .map_err(|e| CliError(e.to_string()))?;
         out.insert(d.clone(), f);
     }
     Ok(out)
@@ -335,7 +362,10 @@ pub fn mission_config(key: &Key, planner: &PlannerArgs) -> CliResult<MissionConf
         budget: key.budget,
         budget_type: crate::cli::parse_budget_type(&key.budget_type)?,
         comm: Comm::parse(&key.comm).map_err(CliError)?,
-        spread: key.spread.parse().map_err(|_| CliError(format!("bad spread {}", key.spread)))?,
+        spread: key
+            .spread
+            .parse()
+            .map_err(|_| CliError(format!("bad spread {}", key.spread)))?,
         planner: Planner::Pomcpow,
         seed: key.seed,
         drone: planner.drone(q)?,
@@ -363,7 +393,8 @@ pub fn study_cmd(a: &StudyArgs) -> CliResult {
     a.planner.drone(parse_quantiles("quartiles")?)?;
     let opts = a.data.options()?;
     let fields = load_fields(&datasets, &opts)?;
-    std::fs::create_dir_all(&a.out).map_err(|e| CliError(format!("{}: cannot create: {e}", a.out.display())))?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| CliError(format!("{}: cannot create: {e}", a.out.display())))?;
     check_dir_writable(&a.out).map_err(CliError)?;
 
     let rows = enumerate(&experiments, &datasets, &qsets, a.seeds);
@@ -375,12 +406,21 @@ pub fn study_cmd(a: &StudyArgs) -> CliResult {
         }
     }
     let mine: Vec<Key> = match shard {
-        Some((i, n)) => unique.iter().enumerate().filter(|(k, _)| k % n == i - 1).map(|(_, k)| k.clone()).collect(),
+        Some((i, n)) => unique
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| k % n == i - 1)
+            .map(|(_, k)| k.clone())
+            .collect(),
         None => unique.clone(),
     };
     let journal_path = a.out.join("journal.csv");
     let done = read_journal(&journal_path);
-    let todo: Vec<Key> = mine.iter().filter(|k| !done.contains_key(k)).cloned().collect();
+    let todo: Vec<Key> = mine
+        .iter()
+        .filter(|k| !done.contains_key(k))
+        .cloned()
+        .collect();
     eprintln!(
         "qipp study: {} rows, {} missions ({} in this shard), {} already done, {} to run",
         rows.len(),
@@ -392,7 +432,14 @@ pub fn study_cmd(a: &StudyArgs) -> CliResult {
     run_missions(&todo, &fields, &a.planner, &journal_path, a.jobs)?;
     let done = read_journal(&journal_path);
     let my_rows: Vec<(String, Key)> = rows.into_iter().filter(|(_, k)| mine.contains(k)).collect();
-    finish(&a.out, &my_rows, &done, &fields, &a.planner, !a.no_figures && shard.is_none())
+    finish(
+        &a.out,
+        &my_rows,
+        &done,
+        &fields,
+        &a.planner,
+        !a.no_figures && shard.is_none(),
+    )
 }
 
 fn run_missions(
@@ -411,7 +458,9 @@ fn run_missions(
         .open(journal)
         .map_err(|e| CliError(format!("{}: cannot open: {e}", journal.display())))?;
     // Start on a fresh line after a torn one.
-    let needs_newline = std::fs::read(journal).map(|b| !b.is_empty() && !b.ends_with(b"\n")).unwrap_or(false);
+    let needs_newline = std::fs::read(journal)
+        .map(|b| !b.is_empty() && !b.ends_with(b"\n"))
+        .unwrap_or(false);
     let file = Mutex::new(file);
     if needs_newline {
         let _ = file.lock().map(|mut f| f.write_all(b"\n"));
@@ -420,8 +469,10 @@ fn run_missions(
     let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         let b = indicatif::ProgressBar::new(todo.len() as u64);
         b.set_style(
-            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} missions, {elapsed} elapsed, eta {eta}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} missions, {elapsed} elapsed, eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         Some(b)
     } else {
@@ -440,10 +491,17 @@ fn run_missions(
                 return;
             }
             let res = (|| -> CliResult<Row> {
-                let field = fields.get(&key.dataset).ok_or_else(|| CliError(format!("no dataset {}", key.dataset)))?;
+                let field = fields
+                    .get(&key.dataset)
+                    .ok_or_else(|| CliError(format!("no dataset {}", key.dataset)))?;
                 let cfg = mission_config(key, planner)?;
-                let r = run_mission(field, &ws, &cfg).map_err(|e| CliError(format!("{key:?}: {e}")))?;
-                let mut ms: Vec<f64> = r.robots.iter().flat_map(|l| l.plan_ms.iter().copied()).collect();
+                let r =
+                    run_mission(field, &ws, &cfg).map_err(|e| CliError(format!("{key:?}: {e}")))?;
+                let mut ms: Vec<f64> = r
+                    .robots
+                    .iter()
+                    .flat_map(|l| l.plan_ms.iter().copied())
+                    .collect();
                 ms.sort_by(f64::total_cmp);
                 let med = if ms.is_empty() { 0.0 } else { ms[ms.len() / 2] };
                 Ok(Row {
@@ -456,7 +514,14 @@ fn run_missions(
             })();
             match res {
                 Ok(row) => {
-                    let line = format!("{}\n", Row { experiment: "mission".into(), ..row }.to_csv());
+                    let line = format!(
+                        "{}\n",
+                        Row {
+                            experiment: "mission".into(),
+                            ..row
+                        }
+                        .to_csv()
+                    );
                     if let Ok(mut f) = file.lock() {
                         let ok = f.write_all(line.as_bytes()).and_then(|_| f.sync_data());
                         if let Err(e) = ok {
@@ -502,7 +567,10 @@ fn finish(
     for (exp, key) in rows {
         match done.get(key) {
             Some(r) => {
-                let row = Row { experiment: exp.clone(), ..r.clone() };
+                let row = Row {
+                    experiment: exp.clone(),
+                    ..r.clone()
+                };
                 text.push_str(&row.to_csv());
                 text.push('\n');
                 full.push(row);
@@ -515,7 +583,10 @@ fn finish(
         eprintln!("qipp study: {missing} rows not in this folder (other shards): stats are for what is here");
     }
     let comparisons = crate::analysis::compare(&full);
-    write_atomic(&out.join("stats.csv"), crate::analysis::stats_csv(&comparisons).as_bytes())?;
+    write_atomic(
+        &out.join("stats.csv"),
+        crate::analysis::stats_csv(&comparisons).as_bytes(),
+    )?;
     if figures {
         let figs = crate::analysis::figures(out, &full, &comparisons, fields, planner)?;
         let report = crate::analysis::report(&full, &comparisons, &figs, planner);
@@ -531,19 +602,35 @@ pub fn merge_cmd(a: &MergeArgs) -> CliResult {
     for d in &a.dirs {
         let j = d.join("journal.csv");
         if !j.exists() {
-            return Err(CliError(format!("{}: no journal.csv (not a study folder)", d.display())));
+            return Err(CliError(format!(
+                "{}: no journal.csv (not a study folder)",
+                d.display()
+            )));
         }
         done.extend(read_journal(&j));
     }
-    std::fs::create_dir_all(&a.out).map_err(|e| CliError(format!("{}: cannot create: {e}", a.out.display())))?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| CliError(format!("{}: cannot create: {e}", a.out.display())))?;
     check_dir_writable(&a.out).map_err(CliError)?;
     // Recover the enumeration from the keys present: experiments are re-derived by
     // matching each experiment's rows against the missions found.
-    let datasets: Vec<String> = done.keys().map(|k| k.dataset.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
-    let qsets: Vec<String> = done.keys().map(|k| k.quantiles.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+    let datasets: Vec<String> = done
+        .keys()
+        .map(|k| k.dataset.clone())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    let qsets: Vec<String> = done
+        .keys()
+        .map(|k| k.quantiles.clone())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
     let seeds = done.keys().map(|k| k.seed + 1).max().unwrap_or(0);
-    let rows: Vec<(String, Key)> =
-        enumerate(&EXPERIMENTS, &datasets, &qsets, seeds).into_iter().filter(|(_, k)| done.contains_key(k)).collect();
+    let rows: Vec<(String, Key)> = enumerate(&EXPERIMENTS, &datasets, &qsets, seeds)
+        .into_iter()
+        .filter(|(_, k)| done.contains_key(k))
+        .collect();
     // A merged journal, so the merged folder can itself be resumed or merged again.
     let mut j = String::new();
     let mut keys: Vec<&Key> = done.keys().collect();
@@ -554,6 +641,10 @@ pub fn merge_cmd(a: &MergeArgs) -> CliResult {
     }
     write_atomic(&a.out.join("journal.csv"), j.as_bytes())?;
     let opts = a.data.options()?;
-    let fields = if a.no_figures { BTreeMap::new() } else { load_fields(&datasets, &opts)? };
+    let fields = if a.no_figures {
+        BTreeMap::new()
+    } else {
+        load_fields(&datasets, &opts)?
+    };
     finish(&a.out, &rows, &done, &fields, &a.planner, !a.no_figures)
 }

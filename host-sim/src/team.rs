@@ -19,12 +19,22 @@ fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
 /// `alpha` times the workspace's (100 iterations), each site then snapped to the cell
 /// holding it. `alpha = 0` puts every robot in the centre cell. Sites start at the
 /// first `n` samples; a site that attracts no sample stays where it is.
-pub fn start_cells(ws: &Workspace, n: usize, alpha: f64, rng: &mut Xoshiro256PlusPlus) -> Vec<Cell> {
+pub fn start_cells(
+    ws: &Workspace,
+    n: usize,
+    alpha: f64,
+    rng: &mut Xoshiro256PlusPlus,
+) -> Vec<Cell> {
     let (w, h) = (ws.raster.width_m, ws.raster.height_m);
     let (cx, cy) = (w / 2.0, h / 2.0);
     let (rw, rh) = (alpha * w, alpha * h);
     let samples: Vec<(f64, f64)> = (0..LLOYD_SAMPLES_PER_ROBOT * n.max(1))
-        .map(|_| (cx + (uniform(rng) - 0.5) * rw, cy + (uniform(rng) - 0.5) * rh))
+        .map(|_| {
+            (
+                cx + (uniform(rng) - 0.5) * rw,
+                cy + (uniform(rng) - 0.5) * rh,
+            )
+        })
         .collect();
     let mut sites: Vec<(f64, f64)> = samples.iter().take(n).copied().collect();
     for _ in 0..LLOYD_ITERATIONS {
@@ -42,7 +52,10 @@ pub fn start_cells(ws: &Workspace, n: usize, alpha: f64, rng: &mut Xoshiro256Plu
         }
     }
     let centre = ws.cell_at(cx, cy).unwrap_or_default();
-    sites.iter().map(|&(x, y)| ws.cell_at(x, y).unwrap_or(centre)).collect()
+    sites
+        .iter()
+        .map(|&(x, y)| ws.cell_at(x, y).unwrap_or(centre))
+        .collect()
 }
 
 /// Index of the site nearest `(x, y)`; ties go to the lower index.
@@ -84,7 +97,9 @@ pub fn budgets(total: u16, n: usize, kind: BudgetType) -> Vec<u16> {
         BudgetType::Complete => vec![total; n],
         BudgetType::Shared => {
             let n16 = n.max(1) as u16;
-            (0..n as u16).map(|k| total / n16 + u16::from(k < total % n16)).collect()
+            (0..n as u16)
+                .map(|k| total / n16 + u16::from(k < total % n16))
+                .collect()
         }
     }
 }
@@ -98,7 +113,9 @@ pub fn partitions(ws: &Workspace, starts: &[Cell]) -> (Vec<CellSet>, Vec<u8>) {
     let mut sets = vec![CellSet::NONE; starts.len()];
     let mut owner = vec![0u8; ws.cells()];
     for (k, own) in owner.iter_mut().enumerate() {
-        let Some(cell) = ws.cell_of_index(k) else { continue };
+        let Some(cell) = ws.cell_of_index(k) else {
+            continue;
+        };
         let (x, y) = ws.cell_centre_m(cell);
         let r = nearest(&sites, x, y);
         *own = r as u8;
@@ -118,7 +135,10 @@ mod tests {
     #[test]
     fn shared_budget_remainder() {
         assert_eq!(budgets(15, 4, BudgetType::Shared), vec![4, 4, 4, 3]);
-        assert_eq!(budgets(15, 8, BudgetType::Shared), vec![2, 2, 2, 2, 2, 2, 2, 1]);
+        assert_eq!(
+            budgets(15, 8, BudgetType::Shared),
+            vec![2, 2, 2, 2, 2, 2, 2, 1]
+        );
         assert_eq!(budgets(15, 1, BudgetType::Shared), vec![15]);
         assert_eq!(budgets(10, 2, BudgetType::Complete), vec![10, 10]);
     }

@@ -53,13 +53,7 @@ pub trait Problem {
     /// observation is deterministic given `s'` (a belief MDP) or to use unweighted
     /// particles. Negative or NaN weights count as 0; zero-weight particles are not
     /// stored.
-    fn obs_weight(
-        &self,
-        s: &Self::State,
-        a: Self::Action,
-        sp: &Self::State,
-        o: &Self::Obs,
-    ) -> f64;
+    fn obs_weight(&self, s: &Self::State, a: Self::Action, sp: &Self::State, o: &Self::Obs) -> f64;
 
     /// Value estimate of `s` with `depth` steps left (POMCPOW's `estimate_value`), e.g.
     /// [`random_rollout`]. Called with `depth >= 1` on non-terminal states only.

@@ -65,13 +65,21 @@ impl core::error::Error for SearchError {}
 ///
 /// The tree keeps the last search for inspection ([`Pomcpow::tree`]) until the next
 /// [`plan`](Pomcpow::plan), which starts a fresh one.
-pub struct Pomcpow<'t, S, A, O, const ACTION_NODES: usize, const OBS_NODES: usize, const PARTICLES: usize>
-{
+pub struct Pomcpow<
+    't,
+    S,
+    A,
+    O,
+    const ACTION_NODES: usize,
+    const OBS_NODES: usize,
+    const PARTICLES: usize,
+> {
     settings: PomcpowSettings,
     tree: &'t mut Tree<S, A, O, ACTION_NODES, OBS_NODES, PARTICLES>,
 }
 
-impl<'t, S, A, O, const NA: usize, const NO: usize, const NP: usize> Pomcpow<'t, S, A, O, NA, NO, NP>
+impl<'t, S, A, O, const NA: usize, const NO: usize, const NP: usize>
+    Pomcpow<'t, S, A, O, NA, NO, NP>
 where
     S: Copy,
     A: Copy + PartialEq + Default,
@@ -160,7 +168,8 @@ where
         }
 
         let tree = &*self.tree;
-        let best = select_final(tree, self.settings.final_criterion).ok_or(SearchError::NoActions)?;
+        let best =
+            select_final(tree, self.settings.final_criterion).ok_or(SearchError::NoActions)?;
         let node = tree.anode(best).ok_or(SearchError::NoActions)?;
         let action = node.action.ok_or(SearchError::NoActions)?;
         Ok(Plan {
@@ -241,8 +250,11 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
             return false;
         }
         let is_child = |tree: &Tree<P::State, P::Action, P::Obs, NA, NO, NP>, a: &P::Action| {
-            tree.action_links(h)
-                .any(|id| tree.anode(id as u32).and_then(|c| c.action).is_some_and(|b| b == *a))
+            tree.action_links(h).any(|id| {
+                tree.anode(id as u32)
+                    .and_then(|c| c.action)
+                    .is_some_and(|b| b == *a)
+            })
         };
         // The usual case: the same action list every visit, so the next untried action
         // is the one at index `tried`.
@@ -322,8 +334,8 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
 
         // Observation progressive widening.
         let mut new_child = None;
-        let limit = self.settings.k_observation
-            * libm::pow(n_ha as f64, self.settings.alpha_observation);
+        let limit =
+            self.settings.k_observation * libm::pow(n_ha as f64, self.settings.alpha_observation);
         if n_obs as f64 <= limit {
             let repeat = if self.settings.check_repeat_obs {
                 self.find_obs_child(ha, &o)

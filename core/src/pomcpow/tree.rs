@@ -99,12 +99,23 @@ impl<O> ObsNode<O> {
 }
 
 /// A weighted belief particle: a next state `s'` and the reward `r` that led to it.
+///
+/// A node's particles form a list from the newest to the oldest. Each particle keeps the
+/// cumulative weight of itself and every older particle of its node (`cum`, so the
+/// newest holds the node's total) and a skew-binary jump pointer (Myers 1983): `jump`
+/// skips back along the list so that the particle holding a given cumulative weight is
+/// found in O(log n) steps instead of a walk over the whole list.
 #[derive(Clone, Copy)]
 pub(crate) struct Particle<S> {
     pub(crate) reward: f64,
-    pub(crate) weight: f64,
-    /// Next (older) particle of the same node, or `NIL`.
+    /// Weight of this particle plus every older one of the same node.
+    pub(crate) cum: f64,
+    /// Next (older) particle of the same node, or `NIL` for the oldest.
     pub(crate) next: u32,
+    /// A particle further back on the same list (the oldest points at itself).
+    pub(crate) jump: u32,
+    /// Position in the list: 0 for the oldest, +1 for each newer one.
+    pub(crate) depth: u32,
     /// The state (`None` only in unused slots).
     pub(crate) state: Option<S>,
 }
@@ -112,8 +123,10 @@ pub(crate) struct Particle<S> {
 impl<S> Particle<S> {
     const EMPTY: Self = Self {
         reward: 0.0,
-        weight: 0.0,
+        cum: 0.0,
         next: NIL,
+        jump: NIL,
+        depth: 0,
         state: None,
     };
 }
@@ -142,7 +155,8 @@ pub struct Tree<S, A, O, const ACTION_NODES: usize, const OBS_NODES: usize, cons
     pub(crate) full: bool,
 }
 
-impl<S, A, O, const NA: usize, const NO: usize, const NP: usize> Default for Tree<S, A, O, NA, NO, NP>
+impl<S, A, O, const NA: usize, const NO: usize, const NP: usize> Default
+    for Tree<S, A, O, NA, NO, NP>
 where
     S: Copy,
     A: Copy,
@@ -267,32 +281,61 @@ where
     }
 
     /// Appends particle `(s, r)` with weight `w` to observation node `h`. False (and the
-    /// full flag) when the particle arena is full.
+    /// full flag) when the particle arena is full. O(1).
     pub(crate) fn push_particle(&mut self, h: u32, s: S, r: f64, w: f64) -> bool {
         let id = self.particles_used;
-        let Some(node) = self.obs.get_mut(h as usize) else {
+        if id as usize >= NP {
+            self.full = true;
+            return false;
+        }
+        let Some(node) = self.obs.get(h as usize) else {
             return false;
         };
+        let prev = node.first_particle;
+        // Skew-binary jump pointer: if `prev`'s jump and its jump's jump cover equal
+        // spans, jump over both; else jump to `prev`. The oldest particle jumps to itself.
+        let (jump, depth, cum_prev) = match self.particles.get(prev as usize) {
+            None => (id, 0, 0.0),
+            Some(p) => {
+                let j1 = self.particles.get(p.jump as usize);
+                let j2 = j1.and_then(|j| self.particles.get(j.jump as usize));
+                let jump = match (j1, j2) {
+                    (Some(j1), Some(j2))
+                        if p.depth.wrapping_sub(j1.depth) == j1.depth.wrapping_sub(j2.depth) =>
+                    {
+                        j1.jump
+                    }
+                    _ => prev,
+                };
+                (jump, p.depth + 1, p.cum)
+            }
+        };
+        let cum = cum_prev + w;
         let Some(slot) = self.particles.get_mut(id as usize) else {
             self.full = true;
             return false;
         };
         *slot = Particle {
             reward: r,
-            weight: w,
-            next: node.first_particle,
+            cum,
+            next: prev,
+            jump,
+            depth,
             state: Some(s),
         };
-        node.first_particle = id;
-        node.n_particles += 1;
-        node.weight_sum += w;
         self.particles_used += 1;
+        if let Some(node) = self.obs.get_mut(h as usize) {
+            node.first_particle = id;
+            node.n_particles += 1;
+            node.weight_sum = cum;
+        }
         true
     }
 
-    /// Draws a particle of `h` with probability proportional to its weight, given
-    /// `u` uniform in `[0, 1)`. Walks the node's list: O(particles of `h`). `None` when
-    /// `h` has no particle or its weights do not sum to a positive finite number.
+    /// Draws a particle of `h` with probability proportional to its weight, given `u`
+    /// uniform in `[0, 1)`: the particle `p` with `cum(next(p)) <= u * total < cum(p)`,
+    /// found along the jump pointers in O(log particles of `h`). `None` when `h` has no
+    /// particle or its weights do not sum to a positive finite number.
     pub(crate) fn sample_particle(&self, h: u32, u: f64) -> Option<(S, f64)> {
         let node = self.onode(h)?;
         let total = node.weight_sum;
@@ -300,19 +343,29 @@ where
             return None;
         }
         let target = u * total;
-        let mut acc = 0.0;
-        let mut last = None;
-        for p in self.particle_list(node.first_particle) {
-            if let Some(s) = p.state {
-                acc += p.weight;
-                last = Some((s, p.reward));
-                if target < acc {
-                    return last;
-                }
+        let above = |id: u32| {
+            self.particles
+                .get(id as usize)
+                .is_some_and(|p| p.cum > target)
+        };
+        let mut id = node.first_particle;
+        // `cum` never grows from a particle to an older one, so `above` holds on a
+        // prefix of the list: move to the last particle of that prefix. Each step goes
+        // strictly back (`jump` and `next` both point to older particles; the oldest's
+        // jump is itself and its `next` is NIL), so `NP` steps bound the loop even on a
+        // corrupt list; on a sound one it takes O(log n).
+        for _ in 0..NP {
+            let p = self.particles.get(id as usize)?;
+            if p.jump != id && above(p.jump) {
+                id = p.jump;
+            } else if above(p.next) {
+                id = p.next;
+            } else {
+                break;
             }
         }
-        // Rounding left `target` just above the running sum: the last particle.
-        last
+        let p = self.particles.get(id as usize)?;
+        Some((p.state?, p.reward))
     }
 
     fn particle_list(&self, first: u32) -> ParticleLinks<'_, S> {
@@ -407,6 +460,8 @@ where
     }
 
     /// The particles `(state, reward, weight)` of observation node `id`, newest first.
+    /// The weight is recovered as the difference of cumulative sums, so it may differ
+    /// from the stored weight in the last bits.
     pub fn particles(&self, id: usize) -> Particles<'_, S> {
         let first = match self.obs_node(id) {
             Some(_) => self.obs.get(id).map_or(NIL, |n| n.first_particle),
@@ -518,7 +573,12 @@ impl<S: Copy> Iterator for Particles<'_, S> {
     type Item = (S, f64, f64);
     fn next(&mut self) -> Option<(S, f64, f64)> {
         let p = self.links.next()?;
-        Some((p.state?, p.reward, p.weight))
+        let older = self
+            .links
+            .particles
+            .get(p.next as usize)
+            .map_or(0.0, |q| q.cum);
+        Some((p.state?, p.reward, p.cum - older))
     }
 }
 

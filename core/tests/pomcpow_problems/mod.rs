@@ -46,6 +46,9 @@ pub enum TigerLeaf {
     Zero,
     /// Listen to the horizon: `-(1 - gamma^d) / (1 - gamma)` (a lower bound).
     Listen,
+    /// The observation-based heuristic policy: listen until the growls disagree twice
+    /// more one way than the other, then open the other door.
+    Heuristic,
     /// Knowing the tiger, open the other door every step: `10 (1 - gamma^d) / (1 - gamma)`
     /// (an upper bound).
     Clairvoyant,
@@ -144,7 +147,8 @@ impl Problem for Tiger {
             TigerAction::Listen => {
                 let hears_true = matches!(
                     (sp, o),
-                    (TigerState::Left, TigerObs::HearLeft) | (TigerState::Right, TigerObs::HearRight)
+                    (TigerState::Left, TigerObs::HearLeft)
+                        | (TigerState::Right, TigerObs::HearRight)
                 );
                 if hears_true {
                     self.accuracy
@@ -156,11 +160,37 @@ impl Problem for Tiger {
         }
     }
 
-    fn estimate_value(&mut self, s: &TigerState, depth: usize, rng: &mut Xoshiro256PlusPlus) -> f64 {
+    fn estimate_value(
+        &mut self,
+        s: &TigerState,
+        depth: usize,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> f64 {
         match self.leaf {
             TigerLeaf::RandomRollout => random_rollout(self, s, depth, rng),
             TigerLeaf::Zero => 0.0,
             TigerLeaf::Listen => -geometric(self.gamma, depth),
+            TigerLeaf::Heuristic => {
+                let mut state = *s;
+                let (mut net, mut total, mut w) = (0i32, 0.0, 1.0);
+                for _ in 0..depth {
+                    let a = match net {
+                        n if n >= 2 => TigerAction::OpenRight,
+                        n if n <= -2 => TigerAction::OpenLeft,
+                        _ => TigerAction::Listen,
+                    };
+                    let (sp, o, r) = self.step(&state, a, rng);
+                    net = match (a, o) {
+                        (TigerAction::Listen, TigerObs::HearLeft) => net + 1,
+                        (TigerAction::Listen, TigerObs::HearRight) => net - 1,
+                        _ => 0,
+                    };
+                    total += w * r;
+                    w *= self.gamma;
+                    state = sp;
+                }
+                total
+            }
             TigerLeaf::Clairvoyant => 10.0 * geometric(self.gamma, depth),
         }
     }

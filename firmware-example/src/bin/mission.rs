@@ -12,9 +12,11 @@
 #![deny(unsafe_code)]
 
 use qipp_core::config::{MAX_IMAGE_PIXELS, MAX_QUANTILES};
-use qipp_core::drone::{Drone, DroneSettings, PlanOutcome};
+use qipp_core::drone::{Drone, DroneSettings, PlanOutcome, PlanTree};
+use qipp_core::gp::SparseGp;
+use qipp_core::objective::Objective;
 use qipp_core::geometry::{Cell, Mask, Workspace};
-use qipp_core::ipp::{standard_normal, CellSet};
+use qipp_core::ipp::{standard_normal, CellSet, IppProblem};
 use qipp_core::wire::{Policy, Receiver};
 use qipp_firmware_example::{self as fw, fixture, memory, Counter};
 use rand_core::RngCore;
@@ -35,35 +37,15 @@ fn main() -> ! {
         fixture::DRONE,
         fixture::TEAM,
         fixture::BUDGET,
-        fixture::FRAMES
+        fixture::FRAME_COUNT
     );
 
     // The drone (about 360 KiB): one static, built in place at boot.
     let Some(drone) = cortex_m::singleton!(: Drone = Drone::EMPTY) else { defmt::panic!("drone taken twice") };
 
     let ws = Workspace::paper();
-    if (ws.raster.nx, ws.raster.ny) != (fixture::NX, fixture::NY) {
-        defmt::panic!("fixture raster {=usize} x {=usize} is not the paper's", fixture::NX, fixture::NY);
-    }
-    let mut mask = Mask::all_data(ws.raster.len());
-    for j in 0..ws.raster.ny {
-        for i in 0..ws.raster.nx {
-            if fw::field_value(i, j).is_none() {
-                mask.set_no_data(ws.raster.index(i, j), true);
-            }
-        }
-    }
-    defmt::info!("field: {=usize} of {=usize} pixels with data", mask.data_count(), mask.len());
-
     let settings = DroneSettings { id: fixture::DRONE, budget: fixture::BUDGET, ..DroneSettings::default() };
-    let planner_seed = fw::stream(fixture::SEED, 100 + u64::from(fixture::DRONE)).next_u64();
-    if planner_seed != fixture::PLANNER_SEED {
-        defmt::panic!("planner seed {=u64:#x} differs from host-sim's {=u64:#x}", planner_seed, fixture::PLANNER_SEED);
-    }
-    let start = Cell::new(fixture::START_COL, fixture::START_ROW);
-    if let Err(e) = drone.reset(&settings, &ws, &mask, &CellSet::ALL, start, planner_seed) {
-        defmt::panic!("reset: {}", e);
-    }
+    setup(drone, &ws, &settings);
 
     // The receive path a real drone runs: unsigned frames from teammates 1..TEAM only.
     let team = ((1u32 << fixture::TEAM) - 1) & !(1 << fixture::DRONE);
@@ -195,11 +177,46 @@ fn main() -> ! {
         stack.reserved,
         core::mem::size_of::<Drone>()
     );
+    defmt::info!(
+        "@drone-parts tree {=usize} gp {=usize} objective {=usize} ipp {=usize} mask {=usize}",
+        core::mem::size_of::<PlanTree>(),
+        core::mem::size_of::<SparseGp>(),
+        core::mem::size_of::<Objective>(),
+        core::mem::size_of::<IppProblem>(),
+        core::mem::size_of::<Mask>()
+    );
     if stack.reached_bottom {
         defmt::panic!("the stack reached the statics: overflow");
     }
     defmt::info!("@done");
     fw::exit()
+}
+
+/// Builds the no-data mask from the field, derives the planner seed and resets the
+/// drone at its start cell. Out of line, so that the mask (2 KiB) is off the stack
+/// before the mission starts.
+#[inline(never)]
+fn setup(drone: &mut Drone, ws: &Workspace, settings: &DroneSettings) {
+    if (ws.raster.nx, ws.raster.ny) != (fixture::NX, fixture::NY) {
+        defmt::panic!("fixture raster {=usize} x {=usize} is not the paper's", fixture::NX, fixture::NY);
+    }
+    let mut mask = Mask::all_data(ws.raster.len());
+    for j in 0..ws.raster.ny {
+        for i in 0..ws.raster.nx {
+            if fw::field_value(i, j).is_none() {
+                mask.set_no_data(ws.raster.index(i, j), true);
+            }
+        }
+    }
+    defmt::info!("field: {=usize} of {=usize} pixels with data", mask.data_count(), mask.len());
+    let planner_seed = fw::stream(fixture::SEED, 100 + u64::from(fixture::DRONE)).next_u64();
+    if planner_seed != fixture::PLANNER_SEED {
+        defmt::panic!("planner seed {=u64:#x} differs from host-sim's {=u64:#x}", planner_seed, fixture::PLANNER_SEED);
+    }
+    let start = Cell::new(fixture::START_COL, fixture::START_ROW);
+    if let Err(e) = drone.reset(settings, ws, &mask, &CellSet::ALL, start, planner_seed) {
+        defmt::panic!("reset: {}", e);
+    }
 }
 
 /// The drone's own image over `cell` at its step `step`, as host-sim's `camera_image`

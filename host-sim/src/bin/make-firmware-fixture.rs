@@ -32,7 +32,10 @@ struct Args {
 
 fn main() -> ExitCode {
     let a = Args::parse();
-    let mut cfg = FixtureConfig { dataset: a.dataset, ..FixtureConfig::default() };
+    let mut cfg = FixtureConfig {
+        dataset: a.dataset,
+        ..FixtureConfig::default()
+    };
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
@@ -60,8 +63,18 @@ fn main() -> ExitCode {
         fx.mission.frames_delivered,
         fx.mission.frames_sent
     );
-    eprintln!("path {:?}", fx.replay.path.iter().map(|c| (c.col, c.row)).collect::<Vec<_>>());
-    eprintln!("estimate {:?} (replay of drone {} alone equals the team mission bit for bit)", fx.replay.estimate, cfg.drone);
+    eprintln!(
+        "path {:?}",
+        fx.replay
+            .path
+            .iter()
+            .map(|c| (c.col, c.row))
+            .collect::<Vec<_>>()
+    );
+    eprintln!(
+        "estimate {:?} (replay of drone {} alone equals the team mission bit for bit)",
+        fx.replay.estimate, cfg.drone
+    );
     if a.check {
         let dir = tempdir_for_check();
         if let Err(e) = fixture::write(&dir, &fx) {
@@ -73,7 +86,10 @@ fn main() -> ExitCode {
             let new = std::fs::read(dir.join(f)).unwrap_or_default();
             let old = std::fs::read(a.out.join(f)).unwrap_or_default();
             if new != old {
-                eprintln!("{}: differs from what this host-sim makes", a.out.join(f).display());
+                eprintln!(
+                    "{}: differs from what this host-sim makes",
+                    a.out.join(f).display()
+                );
                 same = false;
             }
         }

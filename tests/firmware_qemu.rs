@@ -1,0 +1,291 @@
+//! The firmware example under QEMU against host-sim: builds `firmware-example/`, runs
+//! its mission on QEMU's mps2-an500 (through `run-qemu.sh`, which decodes the defmt
+//! log with `defmt-print`), and checks that the firmware's path, per-step Q values and
+//! quantile estimate equal, bit for bit, what host-sim computes when it replays the
+//! same fixture (field, seed, start, frames). It also checks that the committed
+//! `expected.json` is what this host-sim computes (else the fixture is stale).
+//!
+//! Skipped, with a message, when `qemu-system-arm`, `defmt-print` or the
+//! `thumbv7em-none-eabihf` target is missing, unless `QIPP_REQUIRE_FIRMWARE=1`, when
+//! that is a failure. `QIPP_ENFORCE_FIRMWARE_TARGETS=1` also fails the test when the
+//! memory or timing targets (256 KiB RAM, 256 KiB flash, 100 M instructions a step)
+//! are missed; otherwise they are reported.
+
+use qipp_sim::fixture;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// Printed past libtest's output capture (a skip must be visible in CI logs).
+fn say(msg: &str) {
+    let _ = writeln!(std::io::stderr(), "{msg}");
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn tool_runs(cmd: &str, arg: &str) -> bool {
+    Command::new(cmd)
+        .arg(arg)
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+fn thumb_target_installed() -> bool {
+    let Ok(out) = Command::new("rustc")
+        .args(["--print", "sysroot"])
+        .current_dir(repo().join("firmware-example"))
+        .output()
+    else {
+        return false;
+    };
+    let sysroot = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    Path::new(&sysroot)
+        .join("lib/rustlib/thumbv7em-none-eabihf/lib")
+        .is_dir()
+}
+
+/// What is missing to run the firmware, if anything.
+fn missing_prerequisites() -> Vec<&'static str> {
+    let mut missing = vec![];
+    if !tool_runs("qemu-system-arm", "--version") {
+        missing.push("qemu-system-arm (apt-get install qemu-system-arm)");
+    }
+    if !tool_runs("defmt-print", "--version") {
+        missing.push("defmt-print (cargo install defmt-print --locked --version 1.2.0)");
+    }
+    if !thumb_target_installed() {
+        missing.push("the thumbv7em-none-eabihf target (rustup target add thumbv7em-none-eabihf)");
+    }
+    missing
+}
+
+/// What the firmware logged (`@` lines of the decoded defmt log).
+#[derive(Debug, Default)]
+struct FirmwareLog {
+    path: Vec<(u8, u8)>,
+    estimate_bits: Vec<u64>,
+    q_bits: Vec<u64>,
+    tree_full: Vec<bool>,
+    plan_counts: Vec<u64>,
+    median: u64,
+    max: u64,
+    flash: u64,
+    static_ram: u64,
+    stack_peak: u64,
+    done: bool,
+}
+
+/// The text after `key ` in `line`, up to the next space or comma.
+fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
+    let at = line.find(&format!("{key} "))? + key.len() + 1;
+    let rest = &line[at..];
+    Some(rest.split([' ', ',']).next().unwrap_or(rest))
+}
+
+fn hex(s: &str) -> Option<u64> {
+    u64::from_str_radix(s.strip_prefix("0x")?, 16).ok()
+}
+
+fn num(line: &str, key: &str) -> Option<u64> {
+    field(line, key)?.parse().ok()
+}
+
+fn parse_log(log: &str) -> Result<FirmwareLog, String> {
+    let mut f = FirmwareLog::default();
+    for line in log.lines() {
+        let Some(at) = line.find('@') else { continue };
+        let l = &line[at..];
+        let bad = || format!("unparsable firmware log line: {line}");
+        if let Some(rest) = l.strip_prefix("@path ") {
+            // "@path K (C, R)"
+            let inner = rest
+                .split_once('(')
+                .and_then(|(_, r)| r.split_once(')'))
+                .ok_or_else(bad)?
+                .0;
+            let (c, r) = inner.split_once(',').ok_or_else(bad)?;
+            f.path.push((
+                c.trim().parse().map_err(|_| bad())?,
+                r.trim().parse().map_err(|_| bad())?,
+            ));
+        } else if l.starts_with("@estimate ") {
+            f.estimate_bits
+                .push(field(l, "bits").and_then(hex).ok_or_else(bad)?);
+        } else if l.starts_with("@step ") {
+            f.q_bits
+                .push(field(l, "bits").and_then(hex).ok_or_else(bad)?);
+            f.tree_full
+                .push(field(l, "tree_full").ok_or_else(bad)? == "true");
+            f.plan_counts.push(num(l, "plan").ok_or_else(bad)?);
+        } else if l.starts_with("@timing ") {
+            f.median = num(l, "median").ok_or_else(bad)?;
+            f.max = num(l, "max").ok_or_else(bad)?;
+        } else if l.starts_with("@memory ") {
+            f.flash = num(l, "flash").ok_or_else(bad)?;
+            f.static_ram = num(l, "static-ram").ok_or_else(bad)?;
+            f.stack_peak = num(l, "stack-peak").ok_or_else(bad)?;
+        } else if l.starts_with("@done") {
+            f.done = true;
+        }
+    }
+    Ok(f)
+}
+
+/// Builds the firmware and runs it under QEMU; returns the decoded log.
+fn run_firmware() -> String {
+    let dir = repo().join("firmware-example");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let target_dir = dir.join("target");
+    // Run from the crate's directory so its .cargo/config.toml (target, rustflags,
+    // runner) applies; drop the host build's flags and target directory.
+    let status = Command::new(&cargo)
+        .args(["build", "--release", "--bin", "mission"])
+        .current_dir(&dir)
+        .env("CARGO_TARGET_DIR", &target_dir)
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_TARGET")
+        .status()
+        .expect("running cargo build for firmware-example");
+    assert!(status.success(), "building firmware-example failed");
+    let elf = target_dir.join("thumbv7em-none-eabihf/release/mission");
+    let out = Command::new(dir.join("run-qemu.sh"))
+        .arg(&elf)
+        .current_dir(&dir)
+        .output()
+        .expect("running run-qemu.sh");
+    let log = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "the firmware exited with {:?} under QEMU\n--- log\n{log}\n--- stderr\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    log
+}
+
+#[test]
+fn firmware_mission_under_qemu_equals_host_sim() {
+    let required = std::env::var("QIPP_REQUIRE_FIRMWARE").is_ok_and(|v| v == "1");
+    let missing = missing_prerequisites();
+    if !missing.is_empty() {
+        let msg = format!("firmware_qemu: SKIPPED, missing: {}", missing.join("; "));
+        if required {
+            panic!("{msg} (and QIPP_REQUIRE_FIRMWARE=1)");
+        }
+        say(&msg);
+        return;
+    }
+
+    // What host-sim computes for the fixture the firmware embeds.
+    let fixture_dir = repo().join("firmware-example/fixtures");
+    let stored = fixture::read(&fixture_dir).expect("reading firmware-example/fixtures");
+    let host = fixture::replay_stored(&stored).expect("host replay of the fixture");
+    let expected: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(fixture_dir.join("expected.json")).expect("expected.json"),
+    )
+    .expect("expected.json is JSON");
+    let host_bits: Vec<String> = fixture::bits(&host.estimate)
+        .iter()
+        .map(|b| format!("{b:#018x}"))
+        .collect();
+    let host_path: Vec<[u8; 2]> = host.path.iter().map(|c| [c.col, c.row]).collect();
+    assert_eq!(
+        (serde_json::json!(host_path), serde_json::json!(host_bits)),
+        (
+            expected["path"].clone(),
+            expected["own_estimate_bits"].clone()
+        ),
+        "firmware-example/fixtures/expected.json is stale for this host-sim: regenerate with \
+         `cargo run --release -p qipp-sim --bin make-firmware-fixture`"
+    );
+
+    let log = run_firmware();
+    let fw = parse_log(&log).unwrap_or_else(|e| panic!("{e}\n--- log\n{log}"));
+    assert!(
+        fw.done,
+        "the firmware did not finish its mission\n--- log\n{log}"
+    );
+
+    let host_path: Vec<(u8, u8)> = host.path.iter().map(|c| (c.col, c.row)).collect();
+    assert_eq!(fw.path, host_path, "path: firmware vs host-sim");
+    assert_eq!(
+        fw.q_bits,
+        fixture::bits(&host.plan_q),
+        "per-step Q values (f64 bits): firmware vs host-sim {:?}",
+        host.plan_q
+    );
+    assert_eq!(
+        fw.tree_full, host.tree_full,
+        "tree_full per step: firmware vs host-sim"
+    );
+    assert_eq!(
+        fw.estimate_bits,
+        fixture::bits(&host.estimate),
+        "quantile estimate (f64 bits): firmware vs host-sim {:?}",
+        host.estimate
+    );
+
+    // The profile, against the targets.
+    const KIB: u64 = 1024;
+    let ram = fw.static_ram + fw.stack_peak;
+    let checks = [
+        ("RAM (static + peak stack)", ram, 256 * KIB, "bytes"),
+        (
+            "flash (text + rodata + data image)",
+            fw.flash,
+            256 * KIB,
+            "bytes",
+        ),
+        (
+            "instructions per planning step (max)",
+            fw.max,
+            100_000_000,
+            "instructions",
+        ),
+    ];
+    say(&format!(
+        "firmware_qemu: path and estimate equal host-sim bit for bit ({} steps); plan instructions median {} max {}",
+        fw.plan_counts.len(),
+        fw.median,
+        fw.max
+    ));
+    let mut missed = vec![];
+    for (what, value, target, unit) in checks {
+        let verdict = if value <= target { "within" } else { "OVER" };
+        say(&format!(
+            "firmware_qemu: {what}: {value} {unit}, target {target}: {verdict} ({:.0}%)",
+            100.0 * value as f64 / target as f64
+        ));
+        if value > target {
+            missed.push(what);
+        }
+    }
+    if std::env::var("QIPP_ENFORCE_FIRMWARE_TARGETS").is_ok_and(|v| v == "1") {
+        assert!(missed.is_empty(), "targets missed: {missed:?}");
+    }
+}
+
+#[test]
+fn log_parser_reads_the_firmware_lines() {
+    let log = "INFO  @step 0: cell (12, 11) -> (12, 10), plan 79056600 instructions, q 0.0116 bits 0x3f87ca1d6d63684f, tree_full false, queries 100\n\
+               INFO  @path 0 (12, 11)\n\
+               INFO  @estimate 0 p 0.25 value 0.2476952916104071 bits 0x3fcfb47ab46b813e\n\
+               INFO  @timing plans 15 median 78843080 max 83388160 total 1 instructions\n\
+               INFO  @memory flash 506744 (vectors 1024 text 95520 rodata 410200 data-image 0), static-ram 373404 (data 0 bss 373404 uninit 0), stack-peak 33652 of 150884 reserved, drone 373368\n\
+               INFO  @done\n";
+    let f = parse_log(log).unwrap();
+    assert_eq!(f.path, vec![(12, 11)]);
+    assert_eq!(f.q_bits, vec![0x3f87ca1d6d63684f]);
+    assert_eq!(f.tree_full, vec![false]);
+    assert_eq!(f.plan_counts, vec![79056600]);
+    assert_eq!(f.estimate_bits, vec![0x3fcfb47ab46b813e]);
+    assert_eq!((f.median, f.max), (78843080, 83388160));
+    assert_eq!(
+        (f.flash, f.static_ram, f.stack_peak),
+        (506744, 373404, 33652)
+    );
+    assert!(f.done);
+}
