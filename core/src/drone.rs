@@ -12,6 +12,16 @@
 //!
 //! The drone ingests its own image through the same quantised codes its frame carries,
 //! so every drone that holds the same frames holds the same data.
+//!
+//! # Receiving
+//! [`Drone::receive_bytes`] is the radio path: the frame is decoded, its MAC checked
+//! against the mission key, its sender checked against the team and its sequence number
+//! against a replay window ([`crate::wire::Receiver`]); every drop is counted and none
+//! touches the belief. Accepted frames wait in a small queue and are absorbed, in the
+//! canonical order (step, sender, seq) and without duplicates, before the next plan or
+//! estimate. So frames that arrive twice or out of order between two plans change the
+//! belief exactly as one in-order delivery does, bit for bit. A full queue
+//! ([`MAX_PENDING`] frames) is absorbed at once before the next frame joins it.
 
 use crate::config::MAX_IMAGE_PIXELS;
 use crate::geometry::{Cell, Mask, Workspace};
@@ -20,7 +30,10 @@ use crate::ipp::{CellSet, Imagine, IppError, IppProblem, IppState, IppView};
 use crate::objective::{Objective, ObjectiveError, ObjectiveSettings};
 use crate::pomcpow::{Pomcpow, PomcpowSettings, SearchError, Tree};
 use crate::quantile::QuantileSet;
-use crate::wire::{ObservationFrame, WireError};
+use crate::wire::{
+    MissionKey, ObservationFrame, Policy, Receiver, RxCounters, WireError, ALL_DRONES,
+};
+use heapless::Vec;
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -33,11 +46,14 @@ pub const PLAN_OBS_NODES: usize = 512;
 /// Particle arena of the drone's planner.
 pub const PLAN_PARTICLES: usize = 512;
 
+/// Frames received but not yet absorbed (see the module docs). 16 frames, about 2.6 KB.
+pub const MAX_PENDING: usize = 16;
+
 /// The drone's search tree.
 pub type PlanTree = Tree<IppState, Cell, f32, PLAN_ACTION_NODES, PLAN_OBS_NODES, PLAN_PARTICLES>;
 
 /// What a drone is told before a mission.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct DroneSettings {
     /// This drone's id in the team, `< MAX_DRONES`.
     pub id: u8,
@@ -55,6 +71,13 @@ pub struct DroneSettings {
     pub budget: u16,
     /// The quantiles to estimate.
     pub quantiles: QuantileSet,
+    /// The team's mission key: frames are signed with it and received frames must carry
+    /// its MAC. `None` sends unsigned frames.
+    pub key: Option<MissionKey>,
+    /// What the receive path accepts. [`Policy::RequireSigned`] unless explicitly set.
+    pub policy: Policy,
+    /// The team's drone ids, one bit each; frames from others are dropped.
+    pub team: u32,
 }
 
 impl Default for DroneSettings {
@@ -68,6 +91,9 @@ impl Default for DroneSettings {
             imagine: Imagine::Sample,
             budget: 15,
             quantiles: QuantileSet::quartiles(),
+            key: None,
+            policy: Policy::RequireSigned,
+            team: ALL_DRONES,
         }
     }
 }
@@ -168,6 +194,8 @@ pub struct Drone {
     /// `None` until [`Drone::reset`] (an RNG cannot be built in a `const`).
     rng: Option<Xoshiro256PlusPlus>,
     images: u32,
+    rx: Receiver,
+    pending: Vec<ObservationFrame, MAX_PENDING>,
 }
 
 impl Drone {
@@ -192,6 +220,9 @@ impl Drone {
             imagine: Imagine::Sample,
             budget: 0,
             quantiles: QuantileSet::EMPTY,
+            key: None,
+            policy: Policy::RequireSigned,
+            team: 0,
         },
         ws: Workspace {
             raster: crate::geometry::Raster {
@@ -217,6 +248,8 @@ impl Drone {
         base_stale: true,
         rng: None,
         images: 0,
+        rx: Receiver::new(None, Policy::RequireSigned, 0),
+        pending: Vec::new(),
     };
 
     /// Sets up a mission: settings, workspace, no-data mask, the cells this drone may
@@ -265,6 +298,13 @@ impl Drone {
         self.base_stale = false;
         self.rng = Some(Xoshiro256PlusPlus::seed_from_u64(seed));
         self.images = 0;
+        self.rx = Receiver::new(
+            settings.key.clone(),
+            settings.policy,
+            settings.team & !(1 << settings.id),
+        )
+        .expect_camera(ws.cam_x as u8, ws.cam_y as u8);
+        self.pending.clear();
         Ok(())
     }
 
@@ -291,6 +331,11 @@ impl Drone {
     /// Images absorbed into its belief (its own and received).
     pub fn images(&self) -> u32 {
         self.images
+    }
+
+    /// Its own images taken so far (the frames it has sent).
+    pub fn images_own(&self) -> u32 {
+        self.seq
     }
 
     /// Its belief (read only).
@@ -323,10 +368,70 @@ impl Drone {
         Ok(frame)
     }
 
-    /// Takes in a teammate's image. Duplicate and replay rejection is the receive
-    /// path's job ([`crate::wire`]); this absorbs whatever it is given.
-    pub fn receive(&mut self, frame: &ObservationFrame) -> Result<usize, DroneError> {
-        self.absorb_frame(frame)
+    /// Encodes `frame` (from [`Drone::observe`]) for the radio into `buf`, signed with
+    /// the mission key when there is one; returns its length.
+    pub fn encode(&self, frame: &ObservationFrame, buf: &mut [u8]) -> Result<usize, DroneError> {
+        Ok(match &self.settings.key {
+            Some(key) => frame.encode_signed(key, buf)?,
+            None => frame.encode(buf)?,
+        })
+    }
+
+    /// The radio receive path: authenticates and admits `bytes` (see the module docs)
+    /// and queues the frame. A rejected frame is counted in [`Drone::rx_counters`] and
+    /// changes nothing else.
+    pub fn receive_bytes(&mut self, bytes: &[u8]) -> Result<(), DroneError> {
+        let frame = self.rx.receive(bytes)?;
+        self.receive(&frame)
+    }
+
+    /// Queues a teammate's already-authenticated frame for absorption before the next
+    /// plan or estimate. A frame whose camera or cell does not fit the workspace is
+    /// refused; one already queued (same sender and seq) is ignored.
+    pub fn receive(&mut self, frame: &ObservationFrame) -> Result<(), DroneError> {
+        if frame.cam_x() as usize != self.ws.cam_x
+            || frame.cam_y() as usize != self.ws.cam_y
+            || !self.ws.contains(frame.cell)
+        {
+            return Err(DroneError::BadImage);
+        }
+        if self
+            .pending
+            .iter()
+            .any(|p| p.sender == frame.sender && p.seq == frame.seq)
+        {
+            return Ok(());
+        }
+        if self.pending.is_full() {
+            self.flush_pending()?;
+        }
+        self.pending
+            .push(frame.clone())
+            .map_err(|_| DroneError::BadImage)
+    }
+
+    /// What the receive path has accepted and dropped, by cause.
+    pub fn rx_counters(&self) -> &RxCounters {
+        self.rx.counters()
+    }
+
+    /// Frames queued and not yet absorbed.
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Absorbs the queued frames in the canonical order (step, sender, seq).
+    fn flush_pending(&mut self) -> Result<(), DroneError> {
+        self.pending
+            .sort_unstable_by_key(|f| (f.step, f.sender, f.seq));
+        let mut result = Ok(());
+        let frames = core::mem::take(&mut self.pending);
+        for f in frames.iter() {
+            if let Err(e) = self.absorb_frame(f) {
+                result = Err(e);
+            }
+        }
+        result
     }
 
     fn absorb_frame(&mut self, frame: &ObservationFrame) -> Result<usize, DroneError> {
@@ -412,6 +517,9 @@ impl Drone {
     }
 
     fn refresh_base(&mut self) -> Result<(), DroneError> {
+        if !self.pending.is_empty() {
+            self.flush_pending()?;
+        }
         if self.base_stale {
             self.objective.set_base(&self.gp)?;
             self.base_stale = false;

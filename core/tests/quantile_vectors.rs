@@ -24,6 +24,7 @@ struct Case {
     /// Data without the no-data (null) entries, ascending.
     sorted: Vec<f64>,
     p: Vec<f64>,
+    /// numpy's values, exactly (from their IEEE-754 bits).
     quantile: Vec<f64>,
     /// scipy's mjci, `None` where scipy gives nan.
     mjci: Vec<Option<f64>>,
@@ -65,7 +66,12 @@ fn cases() -> Vec<Case> {
                 name: c["name"].as_str().expect("name").to_string(),
                 sorted,
                 p: f64s(&c["p"]),
-                quantile: f64s(&c["quantile"]),
+                quantile: c["quantile_bits"]
+                    .as_array()
+                    .expect("quantile_bits")
+                    .iter()
+                    .map(from_bits)
+                    .collect(),
                 mjci: c["mjci"]
                     .as_array()
                     .expect("mjci")
@@ -89,22 +95,23 @@ fn from_bits(v: &Value) -> f64 {
     f64::from_bits(u64::from_str_radix(v.as_str().expect("hex"), 16).expect("hex bits"))
 }
 
+/// Bit-identical to numpy (the data are short decimals that parse exactly).
 #[test]
 fn quantile_sorted_matches_numpy() {
-    let mut worst = 0.0f64;
+    let mut count = 0;
     for c in cases() {
         for (&p, &want) in c.p.iter().zip(&c.quantile) {
             let got = quantile_sorted(&c.sorted, p).expect("quantile");
-            let err = (got - want).abs() / want.abs().max(1e-300);
-            assert!(
-                err <= 1e-12 || got == want,
+            assert_eq!(
+                got.to_bits(),
+                want.to_bits(),
                 "{} p={p}: {got} vs numpy {want}",
                 c.name
             );
-            worst = worst.max(if got == want { 0.0 } else { err });
+            count += 1;
         }
     }
-    println!("quantile_sorted vs numpy.quantile: max relative error {worst:e}");
+    println!("quantile_sorted vs numpy.quantile: {count} values, all bit-identical");
 }
 
 /// Largest relative errors seen: (vs careful reference, vs scipy n <= 1024, vs scipy

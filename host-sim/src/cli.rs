@@ -262,6 +262,7 @@ impl PlannerArgs {
             },
             budget: 0,
             quantiles: q,
+            ..DroneSettings::default()
         })
     }
 }
@@ -343,6 +344,12 @@ pub struct RunArgs {
     /// Mission seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Lose drone D from round S on (repeatable), e.g. --dropout 1@5.
+    #[arg(long)]
+    dropout: Vec<String>,
+    /// No frame gets through in rounds A..=B, e.g. --blackout 3-8.
+    #[arg(long)]
+    blackout: Option<String>,
     #[command(flatten)]
     planner_args: PlannerArgs,
     /// Write the whole run as JSON here.
@@ -353,6 +360,34 @@ pub struct RunArgs {
 /// The paper's workspace (80 m x 60 m, 25 x 25 cells, 5 x 5 camera).
 pub fn paper_workspace() -> Workspace {
     Workspace::paper()
+}
+
+/// Parses `D@S` (drone D lost from round S).
+pub fn parse_dropout(s: &str) -> CliResult<(u8, u16)> {
+    let bad = || CliError(format!("--dropout '{s}': want DRONE@ROUND, e.g. 1@5"));
+    let (d, r) = s.split_once('@').ok_or_else(bad)?;
+    Ok((
+        d.trim().parse().map_err(|_| bad())?,
+        r.trim().parse().map_err(|_| bad())?,
+    ))
+}
+
+/// Parses `A-B` (rounds A to B inclusive).
+pub fn parse_blackout(s: &str) -> CliResult<(u16, u16)> {
+    let bad = || {
+        CliError(format!(
+            "--blackout '{s}': want FROM-TO rounds with FROM <= TO, e.g. 3-8"
+        ))
+    };
+    let (a, b) = s.split_once('-').ok_or_else(bad)?;
+    let (a, b): (u16, u16) = (
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    );
+    if a > b {
+        return Err(bad());
+    }
+    Ok((a, b))
 }
 
 /// Parses `budget-type`.
@@ -393,6 +428,15 @@ fn run_cmd(a: &RunArgs) -> CliResult {
         return err(format!("--spread {}: must be in [0, 1]", a.spread));
     }
     let comm = Comm::parse(&a.comm).map_err(|e| CliError(format!("--comm: {e}")))?;
+    for d in &a.dropout {
+        let (drone, _) = parse_dropout(d)?;
+        if drone as usize >= a.robots {
+            return err(format!(
+                "--dropout {d}: drone {drone} is not in a team of {}",
+                a.robots
+            ));
+        }
+    }
     let field = dataset::load(&a.dataset, &a.data.options()?, ws.raster.nx, ws.raster.ny)
         .map_err(|e| CliError(e.to_string()))?;
     let cfg = MissionConfig {
@@ -405,6 +449,12 @@ fn run_cmd(a: &RunArgs) -> CliResult {
         seed: a.seed,
         drone: a.planner_args.drone(q.clone())?,
         noise_sd: a.planner_args.sensor_noise,
+        dropouts: a
+            .dropout
+            .iter()
+            .map(|d| parse_dropout(d))
+            .collect::<CliResult<_>>()?,
+        blackout: a.blackout.as_deref().map(parse_blackout).transpose()?,
     };
     if let Some(out) = &a.out {
         crate::output::check_writable(out)?;

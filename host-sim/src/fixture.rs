@@ -187,6 +187,8 @@ pub fn build(cfg: &FixtureConfig) -> Result<Fixture, String> {
         seed: cfg.seed,
         drone: DroneSettings::default(),
         noise_sd: cfg.noise_sd,
+        dropouts: vec![],
+        blackout: None,
     };
     let mission = run_mission(&field, &ws, &mission_cfg).map_err(|e| e.to_string())?;
     let k = usize::from(cfg.drone);

@@ -15,7 +15,7 @@ use qipp_core::drone::{Drone, DroneError, DroneSettings};
 use qipp_core::geometry::{Cell, Move, Workspace};
 use qipp_core::ipp::{standard_normal, CellSet};
 use qipp_core::quantile::{quantile_sorted, QuantileSet};
-use qipp_core::wire::{ObservationFrame, MAX_FRAME_LEN};
+use qipp_core::wire::MAX_FRAME_LEN;
 use rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::time::Instant;
@@ -101,6 +101,11 @@ pub struct MissionConfig {
     pub drone: DroneSettings,
     /// Measurement noise standard deviation added to each pixel.
     pub noise_sd: f64,
+    /// Drones lost mid-mission: `(drone, round)`: from that round on the drone neither
+    /// moves, measures, sends nor receives; what it measured and sent before counts.
+    pub dropouts: Vec<(u8, u16)>,
+    /// Rounds `[from, to]` (inclusive) in which no frame gets through.
+    pub blackout: Option<(u16, u16)>,
 }
 
 /// One drone's log.
@@ -175,6 +180,16 @@ pub fn stream(seed: u64, purpose: u64) -> Xoshiro256PlusPlus {
     Xoshiro256PlusPlus::seed_from_u64(z ^ (z >> 31))
 }
 
+/// The simulated team's mission key, derived from the mission seed.
+pub fn mission_key(seed: u64) -> qipp_core::wire::MissionKey {
+    let mut rng = stream(seed, 5);
+    let mut key = [0u8; qipp_core::wire::KEY_LEN];
+    for chunk in key.chunks_mut(8) {
+        chunk.copy_from_slice(&rng.next_u64().to_le_bytes()[..chunk.len()]);
+    }
+    qipp_core::wire::MissionKey::new(key)
+}
+
 /// True quantiles of a field over its data pixels.
 pub fn true_quantiles(field: &Field, q: &QuantileSet) -> Vec<f64> {
     let mut v: Vec<f64> = field
@@ -236,6 +251,10 @@ pub fn run_mission(
         let mut s = cfg.drone.clone();
         s.id = k as u8;
         s.budget = budget[k];
+        s.team = (1u32 << n) - 1;
+        if s.key.is_none() {
+            s.key = Some(mission_key(cfg.seed));
+        }
         let planner_seed = stream(cfg.seed, 100 + k as u64).next_u64();
         d.reset(&s, ws, &mask, &allowed[k], starts[k], planner_seed)
             .map_err(|e| MissionError::Drone(k as u8, e))?;
@@ -255,24 +274,41 @@ pub fn run_mission(
     let mut measured: Vec<f64> = Vec::new();
     let mut stats = (0usize, 0usize, 0usize);
     let mut sweep: Vec<(i8, i8)> = vec![(1, 1); n];
+    let mut round: u16 = 0;
+    let mut alive = vec![true; n];
+    let lost = |k: usize, round: u16| {
+        cfg.dropouts
+            .iter()
+            .any(|&(d, r)| d as usize == k && round >= r)
+    };
     // Round 0: images at the start cells.
     for k in 0..n {
-        image_and_broadcast(
-            field,
-            ws,
-            cfg,
-            &mut drones,
-            &mut logs,
-            k,
-            &mut channel,
-            &mut measured,
-            &mut stats,
-        )?;
+        alive[k] = !lost(k, 0);
+        if alive[k] {
+            let mut team = Team {
+                drones: &mut drones,
+                logs: &mut logs,
+                alive: &alive,
+            };
+            image_and_broadcast(
+                field,
+                ws,
+                cfg,
+                &mut team,
+                round,
+                k,
+                &mut channel,
+                &mut measured,
+                &mut stats,
+            )?;
+        }
     }
     loop {
+        round += 1;
         let mut moved = false;
         for k in 0..n {
-            if drones[k].budget_left() == 0 {
+            alive[k] = alive[k] && !lost(k, round);
+            if !alive[k] || drones[k].budget_left() == 0 {
                 continue;
             }
             let t0 = Instant::now();
@@ -301,12 +337,17 @@ pub fn run_mission(
                 .map_err(|e| MissionError::Drone(k as u8, e))?;
             logs[k].path.push([next.col, next.row]);
             moved = true;
+            let mut team = Team {
+                drones: &mut drones,
+                logs: &mut logs,
+                alive: &alive,
+            };
             image_and_broadcast(
                 field,
                 ws,
                 cfg,
-                &mut drones,
-                &mut logs,
+                &mut team,
+                round,
                 k,
                 &mut channel,
                 &mut measured,
@@ -353,19 +394,27 @@ pub fn run_mission(
     })
 }
 
+/// The team as the channel sees it.
+struct Team<'a> {
+    drones: &'a mut [Box<Drone>],
+    logs: &'a mut [RobotLog],
+    alive: &'a [bool],
+}
+
 /// Drone `k` images its cell, absorbs it, and the channel carries the frame to others.
 #[allow(clippy::too_many_arguments)]
 fn image_and_broadcast(
     field: &Field,
     ws: &Workspace,
     cfg: &MissionConfig,
-    drones: &mut [Box<Drone>],
-    logs: &mut [RobotLog],
+    team: &mut Team<'_>,
+    round: u16,
     k: usize,
     channel: &mut Xoshiro256PlusPlus,
     measured: &mut Vec<f64>,
     stats: &mut (usize, usize, usize),
 ) -> Result<(), MissionError> {
+    let drones = &mut *team.drones;
     let cell = drones[k].cell();
     let pixels = camera_image(
         field,
@@ -382,13 +431,14 @@ fn image_and_broadcast(
     measured.extend(frame.values().flatten());
     stats.0 += 1;
     let mut buf = [0u8; MAX_FRAME_LEN];
-    let len = frame
-        .encode(&mut buf)
-        .map_err(|e| MissionError::Drone(k as u8, DroneError::Wire(e)))?;
+    let len = drones[k]
+        .encode(&frame, &mut buf)
+        .map_err(|e| MissionError::Drone(k as u8, e))?;
     let bytes = &buf[..len];
+    let blackout = cfg.blackout.is_some_and(|(a, b)| (a..=b).contains(&round));
     let (sx, sy) = ws.cell_centre_m(cell);
     for m in 0..drones.len() {
-        if m == k {
+        if m == k || !team.alive[m] {
             continue;
         }
         let deliver = match cfg.comm {
@@ -405,15 +455,14 @@ fn image_and_broadcast(
         if matches!(cfg.comm, Comm::Full | Comm::Stochastic { .. }) {
             stats.1 += 1;
         }
-        if deliver {
-            let received = ObservationFrame::decode(bytes)
-                .map_err(|e| MissionError::Drone(m as u8, DroneError::Wire(e)))?;
+        if deliver && !blackout {
+            // What a drone learns from another it learns by decoding and authenticating
+            // the frame's bytes.
             drones[m]
-                .receive(&received)
+                .receive_bytes(bytes)
                 .map_err(|e| MissionError::Drone(m as u8, e))?;
-            logs[m]
-                .received
-                .push((drones[m].step() + 1, bytes.to_vec()));
+            let tag = u16::try_from(drones[m].images_own()).unwrap_or(u16::MAX);
+            team.logs[m].received.push((tag, bytes.to_vec()));
             stats.2 += 1;
         }
     }

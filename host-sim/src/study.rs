@@ -370,6 +370,8 @@ pub fn mission_config(key: &Key, planner: &PlannerArgs) -> CliResult<MissionConf
         seed: key.seed,
         drone: planner.drone(q)?,
         noise_sd: planner.sensor_noise,
+        dropouts: vec![],
+        blackout: None,
     })
 }
 

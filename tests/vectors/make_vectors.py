@@ -10,8 +10,9 @@ Deterministic (fixed seeds, no timestamps); writes next to this file:
   scipy.stats.mstats.mjci(data, prob=p) (Maritz-Jarrett se; null where scipy gives nan),
   with m = int(p n + 0.5) per p. scipy is nan when m <= 1 or m >= n (its beta.cdf
   rejects the shape 0 / negative) and, for heavily tied data, when C2 - C1^2 rounds
-  below 0. Data are rounded to 6 significant digits so the files stay small; the
-  references are computed on the rounded values.
+  below 0. Data are rounded to 6 significant digits so the files stay small (and parse
+  exactly); the references are computed on the rounded values. "quantile_bits" holds
+  numpy's values as IEEE-754 hex so the Rust test can demand bit equality.
   "mj_careful": the same Maritz-Jarrett se computed without scipy's rounding (exact
   k/n boundaries, accurate-side weight differences, sums about x(m)); scipy's weights
   sum to 1 only within ~1e-12 at n = 15625 ("mjci_wsum_err"), which its unshifted
@@ -100,6 +101,7 @@ def quantile_case(name, data, ps):
         "data": [jnum(v) for v in data],
         "p": list(ps),
         "quantile": [float(v) for v in q],
+        "quantile_bits": [bits(v) for v in q],
         "mjci": [jnum(v) for v in mj],
         "m": ms,
         "mj_careful": [v for v, _ in careful],

@@ -34,18 +34,26 @@
 //!   as the authors' Python did).
 //!
 //! Cost per simulation: at each of at most `max_depth` levels, a walk over one node's
-//! action children (UCB), observation children (widening / repeat check / draw by count)
-//! and particles (draw by weight); never a walk over the whole tree. The particle walk
-//! is the largest: O(particles of that node), bounded by `PARTICLES`.
+//! action children (UCB: at most `k_a N^alpha_a` of them, and no more than the problem
+//! offers), one node's observation children (widening, repeat check, draw by count: at
+//! most `k_o N^alpha_o`) and an O(log n) draw from one node's `n` particles (cumulative
+//! weights with skew-binary jump pointers); never a walk over the whole tree. Resetting
+//! the tree for a new search is O(1).
 //!
 //! # Memory
 //!
 //! [`Tree::BYTES`] is the tree's `core::mem::size_of`; the formula is on [`Tree`]. At
 //! the default capacities ([`DefaultTree`]: 1024 action nodes, 512 observation nodes,
 //! 1024 particles) with one-byte actions and observations and states of up to 3 bytes
-//! the tree is 77,840 bytes; with 16-byte states, 94,224 bytes. The planner itself is
+//! the tree is 86,032 bytes; with 16-byte states, 110,608 bytes. The planner itself is
 //! a settings struct and a reference; a search uses a stack of at most `MAX_DEPTH`
 //! frames plus one `[Action; MAX_ACTIONS]` buffer at a time.
+//!
+//! A full arena degrades gracefully: no node or particle is added, existing children
+//! are still selected, a history without children is valued by
+//! [`Problem::estimate_value`], and a fresh particle that finds no room still takes part
+//! in its belief's draw (with its weight against the stored total), so beliefs frozen
+//! at capacity keep seeing new samples.
 //!
 //! # Example
 //!

@@ -297,6 +297,38 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
         last
     }
 
+    /// Adds the fresh particle `(sp, r)` of `s --a-->` to the belief of `hao` with
+    /// weight `Z(o_hao | s, a, sp)`, then draws a particle of that belief by weight.
+    ///
+    /// If the particle arena is full the fresh particle still takes part in the draw,
+    /// with its weight against the stored total, so a belief frozen at capacity keeps
+    /// seeing new samples. If no weight is usable (all zero), the fresh sample is used.
+    fn add_and_draw(
+        &mut self,
+        hao: u32,
+        s: &P::State,
+        a: P::Action,
+        sp: P::State,
+        r: f64,
+    ) -> (P::State, f64) {
+        let w = match self.tree.onode(hao).and_then(|n| n.obs) {
+            Some(label) => clean_weight(self.problem.obs_weight(s, a, &sp, &label)),
+            None => 0.0,
+        };
+        let stored = w > 0.0 && self.tree.push_particle(hao, sp, r, w);
+        let u = uniform_f64(self.rng);
+        if !stored && w > 0.0 {
+            let total = self.tree.onode(hao).map_or(0.0, |n| n.weight_sum);
+            let x = u * (total + w);
+            if x >= total || x.is_nan() {
+                return (sp, r);
+            }
+            // `x / total` is uniform in [0, 1) given `x < total`.
+            return self.tree.sample_particle(hao, x / total).unwrap_or((sp, r));
+        }
+        self.tree.sample_particle(hao, u).unwrap_or((sp, r))
+    }
+
     /// The existing observation child of `ha` equal to `o`, if any.
     fn find_obs_child(&self, ha: u32, o: &P::Obs) -> Option<u32> {
         self.tree.obs_links(ha).find_map(|id| {
@@ -372,17 +404,7 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
                     r + self.gamma * self.leaf_value(&sp, d - 1)
                 }
                 Some(hao) => {
-                    if let Some(label) = self.tree.onode(hao).and_then(|n| n.obs) {
-                        let w = clean_weight(self.problem.obs_weight(&s, a, &sp, &label));
-                        if w > 0.0 {
-                            // A full particle arena sets the full flag; the belief
-                            // keeps its existing particles.
-                            let _ = self.tree.push_particle(hao, sp, r, w);
-                        }
-                    }
-                    let u = uniform_f64(self.rng);
-                    // No usable weight (all zero): go on with the fresh sample.
-                    let (sp2, r2) = self.tree.sample_particle(hao, u).unwrap_or((sp, r));
+                    let (sp2, r2) = self.add_and_draw(hao, &s, a, sp, r);
                     r2 + self.gamma * self.simulate(hao, sp2, d - 1)
                 }
             }

@@ -139,11 +139,11 @@ impl<S> Particle<S> {
 /// `ACTION_NODES * a + OBS_NODES * o + PARTICLES * p + 16` bytes (on 32- and 64-bit
 /// targets), with `a = round8(28 + size_of::<Option<A>>())`,
 /// `o = round8(37 + size_of::<Option<O>>())` and
-/// `p = round8(20 + size_of::<Option<S>>())` (padding to 8 for the `f64` fields), which
+/// `p = round8(28 + size_of::<Option<S>>())` (padding to 8 for the `f64` fields), which
 /// [`Tree::BYTES`] gives and `tests/pomcpow_props.rs` checks. For one-byte actions and
-/// observations and states up to 3 bytes (a = 32, o = 40, p = 24), the default
-/// capacities take **77,840 bytes**; with 16-byte states (p = 40, e.g. two `f64`s) they
-/// take 94,224 bytes.
+/// observations and states of up to 3 bytes (a = 32, o = 40, p = 32) the default
+/// capacities take **86,032 bytes**; with 16-byte states (p = 56, e.g. two `f64`s) they
+/// take 110,608 bytes.
 pub struct Tree<S, A, O, const ACTION_NODES: usize, const OBS_NODES: usize, const PARTICLES: usize>
 {
     pub(crate) actions: [ActionNode<A>; ACTION_NODES],
@@ -603,5 +603,96 @@ where
             next: self.anode(ha).map_or(NIL, |n| n.first_obs),
             budget: NO,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use std::vec::Vec;
+
+    /// The particle found along the jump pointers is the one a linear walk finds, for
+    /// lists of every length up to 300 and many targets, including zero-weight runs.
+    #[test]
+    fn jump_pointer_draw_matches_a_linear_walk() {
+        let mut tree: Tree<u32, u8, u8, 1, 2, 300> = Tree::new();
+        assert!(tree.reset());
+        // A second observation node so that two lists interleave in the arena.
+        tree.obs_used = 2;
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for i in 0..300u32 {
+            let h = (next() % 2) as u32;
+            let w = match next() % 4 {
+                0 => 0.0,
+                k => k as f64 * 0.25,
+            };
+            assert!(tree.push_particle(h, i, 0.0, w));
+            for node in 0..2u32 {
+                let total = tree.onode(node).map_or(0.0, |n| n.weight_sum);
+                for _ in 0..20 {
+                    let u = (next() >> 11) as f64 / (1u64 << 53) as f64;
+                    let got = tree.sample_particle(node, u).map(|p| p.0);
+                    // Linear reference: oldest first, the first whose running sum
+                    // exceeds the target.
+                    let mut list: Vec<_> = tree
+                        .particle_list(tree.onode(node).map_or(NIL, |n| n.first_particle))
+                        .map(|p| (p.state, p.cum))
+                        .collect();
+                    list.reverse();
+                    let want = if total > 0.0 {
+                        list.iter()
+                            .find(|p| p.1 > u * total)
+                            .map(|p| p.0.unwrap_or(0))
+                    } else {
+                        None
+                    };
+                    assert_eq!(got, want, "node {node}, {} particles, u {u}", list.len());
+                }
+            }
+        }
+        // A full arena refuses the next particle and says so.
+        assert!(!tree.push_particle(0, 0, 0.0, 1.0));
+        assert!(tree.is_full());
+    }
+
+    /// Jumps halve the distance: a draw from a 4,000-particle list takes few steps.
+    #[test]
+    fn jump_pointers_are_logarithmic() {
+        let mut tree: Tree<u32, u8, u8, 1, 1, 4000> = Tree::new();
+        assert!(tree.reset());
+        for i in 0..4000 {
+            assert!(tree.push_particle(0, i, 0.0, 1.0));
+        }
+        // Count steps of the search for the oldest particle (the longest path).
+        let target = 0.5;
+        let mut id = tree.obs[0].first_particle;
+        let mut steps = 0;
+        loop {
+            let p = tree.particles[id as usize];
+            let above = |j: u32| {
+                tree.particles
+                    .get(j as usize)
+                    .is_some_and(|q| q.cum > target)
+            };
+            if p.jump != id && above(p.jump) {
+                id = p.jump;
+            } else if above(p.next) {
+                id = p.next;
+            } else {
+                break;
+            }
+            steps += 1;
+        }
+        assert_eq!(tree.particles[id as usize].state, Some(0));
+        assert!(steps <= 3 * 12, "{steps} steps for 4,000 particles");
+        assert_eq!(tree.sample_particle(0, 0.0).map(|p| p.0), Some(0));
+        assert_eq!(tree.sample_particle(0, 0.99999).map(|p| p.0), Some(3999));
     }
 }

@@ -205,27 +205,49 @@ pub fn geometric(g: f64, d: usize) -> f64 {
     (0..d).map(|i| g.powi(i as i32)).sum()
 }
 
-/// Exact finite-horizon Tiger value by recursion over the reachable beliefs (the belief
-/// space value iteration, done on the belief tree from `b`): returns `V_h(b)` and the
-/// three action values `Q_h(b, a)` in the order Listen, OpenLeft, OpenRight. `b` is
-/// P(tiger left).
-pub fn tiger_exact(t: &Tiger, b: f64, h: usize) -> (f64, [f64; 3]) {
+/// P(tiger left) after a net `k` more left growls than right ones since the last reset
+/// (the belief depends on nothing else).
+pub fn tiger_belief(t: &Tiger, k: i32) -> f64 {
+    1.0 / (1.0 + ((1.0 - t.accuracy) / t.accuracy).powi(k))
+}
+
+/// Exact finite-horizon Tiger values by value iteration over the reachable beliefs.
+/// Every reachable belief is `tiger_belief(k)` for a net growl count `k`, so the
+/// belief-space value iteration is exact on the finite set `k in -h-k0..=h+k0`.
+/// Returns `V_h(b_k0)` and the action values `Q_h(b_k0, a)` in the order Listen,
+/// OpenLeft, OpenRight.
+pub fn tiger_exact(t: &Tiger, k0: i32, h: usize) -> (f64, [f64; 3]) {
+    let g = t.gamma;
+    let p = t.accuracy;
+    let span = h as i32 + k0.abs() + 1;
+    let idx = |k: i32| (k + span) as usize;
+    let width = (2 * span + 1) as usize;
+    let q_of = |v: &[f64], k: i32| -> [f64; 3] {
+        let b = tiger_belief(t, k);
+        let p_hl = p * b + (1.0 - p) * (1.0 - b);
+        let listen = -1.0 + g * (p_hl * v[idx(k + 1)] + (1.0 - p_hl) * v[idx(k - 1)]);
+        let reset = g * v[idx(0)];
+        [
+            listen,
+            b * -100.0 + (1.0 - b) * 10.0 + reset,
+            b * 10.0 + (1.0 - b) * -100.0 + reset,
+        ]
+    };
+    // v[k] = V_{n}(b_k); k +- 1 stays inside the table for every n < h that matters.
+    let mut v = vec![0.0f64; width];
+    for _ in 1..h {
+        let mut nv = vec![0.0f64; width];
+        for k in (-span + 1)..span {
+            let q = q_of(&v, k);
+            nv[idx(k)] = q[0].max(q[1]).max(q[2]);
+        }
+        v = nv;
+    }
     if h == 0 {
         return (0.0, [0.0; 3]);
     }
-    let p = t.accuracy;
-    let g = t.gamma;
-    // Listen: P(hear left) and the two posteriors.
-    let p_hl = p * b + (1.0 - p) * (1.0 - b);
-    let b_hl = p * b / p_hl;
-    let b_hr = (1.0 - p) * b / (1.0 - p_hl);
-    let listen = -1.0
-        + g * (p_hl * tiger_exact(t, b_hl, h - 1).0 + (1.0 - p_hl) * tiger_exact(t, b_hr, h - 1).0);
-    let reset = g * tiger_exact(t, 0.5, h - 1).0;
-    let open_left = b * -100.0 + (1.0 - b) * 10.0 + reset;
-    let open_right = b * 10.0 + (1.0 - b) * -100.0 + reset;
-    let q = [listen, open_left, open_right];
-    (listen.max(open_left).max(open_right), q)
+    let q = q_of(&v, k0);
+    (q[0].max(q[1]).max(q[2]), q)
 }
 
 // ---- Corridor MDP ----------------------------------------------------------------------
