@@ -87,6 +87,11 @@ fn fixture_source(dir: &Path) -> String {
         let _ = writeln!(s, "/// {doc}");
         let _ = writeln!(s, "pub const {name}: {ty} = {};", int(k));
     }
+    let key = get("key");
+    assert!(key.len() == 64 && key.bytes().all(|b| b.is_ascii_hexdigit()), "fixtures/mission.txt: key must be 64 hex digits");
+    let bytes: Vec<String> = (0..32).map(|k| format!("0x{}", &key[2 * k..2 * k + 2])).collect();
+    let _ = writeln!(s, "/// The team's mission key (frames carry its HMAC-SHA256 tag); provisioned at mission upload.");
+    let _ = writeln!(s, "pub const KEY: [u8; 32] = [{}];", bytes.join(", "));
     let _ = writeln!(s, "/// Camera noise standard deviation (exact bits).");
     let _ = writeln!(s, "pub const NOISE_SD: f64 = f64::from_bits({:#018x});", int("noise_sd_bits"));
     let _ = writeln!(s, "/// The field: `NX * NY` little-endian `u16` codes, row-major (`j * NX + i`).");

@@ -187,21 +187,6 @@ fn firmware_mission_under_qemu_equals_host_sim() {
         &std::fs::read(fixture_dir.join("expected.json")).expect("expected.json"),
     )
     .expect("expected.json is JSON");
-    let host_bits: Vec<String> = fixture::bits(&host.estimate)
-        .iter()
-        .map(|b| format!("{b:#018x}"))
-        .collect();
-    let host_path: Vec<[u8; 2]> = host.path.iter().map(|c| [c.col, c.row]).collect();
-    assert_eq!(
-        (serde_json::json!(host_path), serde_json::json!(host_bits)),
-        (
-            expected["path"].clone(),
-            expected["own_estimate_bits"].clone()
-        ),
-        "firmware-example/fixtures/expected.json is stale for this host-sim: regenerate with \
-         `cargo run --release -p qipp-sim --bin make-firmware-fixture`"
-    );
-
     let log = run_firmware();
     let fw = parse_log(&log).unwrap_or_else(|e| panic!("{e}\n--- log\n{log}"));
     assert!(
@@ -226,6 +211,22 @@ fn firmware_mission_under_qemu_equals_host_sim() {
         fixture::bits(&host.estimate),
         "quantile estimate (f64 bits): firmware vs host-sim {:?}",
         host.estimate
+    );
+
+    // The committed record: what host-sim computed when the fixture was made.
+    let host_bits: Vec<String> = fixture::bits(&host.estimate)
+        .iter()
+        .map(|b| format!("{b:#018x}"))
+        .collect();
+    let host_path: Vec<[u8; 2]> = host.path.iter().map(|c| [c.col, c.row]).collect();
+    assert_eq!(
+        (serde_json::json!(host_path), serde_json::json!(host_bits)),
+        (
+            expected["path"].clone(),
+            expected["own_estimate_bits"].clone()
+        ),
+        "firmware-example/fixtures/expected.json is stale for this host-sim: regenerate with \
+         `cargo run --release -p qipp-sim --bin make-firmware-fixture`"
     );
 
     // The profile, against the targets.

@@ -70,10 +70,12 @@ impl Default for ObjectiveSettings {
     }
 }
 
-/// Default `c`. The standard-error change `d / |Q|` of one image is of order 1e-3 and
-/// the variance sum of a fresh 25-pixel image is up to 25 s2, so `c` must be small for
-/// the quantile term to matter at all.
-pub const DEFAULT_VARIANCE_WEIGHT: f64 = 1e-4;
+/// Default `c`. The standard-error change `d / |Q|` of one image is of order 1e-3 to
+/// 1e-1 and the variance sum of a fresh 25-pixel image is up to 25 s2, so `c` must be
+/// small for the quantile term to matter. 1e-2 was chosen over 1e-3, 1e-1 and 1 on the
+/// built-in fields (synthetic-B, st-clair, synthetic:5; 10 seeds, both quantile sets),
+/// never on the Baltic test fields.
+pub const DEFAULT_VARIANCE_WEIGHT: f64 = 1e-2;
 
 /// Side capacity of the objective raster's axis tables.
 pub const OBJECTIVE_SIDE: usize = 64;

@@ -24,12 +24,21 @@
 //! (nan) or leave ~1e-8 of noise; we accumulate about `x(m)`, which is exact for ties, and
 //! clamp the variance at 0.
 //!
+//! # Accuracy
+//! [`betainc`] is within 4e-14 relative of mpmath for values above 1e-30 (shapes up to
+//! 15624). Our standard errors agree with a careful float64 evaluation of the formula to
+//! 1e-14, and with scipy to 4e-11 for n <= 1024 (untied data). At n = 15625 scipy itself
+//! is off by up to ~4e-9 relative: it takes the lower boundaries as `i/n - 1/n` rather than
+//! `(i-1)/n`, so its weights sum to 1 only within ~1e-12, and its unshifted `C2 - C1^2`
+//! multiplies that by `x(m)^2`. `tests/quantile_vectors.rs` checks both.
+//!
 //! # Example
 //! ```
 //! use qipp_core::quantile::{mj_se_sorted, quantile_sorted, MjWeights, QuantileSet};
 //!
 //! let sorted = [0.1, 0.2, 0.2, 0.4, 0.7, 0.9];
-//! // numpy.quantile(x, 0.25) = 0.2; (n - 1) p = 2.5 interpolates x[2] and x[3].
+//! // numpy.quantile: (n - 1) p = 1.25 lies between x[1] = x[2] = 0.2; the median
+//! // (n - 1) p = 2.5 is halfway between 0.2 and 0.4.
 //! assert_eq!(quantile_sorted(&sorted, 0.25)?, 0.2);
 //! assert!((quantile_sorted(&sorted, 0.5)? - 0.3).abs() < 1e-15);
 //!
@@ -139,8 +148,9 @@ pub fn mj_se_sorted(sorted: &[f64], p: f64) -> Result<f64, QuantileError> {
 /// (0-based) in a window of at most `W` ranks.
 ///
 /// Computing the weights costs one incomplete beta per rank of the window; [`se`] is then
-/// a dot product over the window only. `W = `[`crate::config::MJ_WINDOW`] holds every
-/// `p` for `n` up to ~2000; n = 15625 needs about 1100 at the median.
+/// a dot product over the window only. `W = `[`crate::config::MJ_WINDOW`] (384) holds
+/// every `p` for `n` up to ~2050 (n = 625: at most 207 ranks, at the median); n = 15625
+/// needs 1061 at the median.
 ///
 /// [`se`]: MjWeights::se
 #[derive(Debug, Clone, PartialEq)]
@@ -332,8 +342,9 @@ impl QuantileSet {
     }
 }
 
-/// Both tails below this are left out of a Maritz-Jarrett window. With |x - x(m)| of a
-/// few data spreads this moves the se by < 1e-11 relative even for n = 15625.
+/// Both tails below this are left out of a Maritz-Jarrett window. That moves `se^2` by at
+/// most ~6e-17 times the squared data range: below 1e-12 relative for the paper's data,
+/// and an absolute floor of a few 1e-9 range when the true se is itself that small.
 const MJ_TAIL: f64 = 1e-17;
 
 /// Shapes at or above this use Stirling's series in the beta prefactor.

@@ -27,15 +27,18 @@
 //!   call), sort, Maritz-Jarrett standard errors and `d`.
 //! * `cell_solve/sparse/N`: one cell-cache entry, `g = A^-1 a` (two triangular solves).
 //!
+//! Times are on-CPU time of the process by default (wall time less the waits for a core,
+//! see `qipp_sim::bench::CpuStamp`), so that other jobs on a shared machine do not
+//! inflate them; the exact GP's `predict_many` uses all cores, and its figure is the work
+//! summed over them. `QIPP_BENCH_CLOCK=wall` measures wall time instead.
+//!
 //! `QIPP_BENCH_STAGES=0,100` limits the image counts (the exact benches after 400 images
 //! take a few minutes: fitting 10,000 observations, then about a second an iteration).
 //!
 //! Run: `cargo bench -p qipp-sim --bench belief -- --warm-up-time 1 --measurement-time 3`.
 
-use criterion::measurement::WallTime;
-use criterion::{
-    criterion_group, criterion_main, BatchSize, BenchmarkGroup, Criterion, SamplingMode,
-};
+use criterion::measurement::{Measurement, ValueFormatter};
+use criterion::{BatchSize, BenchmarkGroup, Criterion, SamplingMode, Throughput};
 use qipp_core::config::{MAX_FEATURES, MAX_RASTER_SIDE};
 use qipp_core::geometry::{Cell, Mask, Move, Workspace};
 use qipp_core::gp::{AxisTable, GpSettings, SparseGp};
@@ -43,6 +46,7 @@ use qipp_core::ipp::{standard_normal, CellSet, Imagine, IppProblem, IppState, Ip
 use qipp_core::objective::{objective_value, Objective, DEFAULT_VARIANCE_WEIGHT};
 use qipp_core::pomcpow::Problem;
 use qipp_core::quantile::{mj_se_sorted, QuantileSet};
+use qipp_sim::bench::CpuStamp;
 use qipp_sim::dataset::{load, Field, LoadOptions};
 use qipp_sim::mission::{camera_image, stream};
 use qipp_sim::reference::exact_gp::{ExactGp, ExactGpSettings};
@@ -265,11 +269,11 @@ fn stages() -> Vec<usize> {
 }
 
 /// The slow exact benches: ten flat samples, at least one iteration each.
-fn slow(g: &mut BenchmarkGroup<'_, WallTime>) {
+fn slow<M: Measurement>(g: &mut BenchmarkGroup<'_, M>) {
     g.sample_size(10).sampling_mode(SamplingMode::Flat);
 }
 
-fn benches(c: &mut Criterion) {
+fn benches<M: Measurement>(c: &mut Criterion<M>) {
     let w = World::new();
     let (nx, ny) = (w.ws.raster.nx, w.ws.raster.ny);
     for n in stages() {
@@ -282,6 +286,13 @@ fn benches(c: &mut Criterion) {
             exact.len(),
             t0.elapsed().as_secs_f64()
         );
+        // Copies of the exact state are made outside the timing, one a batch: several
+        // while they are small, one at a time after images (80 MB at 100, 800 MB at 400).
+        let exact_batch = if n == 0 {
+            BatchSize::NumIterations(16)
+        } else {
+            BatchSize::PerIteration
+        };
         let mut g = c.benchmark_group("update");
         g.bench_function(format!("sparse/{n}"), |b| {
             b.iter_batched_ref(
@@ -301,7 +312,7 @@ fn benches(c: &mut Criterion) {
                     gp.fit().expect("fit");
                     gp
                 },
-                BatchSize::PerIteration,
+                exact_batch,
             )
         });
         g.finish();
@@ -399,7 +410,7 @@ fn benches(c: &mut Criterion) {
                     let f = exact_objective(&w, &mut gp, &se_before, &mut rng);
                     (gp, f)
                 },
-                BatchSize::PerIteration,
+                exact_batch,
             )
         });
         g.finish();
@@ -417,15 +428,85 @@ fn benches(c: &mut Criterion) {
     }
 }
 
-fn config() -> Criterion {
-    Criterion::default()
-        .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(3))
+/// Criterion measurement: on-CPU nanoseconds of the process ([`CpuStamp::process`]),
+/// so that the other jobs of a shared machine do not inflate the figures. The exact
+/// GP's `predict_many` runs on all cores: its figure is the work summed over threads.
+struct Cpu;
+
+struct Nanoseconds;
+
+impl ValueFormatter for Nanoseconds {
+    fn scale_values(&self, typical: f64, values: &mut [f64]) -> &'static str {
+        let (factor, unit) = match typical {
+            t if t < 1e3 => (1.0, "ns"),
+            t if t < 1e6 => (1e-3, "us"),
+            t if t < 1e9 => (1e-6, "ms"),
+            _ => (1e-9, "s"),
+        };
+        values.iter_mut().for_each(|v| *v *= factor);
+        unit
+    }
+
+    fn scale_throughputs(&self, _typical: f64, t: &Throughput, values: &mut [f64]) -> &'static str {
+        let n = match t {
+            Throughput::Bytes(n) | Throughput::BytesDecimal(n) | Throughput::Elements(n) => *n,
+        };
+        values.iter_mut().for_each(|v| *v = n as f64 * 1e9 / *v);
+        "/s"
+    }
+
+    fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
+        "ns"
+    }
 }
 
-criterion_group! {
-    name = belief;
-    config = config();
-    targets = benches
+impl Measurement for Cpu {
+    type Intermediate = Option<CpuStamp>;
+    type Value = f64;
+
+    fn start(&self) -> Option<CpuStamp> {
+        CpuStamp::process()
+    }
+
+    fn end(&self, start: Option<CpuStamp>) -> f64 {
+        start.map_or(f64::NAN, |s| s.elapsed() * 1e9)
+    }
+
+    fn add(&self, a: &f64, b: &f64) -> f64 {
+        a + b
+    }
+
+    fn zero(&self) -> f64 {
+        0.0
+    }
+
+    fn to_f64(&self, v: &f64) -> f64 {
+        *v
+    }
+
+    fn formatter(&self) -> &dyn ValueFormatter {
+        &Nanoseconds
+    }
 }
-criterion_main!(belief);
+
+fn config<M: Measurement>(c: Criterion<M>) -> Criterion<M> {
+    c.warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3))
+        .configure_from_args()
+}
+
+/// CPU time unless `QIPP_BENCH_CLOCK=wall` (or the counters cannot be read).
+fn main() {
+    let wall = std::env::var("QIPP_BENCH_CLOCK").is_ok_and(|v| v == "wall");
+    if wall || CpuStamp::process().is_none() {
+        eprintln!("[belief] clock: wall time");
+        let mut c = config(Criterion::default());
+        benches(&mut c);
+        c.final_summary();
+    } else {
+        eprintln!("[belief] clock: on-CPU time of the process");
+        let mut c = config(Criterion::default().with_measurement(Cpu));
+        benches(&mut c);
+        c.final_summary();
+    }
+}

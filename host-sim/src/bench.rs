@@ -56,7 +56,8 @@ pub struct BenchArgs {
     /// Real images the drone takes (random walk) before the first timed step.
     #[arg(long, default_value_t = 20)]
     pub images: usize,
-    /// Calls per component timing (cell solve, objective evaluation, set_base, absorb).
+    /// Calls per component timing (cell solve, objective of one imagined image; a quarter
+    /// as many image absorptions).
     #[arg(long, default_value_t = 200)]
     pub reps: usize,
     /// quartiles | extrema | comma-separated probabilities.
@@ -69,15 +70,116 @@ pub struct BenchArgs {
     pub json: bool,
 }
 
-/// Timings of one planning step, seconds.
+/// A point in on-CPU time, from Linux's schedstat counters, for timing on a shared
+/// machine, where wall time also counts the waits for a core.
+///
+/// The calling thread's CPU time is its wall time less its run-queue waits (the second
+/// field of `/proc/thread-self/schedstat`), exact to the nanosecond; its run-time field
+/// is only brought up to date at scheduler ticks, so it is not used for this thread.
+/// [`CpuStamp::process`] adds the other threads' run time (first field of
+/// `/proc/self/task/*/schedstat`, exact to a tick), for multi-threaded code such as the
+/// exact GP's `predict_many`. Assumes the thread does not sleep (no I/O, no locks) in
+/// the span.
+#[derive(Debug, Clone, Copy)]
+pub struct CpuStamp {
+    wall: Instant,
+    delay_ns: u64,
+    others_ns: Option<u64>,
+}
+
+/// `(run ns, run-queue wait ns)` of a schedstat file.
+fn schedstat(path: impl AsRef<std::path::Path>) -> Option<(u64, u64)> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut f = text.split_whitespace().map(|t| t.parse::<u64>().ok());
+    Some((f.next()??, f.next()??))
+}
+
+/// Run time of the process's threads other than the caller, ns.
+fn others_run_ns() -> Option<u64> {
+    let me = std::fs::read_link("/proc/thread-self").ok()?;
+    let me = me.file_name()?.to_owned();
+    let mut total = 0;
+    for task in std::fs::read_dir("/proc/self/task").ok()? {
+        let task = task.ok()?;
+        if task.file_name() != me {
+            total += schedstat(task.path().join("schedstat"))?.0;
+        }
+    }
+    Some(total)
+}
+
+impl CpuStamp {
+    /// This thread's CPU time from now; `None` where the counters cannot be read.
+    pub fn thread() -> Option<Self> {
+        let (_, delay_ns) = schedstat("/proc/thread-self/schedstat")?;
+        Some(Self {
+            wall: Instant::now(),
+            delay_ns,
+            others_ns: None,
+        })
+    }
+
+    /// The whole process's CPU time from now; `None` where the counters cannot be read.
+    pub fn process() -> Option<Self> {
+        let others_ns = Some(others_run_ns()?);
+        let (_, delay_ns) = schedstat("/proc/thread-self/schedstat")?;
+        Some(Self {
+            wall: Instant::now(),
+            delay_ns,
+            others_ns,
+        })
+    }
+
+    /// CPU seconds since the stamp (from the thread that took it).
+    pub fn elapsed(&self) -> f64 {
+        let wall = self.wall.elapsed();
+        let delay = schedstat("/proc/thread-self/schedstat").map_or(0, |s| s.1);
+        let mut ns = (wall.as_nanos() as u64).saturating_sub(delay.saturating_sub(self.delay_ns));
+        if let (Some(before), Some(now)) = (self.others_ns, self.others_ns.and(others_run_ns())) {
+            ns += now.saturating_sub(before);
+        }
+        ns as f64 * 1e-9
+    }
+}
+
+/// A point in wall and this thread's CPU time.
+#[derive(Debug, Clone, Copy)]
+struct Stamp {
+    wall: Instant,
+    cpu: Option<CpuStamp>,
+}
+
+/// A span of wall and CPU time, seconds (CPU = wall where CPU time cannot be read).
+#[derive(Debug, Clone, Copy, Default)]
+struct Span {
+    wall: f64,
+    cpu: f64,
+}
+
+impl Stamp {
+    fn now() -> Self {
+        Self {
+            cpu: CpuStamp::thread(),
+            wall: Instant::now(),
+        }
+    }
+
+    fn elapsed(&self) -> Span {
+        let wall = self.wall.elapsed().as_secs_f64();
+        let cpu = self.cpu.map_or(wall, |c| c.elapsed());
+        Span { wall, cpu }
+    }
+}
+
+/// Timings of one planning step. Seconds of CPU time unless said otherwise.
 #[derive(Debug, Clone, Copy, Default)]
 struct StepSample {
     /// `Drone::plan`.
-    plan: f64,
-    /// The replica search, all of it.
-    replica: f64,
-    /// The replica's generative steps (imagined images), summed.
-    generative: f64,
+    plan: Span,
+    /// The replica search, all of it (its `set_base` included).
+    replica: Span,
+    /// Wall time inside the replica's generative steps (imagined images), summed.
+    generative_wall: f64,
     /// Generative steps and cells cached by the replica.
     steps: u32,
     cells: u32,
@@ -85,7 +187,8 @@ struct StepSample {
     drone_steps: u32,
     drone_cells: u32,
     tree_full: bool,
-    /// Component costs, seconds a call.
+    /// Component costs, a call each: cell-cache solve, objective of one imagined image,
+    /// `set_base`, absorbing one real image.
     solve: f64,
     se: f64,
     set_base: f64,
@@ -93,6 +196,14 @@ struct StepSample {
 }
 
 impl StepSample {
+    /// CPU time in the generative steps: their share of the replica's wall time.
+    fn generative(&self) -> f64 {
+        if self.replica.wall > 0.0 {
+            self.generative_wall / self.replica.wall * self.replica.cpu
+        } else {
+            0.0
+        }
+    }
     fn gp(&self) -> f64 {
         self.cells as f64 * self.solve
     }
@@ -100,10 +211,13 @@ impl StepSample {
         self.steps as f64 * self.se + self.set_base
     }
     fn conditioning(&self) -> f64 {
-        (self.generative - self.cells as f64 * self.solve - self.steps as f64 * self.se).max(0.0)
+        (self.generative() - self.gp() - self.steps as f64 * self.se).max(0.0)
     }
     fn search(&self) -> f64 {
-        (self.replica - self.generative - self.set_base).max(0.0)
+        (self.replica.cpu - self.generative() - self.set_base).max(0.0)
+    }
+    fn tree(&self) -> f64 {
+        self.conditioning() + self.search()
     }
 }
 
@@ -173,17 +287,18 @@ impl Replica {
     }
 }
 
-fn fail(what: &str) -> impl Fn(&dyn std::fmt::Debug) -> CliError + '_ {
+/// `map_err` for the core's errors.
+fn fail<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> CliError + '_ {
     move |e| CliError(format!("bench: {what}: {e:?}"))
 }
 
-/// Seconds a call of `f`, over `reps` calls.
+/// CPU seconds a call of `f`, over `reps` calls.
 fn per_call(reps: usize, mut f: impl FnMut()) -> f64 {
-    let t = Instant::now();
+    let t = Stamp::now();
     for _ in 0..reps {
         f();
     }
-    t.elapsed().as_secs_f64() / reps.max(1) as f64
+    t.elapsed().cpu / reps.max(1) as f64
 }
 
 /// The footprint-mean feature vector of `cell` (data pixels only), its data-pixel count.
@@ -212,7 +327,7 @@ fn footprint_features(
     (a, n)
 }
 
-/// Times the parts of a planning step on the drone's current state.
+/// Times the parts of a planning step on the drone's current state (see the module docs).
 #[allow(clippy::too_many_arguments)]
 fn measure_parts(
     drone: &Drone,
@@ -227,7 +342,6 @@ fn measure_parts(
 ) -> CliResult {
     let gp = drone.belief();
     let r = replica;
-    let t = Instant::now();
     r.objective
         .reset(
             &ws.raster,
@@ -236,8 +350,7 @@ fn measure_parts(
             gp,
             &settings.quantiles,
         )
-        .map_err(|e| fail("objective")(&e))?;
-    let _ = t;
+        .map_err(fail("objective"))?;
     r.problem
         .configure(
             ws,
@@ -247,14 +360,13 @@ fn measure_parts(
             settings.discount,
             gp,
         )
-        .map_err(|e| fail("problem")(&e))?;
-    // The replica search: set_base (as the drone's plan does after an image), then POMCPOW.
-    let t0 = Instant::now();
-    r.objective.set_base(gp).map_err(|e| fail("set_base")(&e))?;
-    let t_base = t0.elapsed();
+        .map_err(fail("problem"))?;
+    // The replica: set_base (as the drone's plan does after an image), then the search.
+    let t0 = Stamp::now();
+    r.objective.set_base(gp).map_err(fail("set_base"))?;
     r.problem
         .prepare(drone.cell(), settings.planner.max_depth)
-        .map_err(|e| fail("prepare")(&e))?;
+        .map_err(fail("prepare"))?;
     let root = r
         .problem
         .root_state(drone.cell(), drone.budget_left(), &r.objective);
@@ -268,18 +380,16 @@ fn measure_parts(
         },
         in_step: Duration::ZERO,
     };
-    let mut planner =
-        Pomcpow::new(settings.planner, &mut r.tree).map_err(|e| fail("planner")(&e))?;
+    let mut planner = Pomcpow::new(settings.planner, &mut r.tree).map_err(fail("planner"))?;
     planner
         .plan(&mut view, &[root], &mut rng)
-        .map_err(|e| fail("replica plan")(&e))?;
-    let elapsed = t0.elapsed();
-    sample.replica = elapsed.as_secs_f64();
-    sample.generative = view.in_step.as_secs_f64();
+        .map_err(fail("replica plan"))?;
+    sample.replica = t0.elapsed();
+    sample.generative_wall = view.in_step.as_secs_f64();
     sample.steps = r.problem.steps;
     sample.cells = r.problem.misses;
 
-    // Components alone, on the same belief.
+    // The components alone, on the same belief, at the neighbour with the most data.
     let cell = Move::ALL
         .iter()
         .filter_map(|&m| ws.step(drone.cell(), m))
@@ -292,7 +402,8 @@ fn measure_parts(
         gp.solve(&mut g);
         black_box(g[0]);
     });
-    // The mean change of an imagined image one sd above its prediction (as imagine_at).
+    // The weight change of an imagined image one predictive sd above its prediction at
+    // depth 0, as `IppProblem` forms it: sqrt(s2) g / sqrt(a^T g + sigma^2 / n).
     let mut g = a;
     gp.solve(&mut g);
     let var_mean: f64 = g[..d].iter().zip(&a[..d]).map(|(x, y)| x * y).sum();
@@ -310,34 +421,25 @@ fn measure_parts(
         }
         black_box(se[0]);
     });
-    if let Some(e) = err {
-        return Err(fail("se_with_delta")(&e));
-    }
-    let base_reps = reps.div_ceil(4);
-    sample.set_base = per_call(base_reps, || {
+    sample.set_base = per_call(reps.div_ceil(4), || {
         if let Err(e) = objective.set_base(gp) {
             err = Some(e);
         }
     });
     if let Some(e) = err {
-        return Err(fail("set_base")(&e));
+        return Err(fail("objective")(e));
     }
-    // Prefer the component cost over the one-off measurement of set_base above, which
-    // is a single cold call; keep the cold one if it was cheaper (never in practice).
-    sample.set_base = sample
-        .set_base
-        .min(t_base.as_secs_f64().max(sample.set_base));
     let mut copy = Box::new(gp.clone());
     let absorb_reps = reps.div_ceil(4);
-    let mut total = Duration::ZERO;
+    let mut total = 0.0;
     for _ in 0..absorb_reps {
-        copy.clone_from(gp);
-        let t = Instant::now();
+        copy.as_mut().clone_from(gp);
+        let t = Stamp::now();
         copy.absorb_points(black_box(next_image))
-            .map_err(|e| fail("absorb")(&e))?;
-        total += t.elapsed();
+            .map_err(fail("absorb"))?;
+        total += t.elapsed().cpu;
     }
-    sample.absorb = total.as_secs_f64() / absorb_reps as f64;
+    sample.absorb = total / absorb_reps as f64;
     Ok(())
 }
 
@@ -356,6 +458,10 @@ fn median(v: &mut [f64]) -> f64 {
 
 fn med(samples: &[StepSample], f: impl Fn(&StepSample) -> f64) -> f64 {
     median(&mut samples.iter().map(f).collect::<Vec<_>>())
+}
+
+fn max(samples: &[StepSample], f: impl Fn(&StepSample) -> f64) -> f64 {
+    samples.iter().map(f).fold(0.0, f64::max)
 }
 
 /// The image at `cell` as absorbable points (metres, value; NaN = no-data).
@@ -378,8 +484,8 @@ pub fn bench_cmd(a: &BenchArgs) -> CliResult {
         .map_err(|e| CliError(e.to_string()))?;
     let mask = field.mask();
     let mut settings = a.planner.drone(parse_quantiles(&a.quantiles)?)?;
-    let depth = settings.planner.max_depth;
-    let budget = a.images + a.steps + depth + 1;
+    // Enough budget that every timed step plans to the full depth.
+    let budget = a.images + a.steps + settings.planner.max_depth + 1;
     settings.budget = u16::try_from(budget)
         .map_err(|_| CliError("bench: --images + --steps too large".into()))?;
     let noise = a.planner.sensor_noise;
@@ -400,7 +506,7 @@ pub fn bench_cmd(a: &BenchArgs) -> CliResult {
     let mut samples: Vec<StepSample> = Vec::new();
     let mut drone = Box::new(Drone::EMPTY);
     let mut replica = Replica::new();
-    for seed in a.seed..a.seed + a.seeds {
+    for seed in a.seed..a.seed.saturating_add(a.seeds) {
         let mut rng = stream(seed, 1);
         let start = lake[(rng.next_u64() % lake.len() as u64) as usize];
         drone
@@ -412,13 +518,13 @@ pub fn bench_cmd(a: &BenchArgs) -> CliResult {
                 start,
                 stream(seed, 100).next_u64(),
             )
-            .map_err(|e| fail("drone reset")(&e))?;
+            .map_err(fail("drone reset"))?;
         let mut step: u16 = 0;
-        let mut image = |drone: &mut Drone, step: &mut u16| -> CliResult<Vec<f64>> {
+        let image = |drone: &mut Drone, step: &mut u16| -> CliResult {
             let pixels = camera_image(&field, &ws, drone.cell(), noise, seed, 0, *step);
-            drone.observe(&pixels).map_err(|e| fail("observe")(&e))?;
+            drone.observe(&pixels).map_err(fail("observe"))?;
             *step += 1;
-            Ok(pixels)
+            Ok(())
         };
         for k in 0..a.images {
             if k > 0 {
@@ -427,14 +533,15 @@ pub fn bench_cmd(a: &BenchArgs) -> CliResult {
                     .filter_map(|&m| ws.step(drone.cell(), m))
                     .collect();
                 let next = options[(rng.next_u64() % options.len() as u64) as usize];
-                drone.move_to(next).map_err(|e| fail("move")(&e))?;
+                drone.move_to(next).map_err(fail("move"))?;
             }
             image(&mut drone, &mut step)?;
         }
+        // Step 0 warms the tree's memory and is not counted.
         for k in 0..=a.steps {
-            let t = Instant::now();
-            let out = drone.plan().map_err(|e| fail("plan")(&e))?;
-            let plan = t.elapsed().as_secs_f64();
+            let t = Stamp::now();
+            let out = drone.plan().map_err(fail("plan"))?;
+            let plan = t.elapsed();
             if k > 0 {
                 let mut s = StepSample {
                     plan,
@@ -458,163 +565,253 @@ pub fn bench_cmd(a: &BenchArgs) -> CliResult {
                 )?;
                 samples.push(s);
             }
-            drone.move_to(out.next).map_err(|e| fail("move")(&e))?;
+            drone.move_to(out.next).map_err(fail("move"))?;
             image(&mut drone, &mut step)?;
         }
     }
-    report(
-        a,
-        &settings,
-        &field.name,
-        &samples,
-        started.elapsed().as_secs_f64(),
-    )
+    let wall = started.elapsed().as_secs_f64();
+    let summary = Summary::new(a, &settings, &field.name, &samples, wall);
+    if a.json {
+        let text = serde_json::to_string_pretty(&summary).map_err(|e| CliError(e.to_string()))?;
+        println!("{text}");
+    } else {
+        print!("{}", summary.table());
+    }
+    Ok(())
 }
 
-fn report(
-    a: &BenchArgs,
-    settings: &DroneSettings,
-    dataset: &str,
-    samples: &[StepSample],
-    wall: f64,
-) -> CliResult {
-    let ms = 1e3;
-    let us = 1e6;
-    let plan_med = med(samples, |s| s.plan);
-    let plan_max = samples.iter().map(|s| s.plan).fold(0.0, f64::max);
-    let replica_med = med(samples, |s| s.replica);
-    let sum = |f: &dyn Fn(&StepSample) -> f64| samples.iter().map(f).sum::<f64>();
-    let total = sum(&|s| s.replica).max(f64::MIN_POSITIVE);
-    let parts: [(&str, &str, f64, f64); 5] = [
-        (
-            "gp",
-            "GP (cell-cache solves)",
-            med(samples, StepSample::gp),
-            sum(&StepSample::gp) / total,
-        ),
-        (
-            "objective",
-            "objective (grid eval + sort + MJ)",
-            med(samples, StepSample::objective),
-            sum(&StepSample::objective) / total,
-        ),
-        (
-            "tree",
-            "tree (the rest)",
-            med(samples, |s| s.conditioning() + s.search()),
-            sum(&|s| s.conditioning() + s.search()) / total,
-        ),
-        (
-            "conditioning",
-            "  imagined-step conditioning",
-            med(samples, StepSample::conditioning),
-            sum(&StepSample::conditioning) / total,
-        ),
-        (
-            "search",
-            "  search (UCB, widening, arena)",
-            med(samples, StepSample::search),
-            sum(&StepSample::search) / total,
-        ),
-    ];
-    let tree_bytes = core::mem::size_of::<PlanTree>();
-    let drone_bytes = core::mem::size_of::<Drone>();
-    let steps_med = med(samples, |s| s.drone_steps as f64);
-    let cells_med = med(samples, |s| s.drone_cells as f64);
-    let full = samples.iter().filter(|s| s.tree_full).count();
-    let gen_med = med(samples, |s| s.generative / s.steps.max(1) as f64);
-    let comp = [
-        (
-            "cell_solve_us",
-            "cell-cache solve (A^-1 a)",
-            med(samples, |s| s.solve) * us,
-        ),
-        (
-            "se_with_delta_us",
-            "objective of one imagined image (se_with_delta)",
-            med(samples, |s| s.se) * us,
-        ),
-        (
-            "generative_step_us",
-            "whole generative step (mean over the search)",
-            gen_med * us,
-        ),
-        (
-            "set_base_us",
-            "set_base (once a step)",
-            med(samples, |s| s.set_base) * us,
-        ),
-        (
-            "absorb_image_us",
-            "absorb one real image (not in the step)",
-            med(samples, |s| s.absorb) * us,
-        ),
-    ];
-    if a.json {
-        let mut json = serde_json::json!({
-            "dataset": dataset,
-            "seeds": a.seeds,
-            "first_seed": a.seed,
-            "steps_per_seed": a.steps,
-            "images_before": a.images,
-            "queries": settings.planner.tree_queries,
-            "depth": settings.planner.max_depth,
-            "samples": samples.len(),
-            "plan_ms": { "median": plan_med * ms, "max": plan_max * ms },
-            "replica_ms_median": replica_med * ms,
-            "generative_steps_median": steps_med,
-            "cells_cached_median": cells_med,
-            "tree_full_steps": full,
-            "tree_bytes": tree_bytes,
-            "drone_bytes": drone_bytes,
-            "wall_s": wall,
-        });
-        for (key, _, m, share) in parts {
-            json[format!("{key}_ms_median")] = serde_json::json!(m * ms);
-            json[format!("{key}_share")] = serde_json::json!(share);
+/// One part of a planning step.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Part {
+    /// Short key.
+    pub key: &'static str,
+    /// What it is.
+    pub name: &'static str,
+    /// Median CPU milliseconds a planning step.
+    pub median_ms: f64,
+    /// Share of the replica search's CPU time, over all steps.
+    pub share: f64,
+}
+
+/// One component timed alone.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Component {
+    /// Short key.
+    pub key: &'static str,
+    /// What it is.
+    pub name: &'static str,
+    /// Median CPU microseconds a call.
+    pub median_us: f64,
+}
+
+/// What `qipp bench` reports (the `--json` output).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Summary {
+    /// Dataset name.
+    pub dataset: String,
+    /// First seed and number of seeds.
+    pub first_seed: u64,
+    /// Missions.
+    pub seeds: u64,
+    /// Timed planning steps per seed.
+    pub steps_per_seed: usize,
+    /// Real images before the first timed step.
+    pub images_before: usize,
+    /// Tree queries a step.
+    pub queries: u32,
+    /// Planning depth.
+    pub depth: usize,
+    /// Timed steps in all.
+    pub samples: usize,
+    /// Whether CPU times are the thread's on-CPU time (else wall time).
+    pub cpu_clock: bool,
+    /// `Drone::plan`, CPU ms: median and max.
+    pub plan_cpu_ms_median: f64,
+    /// See `plan_cpu_ms_median`.
+    pub plan_cpu_ms_max: f64,
+    /// `Drone::plan`, wall ms: median and max.
+    pub plan_wall_ms_median: f64,
+    /// See `plan_wall_ms_median`.
+    pub plan_wall_ms_max: f64,
+    /// The replica search, CPU ms, median.
+    pub replica_cpu_ms_median: f64,
+    /// Generative steps (imagined images) a planning step, median.
+    pub generative_steps_median: f64,
+    /// Cells cached a planning step, median.
+    pub cells_cached_median: f64,
+    /// Steps whose tree filled up.
+    pub tree_full_steps: usize,
+    /// The parts of a planning step: GP, objective, tree (and tree's two sub-parts).
+    pub parts: Vec<Part>,
+    /// The components timed alone.
+    pub components: Vec<Component>,
+    /// `size_of::<PlanTree>()`.
+    pub tree_bytes: usize,
+    /// `size_of::<Drone>()`.
+    pub drone_bytes: usize,
+    /// Wall seconds of the whole bench.
+    pub wall_s: f64,
+}
+
+impl Summary {
+    fn new(
+        a: &BenchArgs,
+        settings: &DroneSettings,
+        dataset: &str,
+        samples: &[StepSample],
+        wall: f64,
+    ) -> Self {
+        let total: f64 = samples.iter().map(|s| s.replica.cpu).sum();
+        let share = |f: fn(&StepSample) -> f64| {
+            samples.iter().map(f).sum::<f64>() / total.max(f64::MIN_POSITIVE)
+        };
+        let part = |key, name, f: fn(&StepSample) -> f64| Part {
+            key,
+            name,
+            median_ms: med(samples, f) * 1e3,
+            share: share(f),
+        };
+        let component = |key, name, f: fn(&StepSample) -> f64| Component {
+            key,
+            name,
+            median_us: med(samples, f) * 1e6,
+        };
+        Self {
+            dataset: dataset.to_string(),
+            first_seed: a.seed,
+            seeds: a.seeds,
+            steps_per_seed: a.steps,
+            images_before: a.images,
+            queries: settings.planner.tree_queries,
+            depth: settings.planner.max_depth,
+            samples: samples.len(),
+            cpu_clock: CpuStamp::thread().is_some(),
+            plan_cpu_ms_median: med(samples, |s| s.plan.cpu) * 1e3,
+            plan_cpu_ms_max: max(samples, |s| s.plan.cpu) * 1e3,
+            plan_wall_ms_median: med(samples, |s| s.plan.wall) * 1e3,
+            plan_wall_ms_max: max(samples, |s| s.plan.wall) * 1e3,
+            replica_cpu_ms_median: med(samples, |s| s.replica.cpu) * 1e3,
+            generative_steps_median: med(samples, |s| s.drone_steps as f64),
+            cells_cached_median: med(samples, |s| s.drone_cells as f64),
+            tree_full_steps: samples.iter().filter(|s| s.tree_full).count(),
+            parts: vec![
+                part("gp", "GP (cell-cache solves)", StepSample::gp),
+                part(
+                    "objective",
+                    "objective (grid eval + sort + MJ)",
+                    StepSample::objective,
+                ),
+                part("tree", "tree (the rest)", StepSample::tree),
+                part(
+                    "conditioning",
+                    "  of which imagined-path conditioning",
+                    StepSample::conditioning,
+                ),
+                part(
+                    "search",
+                    "  of which search (UCB, widening, arena)",
+                    StepSample::search,
+                ),
+            ],
+            components: vec![
+                component("cell_solve", "cell-cache solve g = A^-1 a", |s| s.solve),
+                component(
+                    "se_with_delta",
+                    "objective of one imagined image (se_with_delta)",
+                    |s| s.se,
+                ),
+                component(
+                    "generative_step",
+                    "generative step, mean over a search",
+                    |s| s.generative() / s.steps.max(1) as f64,
+                ),
+                component("set_base", "set_base (once a planning step)", |s| {
+                    s.set_base
+                }),
+                component(
+                    "absorb_image",
+                    "absorb one real 25-pixel image (between steps)",
+                    |s| s.absorb,
+                ),
+            ],
+            tree_bytes: core::mem::size_of::<PlanTree>(),
+            drone_bytes: core::mem::size_of::<Drone>(),
+            wall_s: wall,
         }
-        for (key, _, v) in comp {
-            json[key] = serde_json::json!(v);
+    }
+
+    /// The human-readable report.
+    pub fn table(&self) -> String {
+        use std::fmt::Write;
+        let clock = if self.cpu_clock { "CPU" } else { "wall" };
+        let mut t = String::new();
+        let _ = writeln!(
+            t,
+            "qipp bench: {}, {} seed(s) from {} x {} planning steps after {} images; {} queries, depth {}",
+            self.dataset,
+            self.seeds,
+            self.first_seed,
+            self.steps_per_seed,
+            self.images_before,
+            self.queries,
+            self.depth
+        );
+        let _ = writeln!(
+            t,
+            "planning step (Drone::plan), {} steps: {clock} median {:.2} ms, max {:.2} ms; wall median {:.2} ms, max {:.2} ms",
+            self.samples,
+            self.plan_cpu_ms_median,
+            self.plan_cpu_ms_max,
+            self.plan_wall_ms_median,
+            self.plan_wall_ms_max
+        );
+        let _ = writeln!(
+            t,
+            "a step (median): {:.0} imagined images, {:.0} cells cached; tree full in {} of {} steps",
+            self.generative_steps_median,
+            self.cells_cached_median,
+            self.tree_full_steps,
+            self.samples
+        );
+        let _ = writeln!(t);
+        let _ = writeln!(
+            t,
+            "{:<42} {:>14} {:>7}",
+            "part (replica on the same state)",
+            format!("{clock} ms/step"),
+            "share"
+        );
+        for p in &self.parts {
+            let _ = writeln!(
+                t,
+                "{:<42} {:>14.3} {:>6.1}%",
+                p.name,
+                p.median_ms,
+                p.share * 100.0
+            );
         }
-        let text = serde_json::to_string_pretty(&json).map_err(|e| CliError(e.to_string()))?;
-        println!("{text}");
-        return Ok(());
+        let _ = writeln!(
+            t,
+            "{:<42} {:>14.3} {:>6.1}%",
+            "replica search in all", self.replica_cpu_ms_median, 100.0
+        );
+        let _ = writeln!(t);
+        let _ = writeln!(
+            t,
+            "{:<50} {:>14}",
+            "component, alone (median)",
+            format!("{clock} us/call")
+        );
+        for c in &self.components {
+            let _ = writeln!(t, "{:<50} {:>14.2}", c.name, c.median_us);
+        }
+        let _ = writeln!(t);
+        let _ = writeln!(
+            t,
+            "memory: PlanTree {} B, Drone {} B",
+            self.tree_bytes, self.drone_bytes
+        );
+        let _ = writeln!(t, "bench wall time {:.1} s", self.wall_s);
+        t
     }
-    println!(
-        "qipp bench: {dataset}, {} seed(s) x {} planning steps after {} images; {} queries, depth {}",
-        a.seeds, a.steps, a.images, settings.planner.tree_queries, settings.planner.max_depth
-    );
-    println!(
-        "planning step (Drone::plan): median {:.2} ms, max {:.2} ms over {} steps",
-        plan_med * ms,
-        plan_max * ms,
-        samples.len()
-    );
-    println!(
-        "per step (median): {steps_med:.0} imagined images, {cells_med:.0} cells cached; tree full in {full} of {} steps",
-        samples.len()
-    );
-    println!();
-    println!(
-        "{:<36} {:>12} {:>7}",
-        "part (replica, same state)", "median ms", "share"
-    );
-    for (_, name, m, share) in parts {
-        println!("{:<36} {:>12.3} {:>6.1}%", name, m * ms, share * 100.0);
-    }
-    println!(
-        "{:<36} {:>12.3} {:>6.1}%",
-        "total (replica search)",
-        replica_med * ms,
-        100.0
-    );
-    println!();
-    println!("{:<52} {:>10}", "component (median over steps)", "us/call");
-    for (_, name, v) in comp {
-        println!("{name:<52} {v:>10.2}");
-    }
-    println!();
-    println!("memory: PlanTree {tree_bytes} B, Drone {drone_bytes} B");
-    println!("wall time {wall:.1} s");
-    Ok(())
 }

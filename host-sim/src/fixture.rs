@@ -25,14 +25,14 @@
 
 use crate::dataset::{load, Field, LoadOptions};
 use crate::mission::{
-    camera_image, run_mission, stream, Comm, MissionConfig, MissionResult, Planner,
+    camera_image, mission_key, run_mission, stream, Comm, MissionConfig, MissionResult, Planner,
 };
 use crate::team::BudgetType;
 use qipp_core::config::MAX_QUANTILES;
 use qipp_core::drone::{Drone, DroneSettings};
 use qipp_core::geometry::{Cell, Workspace};
 use qipp_core::ipp::CellSet;
-use qipp_core::wire::ObservationFrame;
+use qipp_core::wire::{MissionKey, KEY_LEN};
 use rand_core::RngCore;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -79,11 +79,26 @@ impl Default for FixtureConfig {
     }
 }
 
-/// Paper settings (the drone's defaults) with this drone's id and budget.
-pub fn drone_settings(id: u8, budget: u16) -> DroneSettings {
+/// The team's mission key bytes: host-sim's [`mission_key`] derivation (4 words of
+/// the seed's stream 5, little-endian), which the firmware gets as provisioned bytes.
+pub fn key_bytes(seed: u64) -> [u8; KEY_LEN] {
+    let mut rng = stream(seed, 5);
+    let mut key = [0u8; KEY_LEN];
+    for chunk in key.chunks_mut(8) {
+        chunk.copy_from_slice(&rng.next_u64().to_le_bytes()[..chunk.len()]);
+    }
+    key
+}
+
+/// Paper settings (the drone's defaults) for drone `id` of a `team`-drone team with
+/// `budget` steps, signing and requiring signed frames with the mission key `key`
+/// (what host-sim's mission gives each drone).
+pub fn drone_settings(id: u8, budget: u16, team: usize, key: [u8; KEY_LEN]) -> DroneSettings {
     DroneSettings {
         id,
         budget,
+        key: Some(MissionKey::new(key)),
+        team: (1u32 << team) - 1,
         ..DroneSettings::default()
     }
 }
@@ -115,6 +130,8 @@ pub struct Fixture {
     pub start: Cell,
     /// Its planner seed.
     pub planner_seed: u64,
+    /// The team's mission key.
+    pub key: [u8; KEY_LEN],
     /// Frames it received, `(own images before it, bytes)`.
     pub frames: Vec<(u16, Vec<u8>)>,
     /// The whole team mission.
@@ -198,7 +215,12 @@ pub fn build(cfg: &FixtureConfig) -> Result<Fixture, String> {
         .ok_or_else(|| format!("no drone {k} in a team of {}", cfg.robots))?;
     let start = Cell::new(log.path[0][0], log.path[0][1]);
     let planner_seed = stream(cfg.seed, 100 + u64::from(cfg.drone)).next_u64();
-    let replay = replay(&field, &ws, cfg, start, planner_seed, &log.received)?;
+    let key = key_bytes(cfg.seed);
+    let probe = b"qipp fixture key check";
+    if MissionKey::new(key).tag(probe) != mission_key(cfg.seed).tag(probe) {
+        return Err("fixture::key_bytes no longer matches mission::mission_key".into());
+    }
+    let replay = replay(&field, &ws, cfg, start, planner_seed, key, &log.received)?;
     let host_path: Vec<Cell> = log.path.iter().map(|p| Cell::new(p[0], p[1])).collect();
     if replay.path != host_path {
         return Err(format!(
@@ -218,6 +240,7 @@ pub fn build(cfg: &FixtureConfig) -> Result<Fixture, String> {
         field,
         start,
         planner_seed,
+        key,
         frames: log.received.clone(),
         mission,
         replay,
@@ -233,12 +256,13 @@ pub fn replay(
     cfg: &FixtureConfig,
     start: Cell,
     planner_seed: u64,
+    key: [u8; KEY_LEN],
     frames: &[(u16, Vec<u8>)],
 ) -> Result<DroneRun, String> {
     let mut d = Box::new(Drone::EMPTY);
     let err = |what: &str, e: qipp_core::drone::DroneError| format!("replay: {what}: {e:?}");
     d.reset(
-        &drone_settings(cfg.drone, cfg.budget),
+        &drone_settings(cfg.drone, cfg.budget, cfg.robots, key),
         ws,
         &field.mask(),
         &CellSet::ALL,
@@ -275,9 +299,7 @@ pub fn replay(
                     "replay: frame {next_frame} tagged {tag} arrived out of order"
                 ));
             }
-            let frame = ObservationFrame::decode(bytes)
-                .map_err(|e| format!("replay: frame {next_frame}: {e:?}"))?;
-            d.receive(&frame).map_err(|e| err("receive", e))?;
+            d.receive_bytes(bytes).map_err(|e| err("receive", e))?;
             next_frame += 1;
         }
         if d.budget_left() == 0 {
@@ -371,6 +393,11 @@ pub fn mission_text(fx: &Fixture) -> String {
     let _ = writeln!(s, "start_col = {}", fx.start.col);
     let _ = writeln!(s, "start_row = {}", fx.start.row);
     let _ = writeln!(s, "planner_seed = {:#018x}", fx.planner_seed);
+    let key: String = fx.key.iter().map(|b| format!("{b:02x}")).collect();
+    let _ = writeln!(
+        s,
+        "key = {key}  # the team's mission key (HMAC-SHA256 frames)"
+    );
     let _ = writeln!(
         s,
         "noise_sd_bits = {:#018x}  # {}",
@@ -464,6 +491,8 @@ pub struct StoredFixture {
     pub start: Cell,
     /// Planner seed.
     pub planner_seed: u64,
+    /// The mission key.
+    pub key: [u8; KEY_LEN],
     /// The frames.
     pub frames: Vec<(u16, Vec<u8>)>,
 }
@@ -514,8 +543,25 @@ pub fn read(dir: &Path) -> Result<StoredFixture, String> {
         field: dequantise(&codes, nx, ny, &dataset),
         start: Cell::new(int("start_col")? as u8, int("start_row")? as u8),
         planner_seed: int("planner_seed")?,
+        key: parse_key(&get("key")?)?,
         frames: decode_frames(&rd("frames.bin")?)?,
     })
+}
+
+/// The 32 key bytes from 64 hex digits.
+pub fn parse_key(hex: &str) -> Result<[u8; KEY_LEN], String> {
+    let mut key = [0u8; KEY_LEN];
+    if hex.len() != 2 * KEY_LEN {
+        return Err(format!(
+            "mission.txt: key must be {} hex digits",
+            2 * KEY_LEN
+        ));
+    }
+    for (k, b) in key.iter_mut().enumerate() {
+        *b = u8::from_str_radix(&hex[2 * k..2 * k + 2], 16)
+            .map_err(|e| format!("mission.txt: key: {e}"))?;
+    }
+    Ok(key)
 }
 
 /// Replays a stored fixture (what the firmware must reproduce).
@@ -526,6 +572,7 @@ pub fn replay_stored(fx: &StoredFixture) -> Result<DroneRun, String> {
         &fx.config,
         fx.start,
         fx.planner_seed,
+        fx.key,
         &fx.frames,
     )
 }

@@ -78,6 +78,12 @@ impl<const N: usize> AxisTable<N> {
     }
 }
 
+/// Largest magnitude accepted for a coordinate (metres) or value (normalised units):
+/// beyond it the information sums could overflow or swamp the prior. Values are
+/// normalised to about [0, 1] and coordinates lie in the workspace, so this is a guard
+/// against corrupt input, not a modelling limit.
+pub const MAX_ABS_INPUT: f64 = 1e6;
+
 /// The sparse GP belief (see the [module docs](super) for the model, costs and memory).
 ///
 /// About 100 KB, fixed; build it in place with [`SparseGp::reset`] (in a `static` on the
@@ -206,6 +212,11 @@ impl SparseGp {
             .any(|&(x, y, v)| !x.is_finite() || !y.is_finite() || v.is_infinite())
         {
             return Err(GpError::NotFinite);
+        }
+        if points.iter().any(|&(x, y, v)| {
+            x.abs() > MAX_ABS_INPUT || y.abs() > MAX_ABS_INPUT || v.abs() > MAX_ABS_INPUT
+        }) {
+            return Err(GpError::OutOfRange);
         }
         let d = self.features();
         let (m0, var_n) = (

@@ -41,7 +41,7 @@ mod belief;
 mod cholesky;
 mod features;
 
-pub use belief::outer;
+pub use belief::{outer, MAX_ABS_INPUT};
 pub use belief::{AxisTable, SparseGp};
 pub use cholesky::PackedCholesky;
 pub use features::{AxisFactor, MAX_AXIS};
@@ -63,6 +63,8 @@ pub enum GpError {
     IllConditioned,
     /// An input coordinate or value is not finite.
     NotFinite,
+    /// An input coordinate or value exceeds [`MAX_ABS_INPUT`] in magnitude.
+    OutOfRange,
     /// A buffer passed in is shorter than needed.
     BufferTooSmall,
 }

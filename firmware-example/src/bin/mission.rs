@@ -17,7 +17,7 @@ use qipp_core::gp::SparseGp;
 use qipp_core::objective::Objective;
 use qipp_core::geometry::{Cell, Mask, Workspace};
 use qipp_core::ipp::{standard_normal, CellSet, IppProblem};
-use qipp_core::wire::{Policy, Receiver};
+use qipp_core::wire::MissionKey;
 use qipp_firmware_example::{self as fw, fixture, memory, Counter};
 use rand_core::RngCore;
 
@@ -44,12 +44,17 @@ fn main() -> ! {
     let Some(drone) = cortex_m::singleton!(: Drone = Drone::EMPTY) else { defmt::panic!("drone taken twice") };
 
     let ws = Workspace::paper();
-    let settings = DroneSettings { id: fixture::DRONE, budget: fixture::BUDGET, ..DroneSettings::default() };
+    // Paper settings; frames signed with the team's key, and only signed frames from
+    // teammates accepted (the drone's receive path: MAC, team, replay window).
+    let settings = DroneSettings {
+        id: fixture::DRONE,
+        budget: fixture::BUDGET,
+        key: Some(MissionKey::new(fixture::KEY)),
+        team: (1u32 << fixture::TEAM) - 1,
+        ..DroneSettings::default()
+    };
     setup(drone, &ws, &settings);
 
-    // The receive path a real drone runs: unsigned frames from teammates 1..TEAM only.
-    let team = ((1u32 << fixture::TEAM) - 1) & !(1 << fixture::DRONE);
-    let mut rx = Receiver::new(None, Policy::AcceptUnsigned, team).expect_camera(ws.cam_x as u8, ws.cam_y as u8);
     let mut frames = fw::frames().peekable();
 
     let mut path = [Cell::new(0, 0); MAX_PATH];
@@ -76,11 +81,10 @@ fn main() -> ! {
                 break;
             }
             frames.next();
-            match rx.receive(bytes) {
-                Ok(frame) => match drone.receive(&frame) {
-                    Ok(_) => received += 1,
-                    Err(e) => defmt::panic!("receive: {}", e),
-                },
+            // The radio path: decode, authenticate, admit, queue (absorbed in canonical
+            // order before the next plan).
+            match drone.receive_bytes(bytes) {
+                Ok(()) => received += 1,
                 Err(e) => defmt::panic!("frame tagged {=u16} rejected: {}", tag, e),
             }
         }
@@ -132,7 +136,7 @@ fn main() -> ! {
     };
 
     // Results, for the host test.
-    defmt::info!("@frames received {=u32}, rx dropped {=u32}", received, rx.counters().dropped());
+    defmt::info!("@frames received {=u32}, rx dropped {=u32}", received, drone.rx_counters().dropped());
     for (k, c) in path[..path_len].iter().enumerate() {
         defmt::info!("@path {=usize} ({=u8}, {=u8})", k, c.col, c.row);
     }

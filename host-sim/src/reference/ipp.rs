@@ -313,14 +313,18 @@ impl RefIppProblem {
                 }
             });
             let mut beta = DVector::from_iterator(n, data.iter().map(|d| d.2 - self.gp.prior_mean));
-            if !l.solve_lower_triangular_mut(&mut v) || !l.solve_lower_triangular_mut(&mut beta) {
+            forward_substitute(&l, &mut v);
+            if !l.solve_lower_triangular_mut(&mut beta) {
                 return Err(RefIppError::NotPositiveDefinite);
             }
-            let vo = v.columns(0, no);
+            // Explicit transposes: `gemm` runs on matrixmultiply's kernels, `gemm_tr`
+            // on dot products (ten times slower here).
+            let vot = v.columns(0, no).transpose();
+            let vct = v.columns(no, nc).transpose();
             let vc = v.columns(no, nc);
-            mu_o.gemv_tr(1.0, &vo, &beta, 1.0);
-            sigma_oc.gemm_tr(-1.0, &vo, &vc, 1.0);
-            sigma_cc.gemm_tr(-1.0, &vc, &vc, 1.0);
+            mu_o.gemv(1.0, &vot, &beta, 1.0);
+            sigma_oc.gemm(-1.0, &vot, &vc, 1.0);
+            sigma_cc.gemm(-1.0, &vct, &vc, 1.0);
         }
         self.mu_o = mu_o;
         self.sigma_oc = sigma_oc;
@@ -453,6 +457,23 @@ pub fn objective_points(ws: &Workspace, mask: &Mask, stride: usize) -> Vec<(f64,
         }
     }
     out
+}
+
+/// `m <- L^-1 m` for lower-triangular `L` with a positive diagonal, a block of rows
+/// at a time (one matrix product for the rows solved, one small solve per block):
+/// column-at-a-time substitution is several times slower at these sizes.
+fn forward_substitute(l: &DMatrix<f64>, m: &mut DMatrix<f64>) {
+    const BLOCK: usize = 64;
+    let n = l.nrows();
+    for r0 in (0..n).step_by(BLOCK) {
+        let rb = BLOCK.min(n - r0);
+        let (solved, mut rows) = m.rows_range_pair_mut(0..r0, r0..r0 + rb);
+        if r0 > 0 {
+            rows.gemm(-1.0, &l.view((r0, 0), (rb, r0)), &solved, 1.0);
+        }
+        // A Cholesky factor's diagonal is positive: this solve cannot fail.
+        let _ = l.view((r0, r0), (rb, rb)).solve_lower_triangular_mut(&mut rows);
+    }
 }
 
 fn kernel(s: &ExactGpSettings, p: (f64, f64), q: (f64, f64)) -> f64 {

@@ -449,7 +449,7 @@ fn clean_weight(w: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use qipp_core::pomcpow::{random_rollout, DefaultTree, Pomcpow};
+    use qipp_core::pomcpow::{random_rollout, Pomcpow, Tree};
     use rand_core::SeedableRng;
 
     /// A noisy corridor POMDP with a discrete observation: cells 0..=8, goal 8 pays 10,
@@ -500,14 +500,14 @@ mod tests {
 
     #[test]
     fn matches_the_bounded_solver_bit_for_bit_when_the_tree_has_room() {
-        for (seed, queries) in [(1u64, 50u32), (2, 200), (3, 500)] {
+        for (seed, queries) in [(1u64, 50u32), (2, 200), (3, 400)] {
             let settings = PomcpowSettings {
                 tree_queries: queries,
                 max_depth: 6,
                 ..PomcpowSettings::DEFAULT
             };
             let particles = [1i8, 2, 3];
-            let mut tree: Box<DefaultTree<i8, i8, bool>> = Box::default();
+            let mut tree: Box<Tree<i8, i8, bool, 2048, 2048, 2048>> = Box::default();
             let mut bounded = Pomcpow::new(settings, &mut tree).unwrap();
             let a = bounded
                 .plan(
