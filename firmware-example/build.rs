@@ -1,4 +1,5 @@
-//! Puts `memory.x` where the linker finds it (as the cortex-m-quickstart template does)
+//! Puts `memory.x` where the linker finds it (as the cortex-m-quickstart template does):
+//! a copy of `memory-qemu.x`, or of the layout `QIPP_MEMORY_X` names
 //! and turns the mission fixture (`fixtures/`, made by host-sim's
 //! `make-firmware-fixture`) into `$OUT_DIR/fixture.rs`: the mission's numbers as
 //! constants, the field and the recorded frames as bytes in flash.
@@ -15,8 +16,10 @@ fn main() {
     let root = PathBuf::from(env::var_os("CARGO_MANIFEST_DIR").expect("CARGO_MANIFEST_DIR"));
     let out = PathBuf::from(env::var_os("OUT_DIR").expect("OUT_DIR"));
 
-    // memory.x (or the file QIPP_MEMORY_X names) -> $OUT_DIR/memory.x.
-    let memory = env::var("QIPP_MEMORY_X").unwrap_or_else(|_| "memory.x".into());
+    // memory-qemu.x (or the file QIPP_MEMORY_X names) -> $OUT_DIR/memory.x. No memory.x
+    // may sit in the crate root: the linker looks there first.
+    assert!(!root.join("memory.x").exists(), "remove memory.x from the crate root: build.rs provides it");
+    let memory = env::var("QIPP_MEMORY_X").unwrap_or_else(|_| "memory-qemu.x".into());
     let memory_path = root.join(&memory);
     let layout = fs::read(&memory_path).unwrap_or_else(|e| panic!("reading {}: {e}", memory_path.display()));
     fs::write(out.join("memory.x"), layout).expect("writing memory.x");

@@ -171,11 +171,13 @@ fn firmware_mission_under_qemu_equals_host_sim() {
     let required = std::env::var("QIPP_REQUIRE_FIRMWARE").is_ok_and(|v| v == "1");
     let missing = missing_prerequisites();
     if !missing.is_empty() {
-        let msg = format!("firmware_qemu: SKIPPED, missing: {}", missing.join("; "));
+        let msg = format!("firmware_qemu: cannot run, missing: {}", missing.join("; "));
         if required {
-            panic!("{msg} (and QIPP_REQUIRE_FIRMWARE=1)");
+            panic!("{msg}: QIPP_REQUIRE_FIRMWARE=1 makes that a failure");
         }
-        say(&msg);
+        say(&format!(
+            "{msg}: SKIPPED (set QIPP_REQUIRE_FIRMWARE=1 to fail instead)"
+        ));
         return;
     }
 

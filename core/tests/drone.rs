@@ -11,13 +11,27 @@ use qipp_core::wire::{MissionKey, ObservationFrame, Policy, WireError, MAX_FRAME
 const KEY: MissionKey = MissionKey::new([7; 32]);
 
 fn settings(id: u8) -> DroneSettings {
-    DroneSettings { id, key: Some(KEY.clone()), team: 0b111, budget: 15, ..DroneSettings::default() }
+    DroneSettings {
+        id,
+        key: Some(KEY.clone()),
+        team: 0b111,
+        budget: 15,
+        ..DroneSettings::default()
+    }
 }
 
 fn drone(id: u8) -> Box<Drone> {
     let ws = Workspace::paper();
     let mut d = Box::new(Drone::EMPTY);
-    d.reset(&settings(id), &ws, &Mask::all_data(ws.raster.len()), &CellSet::ALL, Cell::new(12, 12), 42).unwrap();
+    d.reset(
+        &settings(id),
+        &ws,
+        &Mask::all_data(ws.raster.len()),
+        &CellSet::ALL,
+        Cell::new(12, 12),
+        42,
+    )
+    .unwrap();
     d
 }
 
@@ -36,7 +50,16 @@ fn frames(sender: u8, n: usize, key: &MissionKey) -> Vec<Vec<u8>> {
     (0..n)
         .map(|k| {
             let cell = Cell::new(((3 + 2 * k) % 25) as u8, (4 + sender) as u8);
-            let f = ObservationFrame::from_values(sender, k as u32, k as u16, cell, 5, 5, &image(&ws, cell)).unwrap();
+            let f = ObservationFrame::from_values(
+                sender,
+                k as u32,
+                k as u16,
+                cell,
+                5,
+                5,
+                &image(&ws, cell),
+            )
+            .unwrap();
             let mut buf = [0u8; MAX_FRAME_LEN];
             let len = f.encode_signed(key, &mut buf).unwrap();
             buf[..len].to_vec()
@@ -72,10 +95,17 @@ fn duplicates_and_reordering_change_nothing() {
     for &k in &order {
         shuffled.receive_bytes(all[k]).unwrap();
         // Every frame a second time: the replay window drops it and counts it.
-        assert_eq!(shuffled.receive_bytes(all[k]), Err(DroneError::Wire(WireError::Replayed)));
+        assert_eq!(
+            shuffled.receive_bytes(all[k]),
+            Err(DroneError::Wire(WireError::Replayed))
+        );
     }
     assert_eq!(shuffled.rx_counters().replayed, 10);
-    assert_eq!(fingerprint(&mut shuffled), reference, "reordered + duplicated delivery differs");
+    assert_eq!(
+        fingerprint(&mut shuffled),
+        reference,
+        "reordered + duplicated delivery differs"
+    );
 }
 
 #[test]
@@ -85,24 +115,40 @@ fn forged_replayed_and_bit_flipped_frames_are_rejected_and_change_nothing() {
     let good = frames(1, 1, &KEY).remove(0);
     // Forged: a stranger's key.
     let forged = frames(1, 1, &MissionKey::new([9; 32])).remove(0);
-    assert_eq!(d.receive_bytes(&forged), Err(DroneError::Wire(WireError::BadMac)));
+    assert_eq!(
+        d.receive_bytes(&forged),
+        Err(DroneError::Wire(WireError::BadMac))
+    );
     // Every single-bit flip of a good frame.
     for bit in 0..good.len() * 8 {
         let mut f = good.clone();
         f[bit / 8] ^= 1 << (bit % 8);
-        assert!(d.receive_bytes(&f).is_err(), "bit {bit} flipped was accepted");
+        assert!(
+            d.receive_bytes(&f).is_err(),
+            "bit {bit} flipped was accepted"
+        );
     }
     // Unknown sender (not in the team mask 0b111).
     let stranger = frames(5, 1, &KEY).remove(0);
-    assert_eq!(d.receive_bytes(&stranger), Err(DroneError::Wire(WireError::UnknownSender)));
-    assert_eq!(fingerprint(&mut d), prior, "a rejected frame changed the belief");
+    assert_eq!(
+        d.receive_bytes(&stranger),
+        Err(DroneError::Wire(WireError::UnknownSender))
+    );
+    assert_eq!(
+        fingerprint(&mut d),
+        prior,
+        "a rejected frame changed the belief"
+    );
     let c = *d.rx_counters();
     assert_eq!(c.accepted, 0);
     assert_eq!(c.bad_mac, 1);
     assert!(c.bad_crc >= (good.len() * 8 - 64) as u32, "{c:?}");
     // The good one, then its replay.
     d.receive_bytes(&good).unwrap();
-    assert_eq!(d.receive_bytes(&good), Err(DroneError::Wire(WireError::Replayed)));
+    assert_eq!(
+        d.receive_bytes(&good),
+        Err(DroneError::Wire(WireError::Replayed))
+    );
     assert_ne!(fingerprint(&mut d), prior);
 }
 
@@ -114,10 +160,26 @@ fn unsigned_frames_only_by_explicit_setting() {
     let mut buf = [0u8; MAX_FRAME_LEN];
     let len = f.encode(&mut buf).unwrap();
     let mut d = drone(0);
-    assert_eq!(d.receive_bytes(&buf[..len]), Err(DroneError::Wire(WireError::Unsigned)));
+    assert_eq!(
+        d.receive_bytes(&buf[..len]),
+        Err(DroneError::Wire(WireError::Unsigned))
+    );
     let mut open = Box::new(Drone::EMPTY);
-    let s = DroneSettings { key: None, policy: Policy::AcceptUnsigned, team: 0b11, ..DroneSettings::default() };
-    open.reset(&s, &ws, &Mask::all_data(ws.raster.len()), &CellSet::ALL, Cell::new(0, 0), 1).unwrap();
+    let s = DroneSettings {
+        key: None,
+        policy: Policy::AcceptUnsigned,
+        team: 0b11,
+        ..DroneSettings::default()
+    };
+    open.reset(
+        &s,
+        &ws,
+        &Mask::all_data(ws.raster.len()),
+        &CellSet::ALL,
+        Cell::new(0, 0),
+        1,
+    )
+    .unwrap();
     open.receive_bytes(&buf[..len]).unwrap();
     assert_eq!(open.rx_counters().accepted, 1);
 }
@@ -162,14 +224,32 @@ fn moves_and_budget_are_checked() {
     assert_eq!(d.observe(&[0.5; 3]), Err(DroneError::BadImage));
     let ws = Workspace::paper();
     let mut one = Box::new(Drone::EMPTY);
-    let s = DroneSettings { budget: 1, ..settings(0) };
-    one.reset(&s, &ws, &Mask::all_data(ws.raster.len()), &CellSet::ALL, Cell::new(0, 0), 1).unwrap();
+    let s = DroneSettings {
+        budget: 1,
+        ..settings(0)
+    };
+    one.reset(
+        &s,
+        &ws,
+        &Mask::all_data(ws.raster.len()),
+        &CellSet::ALL,
+        Cell::new(0, 0),
+        1,
+    )
+    .unwrap();
     one.move_to(Cell::new(1, 0)).unwrap();
     assert_eq!(one.plan(), Err(DroneError::BudgetSpent));
     assert_eq!(one.move_to(Cell::new(2, 0)), Err(DroneError::BudgetSpent));
     let mut bad = Box::new(Drone::EMPTY);
     assert_eq!(
-        bad.reset(&s, &ws, &Mask::all_data(ws.raster.len()), &CellSet::ALL, Cell::new(30, 0), 1),
+        bad.reset(
+            &s,
+            &ws,
+            &Mask::all_data(ws.raster.len()),
+            &CellSet::ALL,
+            Cell::new(30, 0),
+            1
+        ),
         Err(DroneError::BadStart)
     );
 }
@@ -182,7 +262,15 @@ fn gp_after_ten_thousand_images_is_correct_and_the_same_size() {
     let ws = Workspace::paper();
     let size_before = core::mem::size_of::<SparseGp>();
     let mut gp = Box::new(SparseGp::EMPTY);
-    gp.reset(GpSettings { prior_mean: 0.5, ..GpSettings::default() }, 80.0, 60.0).unwrap();
+    gp.reset(
+        GpSettings {
+            prior_mean: 0.5,
+            ..GpSettings::default()
+        },
+        80.0,
+        60.0,
+    )
+    .unwrap();
     let mut state = 12345u64;
     let mut next = || {
         state ^= state << 13;
@@ -192,8 +280,10 @@ fn gp_after_ten_thousand_images_is_correct_and_the_same_size() {
     };
     for _ in 0..10_000 {
         let cell = Cell::new((next() % 25) as u8, (next() % 25) as u8);
-        let pts: Vec<(f64, f64, f64)> =
-            ws.footprint(cell).map(|(i, j)| (ws.raster.x_m(i), ws.raster.y_m(j), field(i, j))).collect();
+        let pts: Vec<(f64, f64, f64)> = ws
+            .footprint(cell)
+            .map(|(i, j)| (ws.raster.x_m(i), ws.raster.y_m(j), field(i, j)))
+            .collect();
         gp.absorb_points(&pts).unwrap();
     }
     assert_eq!(gp.absorbed(), 250_000);
@@ -215,23 +305,72 @@ fn gp_handles_near_duplicates_and_rejects_extremes() {
     let mut gp = Box::new(SparseGp::EMPTY);
     gp.reset(GpSettings::default(), 80.0, 60.0).unwrap();
     // 1,000 measurements of nearly the same point: the information form stays SPD.
-    let pts: Vec<(f64, f64, f64)> = (0..1000).map(|k| (40.0 + 1e-12 * k as f64, 30.0, 0.7)).collect();
+    let pts: Vec<(f64, f64, f64)> = (0..1000)
+        .map(|k| (40.0 + 1e-12 * k as f64, 30.0, 0.7))
+        .collect();
     gp.absorb_points(&pts).unwrap();
     assert!((gp.mean_at(40.0, 30.0) - 0.7).abs() < 1e-3);
     assert!(gp.variance_at(40.0, 30.0) >= 0.0);
     let before = (gp.mean_at(10.0, 10.0).to_bits(), gp.absorbed());
-    for bad in [(f64::NAN, 1.0, 0.5), (1.0, f64::INFINITY, 0.5), (1.0, 1.0, f64::INFINITY)] {
-        assert_eq!(gp.absorb_points(&[(1.0, 1.0, 0.5), bad]), Err(GpError::NotFinite));
+    for bad in [
+        (f64::NAN, 1.0, 0.5),
+        (1.0, f64::INFINITY, 0.5),
+        (1.0, 1.0, f64::INFINITY),
+    ] {
+        assert_eq!(
+            gp.absorb_points(&[(1.0, 1.0, 0.5), bad]),
+            Err(GpError::NotFinite)
+        );
     }
-    assert_eq!(gp.absorb_points(&[(1.0, 1.0, 1e300)]), Err(GpError::OutOfRange));
-    assert_eq!(gp.absorb_points(&[(1e300, 1.0, 0.5)]), Err(GpError::OutOfRange));
-    assert_eq!((gp.mean_at(10.0, 10.0).to_bits(), gp.absorbed()), before, "a rejected batch changed the belief");
+    assert_eq!(
+        gp.absorb_points(&[(1.0, 1.0, 1e300)]),
+        Err(GpError::OutOfRange)
+    );
+    assert_eq!(
+        gp.absorb_points(&[(1e300, 1.0, 0.5)]),
+        Err(GpError::OutOfRange)
+    );
+    assert_eq!(
+        (gp.mean_at(10.0, 10.0).to_bits(), gp.absorbed()),
+        before,
+        "a rejected batch changed the belief"
+    );
     // NaN values are no-data: skipped, not errors.
     assert_eq!(gp.absorb_points(&[(1.0, 1.0, f64::NAN)]), Ok(0));
     // Settings that cannot work are typed errors.
-    assert_eq!(gp.reset(GpSettings { lengthscale_m: 2.0, ..GpSettings::default() }, 80.0, 60.0), Err(GpError::SpacingTooCoarse));
-    assert_eq!(gp.reset(GpSettings { noise_sd: 0.0, ..GpSettings::default() }, 80.0, 60.0), Err(GpError::BadSettings));
-    assert_eq!(gp.reset(GpSettings { features_x: 99, ..GpSettings::default() }, 80.0, 60.0), Err(GpError::TooManyFeatures));
+    assert_eq!(
+        gp.reset(
+            GpSettings {
+                lengthscale_m: 2.0,
+                ..GpSettings::default()
+            },
+            80.0,
+            60.0
+        ),
+        Err(GpError::SpacingTooCoarse)
+    );
+    assert_eq!(
+        gp.reset(
+            GpSettings {
+                noise_sd: 0.0,
+                ..GpSettings::default()
+            },
+            80.0,
+            60.0
+        ),
+        Err(GpError::BadSettings)
+    );
+    assert_eq!(
+        gp.reset(
+            GpSettings {
+                features_x: 99,
+                ..GpSettings::default()
+            },
+            80.0,
+            60.0
+        ),
+        Err(GpError::TooManyFeatures)
+    );
 }
 
 proptest! {

@@ -26,7 +26,9 @@ use defmt_rtt as _; // global logger: defmt frames over RTT
 use panic_probe as _; // panic handler: logs the message with defmt, then `udf` -> HardFault
 
 use core::sync::atomic::{AtomicU32, Ordering};
-use cortex_m::peripheral::{syst::SystClkSource, DCB, DWT, SCB, SYST};
+#[cfg(feature = "qemu")]
+use cortex_m::peripheral::SCB;
+use cortex_m::peripheral::{syst::SystClkSource, DCB, DWT, SYST};
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 

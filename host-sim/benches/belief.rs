@@ -25,7 +25,16 @@
 //!   on it (`add_many` + `fit`), the mean recomputed on the same 625 objective points
 //!   (`predict_many`, which also computes their variances: the reference has no mean-only
 //!   call), sort, Maritz-Jarrett standard errors and `d`.
+//!   `objective/exact-ref/N` is the exact reference planner's own imagined image
+//!   (`reference::ipp::RefIppProblem::step`: a joint draw of the image's pixels and
+//!   exact conditioning of the mean over the same 625 points, against covariances that
+//!   `prepare` formed once for the step).
 //! * `cell_solve/sparse/N`: one cell-cache entry, `g = A^-1 a` (two triangular solves).
+//! * `prepare`: the once-a-planning-step work. Sparse: `Objective::set_base` and the
+//!   cell-cache solves of the 41 cells a depth-4 search reaches. Exact reference:
+//!   `RefIppProblem::prepare` (a fresh Cholesky factor of the data, the posterior mean
+//!   and the covariances over the reachable cells), after at most `QIPP_BENCH_REF_MAX`
+//!   images (default 100: the unblocked factorisation takes minutes at 400).
 //!
 //! Times are on-CPU time of the process by default (wall time less the waits for a core,
 //! see `qipp_sim::bench::CpuStamp`), so that other jobs on a shared machine do not
@@ -50,6 +59,7 @@ use qipp_sim::bench::CpuStamp;
 use qipp_sim::dataset::{load, Field, LoadOptions};
 use qipp_sim::mission::{camera_image, stream};
 use qipp_sim::reference::exact_gp::{ExactGp, ExactGpSettings};
+use qipp_sim::reference::ipp::RefIppProblem;
 use rand_core::RngCore;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::hint::black_box;
@@ -425,7 +435,85 @@ fn benches<M: Measurement>(c: &mut Criterion<M>) {
             b.iter(|| black_box(view.step(&s3, w.root, &mut rng)))
         });
         g.finish();
+
+        // Once a planning step. Sparse: set_base and the cell-cache solves of the 41
+        // cells a depth-4 search can reach.
+        let diamond: Vec<[f64; MAX_FEATURES]> = (0..w.ws.cells())
+            .filter_map(|k| w.ws.cell_of_index(k))
+            .filter(|c| c.manhattan(w.root) <= 4)
+            .map(|c| {
+                let (x, y) = w.ws.cell_centre_m(c);
+                let mut a = [0.0; MAX_FEATURES];
+                sparse.feature_vector(x, y, &mut a).expect("phi");
+                a
+            })
+            .collect();
+        let mut g = c.benchmark_group("prepare");
+        g.bench_function(format!("sparse/{n}"), |b| {
+            b.iter(|| {
+                planner.objective.set_base(&sparse).expect("set_base");
+                for a in &diamond {
+                    let mut v = *a;
+                    sparse.solve(&mut v);
+                    black_box(v[0]);
+                }
+            })
+        });
+        if n > ref_max() {
+            g.finish();
+            continue;
+        }
+        // The exact reference planner's problem: `prepare` factorises the data afresh
+        // (O(n^3)) and forms the covariances over the reachable cells; each imagined
+        // image after it is a small joint draw and an |O| x m product.
+        let data: Points = w.images[..n]
+            .iter()
+            .flatten()
+            .filter(|p| !p.2.is_nan())
+            .copied()
+            .collect();
+        let mut reference = RefIppProblem::new(
+            &w.ws,
+            &w.mask,
+            &CellSet::ALL,
+            *exact.settings(),
+            Imagine::Sample,
+            DEFAULT_VARIANCE_WEIGHT,
+            STRIDE,
+            0.8,
+            &w.quantiles,
+        )
+        .expect("reference problem");
+        if n > 0 {
+            slow(&mut g);
+        }
+        g.bench_function(format!("exact-ref/{n}"), |b| {
+            b.iter(|| {
+                reference
+                    .prepare(&data, w.root, 4, &w.mask)
+                    .expect("prepare")
+            })
+        });
+        g.finish();
+        reference
+            .prepare(&data, w.root, 4, &w.mask)
+            .expect("prepare");
+        let ref_root = reference.root_state(w.root, 15);
+        let mut g = c.benchmark_group("objective");
+        g.bench_function(format!("exact-ref/{n}"), |b| {
+            b.iter(|| black_box(reference.step(&ref_root, w.next, &mut rng)))
+        });
+        g.finish();
     }
+}
+
+/// Largest image count for the exact reference planner's benches (its `prepare`
+/// factorises the data unblocked: minutes at 400 images). `QIPP_BENCH_REF_MAX`.
+fn ref_max() -> usize {
+    std::env::var("QIPP_BENCH_REF_MAX")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(100)
 }
 
 /// Criterion measurement: on-CPU nanoseconds of the process ([`CpuStamp::process`]),
@@ -492,6 +580,7 @@ impl Measurement for Cpu {
 fn config<M: Measurement>(c: Criterion<M>) -> Criterion<M> {
     c.warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(3))
+        .nresamples(20_000)
         .configure_from_args()
 }
 

@@ -402,7 +402,8 @@ struct Team<'a> {
 }
 
 /// Drone `k` images its cell, absorbs it, and the channel carries the frame to others.
-#[allow(clippy::too_many_arguments)]
+// The receivers are indexed: the sender `k` is borrowed from the same slice.
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn image_and_broadcast(
     field: &Field,
     ws: &Workspace,

@@ -399,6 +399,10 @@ pub fn study_cmd(a: &StudyArgs) -> CliResult {
         .map_err(|e| CliError(format!("{}: cannot create: {e}", a.out.display())))?;
     check_dir_writable(&a.out).map_err(CliError)?;
 
+    let manifest = serde_json::json!({
+        "experiments": experiments, "datasets": datasets, "quantiles": qsets, "seeds": a.seeds,
+    });
+    write_atomic(&a.out.join("study.json"), manifest.to_string().as_bytes())?;
     let rows = enumerate(&experiments, &datasets, &qsets, a.seeds);
     let mut unique: Vec<Key> = Vec::new();
     let mut seen = HashSet::new();
@@ -614,25 +618,52 @@ pub fn merge_cmd(a: &MergeArgs) -> CliResult {
     std::fs::create_dir_all(&a.out)
         .map_err(|e| CliError(format!("{}: cannot create: {e}", a.out.display())))?;
     check_dir_writable(&a.out).map_err(CliError)?;
-    // Recover the enumeration from the keys present: experiments are re-derived by
-    // matching each experiment's rows against the missions found.
-    let datasets: Vec<String> = done
-        .keys()
-        .map(|k| k.dataset.clone())
-        .collect::<std::collections::BTreeSet<_>>()
-        .into_iter()
+    // The enumeration is the union of the shards' manifests (study.json).
+    let mut experiments: Vec<String> = Vec::new();
+    let mut datasets: Vec<String> = Vec::new();
+    let mut qsets: Vec<String> = Vec::new();
+    let mut seeds = 0;
+    for d in &a.dirs {
+        let path = d.join("study.json");
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| CliError(format!("{}: {e}", path.display())))?;
+        let m: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| CliError(format!("{}: not a study manifest: {e}", path.display())))?;
+        let list = |k: &str| -> Vec<String> {
+            m[k].as_array()
+                .map(|v| {
+                    v.iter()
+                        .filter_map(|x| x.as_str().map(str::to_string))
+                        .collect()
+                })
+                .unwrap_or_default()
+        };
+        for (dst, k) in [
+            (&mut experiments, "experiments"),
+            (&mut datasets, "datasets"),
+            (&mut qsets, "quantiles"),
+        ] {
+            for x in list(k) {
+                if !dst.contains(&x) {
+                    dst.push(x);
+                }
+            }
+        }
+        seeds = seeds.max(m["seeds"].as_u64().unwrap_or(0));
+    }
+    let exps: Vec<&str> = EXPERIMENTS
+        .iter()
+        .copied()
+        .filter(|e| experiments.iter().any(|x| x == e))
         .collect();
-    let qsets: Vec<String> = done
-        .keys()
-        .map(|k| k.quantiles.clone())
-        .collect::<std::collections::BTreeSet<_>>()
-        .into_iter()
-        .collect();
-    let seeds = done.keys().map(|k| k.seed + 1).max().unwrap_or(0);
-    let rows: Vec<(String, Key)> = enumerate(&EXPERIMENTS, &datasets, &qsets, seeds)
+    let rows: Vec<(String, Key)> = enumerate(&exps, &datasets, &qsets, seeds)
         .into_iter()
         .filter(|(_, k)| done.contains_key(k))
         .collect();
+    let manifest = serde_json::json!({
+        "experiments": exps, "datasets": datasets, "quantiles": qsets, "seeds": seeds,
+    });
+    write_atomic(&a.out.join("study.json"), manifest.to_string().as_bytes())?;
     // A merged journal, so the merged folder can itself be resumed or merged again.
     let mut j = String::new();
     let mut keys: Vec<&Key> = done.keys().collect();

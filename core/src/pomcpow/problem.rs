@@ -36,8 +36,9 @@ pub trait Problem {
     fn is_terminal(&self, s: &Self::State) -> bool;
 
     /// Actions available in `s`, written into `out` in the order the solver should try
-    /// them; returns how many (at most `out.len()`, which is [`MAX_ACTIONS`]). A
-    /// non-terminal state with no actions is treated as a dead end of value 0.
+    /// them; returns how many (at most `out.len()`, which is [`MAX_ACTIONS`]). The solver
+    /// asks while widening a history; a non-terminal state that offers no action at a
+    /// history with no action child yet is a dead end of value 0.
     fn actions(&self, s: &Self::State, out: &mut [Self::Action]) -> usize;
 
     /// Generative step from `s` under `a`: next state, observation, reward.

@@ -228,7 +228,9 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
 
     /// Action progressive widening at `h` for particle `s`: adds the first action of
     /// `actions(s)` that is not a child yet, if `#children <= k_a N(h)^alpha_a`.
-    /// Returns false if `s` has no actions at all (a dead end).
+    /// Returns false if `s` offers no action and `h` has no action child (a dead end).
+    /// Once every offered action is a child, `h` stops asking (the action set of a
+    /// history is taken to be the same for all its particles).
     fn widen_actions(&mut self, h: u32, s: &P::State) -> bool {
         let Some(node) = self.tree.onode(h) else {
             return false;
@@ -247,7 +249,8 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
             return false;
         };
         if offered.is_empty() {
-            return false;
+            // A dead end only if no other particle of `h` offered an action before.
+            return tried > 0;
         }
         let is_child = |tree: &Tree<P::State, P::Action, P::Obs, NA, NO, NP>, a: &P::Action| {
             tree.action_links(h).any(|id| {
@@ -381,10 +384,10 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
                     // `c` itself would weight `sp` by Z twice (once by generating `o`
                     // from it, once by `obs_weight`) and make the belief overconfident.
                     if let Some(node) = self.tree.onode_mut(c) {
-                        node.m += 1;
+                        node.m = node.m.saturating_add(1);
                     }
                     if let Some(node) = self.tree.anode_mut(ha) {
-                        node.m_total += 1;
+                        node.m_total = node.m_total.saturating_add(1);
                     }
                 }
                 None => {

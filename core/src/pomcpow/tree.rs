@@ -214,6 +214,10 @@ where
         }
     }
 
+    // Counters below (`*_used`, `n_actions`, `n_obs`, `n_particles`, `depth`) only grow
+    // when a slot is taken, so they stay below their capacity, which `capacities_ok`
+    // (checked by `Pomcpow::new`) keeps below `u32::MAX`: the `+= 1`s cannot overflow.
+
     pub(crate) fn anode(&self, id: u32) -> Option<&ActionNode<A>> {
         self.actions.get(id as usize)
     }
@@ -275,7 +279,7 @@ where
         if let Some(parent) = self.anode_mut(ha) {
             parent.first_obs = id;
             parent.n_obs += 1;
-            parent.m_total += 1;
+            parent.m_total = parent.m_total.saturating_add(1);
         }
         Some(id)
     }

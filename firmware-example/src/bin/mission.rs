@@ -12,7 +12,7 @@
 #![deny(unsafe_code)]
 
 use qipp_core::config::{MAX_IMAGE_PIXELS, MAX_QUANTILES};
-use qipp_core::drone::{Drone, DroneSettings, PlanOutcome, PlanTree};
+use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanOutcome, PlanTree};
 use qipp_core::gp::SparseGp;
 use qipp_core::objective::Objective;
 use qipp_core::geometry::{Cell, Mask, Workspace};
@@ -22,11 +22,17 @@ use qipp_firmware_example::{self as fw, fixture, memory, Counter};
 use rand_core::RngCore;
 
 /// Longest mission this build logs a path for (budget + 1 cells).
-const MAX_PATH: usize = 64;
+const MAX_PATH: usize = 32;
 
 #[cortex_m_rt::entry]
 fn main() -> ! {
     let Some(mut cp) = cortex_m::Peripherals::take() else { defmt::panic!("peripherals taken twice") };
+    // On the real part the caches decide the cycle counts (QEMU models none).
+    #[cfg(feature = "hw")]
+    {
+        cp.SCB.enable_icache();
+        cp.SCB.enable_dcache(&mut cp.CPUID);
+    }
     let mut counter = Counter::start(cp.SYST, &mut cp.DCB, &mut cp.DWT);
     let (expected, measured) = counter.calibrate(1_000_000);
     defmt::info!("@calibration loop {=u64} instructions, counter {=u64} {=str}", expected, measured, Counter::UNIT);
@@ -44,16 +50,8 @@ fn main() -> ! {
     let Some(drone) = cortex_m::singleton!(: Drone = Drone::EMPTY) else { defmt::panic!("drone taken twice") };
 
     let ws = Workspace::paper();
-    // Paper settings; frames signed with the team's key, and only signed frames from
-    // teammates accepted (the drone's receive path: MAC, team, replay window).
-    let settings = DroneSettings {
-        id: fixture::DRONE,
-        budget: fixture::BUDGET,
-        key: Some(MissionKey::new(fixture::KEY)),
-        team: (1u32 << fixture::TEAM) - 1,
-        ..DroneSettings::default()
-    };
-    setup(drone, &ws, &settings);
+    setup(drone, &ws);
+    defmt::info!("@stack after reset: peak {=u32} bytes", memory::stack_use().peak);
 
     let mut frames = fw::frames().peekable();
 
@@ -70,11 +68,7 @@ fn main() -> ! {
             path[path_len] = cell;
             path_len += 1;
         }
-        let mut pixels = [f64::NAN; MAX_IMAGE_PIXELS];
-        let n = camera(&ws, cell, drone.step(), &mut pixels);
-        if let Err(e) = drone.observe(&pixels[..n]) {
-            defmt::panic!("observe: {}", e);
-        }
+        image(drone, &ws);
         images += 1;
         while let Some(&(tag, bytes)) = frames.peek() {
             if tag > images {
@@ -92,8 +86,11 @@ fn main() -> ! {
             break;
         }
 
+        if plans == 0 {
+            defmt::info!("@stack after first image: peak {=u32} bytes", memory::stack_use().peak);
+        }
         let t0 = counter.read();
-        let outcome: Result<PlanOutcome, _> = drone.plan();
+        let outcome = plan(drone);
         let spent = counter.read() - t0;
         let plan = match outcome {
             Ok(p) => p,
@@ -130,7 +127,7 @@ fn main() -> ! {
     }
 
     let mut est = [0.0; MAX_QUANTILES];
-    let q = match drone.estimate(&mut est) {
+    let q = match estimate(drone, &mut est) {
         Ok(q) => q,
         Err(e) => defmt::panic!("estimate: {}", e),
     };
@@ -140,7 +137,7 @@ fn main() -> ! {
     for (k, c) in path[..path_len].iter().enumerate() {
         defmt::info!("@path {=usize} ({=u8}, {=u8})", k, c.col, c.row);
     }
-    for (k, (p, v)) in settings.quantiles.as_slice().iter().zip(&est[..q]).enumerate() {
+    for (k, (p, v)) in drone.settings().quantiles.as_slice().iter().zip(&est[..q]).enumerate() {
         defmt::info!("@estimate {=usize} p {=f64} value {=f64} bits {=u64:#018x}", k, *p, *v, v.to_bits());
     }
 
@@ -197,10 +194,19 @@ fn main() -> ! {
 }
 
 /// Builds the no-data mask from the field, derives the planner seed and resets the
-/// drone at its start cell. Out of line, so that the mask (2 KiB) is off the stack
-/// before the mission starts.
+/// drone at its start cell with the paper's settings, signing its frames with the
+/// team's key and accepting only signed frames from teammates (the drone's receive
+/// path checks MAC, team and replay window). Out of line, so that the mask and the
+/// settings are off the stack before the mission starts.
 #[inline(never)]
-fn setup(drone: &mut Drone, ws: &Workspace, settings: &DroneSettings) {
+fn setup(drone: &mut Drone, ws: &Workspace) {
+    let settings = DroneSettings {
+        id: fixture::DRONE,
+        budget: fixture::BUDGET,
+        key: Some(MissionKey::new(fixture::KEY)),
+        team: (1u32 << fixture::TEAM) - 1,
+        ..DroneSettings::default()
+    };
     if (ws.raster.nx, ws.raster.ny) != (fixture::NX, fixture::NY) {
         defmt::panic!("fixture raster {=usize} x {=usize} is not the paper's", fixture::NX, fixture::NY);
     }
@@ -218,8 +224,32 @@ fn setup(drone: &mut Drone, ws: &Workspace, settings: &DroneSettings) {
         defmt::panic!("planner seed {=u64:#x} differs from host-sim's {=u64:#x}", planner_seed, fixture::PLANNER_SEED);
     }
     let start = Cell::new(fixture::START_COL, fixture::START_ROW);
-    if let Err(e) = drone.reset(settings, ws, &mask, &CellSet::ALL, start, planner_seed) {
+    if let Err(e) = drone.reset(&settings, ws, &mask, &CellSet::ALL, start, planner_seed) {
         defmt::panic!("reset: {}", e);
+    }
+}
+
+/// One planning step. Out of line (as are [`image`] and [`estimate`]), so that the
+/// planner's stack frames do not merge with `main`'s: each phase's stack is its own.
+#[inline(never)]
+fn plan(drone: &mut Drone) -> Result<PlanOutcome, DroneError> {
+    drone.plan()
+}
+
+/// The drone's quantile estimate into `out`; returns how many.
+#[inline(never)]
+fn estimate(drone: &mut Drone, out: &mut [f64]) -> Result<usize, DroneError> {
+    drone.estimate(out)
+}
+
+/// Takes the drone's own image at its cell and absorbs it (the frame it returns is what
+/// a real drone would broadcast). Out of line: the image is off the stack while planning.
+#[inline(never)]
+fn image(drone: &mut Drone, ws: &Workspace) {
+    let mut pixels = [f64::NAN; MAX_IMAGE_PIXELS];
+    let n = camera(ws, drone.cell(), drone.step(), &mut pixels);
+    if let Err(e) = drone.observe(&pixels[..n]) {
+        defmt::panic!("observe: {}", e);
     }
 }
 

@@ -28,10 +28,32 @@ struct Args {
     /// Do not write: check that the files in --out equal what this host-sim makes.
     #[arg(long)]
     check: bool,
+    /// Only replay the stored fixture in --out (what the firmware runs) and print it.
+    #[arg(long)]
+    replay: bool,
 }
 
 fn main() -> ExitCode {
     let a = Args::parse();
+    if a.replay {
+        let run = fixture::read(&a.out).and_then(|fx| fixture::replay_stored(&fx));
+        return match run {
+            Ok(run) => {
+                let path: Vec<(u8, u8)> = run.path.iter().map(|c| (c.col, c.row)).collect();
+                println!("path {path:?}");
+                println!(
+                    "estimate {:?} bits {:x?}",
+                    run.estimate,
+                    fixture::bits(&run.estimate)
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("make-firmware-fixture: {e}");
+                ExitCode::FAILURE
+            }
+        };
+    }
     let mut cfg = FixtureConfig {
         dataset: a.dataset,
         ..FixtureConfig::default()

@@ -472,7 +472,9 @@ fn forward_substitute(l: &DMatrix<f64>, m: &mut DMatrix<f64>) {
             rows.gemm(-1.0, &l.view((r0, 0), (rb, r0)), &solved, 1.0);
         }
         // A Cholesky factor's diagonal is positive: this solve cannot fail.
-        let _ = l.view((r0, r0), (rb, rb)).solve_lower_triangular_mut(&mut rows);
+        let _ = l
+            .view((r0, r0), (rb, rb))
+            .solve_lower_triangular_mut(&mut rows);
     }
 }
 

@@ -1,0 +1,19 @@
+/* memory.x for QEMU's mps2-an500 (Cortex-M7), sized like an STM32H743; build.rs copies
+ * it to $OUT_DIR/memory.x (the default; QIPP_MEMORY_X picks another layout). There is
+ * deliberately no memory.x in this directory: the linker would find it before the
+ * copy and the layout could not be switched.
+ *
+ *
+ * QEMU (hw/arm/mps2.c, AN385/AN386/AN500 images): ZBT SSRAM1, 4 MiB at 0x0000_0000,
+ * where the vector table is loaded (it stands in for flash here), and ZBT SSRAM2&3,
+ * 4 MiB at 0x2000_0000. We use only 2 MiB of the first (the H743's flash) and 512 KiB
+ * of the second (the H743's largest contiguous RAM, its AXI SRAM), so anything that
+ * links here also fits the real part. For an STM32H743ZITx build with
+ * QIPP_MEMORY_X=memory-stm32h743.x (FLASH at 0x0800_0000, RAM = AXI SRAM at
+ * 0x2400_0000); see README.md.
+ */
+MEMORY
+{
+  FLASH : ORIGIN = 0x00000000, LENGTH = 2M
+  RAM   : ORIGIN = 0x20000000, LENGTH = 512K
+}

@@ -1,0 +1,477 @@
+//! The bounded core against the exact reference: the same missions (field, seed and
+//! settings) flown once with [`run_mission`] (sparse GP, rank-one imagined images,
+//! bounded tree) and once with [`run_reference_mission`] (exact GP, full 25-pixel
+//! imagined images, unbounded tree), paired by seed.
+//!
+//! Reported per field and quantile set: the median RMSE of each, the one-sided
+//! Wilcoxon signed-rank p-values for "bounded is worse" ([`lower_error_test`]`(bounded,
+//! reference)`: H1 the reference's error is lower) and the reverse, how far the paths
+//! agree (identical first moves, moves agreed before the paths part, shared cells as
+//! the Jaccard index of the visited cell sets, identical paths), how far the pooled
+//! estimates and the drones' own GP-mean estimates differ, and the mean wall time of a
+//! planning step of each. The acceptance rule of the issue is `p_bounded_worse > 0.05`
+//! on every group.
+//!
+//! `qipp compare-reference` ([`compare_cmd`]) and the ignored test
+//! `tests/core_vs_reference.rs` run it.
+
+use super::mission::run_reference_mission;
+use crate::cli::{parse_quantiles, quantiles_name, DatasetArgs, PlannerArgs};
+use crate::dataset::{self, Field, LoadOptions};
+use crate::mission::{run_mission, Comm, MissionConfig, MissionError, MissionResult, Planner};
+use crate::stats::{lower_error_test, median};
+use crate::team::BudgetType;
+use clap::Args;
+use qipp_core::drone::DroneSettings;
+use qipp_core::geometry::Workspace;
+use qipp_core::quantile::QuantileSet;
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// What to compare.
+#[derive(Debug, Clone)]
+pub struct CompareSpec {
+    /// Dataset specs (files or built-in names).
+    pub datasets: Vec<String>,
+    /// How to read them.
+    pub load: LoadOptions,
+    /// Mission seeds (the pairing).
+    pub seeds: Vec<u64>,
+    /// Quantile sets; each is its own group.
+    pub quantile_sets: Vec<QuantileSet>,
+    /// Team size.
+    pub robots: usize,
+    /// Total budget.
+    pub budget: u16,
+    /// Start spread.
+    pub spread: f64,
+    /// Channel.
+    pub comm: Comm,
+    /// The drones' settings (the quantiles are set per group).
+    pub drone: DroneSettings,
+    /// Sensor noise.
+    pub noise_sd: f64,
+}
+
+/// One mission flown by both.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PairRun {
+    /// Field name.
+    pub field: String,
+    /// Quantile set name.
+    pub quantiles: String,
+    /// Mission seed.
+    pub seed: u64,
+    /// RMSE of the bounded core.
+    pub rmse_bounded: f64,
+    /// RMSE of the reference.
+    pub rmse_reference: f64,
+    /// Pooled estimates.
+    pub estimate_bounded: Vec<f64>,
+    /// Pooled estimates.
+    pub estimate_reference: Vec<f64>,
+    /// Robot 0's own GP-mean estimate.
+    pub own_bounded: Vec<f64>,
+    /// Robot 0's own GP-mean estimate.
+    pub own_reference: Vec<f64>,
+    /// Paths, robot by robot, `[col, row]`.
+    pub paths_bounded: Vec<Vec<[u8; 2]>>,
+    /// Paths, robot by robot.
+    pub paths_reference: Vec<Vec<[u8; 2]>>,
+    /// Mean wall time of a planning step, ms.
+    pub plan_ms_bounded: f64,
+    /// Mean wall time of a planning step, ms.
+    pub plan_ms_reference: f64,
+    /// Wall time of the two missions, s.
+    pub seconds: f64,
+}
+
+/// The figures of one field and quantile set.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct GroupReport {
+    /// Field name.
+    pub field: String,
+    /// Quantile set name.
+    pub quantiles: String,
+    /// Paired missions.
+    pub seeds: usize,
+    /// Median RMSE, bounded core.
+    pub median_rmse_bounded: f64,
+    /// Median RMSE, reference.
+    pub median_rmse_reference: f64,
+    /// One-sided Wilcoxon p for "bounded is worse"; `None` when every pair ties.
+    pub p_bounded_worse: Option<f64>,
+    /// One-sided Wilcoxon p for "reference is worse".
+    pub p_reference_worse: Option<f64>,
+    /// Fraction of missions whose first move (every robot's) is the same.
+    pub first_move_agreement: f64,
+    /// Mean number of moves agreed before the paths part (per robot).
+    pub moves_agreed: f64,
+    /// Mean Jaccard index of the visited cell sets (per robot).
+    pub shared_cells: f64,
+    /// Fraction of missions with identical paths.
+    pub identical_paths: f64,
+    /// Mean over missions of the mean |difference| of the pooled estimates over Q.
+    pub estimate_diff_mean: f64,
+    /// Largest |difference| of a pooled estimate.
+    pub estimate_diff_max: f64,
+    /// Mean over missions of the mean |difference| of robot 0's own GP-mean estimates.
+    pub own_estimate_diff_mean: f64,
+    /// Mean wall time of a planning step, ms.
+    pub plan_ms_bounded: f64,
+    /// Mean wall time of a planning step, ms.
+    pub plan_ms_reference: f64,
+}
+
+impl GroupReport {
+    /// The issue's acceptance rule: the bounded core is not significantly worse.
+    pub fn bounded_not_worse(&self) -> bool {
+        self.p_bounded_worse.is_none_or(|p| p > 0.05)
+    }
+}
+
+/// The mission config of one pair.
+pub fn mission_config(spec: &CompareSpec, q: &QuantileSet, seed: u64) -> MissionConfig {
+    let mut drone = spec.drone.clone();
+    drone.quantiles = q.clone();
+    MissionConfig {
+        robots: spec.robots,
+        budget: spec.budget,
+        budget_type: BudgetType::Complete,
+        comm: spec.comm,
+        spread: spec.spread,
+        planner: Planner::Pomcpow,
+        seed,
+        drone,
+        noise_sd: spec.noise_sd,
+        dropouts: vec![],
+        blackout: None,
+    }
+}
+
+fn mean_plan_ms(r: &MissionResult) -> f64 {
+    let v: Vec<f64> = r
+        .robots
+        .iter()
+        .flat_map(|l| l.plan_ms.iter().copied())
+        .collect();
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// Flies one mission with both models.
+pub fn fly_pair(
+    field: &Field,
+    ws: &Workspace,
+    cfg: &MissionConfig,
+) -> Result<PairRun, MissionError> {
+    let t0 = Instant::now();
+    let b = run_mission(field, ws, cfg)?;
+    let r = run_reference_mission(field, ws, cfg)?;
+    let paths = |m: &MissionResult| m.robots.iter().map(|l| l.path.clone()).collect();
+    let own = |m: &MissionResult| {
+        m.robots
+            .first()
+            .map(|l| l.own_estimate.clone())
+            .unwrap_or_default()
+    };
+    Ok(PairRun {
+        field: field.name.clone(),
+        quantiles: quantiles_name(&cfg.drone.quantiles),
+        seed: cfg.seed,
+        rmse_bounded: b.rmse,
+        rmse_reference: r.rmse,
+        estimate_bounded: b.estimated_values.clone(),
+        estimate_reference: r.estimated_values.clone(),
+        own_bounded: own(&b),
+        own_reference: own(&r),
+        paths_bounded: paths(&b),
+        paths_reference: paths(&r),
+        plan_ms_bounded: mean_plan_ms(&b),
+        plan_ms_reference: mean_plan_ms(&r),
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Flies every pair of `spec` (fields x quantile sets x seeds) on `jobs` threads,
+/// calling `progress` after each.
+pub fn run_pairs(
+    spec: &CompareSpec,
+    jobs: usize,
+    progress: &(dyn Fn(&PairRun) + Sync),
+) -> Result<Vec<PairRun>, String> {
+    let ws = Workspace::paper();
+    let mut fields = Vec::new();
+    for d in &spec.datasets {
+        fields.push(
+            dataset::load(d, &spec.load, ws.raster.nx, ws.raster.ny).map_err(|e| e.to_string())?,
+        );
+    }
+    let mut work = Vec::new();
+    for (f, _) in fields.iter().enumerate() {
+        for q in &spec.quantile_sets {
+            for &s in &spec.seeds {
+                work.push((f, q.clone(), s));
+            }
+        }
+    }
+    let fly = |(f, q, s): &(usize, QuantileSet, u64)| -> Result<PairRun, String> {
+        let field: &Field = &fields[*f];
+        let run = fly_pair(field, &ws, &mission_config(spec, q, *s))
+            .map_err(|e| format!("{} seed {s}: {e}", field.name))?;
+        progress(&run);
+        Ok(run)
+    };
+    if jobs <= 1 {
+        return work.iter().map(fly).collect();
+    }
+    use rayon::prelude::*;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| e.to_string())?;
+    pool.install(|| work.par_iter().map(fly).collect())
+}
+
+/// Moves agreed before two paths part (the start cell is not a move).
+fn moves_agreed(a: &[[u8; 2]], b: &[[u8; 2]]) -> usize {
+    a.iter().zip(b).skip(1).take_while(|(x, y)| x == y).count()
+}
+
+/// Jaccard index of the cells two paths visit.
+fn jaccard(a: &[[u8; 2]], b: &[[u8; 2]]) -> f64 {
+    let (sa, sb): (BTreeSet<_>, BTreeSet<_>) = (a.iter().collect(), b.iter().collect());
+    let union = sa.union(&sb).count();
+    sa.intersection(&sb).count() as f64 / union.max(1) as f64
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    s / n.max(1) as f64
+}
+
+fn mean_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    mean(a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+}
+
+/// The figures of each (field, quantile set) group, in first-seen order.
+pub fn summarise(runs: &[PairRun]) -> Vec<GroupReport> {
+    let mut keys: Vec<(String, String)> = Vec::new();
+    for r in runs {
+        let k = (r.field.clone(), r.quantiles.clone());
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    keys.into_iter()
+        .map(|(field, quantiles)| {
+            let g: Vec<&PairRun> = runs
+                .iter()
+                .filter(|r| r.field == field && r.quantiles == quantiles)
+                .collect();
+            let b: Vec<f64> = g.iter().map(|r| r.rmse_bounded).collect();
+            let r: Vec<f64> = g.iter().map(|r| r.rmse_reference).collect();
+            let per_robot = |f: &dyn Fn(&[[u8; 2]], &[[u8; 2]]) -> f64| {
+                mean(g.iter().flat_map(|p| {
+                    p.paths_bounded
+                        .iter()
+                        .zip(&p.paths_reference)
+                        .map(|(x, y)| f(x, y))
+                }))
+            };
+            let first = |p: &PairRun| {
+                p.paths_bounded
+                    .iter()
+                    .zip(&p.paths_reference)
+                    .all(|(x, y)| x.get(1) == y.get(1))
+            };
+            GroupReport {
+                seeds: g.len(),
+                median_rmse_bounded: median(&b).unwrap_or(f64::NAN),
+                median_rmse_reference: median(&r).unwrap_or(f64::NAN),
+                p_bounded_worse: lower_error_test(&b, &r).ok().map(|w| w.p_value),
+                p_reference_worse: lower_error_test(&r, &b).ok().map(|w| w.p_value),
+                first_move_agreement: mean(g.iter().map(|p| f64::from(u8::from(first(p))))),
+                moves_agreed: per_robot(&|x, y| moves_agreed(x, y) as f64),
+                shared_cells: per_robot(&jaccard),
+                identical_paths: mean(
+                    g.iter()
+                        .map(|p| f64::from(u8::from(p.paths_bounded == p.paths_reference))),
+                ),
+                estimate_diff_mean: mean(
+                    g.iter()
+                        .map(|p| mean_abs_diff(&p.estimate_bounded, &p.estimate_reference)),
+                ),
+                estimate_diff_max: g
+                    .iter()
+                    .flat_map(|p| {
+                        p.estimate_bounded
+                            .iter()
+                            .zip(&p.estimate_reference)
+                            .map(|(x, y)| (x - y).abs())
+                    })
+                    .fold(0.0, f64::max),
+                own_estimate_diff_mean: mean(
+                    g.iter()
+                        .map(|p| mean_abs_diff(&p.own_bounded, &p.own_reference)),
+                ),
+                plan_ms_bounded: mean(g.iter().map(|p| p.plan_ms_bounded)),
+                plan_ms_reference: mean(g.iter().map(|p| p.plan_ms_reference)),
+                field,
+                quantiles,
+            }
+        })
+        .collect()
+}
+
+/// The groups as a Markdown table.
+pub fn markdown(groups: &[GroupReport]) -> String {
+    let p = |v: Option<f64>| v.map_or("ties".to_string(), |p| format!("{p:.3}"));
+    let mut s = String::from(
+        "| field | Q | seeds | median RMSE bounded | median RMSE reference | p(bounded worse) | p(reference worse) \
+         | same first move | moves agreed | shared cells | same path | mean abs est. diff | max abs est. diff \
+         | mean abs own-est. diff | ms/step bounded | ms/step reference |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for g in groups {
+        s.push_str(&format!(
+            "| {} | {} | {} | {:.4} | {:.4} | {} | {} | {:.2} | {:.1} | {:.2} | {:.2} | {:.4} | {:.4} | {:.4} | {:.1} | {:.1} |\n",
+            g.field,
+            g.quantiles,
+            g.seeds,
+            g.median_rmse_bounded,
+            g.median_rmse_reference,
+            p(g.p_bounded_worse),
+            p(g.p_reference_worse),
+            g.first_move_agreement,
+            g.moves_agreed,
+            g.shared_cells,
+            g.identical_paths,
+            g.estimate_diff_mean,
+            g.estimate_diff_max,
+            g.own_estimate_diff_mean,
+            g.plan_ms_bounded,
+            g.plan_ms_reference,
+        ));
+    }
+    s
+}
+
+/// The four Baltic days, relative to the repository root.
+pub const BALTIC_FIELDS: [&str; 4] = [
+    "../shared/data/baltic-chl/chl-2021-04-14.npy",
+    "../shared/data/baltic-chl/chl-2021-04-15.npy",
+    "../shared/data/baltic-chl/chl-2021-04-16.npy",
+    "../shared/data/baltic-chl/chl-2021-04-17.npy",
+];
+
+/// `qipp compare-reference`: fly the same missions with the bounded core and the exact
+/// reference and report how they compare.
+#[derive(Args, Debug)]
+pub struct CompareArgs {
+    /// Datasets, comma-separated (default: the four Baltic days, relative to the
+    /// repository root).
+    #[arg(long, value_delimiter = ',')]
+    pub datasets: Vec<String>,
+    #[command(flatten)]
+    pub data: DatasetArgs,
+    /// Seeds per field and quantile set.
+    #[arg(long, default_value_t = 20)]
+    pub seeds: u64,
+    /// First seed.
+    #[arg(long = "first-seed", default_value_t = 0)]
+    pub first_seed: u64,
+    /// Quantile sets, '+'-separated: quartiles, extrema or a list.
+    #[arg(long = "quantile-sets", default_value = "quartiles+extrema")]
+    pub quantile_sets: String,
+    /// Team size.
+    #[arg(long, default_value_t = 1)]
+    pub robots: usize,
+    /// Total budget B_T.
+    #[arg(long, default_value_t = 15)]
+    pub budget: u16,
+    /// Start spread alpha.
+    #[arg(long, default_value_t = 0.66)]
+    pub spread: f64,
+    /// none | stochastic | full | partitioned.
+    #[arg(long, default_value = "stochastic")]
+    pub comm: String,
+    #[command(flatten)]
+    pub planner: PlannerArgs,
+    /// Missions flown at once (timings are per planning step, so 1 is the default).
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Write every pair and the summary as JSON here.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Runs `qipp compare-reference`.
+pub fn compare_cmd(a: &CompareArgs) -> crate::cli::CliResult {
+    use crate::cli::CliError;
+    let datasets = if a.datasets.is_empty() {
+        BALTIC_FIELDS.iter().map(|s| s.to_string()).collect()
+    } else {
+        a.datasets.clone()
+    };
+    let quantile_sets = a
+        .quantile_sets
+        .split('+')
+        .map(parse_quantiles)
+        .collect::<Result<Vec<_>, _>>()?;
+    if a.seeds == 0 || a.budget == 0 {
+        return Err(CliError("--seeds and --budget must be at least 1".into()));
+    }
+    let spec = CompareSpec {
+        datasets,
+        load: a.data.options()?,
+        seeds: (a.first_seed..a.first_seed + a.seeds).collect(),
+        quantile_sets,
+        robots: a.robots,
+        budget: a.budget,
+        spread: a.spread,
+        comm: Comm::parse(&a.comm).map_err(|e| CliError(format!("--comm: {e}")))?,
+        drone: a.planner.drone(QuantileSet::quartiles())?,
+        noise_sd: a.planner.sensor_noise,
+    };
+    if let Some(out) = &a.out {
+        crate::output::check_writable(out)?;
+    }
+    let t0 = Instant::now();
+    let runs = run_pairs(&spec, a.jobs, &|r: &PairRun| {
+        eprintln!(
+            "{} {} seed {}: rmse bounded {:.4} reference {:.4}, ms/step {:.1} vs {:.1}",
+            r.field,
+            r.quantiles,
+            r.seed,
+            r.rmse_bounded,
+            r.rmse_reference,
+            r.plan_ms_bounded,
+            r.plan_ms_reference
+        );
+    })
+    .map_err(CliError)?;
+    let groups = summarise(&runs);
+    print!("{}", markdown(&groups));
+    println!("total {:.0} s", t0.elapsed().as_secs_f64());
+    if let Some(out) = &a.out {
+        let json = serde_json::json!({ "groups": groups, "runs": runs });
+        let text = serde_json::to_string_pretty(&json).map_err(|e| CliError(e.to_string()))?;
+        crate::output::write_atomic(out, text.as_bytes())?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn path_agreement_measures() {
+        let a = [[1, 1], [2, 1], [3, 1], [3, 2]];
+        let b = [[1, 1], [2, 1], [2, 2], [3, 2]];
+        assert_eq!(moves_agreed(&a, &b), 1);
+        assert_eq!(moves_agreed(&a, &a), 3);
+        assert!((jaccard(&a, &b) - 3.0 / 5.0).abs() < 1e-12);
+    }
+}

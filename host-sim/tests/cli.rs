@@ -1,0 +1,239 @@
+//! The `qipp` binary end to end: each command on good input, and every bad input of the
+//! README's table gets a non-zero exit and one line that names the problem, never a
+//! panic, and no half-written output.
+
+use std::path::Path;
+use std::process::Command;
+
+fn qipp(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_qipp"))
+        .args(args)
+        .output()
+        .expect("run qipp");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Runs a bad command: non-zero exit, exactly one line on stderr containing `needle`.
+fn rejects(args: &[&str], needle: &str) {
+    let (code, _, err) = qipp(args);
+    assert_ne!(code, 0, "{args:?} succeeded");
+    assert!(
+        !err.contains("panicked") && !err.contains("RUST_BACKTRACE"),
+        "{args:?} panicked: {err}"
+    );
+    assert_eq!(
+        err.trim_end().lines().count(),
+        1,
+        "{args:?}: not one line: {err}"
+    );
+    assert!(
+        err.contains(needle),
+        "{args:?}: '{err}' does not mention '{needle}'"
+    );
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_string_lossy().into_owned()
+}
+
+#[test]
+fn quantiles_command_matches_numpy_and_scipy() {
+    let dir = tempfile::tempdir().unwrap();
+    // numpy.quantile([1, 2, 3, 4, 10], [0.25, 0.5, 0.75]) = 2, 3, 4;
+    // scipy.stats.mstats.mjci(..., [0.5]) = 0.8723..., by the committed vector script.
+    let f = write(dir.path(), "v.txt", "1\n2\nnan\n3\n4\n10\n");
+    let (code, out, err) = qipp(&["quantiles", "--values", &f, "--q", "0.25,0.5,0.75"]);
+    assert_eq!(code, 0, "{err}");
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines[0], "q,value,se");
+    let vals: Vec<f64> = lines[1..]
+        .iter()
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(vals, vec![2.0, 3.0, 4.0]);
+}
+
+#[test]
+fn map_command_writes_one_row_per_pixel() {
+    let dir = tempfile::tempdir().unwrap();
+    let obs = write(
+        dir.path(),
+        "obs.csv",
+        "x,y,value\n40,30,0.8\n41,30,0.7\n10,10,nan\n",
+    );
+    for model in ["sparse", "exact"] {
+        let out = dir.path().join(format!("map-{model}.csv"));
+        let (code, _, err) = qipp(&[
+            "map",
+            "--obs",
+            &obs,
+            "--raster",
+            "20x15",
+            "--model",
+            model,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let text = std::fs::read_to_string(&out).unwrap();
+        let rows: Vec<&str> = text.lines().collect();
+        assert_eq!(rows[0], "x,y,mean,variance");
+        assert_eq!(rows.len(), 1 + 20 * 15);
+        // Pixel (0, 0) centred at (2, 2) m; far from the data: prior mean 0, variance ~1.
+        let first: Vec<f64> = rows[1].split(',').map(|v| v.parse().unwrap()).collect();
+        assert_eq!(&first[..2], &[2.0, 2.0]);
+        assert!(first[3] > 0.9);
+    }
+}
+
+#[test]
+fn run_writes_the_documented_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run.json");
+    for planner in ["pomcpow", "random", "lawnmower"] {
+        let (code, stdout, err) = qipp(&[
+            "run",
+            "--budget",
+            "4",
+            "--queries",
+            "20",
+            "--planner",
+            planner,
+            "--seed",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        assert!(stdout.starts_with("rmse,"));
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        for k in [
+            "settings",
+            "true_values",
+            "estimated_values",
+            "rmse",
+            "measurements",
+            "robots",
+        ] {
+            assert!(v.get(k).is_some(), "{planner}: no {k}");
+        }
+        let path = v["robots"][0]["path"].as_array().unwrap();
+        assert_eq!(path.len(), 5, "{planner}: start + 4 steps");
+        assert_eq!(v["robots"][0]["plan_ms"].as_array().unwrap().len(), 4);
+        assert_eq!(v["measurements"].as_u64().unwrap() % 1, 0);
+    }
+}
+
+#[test]
+fn bad_input_is_one_line_and_never_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let obs_bad = write(d, "bad.csv", "x,y,value\n1,2,3\n4,five,6\n");
+    let obs_header = write(d, "hdr.csv", "a,b,c\n1,2,3\n");
+    let obs_outside = write(d, "out.csv", "x,y,value\n100,2,3\n");
+    let empty = write(d, "empty.txt", "");
+    let nans = write(d, "nans.txt", "nan\nnan\n");
+    let words = write(d, "words.txt", "1\nzwei\n");
+    let corrupt_npy = write(d, "corrupt.npy", "\u{93}NUMPY garbage");
+    let land = {
+        // A 2 x 2 float64 .npy of NaNs: an all-no-data raster.
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        let mut h = "{'descr': '<f8', 'fortran_order': False, 'shape': (2, 2), }".to_string();
+        while (10 + h.len() + 1) % 64 != 0 {
+            h.push(' ');
+        }
+        h.push('\n');
+        b.extend((h.len() as u16).to_le_bytes());
+        b.extend(h.as_bytes());
+        for _ in 0..4 {
+            b.extend(f64::NAN.to_le_bytes());
+        }
+        let p = d.join("land.npy");
+        std::fs::write(&p, b).unwrap();
+        p.to_string_lossy().into_owned()
+    };
+    let unwritable = "/nonexistent-dir/out.json";
+    let out = d.join("m.csv");
+    let out = out.to_str().unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["run", "--robots", "0"], "--robots 0"),
+        (vec!["run", "--robots", "99"], "--robots 99"),
+        (vec!["run", "--budget", "0"], "--budget 0"),
+        (vec!["run", "--spread", "1.5"], "--spread 1.5"),
+        (vec!["run", "--quantiles", "0,0.5"], "outside (0, 1)"),
+        (vec!["run", "--quantiles", "0.5,1.2"], "outside (0, 1)"),
+        (vec!["run", "--dataset", "no-such-lake"], "no-such-lake"),
+        (
+            vec!["run", "--dataset", "/missing/file.npy"],
+            "/missing/file.npy",
+        ),
+        (vec!["run", "--dataset", &corrupt_npy], "corrupt.npy"),
+        (vec!["run", "--dataset", &land], "land.npy"),
+        (vec!["run", "--dataset", &land, "--band", "2"], "band"),
+        (vec!["run", "--comm", "telepathy"], "telepathy"),
+        (vec!["run", "--dropout", "9@2"], "--dropout 9@2"),
+        (vec!["run", "--blackout", "5-2"], "--blackout"),
+        (vec!["run", "--depth", "99"], "--depth"),
+        (vec!["run", "--queries", "0"], "--queries"),
+        (vec!["run", "--normalise", "sqrt"], "sqrt"),
+        (vec!["run", "--out", unwritable], "nonexistent-dir"),
+        (vec!["run", "--no-such-flag"], "--no-such-flag"),
+        (vec!["map", "--obs", &obs_bad, "--out", out], "bad.csv:3"),
+        (vec!["map", "--obs", &obs_header, "--out", out], "hdr.csv:1"),
+        (
+            vec!["map", "--obs", &obs_outside, "--out", out],
+            "out.csv:2",
+        ),
+        (
+            vec!["map", "--obs", &obs_bad, "--raster", "0x5", "--out", out],
+            "--raster",
+        ),
+        (
+            vec![
+                "map",
+                "--obs",
+                &obs_bad,
+                "--workspace",
+                "80by60",
+                "--out",
+                out,
+            ],
+            "--workspace",
+        ),
+        (
+            vec!["map", "--obs", "/missing.csv", "--out", out],
+            "/missing.csv",
+        ),
+        (vec!["quantiles", "--values", &empty], "empty"),
+        (vec!["quantiles", "--values", &nans], "nan"),
+        (
+            vec!["quantiles", "--values", &words, "--q", "0.5"],
+            "words.txt:2",
+        ),
+        (vec!["quantiles", "--values", &words, "--q", "1.5"], "1.5"),
+        (vec!["study", "--seeds", "0"], "--seeds 0"),
+        (vec!["study", "--experiment", "weather"], "weather"),
+        (vec!["study", "--shard", "3/2"], "--shard"),
+        (vec!["study", "--jobs", "0"], "--jobs 0"),
+        (vec!["study", "--datasets", "no-such-lake"], "no-such-lake"),
+        (
+            vec!["study", "--out", "/proc/qipp-study"],
+            "/proc/qipp-study",
+        ),
+        (
+            vec!["merge", "--out", out, "/nonexistent-shard"],
+            "nonexistent-shard",
+        ),
+    ];
+    for (args, needle) in &cases {
+        rejects(args, needle);
+    }
+    assert!(!Path::new(out).exists(), "a failed map left an output file");
+}

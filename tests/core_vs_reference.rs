@@ -1,0 +1,211 @@
+//! The bounded core against the exact reference configuration (exact GP, full imagined
+//! images, unbounded tree; `qipp_sim::reference`).
+//!
+//! * `unbounded_solver_replays_the_bounded_one_on_the_core_problem`: on the core's own
+//!   lake problem the reference POMCPOW returns the bounded solver's plan bit for bit, so
+//!   what differs between the two configurations is the model, not the search.
+//! * `small_comparison_agrees_loosely` (CI): 3 seeds, budget 5, one drone, one field.
+//! * `full_comparison` (ignored; `cargo test --release -p qipp-tests --test
+//!   core_vs_reference -- --ignored --nocapture`): 20 seeds per field on the four Baltic
+//!   days, quartiles and extrema, budget 15, one drone, the paper's planner settings;
+//!   prints the figures and asserts that the bounded core is not significantly worse
+//!   (one-sided Wilcoxon p > 0.05) on every field and quantile set. `QIPP_COMPARE_SEEDS`
+//!   and `QIPP_COMPARE_JOBS` override the seed count and the threads.
+
+use qipp_core::drone::{DroneSettings, PlanTree};
+use qipp_core::geometry::{Cell, Mask, Workspace};
+use qipp_core::gp::{GpSettings, SparseGp};
+use qipp_core::ipp::{CellSet, Imagine, IppProblem, IppView};
+use qipp_core::objective::Objective;
+use qipp_core::pomcpow::{Pomcpow, PomcpowSettings};
+use qipp_core::quantile::QuantileSet;
+use qipp_sim::dataset::{load, LoadOptions};
+use qipp_sim::mission::{camera_image, stream, Comm};
+use qipp_sim::reference::compare::{markdown, run_pairs, summarise, CompareSpec, BALTIC_FIELDS};
+use qipp_sim::reference::pomcpow::RefPomcpow;
+use std::path::PathBuf;
+
+/// The Baltic days present beside the checkout.
+fn baltic() -> Vec<String> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    BALTIC_FIELDS
+        .iter()
+        .map(|f| root.join(f))
+        .filter(|p| p.exists())
+        .map(|p| p.to_string_lossy().into_owned())
+        .collect()
+}
+
+fn spec(
+    datasets: Vec<String>,
+    seeds: u64,
+    budget: u16,
+    quantile_sets: Vec<QuantileSet>,
+) -> CompareSpec {
+    CompareSpec {
+        datasets,
+        load: LoadOptions::default(),
+        seeds: (0..seeds).collect(),
+        quantile_sets,
+        robots: 1,
+        budget,
+        spread: 0.66,
+        comm: Comm::PAPER_STOCHASTIC,
+        drone: DroneSettings::default(),
+        noise_sd: 0.05,
+    }
+}
+
+#[test]
+fn unbounded_solver_replays_the_bounded_one_on_the_core_problem() {
+    let ws = Workspace::paper();
+    let field = load("synthetic-A", &LoadOptions::default(), 125, 125).unwrap();
+    let mask: Mask = field.mask();
+    let mut gp = Box::new(SparseGp::EMPTY);
+    gp.reset(GpSettings::default(), 80.0, 60.0).unwrap();
+    for (t, cell) in [Cell::new(12, 12), Cell::new(13, 12), Cell::new(13, 13)]
+        .into_iter()
+        .enumerate()
+    {
+        let img = camera_image(&field, &ws, cell, 0.05, 7, 0, t as u16);
+        let pts: Vec<(f64, f64, f64)> = ws
+            .footprint(cell)
+            .zip(img)
+            .map(|((i, j), v)| (ws.raster.x_m(i), ws.raster.y_m(j), v))
+            .collect();
+        gp.absorb_points(&pts).unwrap();
+    }
+    let mut objective = Box::new(Objective::EMPTY);
+    objective
+        .reset(&ws.raster, &mask, 5, &gp, &QuantileSet::quartiles())
+        .unwrap();
+    let mut problem = Box::new(IppProblem::EMPTY);
+    problem
+        .configure(&ws, &CellSet::ALL, Imagine::Sample, 1e-4, 0.8, &gp)
+        .unwrap();
+    let settings = PomcpowSettings::DEFAULT;
+    for seed in 0..4 {
+        let root_cell = Cell::new(13, 13);
+        problem.prepare(root_cell, settings.max_depth).unwrap();
+        let root = problem.root_state(root_cell, 12, &objective);
+        let mut tree = Box::new(PlanTree::new());
+        let bounded = {
+            let mut view = IppView {
+                problem: &mut problem,
+                gp: &gp,
+                mask: &mask,
+                objective: &mut objective,
+            };
+            Pomcpow::new(settings, &mut tree)
+                .unwrap()
+                .plan(&mut view, &[root], &mut stream(seed, 99))
+                .unwrap()
+        };
+        assert!(!bounded.tree_full);
+        problem.prepare(root_cell, settings.max_depth).unwrap();
+        let mut view = IppView {
+            problem: &mut problem,
+            gp: &gp,
+            mask: &mask,
+            objective: &mut objective,
+        };
+        let unbounded = RefPomcpow::new(settings)
+            .unwrap()
+            .plan(&mut view, &[root], &mut stream(seed, 99))
+            .unwrap();
+        assert_eq!(bounded.action, unbounded.action, "seed {seed}");
+        assert_eq!(bounded.q.to_bits(), unbounded.q.to_bits(), "seed {seed}");
+        assert_eq!(
+            (bounded.visits, bounded.obs_nodes),
+            (unbounded.visits, unbounded.obs_nodes)
+        );
+    }
+}
+
+#[test]
+fn small_comparison_agrees_loosely() {
+    let fields = baltic();
+    let datasets = match fields.first() {
+        Some(f) => vec![f.clone()],
+        None => {
+            eprintln!("../shared/data/baltic-chl not found beside the checkout: using synthetic-A");
+            vec!["synthetic-A".to_string()]
+        }
+    };
+    let s = spec(datasets, 3, 5, vec![QuantileSet::quartiles()]);
+    let runs = run_pairs(&s, 1, &|_| {}).unwrap();
+    let groups = summarise(&runs);
+    eprintln!("{}", markdown(&groups));
+    assert_eq!(groups.len(), 1);
+    let g = &groups[0];
+    assert_eq!(g.seeds, 3);
+    for r in &runs {
+        assert!(r.rmse_bounded.is_finite() && r.rmse_reference.is_finite());
+        // Both fly the full budget: start plus 5 moves.
+        assert_eq!(
+            (r.paths_bounded[0].len(), r.paths_reference[0].len()),
+            (6, 6)
+        );
+        assert_eq!(
+            r.paths_bounded[0][0], r.paths_reference[0][0],
+            "same start cell"
+        );
+        assert!(r.own_reference.iter().all(|v| v.is_finite()));
+    }
+    // Loose agreement: the estimates are within a few hundredths (the field spans [0, 1])
+    // and the errors of the same order.
+    assert!(g.estimate_diff_max < 0.1, "{g:?}");
+    assert!(g.own_estimate_diff_mean < 0.1, "{g:?}");
+    assert!(
+        g.median_rmse_bounded < 3.0 * g.median_rmse_reference + 0.02,
+        "{g:?}"
+    );
+    assert!(
+        g.median_rmse_reference < 3.0 * g.median_rmse_bounded + 0.02,
+        "{g:?}"
+    );
+    assert!(g.shared_cells > 0.0, "{g:?}");
+}
+
+#[test]
+#[ignore = "the full comparison: minutes in a release build"]
+fn full_comparison() {
+    let fields = baltic();
+    assert_eq!(
+        fields.len(),
+        4,
+        "the four Baltic days must be at ../shared/data/baltic-chl"
+    );
+    let seeds = std::env::var("QIPP_COMPARE_SEEDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
+    let jobs = std::env::var("QIPP_COMPARE_JOBS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    let s = spec(
+        fields,
+        seeds,
+        15,
+        vec![QuantileSet::quartiles(), QuantileSet::extrema()],
+    );
+    let t0 = std::time::Instant::now();
+    let runs = run_pairs(&s, jobs, &|r| {
+        eprintln!(
+            "{} {} seed {}: {:.4} vs {:.4}",
+            r.field, r.quantiles, r.seed, r.rmse_bounded, r.rmse_reference
+        )
+    })
+    .unwrap();
+    let groups = summarise(&runs);
+    println!("{}", markdown(&groups));
+    println!(
+        "{} pairs in {:.0} s",
+        runs.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    for g in &groups {
+        assert!(g.bounded_not_worse(), "bounded significantly worse: {g:?}");
+    }
+}
