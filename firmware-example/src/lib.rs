@@ -19,10 +19,10 @@ compile_error!("features `qemu` and `hw` are exclusive: `hw` needs --no-default-
 #[cfg(not(any(feature = "qemu", feature = "hw")))]
 compile_error!("pick one of the features `qemu` (default) or `hw`");
 
-#[cfg(feature = "qemu")]
-use defmt_semihosting as _; // global logger: defmt frames to the host's stdout
 #[cfg(feature = "hw")]
 use defmt_rtt as _; // global logger: defmt frames over RTT
+#[cfg(feature = "qemu")]
+use defmt_semihosting as _; // global logger: defmt frames to the host's stdout
 use panic_probe as _; // panic handler: logs the message with defmt, then `udf` -> HardFault
 
 use core::sync::atomic::{AtomicU32, Ordering};
@@ -152,7 +152,8 @@ impl Counter {
             if SCB::is_pendst_pending() {
                 wraps += 1;
                 let after = SYST::get_current();
-                return u64::from(wraps) * (u64::from(SYST_RELOAD) + 1) + u64::from(SYST_RELOAD - after);
+                return u64::from(wraps) * (u64::from(SYST_RELOAD) + 1)
+                    + u64::from(SYST_RELOAD - after);
             }
             u64::from(wraps) * (u64::from(SYST_RELOAD) + 1) + u64::from(SYST_RELOAD - current)
         });
@@ -304,7 +305,11 @@ pub mod memory {
             }
             a += 4;
         }
-        StackUse { peak: top - a, reserved: top - bottom, reached_bottom: a == bottom }
+        StackUse {
+            peak: top - a,
+            reserved: top - bottom,
+            reached_bottom: a == bottom,
+        }
     }
 }
 

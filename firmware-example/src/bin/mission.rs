@@ -13,20 +13,23 @@
 
 use qipp_core::config::{MAX_IMAGE_PIXELS, MAX_QUANTILES};
 use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanOutcome, PlanTree};
-use qipp_core::gp::SparseGp;
-use qipp_core::objective::Objective;
 use qipp_core::geometry::{Cell, Mask, Workspace};
+use qipp_core::gp::SparseGp;
 use qipp_core::ipp::{standard_normal, CellSet, IppProblem};
+use qipp_core::objective::Objective;
 use qipp_core::wire::MissionKey;
 use qipp_firmware_example::{self as fw, fixture, memory, Counter};
 use rand_core::RngCore;
 
 /// Longest mission this build logs a path for (budget + 1 cells).
 const MAX_PATH: usize = 32;
+const _: () = assert!(fixture::BUDGET as usize + 1 <= MAX_PATH, "raise MAX_PATH for this budget");
 
 #[cortex_m_rt::entry]
 fn main() -> ! {
-    let Some(mut cp) = cortex_m::Peripherals::take() else { defmt::panic!("peripherals taken twice") };
+    let Some(mut cp) = cortex_m::Peripherals::take() else {
+        defmt::panic!("peripherals taken twice")
+    };
     // On the real part the caches decide the cycle counts (QEMU models none).
     #[cfg(feature = "hw")]
     {
@@ -35,7 +38,12 @@ fn main() -> ! {
     }
     let mut counter = Counter::start(cp.SYST, &mut cp.DCB, &mut cp.DWT);
     let (expected, measured) = counter.calibrate(1_000_000);
-    defmt::info!("@calibration loop {=u64} instructions, counter {=u64} {=str}", expected, measured, Counter::UNIT);
+    defmt::info!(
+        "@calibration loop {=u64} instructions, counter {=u64} {=str}",
+        expected,
+        measured,
+        Counter::UNIT
+    );
     defmt::info!(
         "mission: dataset {=str}, seed {=u64}, drone {=u8} of {=u8}, budget {=u16}, {=usize} recorded frames",
         fixture::DATASET,
@@ -47,11 +55,16 @@ fn main() -> ! {
     );
 
     // The drone (about 360 KiB): one static, built in place at boot.
-    let Some(drone) = cortex_m::singleton!(: Drone = Drone::EMPTY) else { defmt::panic!("drone taken twice") };
+    let Some(drone) = cortex_m::singleton!(: Drone = Drone::EMPTY) else {
+        defmt::panic!("drone taken twice")
+    };
 
     let ws = Workspace::paper();
     setup(drone, &ws);
-    defmt::info!("@stack after reset: peak {=u32} bytes", memory::stack_use().peak);
+    defmt::info!(
+        "@stack after reset: peak {=u32} bytes",
+        memory::stack_use().peak
+    );
 
     let mut frames = fw::frames().peekable();
 
@@ -87,7 +100,10 @@ fn main() -> ! {
         }
 
         if plans == 0 {
-            defmt::info!("@stack after first image: peak {=u32} bytes", memory::stack_use().peak);
+            defmt::info!(
+                "@stack after first image: peak {=u32} bytes",
+                memory::stack_use().peak
+            );
         }
         let t0 = counter.read();
         let outcome = plan(drone);
@@ -133,12 +149,29 @@ fn main() -> ! {
     };
 
     // Results, for the host test.
-    defmt::info!("@frames received {=u32}, rx dropped {=u32}", received, drone.rx_counters().dropped());
+    defmt::info!(
+        "@frames received {=u32}, rx dropped {=u32}",
+        received,
+        drone.rx_counters().dropped()
+    );
     for (k, c) in path[..path_len].iter().enumerate() {
         defmt::info!("@path {=usize} ({=u8}, {=u8})", k, c.col, c.row);
     }
-    for (k, (p, v)) in drone.settings().quantiles.as_slice().iter().zip(&est[..q]).enumerate() {
-        defmt::info!("@estimate {=usize} p {=f64} value {=f64} bits {=u64:#018x}", k, *p, *v, v.to_bits());
+    for (k, (p, v)) in drone
+        .settings()
+        .quantiles
+        .as_slice()
+        .iter()
+        .zip(&est[..q])
+        .enumerate()
+    {
+        defmt::info!(
+            "@estimate {=usize} p {=f64} value {=f64} bits {=u64:#018x}",
+            k,
+            *p,
+            *v,
+            v.to_bits()
+        );
     }
 
     // Timing.
@@ -208,7 +241,11 @@ fn setup(drone: &mut Drone, ws: &Workspace) {
         ..DroneSettings::default()
     };
     if (ws.raster.nx, ws.raster.ny) != (fixture::NX, fixture::NY) {
-        defmt::panic!("fixture raster {=usize} x {=usize} is not the paper's", fixture::NX, fixture::NY);
+        defmt::panic!(
+            "fixture raster {=usize} x {=usize} is not the paper's",
+            fixture::NX,
+            fixture::NY
+        );
     }
     let mut mask = Mask::all_data(ws.raster.len());
     for j in 0..ws.raster.ny {
@@ -218,10 +255,18 @@ fn setup(drone: &mut Drone, ws: &Workspace) {
             }
         }
     }
-    defmt::info!("field: {=usize} of {=usize} pixels with data", mask.data_count(), mask.len());
+    defmt::info!(
+        "field: {=usize} of {=usize} pixels with data",
+        mask.data_count(),
+        mask.len()
+    );
     let planner_seed = fw::stream(fixture::SEED, 100 + u64::from(fixture::DRONE)).next_u64();
     if planner_seed != fixture::PLANNER_SEED {
-        defmt::panic!("planner seed {=u64:#x} differs from host-sim's {=u64:#x}", planner_seed, fixture::PLANNER_SEED);
+        defmt::panic!(
+            "planner seed {=u64:#x} differs from host-sim's {=u64:#x}",
+            planner_seed,
+            fixture::PLANNER_SEED
+        );
     }
     let start = Cell::new(fixture::START_COL, fixture::START_ROW);
     if let Err(e) = drone.reset(&settings, ws, &mask, &CellSet::ALL, start, planner_seed) {
