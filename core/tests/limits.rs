@@ -12,7 +12,10 @@ fn table() -> Vec<(String, String)> {
         .take_while(|l| l.starts_with('|'))
         .map(|l| {
             let cells: Vec<&str> = l.split('|').map(str::trim).collect();
-            (cells[1].trim_matches('`').to_string(), cells[2].replace([',', '`'], ""))
+            (
+                cells[1].trim_matches('`').to_string(),
+                cells[2].replace([',', '`'], ""),
+            )
         })
         .collect()
 }
@@ -35,17 +38,47 @@ fn readme_limits_match_the_code() {
         ("MAX_DEPTH", MAX_DEPTH),
         ("MAX_PENDING", qipp_core::drone::MAX_PENDING),
         ("MAX_FRAME_LEN", qipp_core::wire::MAX_FRAME_LEN),
-        ("PAPER_SIGNED_FRAME_LEN", qipp_core::wire::PAPER_SIGNED_FRAME_LEN),
-        ("size_of::<SparseGp>()", core::mem::size_of::<qipp_core::gp::SparseGp>()),
-        ("size_of::<Objective>()", core::mem::size_of::<qipp_core::objective::Objective>()),
-        ("size_of::<IppProblem>()", core::mem::size_of::<qipp_core::ipp::IppProblem>()),
-        ("size_of::<PlanTree>()", core::mem::size_of::<qipp_core::drone::PlanTree>()),
-        ("size_of::<Drone>()", core::mem::size_of::<qipp_core::drone::Drone>()),
+        (
+            "PAPER_SIGNED_FRAME_LEN",
+            qipp_core::wire::PAPER_SIGNED_FRAME_LEN,
+        ),
+        (
+            "size_of::<SparseGp>()",
+            core::mem::size_of::<qipp_core::gp::SparseGp>(),
+        ),
+        (
+            "size_of::<Objective>()",
+            core::mem::size_of::<qipp_core::objective::Objective>(),
+        ),
+        (
+            "size_of::<IppProblem>()",
+            core::mem::size_of::<qipp_core::ipp::IppProblem>(),
+        ),
+        (
+            "size_of::<PlanTree>()",
+            core::mem::size_of::<qipp_core::drone::PlanTree>(),
+        ),
+        (
+            "size_of::<Drone>()",
+            core::mem::size_of::<qipp_core::drone::Drone>(),
+        ),
     ];
     let rows = table();
     for (name, value) in &sizes {
-        let row = rows.iter().find(|(n, _)| n == name).unwrap_or_else(|| panic!("README has no row for {name}"));
-        assert_eq!(row.1, value.to_string(), "README says {name} = {}, code says {value}", row.1);
+        let row = rows
+            .iter()
+            .find(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("README has no row for {name}"));
+        assert_eq!(
+            row.1,
+            value.to_string(),
+            "README says {name} = {}, code says {value}",
+            row.1
+        );
     }
-    assert_eq!(rows.len(), sizes.len(), "README rows without a check: {rows:?}");
+    assert_eq!(
+        rows.len(),
+        sizes.len(),
+        "README rows without a check: {rows:?}"
+    );
 }

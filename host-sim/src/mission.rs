@@ -538,3 +538,64 @@ fn lawnmower_next(
     dir.0 = -dir.0;
     ok(ws.step(cell, along(dir.0)))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg(robots: usize) -> MissionConfig {
+        let mut drone = DroneSettings::default();
+        drone.planner.tree_queries = 10;
+        MissionConfig {
+            robots,
+            budget: 6,
+            budget_type: BudgetType::Complete,
+            comm: Comm::Full,
+            spread: 0.66,
+            planner: Planner::Pomcpow,
+            seed: 4,
+            drone,
+            noise_sd: 0.05,
+            dropouts: vec![],
+            blackout: None,
+        }
+    }
+
+    #[test]
+    fn a_lost_drone_stops_but_its_measurements_count() {
+        let ws = Workspace::paper();
+        let field = crate::dataset::load("synthetic-A", &Default::default(), 125, 125).unwrap();
+        let full = run_mission(&field, &ws, &cfg(3)).unwrap();
+        let mut c = cfg(3);
+        c.dropouts = vec![(1, 2)];
+        let lost = run_mission(&field, &ws, &c).unwrap();
+        // Drone 1 imaged its start and round 1, then was lost at round 2.
+        assert_eq!(lost.robots[1].path.len(), 2);
+        assert_eq!(lost.robots[0].path.len(), 7);
+        assert_eq!(lost.images, full.images - 5);
+        assert!(lost.rmse.is_finite());
+        // Full communication: the others received its two images.
+        assert!(
+            lost.robots[0]
+                .received
+                .iter()
+                .filter(|(_, f)| f[2] == 1)
+                .count()
+                == 2
+        );
+    }
+
+    #[test]
+    fn a_blackout_stops_every_frame_in_its_rounds() {
+        let ws = Workspace::paper();
+        let field = crate::dataset::load("synthetic-A", &Default::default(), 125, 125).unwrap();
+        let mut c = cfg(2);
+        c.blackout = Some((0, 6));
+        let dark = run_mission(&field, &ws, &c).unwrap();
+        assert_eq!(dark.frames_delivered, 0);
+        c.blackout = Some((2, 3));
+        let part = run_mission(&field, &ws, &c).unwrap();
+        // 2 drones x 7 images, each to 1 receiver, less rounds 2 and 3.
+        assert_eq!(part.frames_delivered, 14 - 4);
+    }
+}
