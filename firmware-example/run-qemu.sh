@@ -7,7 +7,8 @@
 # -icount shift=0: one guest instruction per nanosecond of virtual time, so the
 # SysTick counter (25 MHz core clock) reads instructions / 40, deterministically.
 # Semihosting output (the defmt frames) goes to a chardev on this script's stdout;
-# QEMU's own messages go to stderr and never mix with the frames.
+# QEMU's own messages go to stderr and never mix with the frames. QEMU's stdin is
+# /dev/null: the stdio chardev needs a valid descriptor even where CI has none.
 set -euo pipefail
 elf="${1:?usage: run-qemu.sh ELF}"
 timeout_s="${QIPP_QEMU_TIMEOUT:-600}"
@@ -21,5 +22,5 @@ timeout --foreground "$timeout_s" \
     -icount shift=0,align=off,sleep=off \
     -chardev stdio,id=semihosting,signal=off \
     -semihosting-config enable=on,target=native,chardev=semihosting \
-    -kernel "$elf" \
+    -kernel "$elf" </dev/null \
   | defmt-print -e "$elf" ${QIPP_DEFMT_PRINT_ARGS:-}

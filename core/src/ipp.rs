@@ -146,6 +146,9 @@ pub struct IppProblem {
     slot_of: [u8; CACHE_SIDE * CACHE_SIDE],
     cache: [CellEntry; MAX_PLAN_CELLS],
     cached: usize,
+    /// Path-conditioning scratch (`u_i` rows), kept here so a step does not zero 8.6 KB
+    /// of stack each time; rows are written before they are read.
+    scratch_u: [[f64; MAX_FEATURES]; MAX_DEPTH + 1],
     /// Cache misses this step (for profiling).
     pub misses: u32,
     /// Generative steps this step (for profiling).
@@ -194,6 +197,7 @@ impl IppProblem {
         slot_of: [NO_SLOT; CACHE_SIDE * CACHE_SIDE],
         cache: [CellEntry::EMPTY; MAX_PLAN_CELLS],
         cached: 0,
+        scratch_u: [[0.0; MAX_FEATURES]; MAX_DEPTH + 1],
         misses: 0,
         steps: 0,
     };
@@ -290,45 +294,7 @@ impl IppProblem {
         mask: &Mask,
         out: &mut [f64; MAX_FEATURES],
     ) -> u16 {
-        let (dx, dy) = (gp.axis_x().len(), gp.axis_y().len());
-        let s = libm::sqrt(gp.settings().signal_var);
-        let raster = self.ws.raster;
-        let mut n = 0u16;
-        let mut all = true;
-        for (i, j) in self.ws.footprint(cell) {
-            if mask.is_no_data(raster.index(i, j)) {
-                all = false;
-            } else {
-                n += 1;
-            }
-        }
-        if all {
-            let (fx, fy) = (
-                self.cell_fx.row(cell.col as usize),
-                self.cell_fy.row(cell.row as usize),
-            );
-            crate::gp::outer(&fx[..dx], &fy[..dy], s, &mut out[..dx * dy]);
-            return n;
-        }
-        out.iter_mut().for_each(|o| *o = 0.0);
-        if n == 0 {
-            return 0;
-        }
-        let mut phi = [0.0; MAX_FEATURES];
-        for (i, j) in self.ws.footprint(cell) {
-            if mask.is_no_data(raster.index(i, j)) {
-                continue;
-            }
-            if gp
-                .feature_vector(raster.x_m(i), raster.y_m(j), &mut phi)
-                .is_ok()
-            {
-                for (o, p) in out.iter_mut().zip(&phi[..dx * dy]) {
-                    *o += p / n as f64;
-                }
-            }
-        }
-        n
+        footprint_features(&self.ws, &self.cell_fx, &self.cell_fy, cell, gp, mask, out)
     }
 
     /// The cache slot of `cell`, filling it on first use.
@@ -378,7 +344,16 @@ impl IppProblem {
         let depth = (s.depth as usize).min(MAX_DEPTH);
         let new_slot = self.slot(cell, gp, mask)?;
         // Path conditioning: u_i = g'_i / sqrt(S'_i), g'_i = g_i - sum_{l<i} u_l (u_l^T a_i).
-        let mut u = [[0.0; MAX_FEATURES]; MAX_DEPTH + 1];
+        let (noise_var, imagine, variance_weight) =
+            (self.noise_var, self.imagine, self.variance_weight);
+        let Self {
+            ws,
+            cell_fx,
+            cell_fy,
+            cache,
+            scratch_u: u,
+            ..
+        } = self;
         let mut delta = [0.0; MAX_FEATURES];
         let mut a = [0.0; MAX_FEATURES];
         let mut last = (0.0, 0u16);
@@ -388,18 +363,20 @@ impl IppProblem {
             } else {
                 (new_slot, 0.0)
             };
-            let entry = self.cache.get(slot as usize)?;
+            let entry = cache.get(slot as usize)?;
             let (entry_cell, n) = (entry.cell, entry.n);
             if n == 0 {
+                // An all-land footprint carries no information: its row is zero.
+                u[step][..d].iter_mut().for_each(|x| *x = 0.0);
                 if step == depth {
                     last = (0.0, 0);
                 }
                 continue;
             }
-            let _ = self.footprint_features(entry_cell, gp, mask, &mut a);
+            let _ = footprint_features(ws, cell_fx, cell_fy, entry_cell, gp, mask, &mut a);
             let (head, tail) = u.split_at_mut(step);
             let ui = &mut tail[0];
-            ui[..d].copy_from_slice(&self.cache[slot as usize].g[..d]);
+            ui[..d].copy_from_slice(&entry.g[..d]);
             for ul in head.iter() {
                 let proj: f64 = ul[..d].iter().zip(&a[..d]).map(|(x, y)| x * y).sum();
                 for (x, y) in ui[..d].iter_mut().zip(&ul[..d]) {
@@ -412,7 +389,7 @@ impl IppProblem {
                 .map(|(x, y)| x * y)
                 .sum::<f64>()
                 .max(0.0);
-            let s_pred = var_mean + self.noise_var / n as f64;
+            let s_pred = var_mean + noise_var / n as f64;
             let inv = 1.0 / libm::sqrt(s_pred);
             ui[..d].iter_mut().for_each(|x| *x *= inv);
             if step < depth {
@@ -423,7 +400,7 @@ impl IppProblem {
                 last = (var_mean, n);
             }
         }
-        let z = match self.imagine {
+        let z = match imagine {
             Imagine::Mean => 0.0,
             Imagine::Sample => standard_normal(rng),
         };
@@ -445,7 +422,7 @@ impl IppProblem {
             &before[..q],
             &se_after[..q],
             n as f64 * var_mean,
-            self.variance_weight,
+            variance_weight,
         );
         Some((
             reward,
@@ -455,6 +432,58 @@ impl IppProblem {
             },
         ))
     }
+}
+
+/// The footprint-mean feature vector `a_c` of `cell` into `out` (from the per-cell mean
+/// axis tables when the footprint is all data), and the number of data pixels in it.
+fn footprint_features(
+    ws: &Workspace,
+    cell_fx: &AxisTable<MAX_GRID_SIDE>,
+    cell_fy: &AxisTable<MAX_GRID_SIDE>,
+    cell: Cell,
+    gp: &SparseGp,
+    mask: &Mask,
+    out: &mut [f64; MAX_FEATURES],
+) -> u16 {
+    let (dx, dy) = (gp.axis_x().len(), gp.axis_y().len());
+    let s = libm::sqrt(gp.settings().signal_var);
+    let raster = ws.raster;
+    let mut n = 0u16;
+    let mut all = true;
+    for (i, j) in ws.footprint(cell) {
+        if mask.is_no_data(raster.index(i, j)) {
+            all = false;
+        } else {
+            n += 1;
+        }
+    }
+    if all {
+        let (fx, fy) = (
+            cell_fx.row(cell.col as usize),
+            cell_fy.row(cell.row as usize),
+        );
+        crate::gp::outer(&fx[..dx], &fy[..dy], s, &mut out[..dx * dy]);
+        return n;
+    }
+    out.iter_mut().for_each(|o| *o = 0.0);
+    if n == 0 {
+        return 0;
+    }
+    let mut phi = [0.0; MAX_FEATURES];
+    for (i, j) in ws.footprint(cell) {
+        if mask.is_no_data(raster.index(i, j)) {
+            continue;
+        }
+        if gp
+            .feature_vector(raster.x_m(i), raster.y_m(j), &mut phi)
+            .is_ok()
+        {
+            for (o, p) in out.iter_mut().zip(&phi[..dx * dy]) {
+                *o += p / n as f64;
+            }
+        }
+    }
+    n
 }
 
 /// A standard normal draw (Box-Muller on two 53-bit uniforms).

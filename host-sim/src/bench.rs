@@ -18,8 +18,11 @@
 //!   two parts above) and the search itself (UCB, widening, arena; the replica's time
 //!   outside the generative step).
 //!
-//! Timings are wall-clock on a possibly shared machine: compare medians, and ratios taken
-//! in one run.
+//! The parts are CPU times ([`CpuStamp`]: wall time less the waits for a core), so that
+//! other jobs on a shared machine do not inflate them; the planning step is reported in
+//! both CPU and wall time. The generative steps' CPU time is their share of the
+//! replica's wall time applied to its CPU time. Still noisy: compare medians, and
+//! ratios taken in one run.
 
 use crate::cli::{parse_quantiles, CliError, CliResult, DatasetArgs, PlannerArgs};
 use crate::dataset;
@@ -40,7 +43,7 @@ use std::time::{Duration, Instant};
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
     /// Planning steps timed per seed.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 30)]
     pub steps: usize,
     /// First mission seed.
     #[arg(long, default_value_t = 1)]
@@ -74,17 +77,18 @@ pub struct BenchArgs {
 /// machine, where wall time also counts the waits for a core.
 ///
 /// The calling thread's CPU time is its wall time less its run-queue waits (the second
-/// field of `/proc/thread-self/schedstat`), exact to the nanosecond; its run-time field
-/// is only brought up to date at scheduler ticks, so it is not used for this thread.
-/// [`CpuStamp::process`] adds the other threads' run time (first field of
-/// `/proc/self/task/*/schedstat`, exact to a tick), for multi-threaded code such as the
-/// exact GP's `predict_many`. Assumes the thread does not sleep (no I/O, no locks) in
-/// the span.
+/// field of `/proc/thread-self/schedstat`), exact to the nanosecond provided it does
+/// not sleep; its run-time field (the first) is only brought up to date at scheduler
+/// ticks and switches. [`CpuStamp::process`] also counts the other threads: when any of
+/// them ran in the span (multi-threaded code such as the exact GP's `predict_many`,
+/// during which the caller sleeps), the span is the run-time fields summed over all
+/// threads (`/proc/self/task/*/schedstat`), exact to a tick.
 #[derive(Debug, Clone, Copy)]
 pub struct CpuStamp {
     wall: Instant,
     delay_ns: u64,
-    others_ns: Option<u64>,
+    /// `(this thread's, the other threads') run-time fields`, for `process`.
+    run_ns: Option<(u64, u64)>,
 }
 
 /// `(run ns, run-queue wait ns)` of a schedstat file.
@@ -92,6 +96,12 @@ fn schedstat(path: impl AsRef<std::path::Path>) -> Option<(u64, u64)> {
     let text = std::fs::read_to_string(path).ok()?;
     let mut f = text.split_whitespace().map(|t| t.parse::<u64>().ok());
     Some((f.next()??, f.next()??))
+}
+
+/// Run-time fields of the calling thread and of the process's other threads, ns.
+fn run_ns() -> Option<(u64, u64)> {
+    let own = schedstat("/proc/thread-self/schedstat")?.0;
+    Some((own, others_run_ns()?))
 }
 
 /// Run time of the process's threads other than the caller, ns.
@@ -108,35 +118,62 @@ fn others_run_ns() -> Option<u64> {
     Some(total)
 }
 
+/// This thread's run-queue wait so far, ns.
+fn run_delay_ns() -> Option<u64> {
+    Some(schedstat("/proc/thread-self/schedstat")?.1)
+}
+
+/// A consistent `(wall, run-queue wait)` pair: no wait was accounted between the two
+/// reads around the clock (a wait is accounted when the thread gets a core back).
+fn wall_and_delay() -> Option<(Instant, u64)> {
+    let mut last = None;
+    for _ in 0..4 {
+        let before = run_delay_ns()?;
+        let wall = Instant::now();
+        let after = run_delay_ns()?;
+        if before == after {
+            return Some((wall, before));
+        }
+        last = Some((wall, after));
+    }
+    last
+}
+
 impl CpuStamp {
     /// This thread's CPU time from now; `None` where the counters cannot be read.
     pub fn thread() -> Option<Self> {
-        let (_, delay_ns) = schedstat("/proc/thread-self/schedstat")?;
+        let (wall, delay_ns) = wall_and_delay()?;
         Some(Self {
-            wall: Instant::now(),
+            wall,
             delay_ns,
-            others_ns: None,
+            run_ns: None,
         })
     }
 
     /// The whole process's CPU time from now; `None` where the counters cannot be read.
     pub fn process() -> Option<Self> {
-        let others_ns = Some(others_run_ns()?);
-        let (_, delay_ns) = schedstat("/proc/thread-self/schedstat")?;
+        let run_ns = Some(run_ns()?);
+        let (wall, delay_ns) = wall_and_delay()?;
         Some(Self {
-            wall: Instant::now(),
+            wall,
             delay_ns,
-            others_ns,
+            run_ns,
         })
     }
 
-    /// CPU seconds since the stamp (from the thread that took it).
+    /// CPU seconds since the stamp (from the thread that took it; wall seconds if the
+    /// counters cannot be read any more).
     pub fn elapsed(&self) -> f64 {
-        let wall = self.wall.elapsed();
-        let delay = schedstat("/proc/thread-self/schedstat").map_or(0, |s| s.1);
-        let mut ns = (wall.as_nanos() as u64).saturating_sub(delay.saturating_sub(self.delay_ns));
-        if let (Some(before), Some(now)) = (self.others_ns, self.others_ns.and(others_run_ns())) {
-            ns += now.saturating_sub(before);
+        let Some((wall, delay)) = wall_and_delay() else {
+            return self.wall.elapsed().as_secs_f64();
+        };
+        let wall = wall.duration_since(self.wall).as_nanos() as u64;
+        let mut ns = wall.saturating_sub(delay.saturating_sub(self.delay_ns));
+        if let (Some(before), Some(now)) = (self.run_ns, self.run_ns.and_then(|_| run_ns())) {
+            let others = now.1.saturating_sub(before.1);
+            if others > 0 {
+                ns = now.0.saturating_sub(before.0) + others;
+            }
         }
         ns as f64 * 1e-9
     }
@@ -216,8 +253,9 @@ impl StepSample {
     fn search(&self) -> f64 {
         (self.replica.cpu - self.generative() - self.set_base).max(0.0)
     }
+    /// The rest: the replica's time less GP and objective.
     fn tree(&self) -> f64 {
-        self.conditioning() + self.search()
+        self.replica.cpu - self.gp() - self.objective()
     }
 }
 
@@ -472,8 +510,20 @@ fn image_points(ws: &Workspace, pixels: &[f64], cell: Cell) -> Vec<(f64, f64, f6
         .collect()
 }
 
-/// Runs the bench.
+/// Runs the bench and prints its table (or JSON).
 pub fn bench_cmd(a: &BenchArgs) -> CliResult {
+    let summary = run(a)?;
+    if a.json {
+        let text = serde_json::to_string_pretty(&summary).map_err(|e| CliError(e.to_string()))?;
+        println!("{text}");
+    } else {
+        print!("{}", summary.table());
+    }
+    Ok(())
+}
+
+/// Runs the bench.
+pub fn run(a: &BenchArgs) -> CliResult<Summary> {
     if a.steps == 0 || a.seeds == 0 || a.reps == 0 {
         return Err(CliError(
             "bench: --steps, --seeds and --reps must be >= 1".into(),
@@ -570,14 +620,7 @@ pub fn bench_cmd(a: &BenchArgs) -> CliResult {
         }
     }
     let wall = started.elapsed().as_secs_f64();
-    let summary = Summary::new(a, &settings, &field.name, &samples, wall);
-    if a.json {
-        let text = serde_json::to_string_pretty(&summary).map_err(|e| CliError(e.to_string()))?;
-        println!("{text}");
-    } else {
-        print!("{}", summary.table());
-    }
-    Ok(())
+    Ok(Summary::new(a, &settings, &field.name, &samples, wall))
 }
 
 /// One part of a planning step.
@@ -813,5 +856,61 @@ impl Summary {
         );
         let _ = writeln!(t, "bench wall time {:.1} s", self.wall_s);
         t
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cmd {
+        #[command(flatten)]
+        bench: BenchArgs,
+    }
+
+    fn args() -> BenchArgs {
+        let base = ["qipp", "--steps", "2", "--seeds", "2", "--images", "3"];
+        let more = ["--reps", "3", "--queries", "8", "--dataset", "synthetic-A"];
+        Cmd::parse_from(base.iter().chain(&more)).bench
+    }
+
+    #[test]
+    fn small_bench_reports_every_part() {
+        let s = run(&args()).unwrap();
+        assert_eq!(s.samples, 4);
+        assert_eq!((s.queries, s.depth), (8, 4));
+        assert_eq!(s.tree_bytes, core::mem::size_of::<PlanTree>());
+        assert_eq!(s.drone_bytes, core::mem::size_of::<Drone>());
+        let keys: Vec<_> = s.parts.iter().map(|p| p.key).collect();
+        assert_eq!(keys, ["gp", "objective", "tree", "conditioning", "search"]);
+        // GP, objective and tree split the replica's time (by construction).
+        let split: f64 = s.parts[..3].iter().map(|p| p.share).sum();
+        assert!((split - 1.0).abs() < 1e-9, "{split}");
+        assert!(s
+            .parts
+            .iter()
+            .all(|p| p.share.is_finite() && p.median_ms.is_finite()));
+        assert!(s.generative_steps_median >= 8.0);
+        assert!(s.cells_cached_median >= 1.0);
+        let json: serde_json::Value = serde_json::to_value(&s).unwrap();
+        assert_eq!(json["parts"][1]["key"], "objective");
+        assert!(s.table().contains("objective (grid eval + sort + MJ)"));
+    }
+
+    #[test]
+    fn bad_counts_are_refused() {
+        let mut a = args();
+        a.steps = 0;
+        let e = run(&a).unwrap_err();
+        assert!(e.0.contains("--steps"), "{}", e.0);
+    }
+
+    #[test]
+    fn median_of_odd_and_even() {
+        assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&mut [4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert!(median(&mut []).is_nan());
     }
 }

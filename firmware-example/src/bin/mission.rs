@@ -23,7 +23,10 @@ use rand_core::RngCore;
 
 /// Longest mission this build logs a path for (budget + 1 cells).
 const MAX_PATH: usize = 32;
-const _: () = assert!(fixture::BUDGET as usize + 1 <= MAX_PATH, "raise MAX_PATH for this budget");
+const _: () = assert!(
+    (fixture::BUDGET as usize) < MAX_PATH,
+    "raise MAX_PATH for this budget"
+);
 
 #[cortex_m_rt::entry]
 fn main() -> ! {
@@ -54,7 +57,8 @@ fn main() -> ! {
         fixture::FRAME_COUNT
     );
 
-    // The drone (about 360 KiB): one static, built in place at boot.
+    // The drone (about 370 KiB): one static, built in place at boot (see README.md:
+    // Drone::EMPTY is not all-zero, so its image sits in .rodata and is copied here).
     let Some(drone) = cortex_m::singleton!(: Drone = Drone::EMPTY) else {
         defmt::panic!("drone taken twice")
     };

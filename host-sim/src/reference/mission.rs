@@ -8,13 +8,20 @@
 //! ([`camera_image`]: same noise per drone and step), the channel model and its draws,
 //! dropouts and blackouts, the frames' quantisation (measured values are the frame's
 //! codes, as the core drone ingests them), the score ([`true_quantiles`], pooled
-//! measurements, RMSE). Duplicated here (small): the loop itself, because `run_mission`
-//! is written for the core [`qipp_core::drone::Drone`].
+//! measurements, RMSE).
 //!
-//! Differences: frames go to teammates as decoded values (no bytes, MAC or replay
-//! window: the exact posterior does not depend on the order of absorption), so
-//! [`RobotLog::received`] stays empty, and only the POMCPOW planner is offered (random
-//! and lawnmower paths do not depend on the model: fly them with `run_mission`).
+//! Duplicated here (small): the loop itself, [`run_team`], because `run_mission` is
+//! written for the core drone. It is generic over an [`Agent`], and the core
+//! [`Drone`] is an agent too, so a test checks that `run_team` with core drones gives
+//! `run_mission`'s result bit for bit; the same hook lets the comparison re-fly a
+//! mission with only the planners' seeds changed (`planner_salt`), which measures how
+//! much paths vary from planner randomness alone.
+//!
+//! Differences: frames go to teammates as decoded frames (no bytes, MAC or replay
+//! window; the core drone queues and absorbs them in the same canonical order as after
+//! its receive path), so [`RobotLog::received`] stays empty, and only the POMCPOW
+//! planner is offered (random and lawnmower paths do not depend on the model: fly them
+//! with `run_mission`).
 
 use super::exact_gp::{ExactGp, ExactGpSettings};
 use super::ipp::{RefIppProblem, RefState};
@@ -25,7 +32,7 @@ use crate::mission::{
     Planner, RobotLog,
 };
 use crate::team::{budgets, partitions, start_cells};
-use qipp_core::drone::DroneSettings;
+use qipp_core::drone::{Drone, DroneError, DroneSettings};
 use qipp_core::geometry::{Cell, Mask, Workspace};
 use qipp_core::ipp::CellSet;
 use qipp_core::pomcpow::{Plan, SearchError};
@@ -206,12 +213,161 @@ impl RefDrone {
     }
 }
 
+/// What the team loop needs of a drone.
+pub trait Agent {
+    /// Where it is.
+    fn cell(&self) -> Cell;
+    /// Steps it may still take.
+    fn budget_left(&self) -> u16;
+    /// Moves made so far (the image stream's step).
+    fn step(&self) -> u16;
+    /// Plans the next cell: `(cell, tree_full)`, `None` when there is no move.
+    fn plan(&mut self) -> Result<Option<(Cell, bool)>, String>;
+    /// Moves to an allowed neighbour.
+    fn move_to(&mut self, next: Cell) -> Result<(), String>;
+    /// Takes its own image (footprint order, NaN = no-data); returns the frame.
+    fn observe(&mut self, pixels: &[f64]) -> Result<ObservationFrame, String>;
+    /// Takes in a teammate's frame.
+    fn receive(&mut self, frame: &ObservationFrame) -> Result<(), String>;
+    /// Its own quantile estimate (quantiles of its GP mean over the objective raster).
+    fn estimate(&mut self) -> Result<Vec<f64>, String>;
+}
+
+impl Agent for RefDrone {
+    fn cell(&self) -> Cell {
+        self.cell
+    }
+    fn budget_left(&self) -> u16 {
+        self.budget_left
+    }
+    fn step(&self) -> u16 {
+        self.step
+    }
+    fn plan(&mut self) -> Result<Option<(Cell, bool)>, String> {
+        Ok(RefDrone::plan(self)?.map(|p| (p.action, false)))
+    }
+    fn move_to(&mut self, next: Cell) -> Result<(), String> {
+        RefDrone::move_to(self, next)
+    }
+    fn observe(&mut self, pixels: &[f64]) -> Result<ObservationFrame, String> {
+        RefDrone::observe(self, pixels)
+    }
+    fn receive(&mut self, frame: &ObservationFrame) -> Result<(), String> {
+        self.absorb(frame);
+        Ok(())
+    }
+    fn estimate(&mut self) -> Result<Vec<f64>, String> {
+        RefDrone::estimate(self)
+    }
+}
+
+impl Agent for Box<Drone> {
+    fn cell(&self) -> Cell {
+        Drone::cell(self)
+    }
+    fn budget_left(&self) -> u16 {
+        Drone::budget_left(self)
+    }
+    fn step(&self) -> u16 {
+        Drone::step(self)
+    }
+    fn plan(&mut self) -> Result<Option<(Cell, bool)>, String> {
+        match Drone::plan(self) {
+            Ok(p) => Ok(Some((p.next, p.tree_full))),
+            Err(DroneError::Search(SearchError::NoActions)) => Ok(None),
+            Err(e) => Err(format!("{e:?}")),
+        }
+    }
+    fn move_to(&mut self, next: Cell) -> Result<(), String> {
+        Drone::move_to(self, next).map_err(|e| format!("{e:?}"))
+    }
+    fn observe(&mut self, pixels: &[f64]) -> Result<ObservationFrame, String> {
+        Drone::observe(self, pixels).map_err(|e| format!("{e:?}"))
+    }
+    fn receive(&mut self, frame: &ObservationFrame) -> Result<(), String> {
+        Drone::receive(self, frame).map_err(|e| format!("{e:?}"))
+    }
+    fn estimate(&mut self) -> Result<Vec<f64>, String> {
+        let mut est = [0.0; qipp_core::config::MAX_QUANTILES];
+        let q = Drone::estimate(self, &mut est).map_err(|e| format!("{e:?}"))?;
+        Ok(est[..q].to_vec())
+    }
+}
+
+/// The seed of drone `k`'s planner: `run_mission`'s at salt 0, an independent one per
+/// other salt.
+pub fn planner_seed(seed: u64, k: usize, salt: u64) -> u64 {
+    let purpose = 100 + k as u64 + salt * (1 << 20);
+    stream(seed, purpose).next_u64()
+}
+
 /// Runs one mission with the reference agents (see the module docs for what is shared
 /// with [`crate::mission::run_mission`]).
 pub fn run_reference_mission(
     field: &Field,
     ws: &Workspace,
     cfg: &MissionConfig,
+) -> Result<MissionResult, MissionError> {
+    run_reference_mission_salted(field, ws, cfg, 0)
+}
+
+/// [`run_reference_mission`] with the planners seeded by [`planner_seed`]`(.., salt)`.
+pub fn run_reference_mission_salted(
+    field: &Field,
+    ws: &Workspace,
+    cfg: &MissionConfig,
+    salt: u64,
+) -> Result<MissionResult, MissionError> {
+    let mask = field.mask();
+    run_team(field, ws, cfg, |k, s, allowed, start| {
+        RefDrone::new(
+            s,
+            ws,
+            &mask,
+            allowed,
+            start,
+            planner_seed(cfg.seed, k, salt),
+        )
+    })
+}
+
+/// The core drones flown by [`run_team`], the planners seeded by
+/// [`planner_seed`]`(.., salt)`: `run_mission`'s result at salt 0.
+pub fn run_core_mission_salted(
+    field: &Field,
+    ws: &Workspace,
+    cfg: &MissionConfig,
+    salt: u64,
+) -> Result<MissionResult, MissionError> {
+    let mask = field.mask();
+    let n = cfg.robots;
+    run_team(field, ws, cfg, |k, s, allowed, start| {
+        let mut s = s.clone();
+        s.team = (1u32 << n) - 1;
+        if s.key.is_none() {
+            s.key = Some(crate::mission::mission_key(cfg.seed));
+        }
+        let mut d = Box::new(Drone::EMPTY);
+        d.reset(
+            &s,
+            ws,
+            &mask,
+            allowed,
+            start,
+            planner_seed(cfg.seed, k, salt),
+        )
+        .map_err(|e| format!("{e:?}"))?;
+        Ok(d)
+    })
+}
+
+/// The team loop of `run_mission` over any [`Agent`]; `make(k, settings, allowed,
+/// start)` builds drone `k` (its id and budget are set in `settings`).
+pub fn run_team<A: Agent>(
+    field: &Field,
+    ws: &Workspace,
+    cfg: &MissionConfig,
+    mut make: impl FnMut(usize, &DroneSettings, &CellSet, Cell) -> Result<A, String>,
 ) -> Result<MissionResult, MissionError> {
     let n = cfg.robots;
     if n == 0 || n > qipp_core::config::MAX_DRONES {
@@ -228,7 +384,9 @@ pub fn run_reference_mission(
     }
     if cfg.planner != Planner::Pomcpow {
         return Err(MissionError::Config(
-            "the exact reference plans with POMCPOW only (random and lawnmower paths do not use the model)".into(),
+            "the reference loop plans with POMCPOW only (random and lawnmower paths do not \
+             use the model: fly them with the sparse model)"
+                .into(),
         ));
     }
     if field.nx != ws.raster.nx || field.ny != ws.raster.ny {
@@ -236,9 +394,7 @@ pub fn run_reference_mission(
             "field and workspace rasters differ".into(),
         ));
     }
-    let fail =
-        |k: usize| move |e: String| MissionError::Config(format!("reference drone {k}: {e}"));
-    let mask = field.mask();
+    let fail = |k: usize| move |e: String| MissionError::Config(format!("drone {k}: {e}"));
     let spread = if cfg.comm == Comm::Partitioned {
         1.0
     } else {
@@ -258,10 +414,7 @@ pub fn run_reference_mission(
         let mut s = cfg.drone.clone();
         s.id = k as u8;
         s.budget = budget[k];
-        let planner_seed = stream(cfg.seed, 100 + k as u64).next_u64();
-        drones.push(
-            RefDrone::new(&s, ws, &mask, &allowed[k], starts[k], planner_seed).map_err(fail(k))?,
-        );
+        drones.push(make(k, &s, &allowed[k], starts[k]).map_err(fail(k))?);
     }
     let mut logs: Vec<RobotLog> = (0..n)
         .map(|k| RobotLog {
@@ -307,11 +460,14 @@ pub fn run_reference_mission(
                 continue;
             }
             let t0 = Instant::now();
-            let next = drones[k].plan().map_err(fail(k))?.map(|p| p.action);
+            let next = drones[k].plan().map_err(fail(k))?;
             logs[k].plan_ms.push(t0.elapsed().as_secs_f64() * 1e3);
-            let Some(next) = next else {
+            let Some((next, full)) = next else {
                 continue;
             };
+            if full {
+                logs[k].tree_full_steps += 1;
+            }
             drones[k].move_to(next).map_err(fail(k))?;
             logs[k].path.push([next.col, next.row]);
             moved = true;
@@ -374,17 +530,18 @@ struct Outcome {
 /// Drone `k` images its cell and the channel carries the frame to the others, with the
 /// same draws as `run_mission`'s channel.
 #[allow(clippy::too_many_arguments)]
-fn image_and_broadcast(
+fn image_and_broadcast<A: Agent>(
     field: &Field,
     ws: &Workspace,
     cfg: &MissionConfig,
-    drones: &mut [RefDrone],
+    drones: &mut [A],
     alive: &[bool],
     round: u16,
     k: usize,
     channel: &mut Xoshiro256PlusPlus,
     out: &mut Outcome,
 ) -> Result<(), MissionError> {
+    let fail = |k: usize| move |e: String| MissionError::Config(format!("drone {k}: {e}"));
     let cell = drones[k].cell();
     let pixels = camera_image(
         field,
@@ -395,9 +552,7 @@ fn image_and_broadcast(
         k as u8,
         drones[k].step(),
     );
-    let frame = drones[k]
-        .observe(&pixels)
-        .map_err(|e| MissionError::Config(format!("reference drone {k}: {e}")))?;
+    let frame = drones[k].observe(&pixels).map_err(fail(k))?;
     out.measured.extend(frame.values().flatten());
     out.images += 1;
     let blackout = cfg.blackout.is_some_and(|(a, b)| (a..=b).contains(&round));
@@ -421,9 +576,78 @@ fn image_and_broadcast(
             out.sent += 1;
         }
         if deliver && !blackout {
-            drones[m].absorb(&frame);
+            drones[m].receive(&frame).map_err(fail(m))?;
             out.delivered += 1;
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mission::run_mission;
+    use qipp_core::pomcpow::PomcpowSettings;
+
+    fn config(robots: usize, comm: Comm, seed: u64) -> MissionConfig {
+        let mut drone = DroneSettings::default();
+        drone.planner = PomcpowSettings {
+            tree_queries: 30,
+            ..PomcpowSettings::DEFAULT
+        };
+        MissionConfig {
+            robots,
+            budget: 4,
+            budget_type: crate::team::BudgetType::Complete,
+            comm,
+            spread: 0.66,
+            planner: Planner::Pomcpow,
+            seed,
+            drone,
+            noise_sd: 0.05,
+            dropouts: vec![(1, 3)],
+            blackout: Some((2, 2)),
+        }
+    }
+
+    /// The duplicated loop is `run_mission`'s: with core drones it gives the same
+    /// result bit for bit (paths, channel counts, estimates).
+    #[test]
+    fn run_team_with_core_drones_is_run_mission() {
+        let ws = Workspace::paper();
+        let field = crate::dataset::load("synthetic-A", &Default::default(), 125, 125).unwrap();
+        for (robots, comm, seed) in [
+            (1, Comm::None, 3),
+            (3, Comm::PAPER_STOCHASTIC, 4),
+            (2, Comm::Full, 5),
+        ] {
+            let cfg = config(robots, comm, seed);
+            let a = run_mission(&field, &ws, &cfg).unwrap();
+            let b = run_core_mission_salted(&field, &ws, &cfg, 0).unwrap();
+            assert_eq!(a.rmse.to_bits(), b.rmse.to_bits());
+            assert_eq!(a.estimated_values, b.estimated_values);
+            assert_eq!(
+                (a.images, a.frames_sent, a.frames_delivered),
+                (b.images, b.frames_sent, b.frames_delivered)
+            );
+            for (x, y) in a.robots.iter().zip(&b.robots) {
+                assert_eq!(x.path, y.path);
+                assert_eq!(x.own_estimate, y.own_estimate);
+            }
+        }
+    }
+
+    #[test]
+    fn reference_team_flies_its_budgets() {
+        let ws = Workspace::paper();
+        let field = crate::dataset::load("synthetic-A", &Default::default(), 125, 125).unwrap();
+        let cfg = config(2, Comm::Full, 1);
+        let r = run_reference_mission(&field, &ws, &cfg).unwrap();
+        assert!(r.rmse.is_finite());
+        // Drone 1 is lost from round 3: start + 2 moves; drone 0 flies all 4.
+        assert_eq!((r.robots[0].path.len(), r.robots[1].path.len()), (5, 3));
+        assert_eq!(r.images, 8);
+        let salted = run_reference_mission_salted(&field, &ws, &cfg, 1).unwrap();
+        assert_eq!(salted.robots[0].path[0], r.robots[0].path[0]);
+    }
 }
