@@ -10,10 +10,12 @@ export RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4
  -Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \
  -Cllvm-args=-sanitizer-coverage-trace-compares -Cdebug-assertions -Coverflow-checks"
 export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-target-fuzz}
-cargo build --release --bins
+# An explicit --target keeps RUSTFLAGS off build scripts and proc macros.
+host=$(rustc -vV | sed -n 's/^host: //p')
+cargo build --release --bins --target "$host"
 for t in frame_decode drone_receive; do
   mkdir -p "corpus/$t"
   [ "$t" = drone_receive ] && cp -n corpus/frame_decode/* corpus/drone_receive/ 2>/dev/null || true
   echo "== $t for ${secs}s"
-  "$CARGO_TARGET_DIR/release/$t" -max_total_time="$secs" -print_final_stats=1 "corpus/$t" 2>&1 | grep -E "stat::number_of_executed_units|Done|ERROR|panicked" || true
+  "$CARGO_TARGET_DIR/$host/release/$t" -max_total_time="$secs" -print_final_stats=1 "corpus/$t" 2>&1 | grep -E "stat::number_of_executed_units|Done|ERROR|panicked" || true
 done
