@@ -75,6 +75,9 @@ struct CellEntry {
     cell: Cell,
     /// Data pixels in the footprint.
     n: u16,
+    /// The footprint-mean feature vector `a` (kept: shoreline footprints cost 25
+    /// feature evaluations to rebuild).
+    a: [f64; MAX_FEATURES],
     /// `g = A^-1 a`.
     g: [f64; MAX_FEATURES],
 }
@@ -83,6 +86,7 @@ impl CellEntry {
     const EMPTY: Self = Self {
         cell: Cell::new(0, 0),
         n: 0,
+        a: [0.0; MAX_FEATURES],
         g: [0.0; MAX_FEATURES],
     };
 }
@@ -317,6 +321,7 @@ impl IppProblem {
         let entry = &mut self.cache[self.cached];
         entry.cell = cell;
         entry.n = n;
+        entry.a = a;
         entry.g = a;
         gp.solve(&mut entry.g);
         let slot = self.cached as u8;
@@ -347,15 +352,11 @@ impl IppProblem {
         let (noise_var, imagine, variance_weight) =
             (self.noise_var, self.imagine, self.variance_weight);
         let Self {
-            ws,
-            cell_fx,
-            cell_fy,
             cache,
             scratch_u: u,
             ..
         } = self;
         let mut delta = [0.0; MAX_FEATURES];
-        let mut a = [0.0; MAX_FEATURES];
         let mut last = (0.0, 0u16);
         for step in 0..=depth {
             let (slot, z) = if step < depth {
@@ -364,7 +365,7 @@ impl IppProblem {
                 (new_slot, 0.0)
             };
             let entry = cache.get(slot as usize)?;
-            let (entry_cell, n) = (entry.cell, entry.n);
+            let n = entry.n;
             if n == 0 {
                 // An all-land footprint carries no information: its row is zero.
                 u[step][..d].iter_mut().for_each(|x| *x = 0.0);
@@ -373,7 +374,7 @@ impl IppProblem {
                 }
                 continue;
             }
-            let _ = footprint_features(ws, cell_fx, cell_fy, entry_cell, gp, mask, &mut a);
+            let a = &entry.a;
             let (head, tail) = u.split_at_mut(step);
             let ui = &mut tail[0];
             ui[..d].copy_from_slice(&entry.g[..d]);
