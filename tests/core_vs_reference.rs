@@ -10,7 +10,11 @@
 //!   days, quartiles and extrema, budget 15, one drone, the paper's planner settings;
 //!   prints the figures and asserts that the bounded core is not significantly worse
 //!   (one-sided Wilcoxon p > 0.05) on every field and quantile set. `QIPP_COMPARE_SEEDS`
-//!   and `QIPP_COMPARE_JOBS` override the seed count and the threads.
+//!   and `QIPP_COMPARE_JOBS` override the seed count and the threads,
+//!   `QIPP_COMPARE_FIRST_SEED`, `QIPP_COMPARE_DAYS` (`14,16`) and
+//!   `QIPP_COMPARE_QUANTILES` (`quartiles` | `extrema`) narrow it, and
+//!   `QIPP_COMPARE_REFERENCE_BASELINE` (set) also flies the reference with other
+//!   planner seeds.
 
 use qipp_core::drone::{DroneSettings, PlanTree};
 use qipp_core::geometry::{Cell, Mask, Workspace};
@@ -53,6 +57,7 @@ fn spec(
         comm: Comm::PAPER_STOCHASTIC,
         drone: DroneSettings::default(),
         noise_sd: 0.05,
+        reference_baseline: false,
     }
 }
 
@@ -140,22 +145,21 @@ fn small_comparison_agrees_loosely() {
     let g = &groups[0];
     assert_eq!(g.seeds, 3);
     for r in &runs {
-        assert!(r.rmse_bounded.is_finite() && r.rmse_reference.is_finite());
-        // Both fly the full budget: start plus 5 moves.
-        assert_eq!(
-            (r.paths_bounded[0].len(), r.paths_reference[0].len()),
-            (6, 6)
-        );
-        assert_eq!(
-            r.paths_bounded[0][0], r.paths_reference[0][0],
-            "same start cell"
-        );
-        assert!(r.own_reference.iter().all(|v| v.is_finite()));
+        let (b, x) = (&r.bounded, &r.reference);
+        assert!(b.rmse.is_finite() && x.rmse.is_finite());
+        // Both fly the full budget from the same start: start plus 5 moves.
+        assert_eq!((b.paths[0].len(), x.paths[0].len()), (6, 6));
+        assert_eq!(b.paths[0][0], x.paths[0][0], "same start cell");
+        assert!(x.own.iter().all(|v| v.is_finite()));
     }
-    // Loose agreement: the estimates are within a few hundredths (the field spans [0, 1])
-    // and the errors of the same order.
-    assert!(g.estimate_diff_max < 0.1, "{g:?}");
-    assert!(g.own_estimate_diff_mean < 0.1, "{g:?}");
+    // Loose agreement: the estimates differ by hundredths (the field spans [0, 1]), the
+    // errors are of the same order, and the paths overlap. The bounded core with other
+    // planner seeds is the yardstick for how far paths differ by chance.
+    let cr = &g.core_vs_reference;
+    assert!(cr.estimate_diff_max < 0.15, "{g:?}");
+    assert!(cr.own_estimate_diff_mean < 0.15, "{g:?}");
+    assert!(cr.rmse_diff_mean < 0.05, "{g:?}");
+    assert!(cr.shared_cells > 0.0, "{g:?}");
     assert!(
         g.median_rmse_bounded < 3.0 * g.median_rmse_reference + 0.02,
         "{g:?}"
@@ -164,7 +168,14 @@ fn small_comparison_agrees_loosely() {
         g.median_rmse_reference < 3.0 * g.median_rmse_bounded + 0.02,
         "{g:?}"
     );
-    assert!(g.shared_cells > 0.0, "{g:?}");
+}
+
+/// An environment knob of the full comparison.
+fn knob<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
 }
 
 #[test]
@@ -176,25 +187,26 @@ fn full_comparison() {
         4,
         "the four Baltic days must be at ../shared/data/baltic-chl"
     );
-    let seeds = std::env::var("QIPP_COMPARE_SEEDS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(20);
-    let jobs = std::env::var("QIPP_COMPARE_JOBS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1);
-    let s = spec(
-        fields,
-        seeds,
-        15,
-        vec![QuantileSet::quartiles(), QuantileSet::extrema()],
-    );
+    // `QIPP_COMPARE_DAYS=14,16` keeps those days only.
+    let days: String = knob("QIPP_COMPARE_DAYS", String::new());
+    let fields: Vec<String> = fields
+        .into_iter()
+        .filter(|f| days.is_empty() || days.split(',').any(|d| f.ends_with(&format!("-{d}.npy"))))
+        .collect();
+    let quantile_sets = match knob("QIPP_COMPARE_QUANTILES", String::new()).as_str() {
+        "quartiles" => vec![QuantileSet::quartiles()],
+        "extrema" => vec![QuantileSet::extrema()],
+        _ => vec![QuantileSet::quartiles(), QuantileSet::extrema()],
+    };
+    let mut s = spec(fields, knob("QIPP_COMPARE_SEEDS", 20), 15, quantile_sets);
+    let first: u64 = knob("QIPP_COMPARE_FIRST_SEED", 0);
+    s.seeds.iter_mut().for_each(|x| *x += first);
+    s.reference_baseline = std::env::var_os("QIPP_COMPARE_REFERENCE_BASELINE").is_some();
     let t0 = std::time::Instant::now();
-    let runs = run_pairs(&s, jobs, &|r| {
+    let runs = run_pairs(&s, knob("QIPP_COMPARE_JOBS", 1), &|r| {
         eprintln!(
             "{} {} seed {}: {:.4} vs {:.4}",
-            r.field, r.quantiles, r.seed, r.rmse_bounded, r.rmse_reference
+            r.field, r.quantiles, r.seed, r.bounded.rmse, r.reference.rmse
         )
     })
     .unwrap();

@@ -22,7 +22,7 @@ fn baltic(day: &str) -> Option<PathBuf> {
 }
 
 /// (max |mean diff|, max variance relative error) after `images` random images.
-fn compare(path: &PathBuf, images: usize, seed: u64) -> (f64, f64) {
+fn compare(path: &std::path::Path, images: usize, seed: u64) -> (f64, f64) {
     let ws = Workspace::paper();
     let field = load(path.to_str().unwrap(), &LoadOptions::default(), 125, 125).unwrap();
     let gs = GpSettings::default();

@@ -49,7 +49,7 @@ fn frames(sender: u8, n: usize, key: &MissionKey) -> Vec<Vec<u8>> {
     let ws = Workspace::paper();
     (0..n)
         .map(|k| {
-            let cell = Cell::new(((3 + 2 * k) % 25) as u8, (4 + sender) as u8);
+            let cell = Cell::new(((3 + 2 * k) % 25) as u8, 4 + sender);
             let f = ObservationFrame::from_values(
                 sender,
                 k as u32,

@@ -3,7 +3,8 @@
 //! 0, 100 and 400 real images on the built-in St. Clair field (paper workspace: 80 m x
 //! 60 m, 125 x 125 raster, 5 x 5 images).
 //!
-//! Groups (bench ids `GROUP/sparse/N` and `GROUP/exact/N`, N = images absorbed):
+//! Groups (bench ids `GROUP/sparse/N`, `GROUP/exact/N` and `GROUP/exact-ref/N`, N = real
+//! images absorbed):
 //! * `update`: absorb one 25-pixel image. Sparse: `absorb_points` (25 rank-1 updates and
 //!   the weight solves). Exact: `add_many` + `fit` (the incremental Cholesky growth by 25
 //!   rows, which copies the n x n factor). The copy of the state each iteration starts
@@ -21,8 +22,9 @@
 //!   variance term), with the cell cache warm as it is for all but the first visit of a
 //!   cell in a search. `objective_depth3/sparse/N` is the same from a state three
 //!   imagined images deep. Exact, written plainly: the latent variance and predictive
-//!   mean at the image's 25 pixels, an imagined image drawn from them, the GP conditioned
-//!   on it (`add_many` + `fit`), the mean recomputed on the same 625 objective points
+//!   mean at the image's 25 pixels, an imagined image drawn from them (pixel by pixel; a
+//!   joint draw would add one 25 x 25 factorisation), the GP conditioned on it
+//!   (`add_many` + `fit`), the mean recomputed on the same 625 objective points
 //!   (`predict_many`, which also computes their variances: the reference has no mean-only
 //!   call), sort, Maritz-Jarrett standard errors and `d`.
 //!   `objective/exact-ref/N` is the exact reference planner's own imagined image
@@ -41,8 +43,9 @@
 //! inflate them; the exact GP's `predict_many` uses all cores, and its figure is the work
 //! summed over them. `QIPP_BENCH_CLOCK=wall` measures wall time instead.
 //!
-//! `QIPP_BENCH_STAGES=0,100` limits the image counts (the exact benches after 400 images
-//! take a few minutes: fitting 10,000 observations, then about a second an iteration).
+//! `QIPP_BENCH_STAGES=0,100` limits the image counts. The whole run takes about six
+//! minutes, most of it after 400 images (fitting the exact GP's 10,000 observations, then
+//! seconds an iteration for the exact raster and objective).
 //!
 //! Run: `cargo bench -p qipp-sim --bench belief -- --warm-up-time 1 --measurement-time 3`.
 

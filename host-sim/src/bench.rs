@@ -512,14 +512,22 @@ fn image_points(ws: &Workspace, pixels: &[f64], cell: Cell) -> Vec<(f64, f64, f6
 
 /// Runs the bench and prints its table (or JSON).
 pub fn bench_cmd(a: &BenchArgs) -> CliResult {
+    use std::io::Write;
     let summary = run(a)?;
-    if a.json {
-        let text = serde_json::to_string_pretty(&summary).map_err(|e| CliError(e.to_string()))?;
-        println!("{text}");
+    let text = if a.json {
+        let mut t = serde_json::to_string_pretty(&summary).map_err(|e| CliError(e.to_string()))?;
+        t.push('\n');
+        t
     } else {
-        print!("{}", summary.table());
+        summary.table()
+    };
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        // A closed pipe (`qipp bench | head`) is not an error of the bench.
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(CliError(format!("bench: stdout: {e}")))
+        }
+        _ => Ok(()),
     }
-    Ok(())
 }
 
 /// Runs the bench.

@@ -127,7 +127,11 @@ fn run_writes_the_documented_json() {
         let path = v["robots"][0]["path"].as_array().unwrap();
         assert_eq!(path.len(), 5, "{planner}: start + 4 steps");
         assert_eq!(v["robots"][0]["plan_ms"].as_array().unwrap().len(), 4);
-        assert_eq!(v["measurements"].as_u64().unwrap() % 1, 0);
+        let m = v["measurements"].as_u64().unwrap();
+        assert!(
+            m > 0 && m <= 5 * 25,
+            "{planner}: {m} measurements from 5 images"
+        );
     }
 }
 

@@ -12,10 +12,21 @@
 //! planning step of each. The acceptance rule of the issue is `p_bounded_worse > 0.05`
 //! on every group.
 //!
+//! # Baselines
+//! The planner is randomised (imagined images are draws), and the two models consume
+//! the planner's RNG differently from the first imagined image on, so even identical
+//! models would not fly identical paths. To tell model differences from that noise,
+//! each mission is also flown by the bounded core with only its planners' seeds
+//! changed ([`run_core_mission_salted`]; cheap), and optionally by the reference
+//! likewise ([`CompareSpec::reference_baseline`]; doubles the cost): the agreement of
+//! those pairs is the floor that "paths mostly agree" can be read against.
+//!
 //! `qipp compare-reference` ([`compare_cmd`]) and the ignored test
 //! `tests/core_vs_reference.rs` run it.
 
-use super::mission::run_reference_mission;
+use super::mission::{
+    run_core_mission_salted, run_reference_mission, run_reference_mission_salted,
+};
 use crate::cli::{parse_quantiles, quantiles_name, DatasetArgs, PlannerArgs};
 use crate::dataset::{self, Field, LoadOptions};
 use crate::mission::{run_mission, Comm, MissionConfig, MissionError, MissionResult, Planner};
@@ -52,9 +63,47 @@ pub struct CompareSpec {
     pub drone: DroneSettings,
     /// Sensor noise.
     pub noise_sd: f64,
+    /// Also fly the reference with other planner seeds (the reference's own noise floor).
+    pub reference_baseline: bool,
 }
 
-/// One mission flown by both.
+/// What one flown mission gave.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Flown {
+    /// RMSE over Q.
+    pub rmse: f64,
+    /// Pooled estimate.
+    pub estimate: Vec<f64>,
+    /// Robot 0's own GP-mean estimate.
+    pub own: Vec<f64>,
+    /// Paths, robot by robot, `[col, row]`.
+    pub paths: Vec<Vec<[u8; 2]>>,
+    /// Mean wall time of a planning step, ms.
+    pub plan_ms: f64,
+}
+
+impl From<&MissionResult> for Flown {
+    fn from(m: &MissionResult) -> Self {
+        let ms: Vec<f64> = m
+            .robots
+            .iter()
+            .flat_map(|l| l.plan_ms.iter().copied())
+            .collect();
+        Self {
+            rmse: m.rmse,
+            estimate: m.estimated_values.clone(),
+            own: m
+                .robots
+                .first()
+                .map(|l| l.own_estimate.clone())
+                .unwrap_or_default(),
+            paths: m.robots.iter().map(|l| l.path.clone()).collect(),
+            plan_ms: ms.iter().sum::<f64>() / ms.len().max(1) as f64,
+        }
+    }
+}
+
+/// One mission flown by both (and the baselines).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct PairRun {
     /// Field name.
@@ -63,28 +112,37 @@ pub struct PairRun {
     pub quantiles: String,
     /// Mission seed.
     pub seed: u64,
-    /// RMSE of the bounded core.
-    pub rmse_bounded: f64,
-    /// RMSE of the reference.
-    pub rmse_reference: f64,
-    /// Pooled estimates.
-    pub estimate_bounded: Vec<f64>,
-    /// Pooled estimates.
-    pub estimate_reference: Vec<f64>,
-    /// Robot 0's own GP-mean estimate.
-    pub own_bounded: Vec<f64>,
-    /// Robot 0's own GP-mean estimate.
-    pub own_reference: Vec<f64>,
-    /// Paths, robot by robot, `[col, row]`.
-    pub paths_bounded: Vec<Vec<[u8; 2]>>,
-    /// Paths, robot by robot.
-    pub paths_reference: Vec<Vec<[u8; 2]>>,
-    /// Mean wall time of a planning step, ms.
-    pub plan_ms_bounded: f64,
-    /// Mean wall time of a planning step, ms.
-    pub plan_ms_reference: f64,
-    /// Wall time of the two missions, s.
+    /// The bounded core (`run_mission`).
+    pub bounded: Flown,
+    /// The reference.
+    pub reference: Flown,
+    /// The bounded core with other planner seeds.
+    pub bounded_alt: Flown,
+    /// The reference with other planner seeds, if asked for.
+    pub reference_alt: Option<Flown>,
+    /// Wall time of the missions, s.
     pub seconds: f64,
+}
+
+/// How far two sets of missions (paired by seed) agree.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Agreement {
+    /// Fraction of missions whose first move (every robot's) is the same.
+    pub first_move: f64,
+    /// Mean number of moves agreed before the paths part (per robot).
+    pub moves_agreed: f64,
+    /// Mean Jaccard index of the visited cell sets (per robot).
+    pub shared_cells: f64,
+    /// Fraction of missions with identical paths.
+    pub identical_paths: f64,
+    /// Mean over missions of the mean |difference| of the pooled estimates over Q.
+    pub estimate_diff_mean: f64,
+    /// Largest |difference| of a pooled estimate.
+    pub estimate_diff_max: f64,
+    /// Mean over missions of the mean |difference| of robot 0's own GP-mean estimates.
+    pub own_estimate_diff_mean: f64,
+    /// Mean over missions of |RMSE difference|.
+    pub rmse_diff_mean: f64,
 }
 
 /// The figures of one field and quantile set.
@@ -104,20 +162,12 @@ pub struct GroupReport {
     pub p_bounded_worse: Option<f64>,
     /// One-sided Wilcoxon p for "reference is worse".
     pub p_reference_worse: Option<f64>,
-    /// Fraction of missions whose first move (every robot's) is the same.
-    pub first_move_agreement: f64,
-    /// Mean number of moves agreed before the paths part (per robot).
-    pub moves_agreed: f64,
-    /// Mean Jaccard index of the visited cell sets (per robot).
-    pub shared_cells: f64,
-    /// Fraction of missions with identical paths.
-    pub identical_paths: f64,
-    /// Mean over missions of the mean |difference| of the pooled estimates over Q.
-    pub estimate_diff_mean: f64,
-    /// Largest |difference| of a pooled estimate.
-    pub estimate_diff_max: f64,
-    /// Mean over missions of the mean |difference| of robot 0's own GP-mean estimates.
-    pub own_estimate_diff_mean: f64,
+    /// Bounded against reference.
+    pub core_vs_reference: Agreement,
+    /// Bounded against bounded with other planner seeds (the noise floor).
+    pub core_vs_core: Agreement,
+    /// Reference against reference with other planner seeds, if flown.
+    pub reference_vs_reference: Option<Agreement>,
     /// Mean wall time of a planning step, ms.
     pub plan_ms_bounded: f64,
     /// Mean wall time of a planning step, ms.
@@ -150,45 +200,32 @@ pub fn mission_config(spec: &CompareSpec, q: &QuantileSet, seed: u64) -> Mission
     }
 }
 
-fn mean_plan_ms(r: &MissionResult) -> f64 {
-    let v: Vec<f64> = r
-        .robots
-        .iter()
-        .flat_map(|l| l.plan_ms.iter().copied())
-        .collect();
-    v.iter().sum::<f64>() / v.len().max(1) as f64
-}
-
-/// Flies one mission with both models.
+/// Flies one mission with both models and the baselines.
 pub fn fly_pair(
     field: &Field,
     ws: &Workspace,
     cfg: &MissionConfig,
+    reference_baseline: bool,
 ) -> Result<PairRun, MissionError> {
     let t0 = Instant::now();
-    let b = run_mission(field, ws, cfg)?;
-    let r = run_reference_mission(field, ws, cfg)?;
-    let paths = |m: &MissionResult| m.robots.iter().map(|l| l.path.clone()).collect();
-    let own = |m: &MissionResult| {
-        m.robots
-            .first()
-            .map(|l| l.own_estimate.clone())
-            .unwrap_or_default()
+    let bounded = Flown::from(&run_mission(field, ws, cfg)?);
+    let reference = Flown::from(&run_reference_mission(field, ws, cfg)?);
+    let bounded_alt = Flown::from(&run_core_mission_salted(field, ws, cfg, 1)?);
+    let reference_alt = if reference_baseline {
+        Some(Flown::from(&run_reference_mission_salted(
+            field, ws, cfg, 1,
+        )?))
+    } else {
+        None
     };
     Ok(PairRun {
         field: field.name.clone(),
         quantiles: quantiles_name(&cfg.drone.quantiles),
         seed: cfg.seed,
-        rmse_bounded: b.rmse,
-        rmse_reference: r.rmse,
-        estimate_bounded: b.estimated_values.clone(),
-        estimate_reference: r.estimated_values.clone(),
-        own_bounded: own(&b),
-        own_reference: own(&r),
-        paths_bounded: paths(&b),
-        paths_reference: paths(&r),
-        plan_ms_bounded: mean_plan_ms(&b),
-        plan_ms_reference: mean_plan_ms(&r),
+        bounded,
+        reference,
+        bounded_alt,
+        reference_alt,
         seconds: t0.elapsed().as_secs_f64(),
     })
 }
@@ -217,7 +254,8 @@ pub fn run_pairs(
     }
     let fly = |(f, q, s): &(usize, QuantileSet, u64)| -> Result<PairRun, String> {
         let field: &Field = &fields[*f];
-        let run = fly_pair(field, &ws, &mission_config(spec, q, *s))
+        let cfg = mission_config(spec, q, *s);
+        let run = fly_pair(field, &ws, &cfg, spec.reference_baseline)
             .map_err(|e| format!("{} seed {s}: {e}", field.name))?;
         progress(&run);
         Ok(run)
@@ -233,13 +271,16 @@ pub fn run_pairs(
     pool.install(|| work.par_iter().map(fly).collect())
 }
 
+/// A drone's path, `[col, row]` per cell.
+type CellPath = [[u8; 2]];
+
 /// Moves agreed before two paths part (the start cell is not a move).
-fn moves_agreed(a: &[[u8; 2]], b: &[[u8; 2]]) -> usize {
+fn moves_agreed(a: &CellPath, b: &CellPath) -> usize {
     a.iter().zip(b).skip(1).take_while(|(x, y)| x == y).count()
 }
 
 /// Jaccard index of the cells two paths visit.
-fn jaccard(a: &[[u8; 2]], b: &[[u8; 2]]) -> f64 {
+fn jaccard(a: &CellPath, b: &CellPath) -> f64 {
     let (sa, sb): (BTreeSet<_>, BTreeSet<_>) = (a.iter().collect(), b.iter().collect());
     let union = sa.union(&sb).count();
     sa.intersection(&sb).count() as f64 / union.max(1) as f64
@@ -252,6 +293,48 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
 
 fn mean_abs_diff(a: &[f64], b: &[f64]) -> f64 {
     mean(a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+}
+
+/// How far the missions `a[i]` and `b[i]` agree.
+pub fn agreement(pairs: &[(&Flown, &Flown)]) -> Agreement {
+    let per_robot = |f: &dyn Fn(&CellPath, &CellPath) -> f64| {
+        mean(
+            pairs
+                .iter()
+                .flat_map(|(a, b)| a.paths.iter().zip(&b.paths).map(|(x, y)| f(x, y))),
+        )
+    };
+    let first = |a: &Flown, b: &Flown| {
+        a.paths
+            .iter()
+            .zip(&b.paths)
+            .all(|(x, y)| x.get(1) == y.get(1))
+    };
+    let frac = |f: &dyn Fn(&Flown, &Flown) -> bool| {
+        mean(pairs.iter().map(|(a, b)| f64::from(u8::from(f(a, b)))))
+    };
+    Agreement {
+        first_move: frac(&first),
+        moves_agreed: per_robot(&|x, y| moves_agreed(x, y) as f64),
+        shared_cells: per_robot(&jaccard),
+        identical_paths: frac(&|a, b| a.paths == b.paths),
+        estimate_diff_mean: mean(
+            pairs
+                .iter()
+                .map(|(a, b)| mean_abs_diff(&a.estimate, &b.estimate)),
+        ),
+        estimate_diff_max: pairs
+            .iter()
+            .flat_map(|(a, b)| {
+                a.estimate
+                    .iter()
+                    .zip(&b.estimate)
+                    .map(|(x, y)| (x - y).abs())
+            })
+            .fold(0.0, f64::max),
+        own_estimate_diff_mean: mean(pairs.iter().map(|(a, b)| mean_abs_diff(&a.own, &b.own))),
+        rmse_diff_mean: mean(pairs.iter().map(|(a, b)| (a.rmse - b.rmse).abs())),
+    }
 }
 
 /// The figures of each (field, quantile set) group, in first-seen order.
@@ -269,54 +352,26 @@ pub fn summarise(runs: &[PairRun]) -> Vec<GroupReport> {
                 .iter()
                 .filter(|r| r.field == field && r.quantiles == quantiles)
                 .collect();
-            let b: Vec<f64> = g.iter().map(|r| r.rmse_bounded).collect();
-            let r: Vec<f64> = g.iter().map(|r| r.rmse_reference).collect();
-            let per_robot = |f: &dyn Fn(&[[u8; 2]], &[[u8; 2]]) -> f64| {
-                mean(g.iter().flat_map(|p| {
-                    p.paths_bounded
-                        .iter()
-                        .zip(&p.paths_reference)
-                        .map(|(x, y)| f(x, y))
-                }))
-            };
-            let first = |p: &PairRun| {
-                p.paths_bounded
-                    .iter()
-                    .zip(&p.paths_reference)
-                    .all(|(x, y)| x.get(1) == y.get(1))
-            };
+            let b: Vec<f64> = g.iter().map(|r| r.bounded.rmse).collect();
+            let r: Vec<f64> = g.iter().map(|r| r.reference.rmse).collect();
+            let cr: Vec<(&Flown, &Flown)> = g.iter().map(|p| (&p.bounded, &p.reference)).collect();
+            let cc: Vec<(&Flown, &Flown)> =
+                g.iter().map(|p| (&p.bounded, &p.bounded_alt)).collect();
+            let rr: Option<Vec<(&Flown, &Flown)>> = g
+                .iter()
+                .map(|p| p.reference_alt.as_ref().map(|alt| (&p.reference, alt)))
+                .collect();
             GroupReport {
                 seeds: g.len(),
                 median_rmse_bounded: median(&b).unwrap_or(f64::NAN),
                 median_rmse_reference: median(&r).unwrap_or(f64::NAN),
                 p_bounded_worse: lower_error_test(&b, &r).ok().map(|w| w.p_value),
                 p_reference_worse: lower_error_test(&r, &b).ok().map(|w| w.p_value),
-                first_move_agreement: mean(g.iter().map(|p| f64::from(u8::from(first(p))))),
-                moves_agreed: per_robot(&|x, y| moves_agreed(x, y) as f64),
-                shared_cells: per_robot(&jaccard),
-                identical_paths: mean(
-                    g.iter()
-                        .map(|p| f64::from(u8::from(p.paths_bounded == p.paths_reference))),
-                ),
-                estimate_diff_mean: mean(
-                    g.iter()
-                        .map(|p| mean_abs_diff(&p.estimate_bounded, &p.estimate_reference)),
-                ),
-                estimate_diff_max: g
-                    .iter()
-                    .flat_map(|p| {
-                        p.estimate_bounded
-                            .iter()
-                            .zip(&p.estimate_reference)
-                            .map(|(x, y)| (x - y).abs())
-                    })
-                    .fold(0.0, f64::max),
-                own_estimate_diff_mean: mean(
-                    g.iter()
-                        .map(|p| mean_abs_diff(&p.own_bounded, &p.own_reference)),
-                ),
-                plan_ms_bounded: mean(g.iter().map(|p| p.plan_ms_bounded)),
-                plan_ms_reference: mean(g.iter().map(|p| p.plan_ms_reference)),
+                core_vs_reference: agreement(&cr),
+                core_vs_core: agreement(&cc),
+                reference_vs_reference: rr.filter(|v| !v.is_empty()).map(|v| agreement(&v)),
+                plan_ms_bounded: mean(g.iter().map(|p| p.bounded.plan_ms)),
+                plan_ms_reference: mean(g.iter().map(|p| p.reference.plan_ms)),
                 field,
                 quantiles,
             }
@@ -324,18 +379,17 @@ pub fn summarise(runs: &[PairRun]) -> Vec<GroupReport> {
         .collect()
 }
 
-/// The groups as a Markdown table.
+/// The groups as Markdown tables: errors and timing, then agreement.
 pub fn markdown(groups: &[GroupReport]) -> String {
     let p = |v: Option<f64>| v.map_or("ties".to_string(), |p| format!("{p:.3}"));
     let mut s = String::from(
-        "| field | Q | seeds | median RMSE bounded | median RMSE reference | p(bounded worse) | p(reference worse) \
-         | same first move | moves agreed | shared cells | same path | mean abs est. diff | max abs est. diff \
-         | mean abs own-est. diff | ms/step bounded | ms/step reference |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| field | Q | seeds | median RMSE bounded | median RMSE reference | p(bounded worse) \
+         | p(reference worse) | ms/step bounded | ms/step reference |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
     );
     for g in groups {
         s.push_str(&format!(
-            "| {} | {} | {} | {:.4} | {:.4} | {} | {} | {:.2} | {:.1} | {:.2} | {:.2} | {:.4} | {:.4} | {:.4} | {:.1} | {:.1} |\n",
+            "| {} | {} | {} | {:.4} | {:.4} | {} | {} | {:.1} | {:.1} |\n",
             g.field,
             g.quantiles,
             g.seeds,
@@ -343,16 +397,38 @@ pub fn markdown(groups: &[GroupReport]) -> String {
             g.median_rmse_reference,
             p(g.p_bounded_worse),
             p(g.p_reference_worse),
-            g.first_move_agreement,
-            g.moves_agreed,
-            g.shared_cells,
-            g.identical_paths,
-            g.estimate_diff_mean,
-            g.estimate_diff_max,
-            g.own_estimate_diff_mean,
             g.plan_ms_bounded,
             g.plan_ms_reference,
         ));
+    }
+    s.push_str(
+        "\n| field | Q | pair | same first move | moves agreed | shared cells | same path \
+         | mean abs est. diff | max abs est. diff | mean abs own-est. diff | mean abs RMSE diff |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for g in groups {
+        let rows = [
+            ("bounded vs reference", Some(&g.core_vs_reference)),
+            ("bounded vs bounded'", Some(&g.core_vs_core)),
+            ("reference vs reference'", g.reference_vs_reference.as_ref()),
+        ];
+        for (name, a) in rows {
+            let Some(a) = a else { continue };
+            s.push_str(&format!(
+                "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.4} | {:.4} | {:.4} | {:.4} |\n",
+                g.field,
+                g.quantiles,
+                name,
+                a.first_move,
+                a.moves_agreed,
+                a.shared_cells,
+                a.identical_paths,
+                a.estimate_diff_mean,
+                a.estimate_diff_max,
+                a.own_estimate_diff_mean,
+                a.rmse_diff_mean,
+            ));
+        }
     }
     s
 }
@@ -401,6 +477,10 @@ pub struct CompareArgs {
     /// Missions flown at once (timings are per planning step, so 1 is the default).
     #[arg(long, default_value_t = 1)]
     pub jobs: usize,
+    /// Also fly the reference with other planner seeds (its own noise floor; doubles
+    /// the cost).
+    #[arg(long = "reference-baseline")]
+    pub reference_baseline: bool,
     /// Write every pair and the summary as JSON here.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -433,6 +513,7 @@ pub fn compare_cmd(a: &CompareArgs) -> crate::cli::CliResult {
         comm: Comm::parse(&a.comm).map_err(|e| CliError(format!("--comm: {e}")))?,
         drone: a.planner.drone(QuantileSet::quartiles())?,
         noise_sd: a.planner.sensor_noise,
+        reference_baseline: a.reference_baseline,
     };
     if let Some(out) = &a.out {
         crate::output::check_writable(out)?;
@@ -444,10 +525,10 @@ pub fn compare_cmd(a: &CompareArgs) -> crate::cli::CliResult {
             r.field,
             r.quantiles,
             r.seed,
-            r.rmse_bounded,
-            r.rmse_reference,
-            r.plan_ms_bounded,
-            r.plan_ms_reference
+            r.bounded.rmse,
+            r.reference.rmse,
+            r.bounded.plan_ms,
+            r.reference.plan_ms
         );
     })
     .map_err(CliError)?;

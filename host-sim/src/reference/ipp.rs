@@ -184,8 +184,7 @@ impl RefIppProblem {
             .iter()
             .map(|&p| MjWeights::new(obj.len(), p))
             .collect::<Result<Vec<_>, _>>()?;
-        let mut slot_of = vec![u32::MAX; ws.cells()];
-        slot_of.shrink_to_fit();
+        let slot_of = vec![u32::MAX; ws.cells()];
         Ok(Self {
             ws: *ws,
             allowed: allowed.clone(),

@@ -590,10 +590,12 @@ mod tests {
     use qipp_core::pomcpow::PomcpowSettings;
 
     fn config(robots: usize, comm: Comm, seed: u64) -> MissionConfig {
-        let mut drone = DroneSettings::default();
-        drone.planner = PomcpowSettings {
-            tree_queries: 30,
-            ..PomcpowSettings::DEFAULT
+        let drone = DroneSettings {
+            planner: PomcpowSettings {
+                tree_queries: 30,
+                ..PomcpowSettings::DEFAULT
+            },
+            ..DroneSettings::default()
         };
         MissionConfig {
             robots,
