@@ -175,8 +175,8 @@ pub struct PlanOutcome {
     pub particles: usize,
 }
 
-/// One drone. About 290 KB with the default capacities (GP 100 KB, planner tree,
-/// objective raster, cell cache); build it in place ([`Drone::EMPTY`] then
+/// One drone. About 450 KB with the default capacities (GP 100 KB, planner tree 100 KB,
+/// objective raster 82 KB, cell cache 157 KB); build it in place ([`Drone::EMPTY`] then
 /// [`Drone::reset`]).
 pub struct Drone {
     settings: DroneSettings,

@@ -64,6 +64,8 @@ enum Command {
     Merge(crate::study::MergeArgs),
     /// Time one planning step and its parts.
     Bench(crate::bench::BenchArgs),
+    /// Fly the same missions with the bounded core and the exact reference and compare.
+    CompareReference(Box<crate::reference::compare::CompareArgs>),
 }
 
 /// `WxH` pair parser.
@@ -694,6 +696,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         Command::Study(a) => crate::study::study_cmd(a),
         Command::Merge(a) => crate::study::merge_cmd(a),
         Command::Bench(a) => crate::bench::bench_cmd(a),
+        Command::CompareReference(a) => crate::reference::compare::compare_cmd(a),
     };
     match res {
         Ok(()) => 0,

@@ -24,7 +24,7 @@
 //! objective points `O` and the posterior covariances `Sigma(O, C)` and `Sigma(C, C)`,
 //! where `C` are the data pixels of the cells within Manhattan distance `depth` of the
 //! drone (a diamond of at most 41 cells, 1,025 pixels): about `n^2 (|O| + |C|) +
-//! n |C| (|O| + |C|)` flops for `n` data, 0.7 Gflop at 400.
+//! n |C| (|O| + |C|)` flops for `n` data, about 1 Gflop at 400 (one drone, 15 steps).
 //!
 //! An imagined image then needs no more solves against the data. The path's images and
 //! the new one (`m <= 25 depth` pixels) give `M = Sigma(P, P) + s^2 I = L_M L_M^T`. The
