@@ -16,9 +16,16 @@
 //! # Hot path
 //! [`ObjectiveRaster::set_base`] evaluates the current mean once per real step, sorts it
 //! and computes `se_before`. Each imagined image then costs one grid evaluation of the
-//! *change* of the mean (`ny Dx Dy + nx ny Dx` flops), an insertion sort starting from
-//! the base order (O(n + inversions), since one image moves few ranks), and the
+//! *change* of the mean (`ny Dx Dy + nx ny Dx` flops), a partial sort, and the
 //! Maritz-Jarrett sums over each quantile's precomputed weight window.
+//!
+//! The standard errors read only the ranks inside the quantiles' weight windows
+//! (n = 625: about ranks 77..546 for the quartiles, 482..625 for the extrema), so the
+//! imagined mean is not sorted whole: two selections isolate those ranks and only they
+//! are sorted, as order-preserving integer keys (faster than comparing floats). The
+//! values at those ranks are exactly those of a full sort. An imagined image moves the
+//! mean by up to the prior standard deviation over a lengthscale, so it reorders much of
+//! the raster: sorting from the base order (insertion sort) was tried and lost.
 
 use crate::config::{MAX_OBJECTIVE_POINTS, MAX_QUANTILES, MJ_WINDOW};
 use crate::geometry::{Mask, Raster};
@@ -101,14 +108,18 @@ pub struct ObjectiveRaster<const P: usize, const S: usize, const W: usize> {
     /// Grid index (`j * nx + i` of the strided grid) of each data point.
     data: [u16; P],
     n_data: usize,
-    /// Scratch: the whole strided grid.
+    /// Scratch: the whole strided grid; then the sorted mean (after an imagined image,
+    /// valid in `ranks` only).
     grid: [f64; P],
     /// Base mean at the data points.
     base: [f64; P],
     /// Data points in ascending order of the base mean.
     order: [u16; P],
-    /// Scratch: sorted values.
-    sorted: [f64; P],
+    /// Scratch: order keys of the imagined mean.
+    keys: [u64; P],
+    /// The ranks (0-based, half-open) that the standard errors read: the union of the
+    /// quantiles' weight windows.
+    ranks: (usize, usize),
     quantiles: QuantileSet,
     weights: [MjWeights<W>; MAX_QUANTILES],
     se_base: [f64; MAX_QUANTILES],
@@ -127,7 +138,8 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
         grid: [0.0; P],
         base: [0.0; P],
         order: [0; P],
-        sorted: [0.0; P],
+        keys: [0; P],
+        ranks: (0, 0),
         quantiles: QuantileSet::EMPTY,
         weights: [MjWeights::EMPTY; MAX_QUANTILES],
         se_base: [0.0; MAX_QUANTILES],
@@ -157,6 +169,7 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
         self.ty
             .fill(gp.axis_y(), (0..ny).map(|b| raster.y_m(off + b * stride)))?;
         self.n_data = 0;
+        self.ranks = (0, 0);
         for b in 0..ny {
             for a in 0..nx {
                 if !mask.is_no_data(raster.index(off + a * stride, off + b * stride)) {
@@ -169,9 +182,12 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
             return Err(ObjectiveError::NoData);
         }
         self.quantiles = quantiles.clone();
+        let mut ranks = (self.n_data, 0);
         for (w, &p) in self.weights.iter_mut().zip(quantiles.as_slice()) {
             *w = MjWeights::new(self.n_data, p)?;
+            ranks = (ranks.0.min(w.start()), ranks.1.max(w.start() + w.len()));
         }
+        self.ranks = (ranks.0.min(ranks.1), ranks.1);
         self.set_base(gp)
     }
 
@@ -214,7 +230,7 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
         }
         let base = &self.base;
         self.order[..n].sort_unstable_by(|&a, &b| base[a as usize].total_cmp(&base[b as usize]));
-        for (s, &o) in self.sorted[..n].iter_mut().zip(&self.order[..n]) {
+        for (s, &o) in self.grid[..n].iter_mut().zip(&self.order[..n]) {
             *s = self.base[o as usize];
         }
         let mut se = [0.0; MAX_QUANTILES];
@@ -233,16 +249,19 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
     ) -> Result<(), ObjectiveError> {
         let n = self.n_data;
         gp.eval_grid(delta_w, 0.0, &self.tx, &self.ty, &mut self.grid)?;
-        for (s, &o) in self.sorted[..n].iter_mut().zip(&self.order[..n]) {
-            let o = o as usize;
-            *s = self.base[o] + self.grid[self.data[o] as usize];
+        for ((k, &b), &g) in self.keys[..n].iter_mut().zip(&self.base).zip(&self.data) {
+            *k = order_key(b + self.grid.get(g as usize).copied().unwrap_or(f64::NAN));
         }
-        sort_nearly_sorted(&mut self.sorted[..n]);
+        let (lo, hi) = self.ranks;
+        sort_ranks(&mut self.keys[..n], lo, hi);
+        for (s, &k) in self.grid[lo..hi].iter_mut().zip(&self.keys[lo..hi]) {
+            *s = from_order_key(k);
+        }
         self.se_of_sorted(se_out)
     }
 
     fn se_of_sorted(&self, se_out: &mut [f64]) -> Result<(), ObjectiveError> {
-        let sorted = &self.sorted[..self.n_data];
+        let sorted = &self.grid[..self.n_data];
         for (out, w) in se_out.iter_mut().zip(&self.weights[..self.quantiles.len()]) {
             *out = w.se(sorted)?;
         }
@@ -264,25 +283,22 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
     }
 }
 
-/// Insertion sort, which is O(n + inversions) on the almost-sorted values a small
-/// imagined change produces; after `n` moves (the change reorders much of the raster)
-/// it falls back to sorting order-preserving integer keys of the values, which is
-/// several times faster than comparing floats.
-fn sort_nearly_sorted(v: &mut [f64]) {
-    let budget = v.len();
-    let mut moves = 0;
-    for k in 1..v.len() {
-        let x = v[k];
-        let mut j = k;
-        while j > 0 && v[j - 1] > x {
-            v[j] = v[j - 1];
-            j -= 1;
-            moves += 1;
+/// Puts the values of ranks `lo..hi` of `keys` (0-based, half-open, clamped to the
+/// length) in place and in order, exactly as a full sort would, leaving the rest
+/// partitioned around them: two O(n) selections and a sort of `hi - lo` keys.
+fn sort_ranks(keys: &mut [u64], lo: usize, hi: usize) {
+    let n = keys.len();
+    let hi = hi.min(n);
+    let lo = lo.min(hi);
+    if lo > 0 && lo < n {
+        keys.select_nth_unstable(lo);
+    }
+    if let Some(upper) = keys.get_mut(lo..) {
+        if hi - lo < upper.len() {
+            upper.select_nth_unstable(hi - lo);
         }
-        v[j] = x;
-        if moves > budget {
-            sort_by_keys(v);
-            return;
+        if let Some(mid) = upper.get_mut(..hi - lo) {
+            mid.sort_unstable();
         }
     }
 }
@@ -302,46 +318,74 @@ fn from_order_key(k: u64) -> f64 {
     f64::from_bits(if k >> 63 == 1 { k & !(1 << 63) } else { !k })
 }
 
-fn sort_by_keys(v: &mut [f64]) {
-    // Reinterpret in place through the key transform: sort the keys, transform back.
-    let mut keys = [0u64; MAX_OBJECTIVE_POINTS];
-    if v.len() > keys.len() {
-        v.sort_unstable_by(f64::total_cmp);
-        return;
-    }
-    for (k, x) in keys.iter_mut().zip(v.iter()) {
-        *k = order_key(*x);
-    }
-    let keys = &mut keys[..v.len()];
-    keys.sort_unstable();
-    for (x, k) in v.iter_mut().zip(keys.iter()) {
-        *x = from_order_key(*k);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    extern crate std;
+    use std::vec::Vec;
 
-    #[test]
-    fn order_keys_round_trip_and_order() {
-        let xs = [-3.5, -0.0, 0.0, 1e-300, 2.0, f64::MAX, -f64::MAX];
-        for &x in &xs {
-            assert_eq!(from_order_key(order_key(x)).to_bits(), x.to_bits());
-        }
-        let mut v = xs;
-        sort_by_keys(&mut v);
-        assert_eq!(v, [-f64::MAX, -3.5, -0.0, 0.0, 1e-300, 2.0, f64::MAX]);
+    fn check_ranks(v: &[f64], lo: usize, hi: usize) {
+        let mut want = v.to_vec();
+        want.sort_by(f64::total_cmp);
+        let mut keys: Vec<u64> = v.iter().map(|&x| order_key(x)).collect();
+        sort_ranks(&mut keys, lo, hi);
+        let (lo, hi) = (lo.min(hi).min(v.len()), hi.min(v.len()));
+        let got: Vec<u64> = keys[lo..hi]
+            .iter()
+            .map(|&k| from_order_key(k).to_bits())
+            .collect();
+        let want: Vec<u64> = want[lo..hi].iter().map(|x| x.to_bits()).collect();
+        assert_eq!(got, want, "{lo}..{hi} of {v:?}");
     }
 
     #[test]
-    fn nearly_sorted_sorts() {
-        let mut v = [1.0, 2.0, 1.5, 3.0, 0.0, 5.0, 4.0];
-        sort_nearly_sorted(&mut v);
-        assert_eq!(v, [0.0, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0]);
-        let mut w: [f64; 64] = core::array::from_fn(|k| (64 - k) as f64);
-        sort_nearly_sorted(&mut w);
-        assert!(w.windows(2).all(|p| p[0] <= p[1]));
+    fn order_keys_round_trip() {
+        for x in [
+            -3.5,
+            -0.0,
+            0.0,
+            1e-300,
+            2.0,
+            f64::MAX,
+            -f64::MAX,
+            f64::INFINITY,
+        ] {
+            assert_eq!(from_order_key(order_key(x)).to_bits(), x.to_bits());
+        }
+    }
+
+    #[test]
+    fn sort_ranks_matches_a_full_sort_inside_the_ranks() {
+        // A scrambled 0..97 (40 is a unit mod the prime 97), then clustered and tied
+        // values, signed zeros, a wide range and non-finite values.
+        let spread: Vec<f64> = (0..97).map(|k| ((k * 40) % 97) as f64).collect();
+        let clustered: Vec<f64> = (0..300)
+            .map(|k| {
+                if k % 7 == 0 {
+                    0.5 + k as f64
+                } else {
+                    1e-9 * ((k * 13) % 29) as f64
+                }
+            })
+            .collect();
+        let zeros = [0.0, -0.0, 1.0, -0.0, 0.0, -1.0, 0.0, 0.0, -0.0];
+        let wide = [f64::MAX, -f64::MAX, 0.0, 1.0, -1.0, f64::MIN_POSITIVE, 3.0];
+        let odd = [1.0, f64::NAN, f64::INFINITY, -2.0, f64::NEG_INFINITY, 0.5];
+        let cases: [&[f64]; 5] = [&spread, &clustered, &zeros, &wide, &odd];
+        for v in cases {
+            let n = v.len();
+            for (lo, hi) in [
+                (0, n),
+                (0, 1),
+                (n / 3, 2 * n / 3),
+                (n - 1, n),
+                (2, 2),
+                (1, 10 * n),
+            ] {
+                check_ranks(v, lo, hi);
+            }
+        }
+        check_ranks(&[], 0, 5);
     }
 
     #[test]

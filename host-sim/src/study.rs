@@ -96,6 +96,16 @@ pub struct Key {
     pub seed: u64,
 }
 
+impl Key {
+    /// Planning steps the mission takes, summed over the team (its cost, roughly).
+    pub fn planning_steps(&self) -> usize {
+        match self.budget_type.as_str() {
+            "shared" => self.budget as usize,
+            _ => self.robots * self.budget as usize,
+        }
+    }
+}
+
 /// One row of runs.csv.
 #[derive(Debug, Clone)]
 pub struct Row {
@@ -422,11 +432,14 @@ pub fn study_cmd(a: &StudyArgs) -> CliResult {
     };
     let journal_path = a.out.join("journal.csv");
     let done = read_journal(&journal_path);
-    let todo: Vec<Key> = mine
+    let mut todo: Vec<Key> = mine
         .iter()
         .filter(|k| !done.contains_key(k))
         .cloned()
         .collect();
+    // Longest first, so that no worker is left with a long mission at the end (the
+    // results do not depend on the order).
+    todo.sort_by_key(|k| std::cmp::Reverse(k.planning_steps()));
     eprintln!(
         "qipp study: {} rows, {} missions ({} in this shard), {} already done, {} to run",
         rows.len(),
@@ -437,6 +450,7 @@ pub fn study_cmd(a: &StudyArgs) -> CliResult {
     );
     run_missions(&todo, &fields, &a.planner, &journal_path, a.jobs)?;
     let done = read_journal(&journal_path);
+    let mine: HashSet<&Key> = mine.iter().collect();
     let my_rows: Vec<(String, Key)> = rows.into_iter().filter(|(_, k)| mine.contains(k)).collect();
     finish(
         &a.out,
@@ -490,63 +504,71 @@ fn run_missions(
         .build()
         .map_err(|e| CliError(format!("thread pool: {e}")))?;
     let failure: Mutex<Option<String>> = Mutex::new(None);
-    pool.install(|| {
-        use rayon::prelude::*;
-        todo.par_iter().for_each(|key| {
-            if failure.lock().map(|f| f.is_some()).unwrap_or(true) {
-                return;
-            }
-            let res = (|| -> CliResult<Row> {
-                let field = fields
-                    .get(&key.dataset)
-                    .ok_or_else(|| CliError(format!("no dataset {}", key.dataset)))?;
-                let cfg = mission_config(key, planner)?;
-                let r =
-                    run_mission(field, &ws, &cfg).map_err(|e| CliError(format!("{key:?}: {e}")))?;
-                let mut ms: Vec<f64> = r
-                    .robots
-                    .iter()
-                    .flat_map(|l| l.plan_ms.iter().copied())
-                    .collect();
-                ms.sort_by(f64::total_cmp);
-                let med = if ms.is_empty() { 0.0 } else { ms[ms.len() / 2] };
-                Ok(Row {
-                    experiment: String::new(),
-                    key: key.clone(),
-                    rmse: r.rmse,
-                    measurements: r.measurements,
-                    plan_ms_median: med,
-                })
-            })();
-            match res {
-                Ok(row) => {
-                    let line = format!(
-                        "{}\n",
-                        Row {
-                            experiment: "mission".into(),
-                            ..row
-                        }
-                        .to_csv()
-                    );
-                    if let Ok(mut f) = file.lock() {
-                        let ok = f.write_all(line.as_bytes()).and_then(|_| f.sync_data());
-                        if let Err(e) = ok {
-                            if let Ok(mut fl) = failure.lock() {
-                                *fl = Some(format!("{}: cannot append: {e}", journal.display()));
+    // Workers take the next mission in `todo` order (a shared counter rather than rayon's
+    // splitting, so that the longest-first order holds).
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let workers = pool.current_num_threads();
+    pool.scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|_| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(key) = todo.get(i) else { break };
+                if failure.lock().map(|f| f.is_some()).unwrap_or(true) {
+                    break;
+                }
+                let res = (|| -> CliResult<Row> {
+                    let field = fields
+                        .get(&key.dataset)
+                        .ok_or_else(|| CliError(format!("no dataset {}", key.dataset)))?;
+                    let cfg = mission_config(key, planner)?;
+                    let r = run_mission(field, &ws, &cfg)
+                        .map_err(|e| CliError(format!("{key:?}: {e}")))?;
+                    let mut ms: Vec<f64> = r
+                        .robots
+                        .iter()
+                        .flat_map(|l| l.plan_ms.iter().copied())
+                        .collect();
+                    ms.sort_by(f64::total_cmp);
+                    let med = if ms.is_empty() { 0.0 } else { ms[ms.len() / 2] };
+                    Ok(Row {
+                        experiment: String::new(),
+                        key: key.clone(),
+                        rmse: r.rmse,
+                        measurements: r.measurements,
+                        plan_ms_median: med,
+                    })
+                })();
+                match res {
+                    Ok(row) => {
+                        let line = format!(
+                            "{}\n",
+                            Row {
+                                experiment: "mission".into(),
+                                ..row
+                            }
+                            .to_csv()
+                        );
+                        if let Ok(mut f) = file.lock() {
+                            let ok = f.write_all(line.as_bytes()).and_then(|_| f.sync_data());
+                            if let Err(e) = ok {
+                                if let Ok(mut fl) = failure.lock() {
+                                    *fl =
+                                        Some(format!("{}: cannot append: {e}", journal.display()));
+                                }
                             }
                         }
+                        if let Some(b) = &bar {
+                            b.inc(1);
+                        }
                     }
-                    if let Some(b) = &bar {
-                        b.inc(1);
+                    Err(e) => {
+                        if let Ok(mut fl) = failure.lock() {
+                            fl.get_or_insert(e.0);
+                        }
                     }
                 }
-                Err(e) => {
-                    if let Ok(mut fl) = failure.lock() {
-                        fl.get_or_insert(e.0);
-                    }
-                }
-            }
-        });
+            });
+        }
     });
     if let Some(b) = &bar {
         b.finish_and_clear();

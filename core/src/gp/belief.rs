@@ -318,9 +318,27 @@ impl SparseGp {
             for (ta, wrow) in t.iter_mut().zip(weights.chunks_exact(dy)) {
                 *ta = wrow.iter().zip(fy).map(|(w, f)| w * f).sum();
             }
-            out_row.iter_mut().for_each(|o| *o = base);
+            // Blocks of BLOCK outputs held in registers across the feature loop; each
+            // output still sums base + t_0 f_0 + t_1 f_1 + ... in that order.
+            const BLOCK: usize = 8;
+            let mut blocks = out_row.chunks_exact_mut(BLOCK);
+            let mut i0 = 0;
+            for block in &mut blocks {
+                let mut acc = [base; BLOCK];
+                for (ta, col) in t[..dx].iter().zip(&tx.t) {
+                    if let Some(f) = col.get(i0..i0 + BLOCK) {
+                        for (a, f) in acc.iter_mut().zip(f) {
+                            *a += ta * f;
+                        }
+                    }
+                }
+                block.copy_from_slice(&acc);
+                i0 += BLOCK;
+            }
+            let rest = blocks.into_remainder();
+            rest.iter_mut().for_each(|o| *o = base);
             for (ta, col) in t[..dx].iter().zip(&tx.t) {
-                for (o, f) in out_row.iter_mut().zip(&col[..nx]) {
+                for (o, f) in rest.iter_mut().zip(col.get(i0..).unwrap_or(&[])) {
                     *o += ta * f;
                 }
             }
