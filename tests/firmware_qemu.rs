@@ -7,9 +7,9 @@
 //!
 //! Skipped, with a message, when `qemu-system-arm`, `defmt-print` or the
 //! `thumbv7em-none-eabihf` target is missing, unless `QIPP_REQUIRE_FIRMWARE=1`, when
-//! that is a failure. `QIPP_ENFORCE_FIRMWARE_TARGETS=1` also fails the test when the
-//! memory or timing targets (256 KiB RAM, 256 KiB flash, 100 M instructions a step)
-//! are missed; otherwise they are reported.
+//! that is a failure. The flash (256 KiB) and instruction (100 M a planning step)
+//! targets fail the test when missed; the RAM target (256 KiB, missed) is reported, and
+//! fails it too under `QIPP_ENFORCE_FIRMWARE_TARGETS=1`.
 
 use qipp_sim::fixture;
 use std::io::Write as _;
@@ -234,19 +234,32 @@ fn firmware_mission_under_qemu_equals_host_sim() {
     // The profile, against the targets.
     const KIB: u64 = 1024;
     let ram = fw.static_ram + fw.stack_peak;
+    // Flash and instructions are within their targets and must stay so (an all-zero
+    // `Drone::EMPTY` keeps the drone's static out of flash); RAM is over (the drone's
+    // default capacities are for the host's larger problems) and only reported unless
+    // QIPP_ENFORCE_FIRMWARE_TARGETS=1.
+    let enforce_all = std::env::var("QIPP_ENFORCE_FIRMWARE_TARGETS").is_ok_and(|v| v == "1");
     let checks = [
-        ("RAM (static + peak stack)", ram, 256 * KIB, "bytes"),
+        (
+            "RAM (static + peak stack)",
+            ram,
+            256 * KIB,
+            "bytes",
+            enforce_all,
+        ),
         (
             "flash (text + rodata + data image)",
             fw.flash,
             256 * KIB,
             "bytes",
+            true,
         ),
         (
             "instructions per planning step (max)",
             fw.max,
             100_000_000,
             "instructions",
+            true,
         ),
     ];
     say(&format!(
@@ -256,19 +269,17 @@ fn firmware_mission_under_qemu_equals_host_sim() {
         fw.max
     ));
     let mut missed = vec![];
-    for (what, value, target, unit) in checks {
+    for (what, value, target, unit, enforced) in checks {
         let verdict = if value <= target { "within" } else { "OVER" };
         say(&format!(
             "firmware_qemu: {what}: {value} {unit}, target {target}: {verdict} ({:.0}%)",
             100.0 * value as f64 / target as f64
         ));
-        if value > target {
+        if value > target && enforced {
             missed.push(what);
         }
     }
-    if std::env::var("QIPP_ENFORCE_FIRMWARE_TARGETS").is_ok_and(|v| v == "1") {
-        assert!(missed.is_empty(), "targets missed: {missed:?}");
-    }
+    assert!(missed.is_empty(), "targets missed: {missed:?}");
 }
 
 #[test]

@@ -199,24 +199,26 @@ pub struct Drone {
 }
 
 impl Drone {
-    /// An unset drone.
+    /// An unset drone. Every byte of it is zero (placeholders are zeros, never defaults),
+    /// so a `static` initialised with it goes to `.bss`: no flash image of its ~450 KB.
+    /// Keep it so; the firmware's memory test checks the flash size.
     pub const EMPTY: Self = Self {
         settings: DroneSettings {
             id: 0,
             gp: GpSettings {
-                lengthscale_m: 12.0,
-                signal_var: 1.0,
-                noise_sd: 0.05,
+                lengthscale_m: 0.0,
+                signal_var: 0.0,
+                noise_sd: 0.0,
                 prior_mean: 0.0,
                 features_x: 0,
                 features_y: 0,
             },
             objective: ObjectiveSettings {
                 variance_weight: 0.0,
-                stride: 5,
+                stride: 0,
             },
-            planner: PomcpowSettings::DEFAULT,
-            discount: 0.8,
+            planner: PomcpowSettings::ZERO,
+            discount: 0.0,
             imagine: Imagine::Sample,
             budget: 0,
             quantiles: QuantileSet::EMPTY,
@@ -226,15 +228,15 @@ impl Drone {
         },
         ws: Workspace {
             raster: crate::geometry::Raster {
-                width_m: 1.0,
-                height_m: 1.0,
-                nx: 1,
-                ny: 1,
+                width_m: 0.0,
+                height_m: 0.0,
+                nx: 0,
+                ny: 0,
             },
-            cols: 1,
-            rows: 1,
-            cam_x: 1,
-            cam_y: 1,
+            cols: 0,
+            rows: 0,
+            cam_x: 0,
+            cam_y: 0,
         },
         mask: Mask::EMPTY,
         gp: SparseGp::EMPTY,
@@ -245,7 +247,7 @@ impl Drone {
         budget_left: 0,
         seq: 0,
         step: 0,
-        base_stale: true,
+        base_stale: false,
         rng: None,
         images: 0,
         rx: Receiver::new(None, Policy::RequireSigned, 0),

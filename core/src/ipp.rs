@@ -176,29 +176,30 @@ impl From<ObjectiveError> for IppError {
 }
 
 impl IppProblem {
-    /// An unset problem.
+    /// An unset problem, all zero bytes (see [`crate::drone::Drone::EMPTY`]);
+    /// [`IppProblem::configure`] and [`IppProblem::prepare`] set every field before use.
     pub const EMPTY: Self = Self {
         ws: Workspace {
             raster: crate::geometry::Raster {
-                width_m: 1.0,
-                height_m: 1.0,
-                nx: 1,
-                ny: 1,
+                width_m: 0.0,
+                height_m: 0.0,
+                nx: 0,
+                ny: 0,
             },
-            cols: 1,
-            rows: 1,
-            cam_x: 1,
-            cam_y: 1,
+            cols: 0,
+            rows: 0,
+            cam_x: 0,
+            cam_y: 0,
         },
-        allowed: CellSet::ALL,
+        allowed: CellSet::NONE,
         imagine: Imagine::Sample,
         variance_weight: 0.0,
-        discount: 0.8,
-        noise_var: 0.0025,
+        discount: 0.0,
+        noise_var: 0.0,
         cell_fx: AxisTable::EMPTY,
         cell_fy: AxisTable::EMPTY,
         root: Cell::new(0, 0),
-        slot_of: [NO_SLOT; CACHE_SIDE * CACHE_SIDE],
+        slot_of: [0; CACHE_SIDE * CACHE_SIDE],
         cache: [CellEntry::EMPTY; MAX_PLAN_CELLS],
         cached: 0,
         scratch_u: [[0.0; MAX_FEATURES]; MAX_DEPTH + 1],

@@ -115,9 +115,9 @@ impl SparseGp {
     /// An unset belief (no features); call [`SparseGp::reset`] before use.
     pub const EMPTY: Self = Self {
         settings: GpSettings {
-            lengthscale_m: 12.0,
-            signal_var: 1.0,
-            noise_sd: 0.05,
+            lengthscale_m: 0.0,
+            signal_var: 0.0,
+            noise_sd: 0.0,
             prior_mean: 0.0,
             features_x: 0,
             features_y: 0,

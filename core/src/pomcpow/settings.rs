@@ -82,6 +82,21 @@ impl PomcpowSettings {
         }
         Ok(())
     }
+
+    /// All zero: the placeholder in [`crate::drone::Drone::EMPTY`] (zero bytes keep a
+    /// `static` drone out of flash). Not a usable setting: `tree_queries` is 0.
+    pub const ZERO: Self = Self {
+        tree_queries: 0,
+        max_depth: 0,
+        ucb_c: 0.0,
+        normalise_ucb: false,
+        k_action: 0.0,
+        alpha_action: 0.0,
+        k_observation: 0.0,
+        alpha_observation: 0.0,
+        final_criterion: FinalCriterion::MaxQ,
+        check_repeat_obs: false,
+    };
 }
 
 impl Default for PomcpowSettings {

@@ -47,6 +47,13 @@ pub(crate) struct ActionNode<A> {
 }
 
 impl<A> ActionNode<A> {
+    /// An arena slot not yet taken: all zero bytes, so that a `static` tree goes to
+    /// `.bss`. Never read: taking a slot writes [`Self::EMPTY`] (links `NIL`) first.
+    const UNUSED: Self = Self {
+        first_obs: 0,
+        next: 0,
+        ..Self::EMPTY
+    };
     const EMPTY: Self = Self {
         q: 0.0,
         n: 0,
@@ -84,6 +91,13 @@ pub(crate) struct ObsNode<O> {
 }
 
 impl<O> ObsNode<O> {
+    /// A slot not yet taken (see [`ActionNode::UNUSED`]).
+    const UNUSED: Self = Self {
+        first_action: 0,
+        next: 0,
+        first_particle: 0,
+        ..Self::EMPTY
+    };
     const EMPTY: Self = Self {
         weight_sum: 0.0,
         n: 0,
@@ -121,6 +135,12 @@ pub(crate) struct Particle<S> {
 }
 
 impl<S> Particle<S> {
+    /// A slot not yet taken (see [`ActionNode::UNUSED`]).
+    const UNUSED: Self = Self {
+        next: 0,
+        jump: 0,
+        ..Self::EMPTY
+    };
     const EMPTY: Self = Self {
         reward: 0.0,
         cum: 0.0,
@@ -177,12 +197,12 @@ where
     pub const BYTES: usize = core::mem::size_of::<Self>();
 
     /// An empty tree (no root yet; a search creates it). `const`, so it can initialise
-    /// a `static`.
+    /// a `static`; its bytes are all zero, so that static costs no flash.
     pub const fn new() -> Self {
         Self {
-            actions: [ActionNode::EMPTY; NA],
-            obs: [ObsNode::EMPTY; NO],
-            particles: [Particle::EMPTY; NP],
+            actions: [ActionNode::UNUSED; NA],
+            obs: [ObsNode::UNUSED; NO],
+            particles: [Particle::UNUSED; NP],
             actions_used: 0,
             obs_used: 0,
             particles_used: 0,
