@@ -9,7 +9,8 @@
 //!   core_vs_reference -- --ignored --nocapture`): 20 seeds per field on the four Baltic
 //!   days, quartiles and extrema, budget 15, one drone, the paper's planner settings;
 //!   prints the figures and asserts that the bounded core is not significantly worse
-//!   (one-sided Wilcoxon p > 0.05) on every field and quantile set. `QIPP_COMPARE_SEEDS`
+//!   (one-sided Wilcoxon p > 0.05) over all pairs and, Holm-adjusted, on every field
+//!   and quantile set ([`verdict`]). `QIPP_COMPARE_SEEDS`
 //!   and `QIPP_COMPARE_JOBS` override the seed count and the threads,
 //!   `QIPP_COMPARE_FIRST_SEED`, `QIPP_COMPARE_DAYS` (`14,16`) and
 //!   `QIPP_COMPARE_QUANTILES` (`quartiles` | `extrema`) narrow it, and
@@ -25,7 +26,9 @@ use qipp_core::pomcpow::{Pomcpow, PomcpowSettings};
 use qipp_core::quantile::QuantileSet;
 use qipp_sim::dataset::{load, LoadOptions};
 use qipp_sim::mission::{camera_image, stream, Comm};
-use qipp_sim::reference::compare::{markdown, run_pairs, summarise, CompareSpec, BALTIC_FIELDS};
+use qipp_sim::reference::compare::{
+    markdown, run_pairs, summarise, verdict, verdict_markdown, CompareSpec, BALTIC_FIELDS,
+};
 use qipp_sim::reference::pomcpow::RefPomcpow;
 use std::path::PathBuf;
 
@@ -217,7 +220,7 @@ fn full_comparison() {
         runs.len(),
         t0.elapsed().as_secs_f64()
     );
-    for g in &groups {
-        assert!(g.bounded_not_worse(), "bounded significantly worse: {g:?}");
-    }
+    let v = verdict(&runs, &groups);
+    println!("{}", verdict_markdown(&v, &groups));
+    assert!(v.bounded_not_worse, "bounded significantly worse: {v:?}");
 }

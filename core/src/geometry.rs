@@ -158,6 +158,21 @@ pub struct Workspace {
 }
 
 impl Workspace {
+    /// An all-zero placeholder (no cells, no pixels) for const-initialised storage that
+    /// is set before use; zero bytes keep a `static` out of flash.
+    pub const ZERO: Self = Self {
+        raster: Raster {
+            width_m: 0.0,
+            height_m: 0.0,
+            nx: 0,
+            ny: 0,
+        },
+        cols: 0,
+        rows: 0,
+        cam_x: 0,
+        cam_y: 0,
+    };
+
     /// A `width x height` metre workspace with a `cols x rows` grid and a `cam_x x cam_y`
     /// camera; the raster is `cols cam_x x rows cam_y` pixels.
     pub fn new(

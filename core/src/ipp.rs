@@ -179,18 +179,7 @@ impl IppProblem {
     /// An unset problem, all zero bytes (see [`crate::drone::Drone::EMPTY`]);
     /// [`IppProblem::configure`] and [`IppProblem::prepare`] set every field before use.
     pub const EMPTY: Self = Self {
-        ws: Workspace {
-            raster: crate::geometry::Raster {
-                width_m: 0.0,
-                height_m: 0.0,
-                nx: 0,
-                ny: 0,
-            },
-            cols: 0,
-            rows: 0,
-            cam_x: 0,
-            cam_y: 0,
-        },
+        ws: Workspace::ZERO,
         allowed: CellSet::NONE,
         imagine: Imagine::Sample,
         variance_weight: 0.0,

@@ -241,6 +241,23 @@ pub fn lower_error_test(a: &[f64], b: &[f64]) -> Result<Wilcoxon, StatsError> {
     wilcoxon_signed_rank(a, b, Alternative::Greater)
 }
 
+/// Holm's step-down adjustment of `p` for a family of `p.len()` tests (Holm 1979;
+/// `statsmodels.stats.multitest.multipletests(p, method="holm")[1]`): the `i`-th
+/// smallest p-value is multiplied by `m - i + 1`, then made non-decreasing in that order
+/// and capped at 1. Returned in the input order. NaN sorts last and stays NaN.
+pub fn holm_adjust(p: &[f64]) -> Vec<f64> {
+    let m = p.len();
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&a, &b| p[a].total_cmp(&p[b]));
+    let mut adjusted = vec![f64::NAN; m];
+    let mut running = 0.0f64;
+    for (rank, &i) in order.iter().enumerate() {
+        running = running.max(((m - rank) as f64 * p[i]).min(1.0));
+        adjusted[i] = if p[i].is_nan() { f64::NAN } else { running };
+    }
+    adjusted
+}
+
 /// p-value from the null distribution of `2 R+` under uniform random signs, found by
 /// counting the subsets of `doubled_ranks` with each sum. Only called with at most 50
 /// ranks, so every count is below `2^50` and the division by `2^n` is exact in f64.

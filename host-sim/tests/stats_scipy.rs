@@ -114,3 +114,27 @@ fn box_stats_match_numpy_and_matplotlib() {
         assert_eq!(median(&x), Some(s.median));
     }
 }
+
+/// Holm's adjustment against statsmodels (`tests/vectors/make_holm.py`): the same
+/// floating-point products and maxima, so equal to the last bit or within 1e-15.
+#[test]
+fn holm_adjust_matches_statsmodels() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/vectors/holm.json");
+    let text = std::fs::read_to_string(path).expect("run tests/vectors/make_holm.py");
+    let v: Value = serde_json::from_str(&text).unwrap();
+    let cases = v["cases"].as_array().unwrap();
+    assert!(cases.len() >= 10);
+    for c in cases {
+        let p = fs(&c["p"]);
+        let want = fs(&c["adjusted"]);
+        let got = qipp_sim::stats::holm_adjust(&p);
+        assert_eq!(got.len(), want.len());
+        for (g, w) in got.iter().zip(&want) {
+            assert!(
+                (g - w).abs() <= 1e-15,
+                "{p:?}: got {got:?}, statsmodels {want:?}"
+            );
+        }
+    }
+    assert!(qipp_sim::stats::holm_adjust(&[]).is_empty());
+}

@@ -9,8 +9,9 @@
 //! agree (identical first moves, moves agreed before the paths part, shared cells as
 //! the Jaccard index of the visited cell sets, identical paths), how far the pooled
 //! estimates and the drones' own GP-mean estimates differ, and the mean wall time of a
-//! planning step of each. The acceptance rule of the issue is `p_bounded_worse > 0.05`
-//! on every group.
+//! planning step of each. The acceptance rule ([`verdict`]): p > 0.05 for "bounded is
+//! worse" over all pairs, and in every group after Holm's adjustment for the number of
+//! groups.
 //!
 //! # Baselines
 //! The planner is randomised (imagined images are draws), and the two models consume
@@ -174,11 +175,68 @@ pub struct GroupReport {
     pub plan_ms_reference: f64,
 }
 
-impl GroupReport {
-    /// The issue's acceptance rule: the bounded core is not significantly worse.
-    pub fn bounded_not_worse(&self) -> bool {
-        self.p_bounded_worse.is_none_or(|p| p > 0.05)
+/// The issue's acceptance rule over the whole comparison: the bounded core is not
+/// significantly worse than the reference (one-sided Wilcoxon signed-rank, p > 0.05 for
+/// "bounded is worse") over all pairs, nor in any field and quantile set once the
+/// per-group p-values are Holm-adjusted for the number of groups (eight tests at 0.05
+/// would flag at least one group a third of the time when nothing differs).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Verdict {
+    /// Pairs over all groups.
+    pub pairs: usize,
+    /// p for "bounded is worse" over all pairs (`None` when every pair ties).
+    pub p_pooled: Option<f64>,
+    /// Holm-adjusted p for "bounded is worse", one per group in [`summarise`]'s order
+    /// (1 for a group whose pairs all tie).
+    pub p_holm: Vec<f64>,
+    /// Both tests pass.
+    pub bounded_not_worse: bool,
+}
+
+/// The verdict over `runs` and their `groups` (from [`summarise`]).
+pub fn verdict(runs: &[PairRun], groups: &[GroupReport]) -> Verdict {
+    let b: Vec<f64> = runs.iter().map(|r| r.bounded.rmse).collect();
+    let r: Vec<f64> = runs.iter().map(|r| r.reference.rmse).collect();
+    let p_pooled = lower_error_test(&b, &r).ok().map(|w| w.p_value);
+    let raw: Vec<f64> = groups
+        .iter()
+        .map(|g| g.p_bounded_worse.unwrap_or(1.0))
+        .collect();
+    let p_holm = crate::stats::holm_adjust(&raw);
+    let bounded_not_worse = p_pooled.is_none_or(|p| p > 0.05) && p_holm.iter().all(|&p| p > 0.05);
+    Verdict {
+        pairs: runs.len(),
+        p_pooled,
+        p_holm,
+        bounded_not_worse,
     }
+}
+
+/// The verdict as Markdown lines.
+pub fn verdict_markdown(v: &Verdict, groups: &[GroupReport]) -> String {
+    let p = |v: Option<f64>| v.map_or("ties".to_string(), |p| format!("{p:.3}"));
+    let mut s = format!(
+        "\nBounded worse than the reference? All {} pairs: p = {}. Per group, Holm-adjusted \
+         over {} groups:",
+        v.pairs,
+        p(v.p_pooled),
+        groups.len()
+    );
+    for (g, adj) in groups.iter().zip(&v.p_holm) {
+        s.push_str(&format!(
+            " {} {} {} -> {:.3};",
+            g.field,
+            g.quantiles,
+            p(g.p_bounded_worse),
+            adj
+        ));
+    }
+    s.push_str(if v.bounded_not_worse {
+        " not significantly worse.\n"
+    } else {
+        " SIGNIFICANTLY WORSE.\n"
+    });
+    s
 }
 
 /// The mission config of one pair.
@@ -533,10 +591,12 @@ pub fn compare_cmd(a: &CompareArgs) -> crate::cli::CliResult {
     })
     .map_err(CliError)?;
     let groups = summarise(&runs);
+    let v = verdict(&runs, &groups);
     print!("{}", markdown(&groups));
+    print!("{}", verdict_markdown(&v, &groups));
     println!("total {:.0} s", t0.elapsed().as_secs_f64());
     if let Some(out) = &a.out {
-        let json = serde_json::json!({ "groups": groups, "runs": runs });
+        let json = serde_json::json!({ "groups": groups, "verdict": v, "runs": runs });
         let text = serde_json::to_string_pretty(&json).map_err(|e| CliError(e.to_string()))?;
         crate::output::write_atomic(out, text.as_bytes())?;
     }
