@@ -100,7 +100,8 @@ pub fn objective_value(se_before: &[f64], se_after: &[f64], variance_sum: f64, c
 
 /// The strided raster of GP means on which standard errors are taken, with its sorted
 /// base order and Maritz-Jarrett weights. `P` points, `S` columns/rows, `W` weights per
-/// quantile. [`Objective`] is the planner's instance (about 60 KB).
+/// quantile. [`Objective`] is the planner's instance (82,480 bytes on 64-bit targets;
+/// see `core/README.md`).
 #[derive(Clone)]
 pub struct ObjectiveRaster<const P: usize, const S: usize, const W: usize> {
     tx: AxisTable<S>,

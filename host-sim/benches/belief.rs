@@ -18,7 +18,7 @@
 //! * `objective`: the objective of one imagined image (update + d + variance term).
 //!   Sparse: the planner's own generative step, `IppView::step` from the root state to a
 //!   neighbouring cell (rank-1 footprint-mean update, grid evaluation of the mean change
-//!   on the 625-point objective raster, insertion sort, Maritz-Jarrett standard errors,
+//!   on the 625-point objective raster, partial sort, Maritz-Jarrett standard errors,
 //!   variance term), with the cell cache warm as it is for all but the first visit of a
 //!   cell in a search. `objective_depth3/sparse/N` is the same from a state three
 //!   imagined images deep. Exact, written plainly: the latent variance and predictive

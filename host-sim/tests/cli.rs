@@ -163,11 +163,20 @@ fn bad_input_is_one_line_and_never_a_panic() {
         std::fs::write(&p, b).unwrap();
         p.to_string_lossy().into_owned()
     };
+    // An IFD whose sizes overflow inside the tiff crate (found by mutating a fixture).
+    let overflow_tif = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/overflow-ifd.tif"
+    );
     let unwritable = "/nonexistent-dir/out.json";
     let out = d.join("m.csv");
     let out = out.to_str().unwrap();
     let cases: Vec<(Vec<&str>, &str)> = vec![
         (vec!["run", "--robots", "0"], "--robots 0"),
+        (
+            vec!["run", "--dataset", overflow_tif, "--band", "1"],
+            "overflow-ifd.tif: TIFF",
+        ),
         (vec!["run", "--robots", "99"], "--robots 99"),
         (vec!["run", "--budget", "0"], "--budget 0"),
         (vec!["run", "--spread", "1.5"], "--spread 1.5"),
