@@ -243,7 +243,14 @@ pub fn run_mission(
     } else {
         (vec![CellSet::ALL; n], None)
     };
-    let mut channel = stream(cfg.seed, 3);
+    let mut flight = Flight {
+        field,
+        ws,
+        cfg,
+        channel: stream(cfg.seed, 3),
+        measured: Vec::new(),
+        stats: (0, 0, 0),
+    };
     let mut walk = stream(cfg.seed, 4);
     let mut drones: Vec<Box<Drone>> = Vec::with_capacity(n);
     for k in 0..n {
@@ -271,8 +278,6 @@ pub fn run_mission(
             own_estimate: vec![],
         })
         .collect();
-    let mut measured: Vec<f64> = Vec::new();
-    let mut stats = (0usize, 0usize, 0usize);
     let mut sweep: Vec<(i8, i8)> = vec![(1, 1); n];
     let mut round: u16 = 0;
     let mut alive = vec![true; n];
@@ -290,17 +295,7 @@ pub fn run_mission(
                 logs: &mut logs,
                 alive: &alive,
             };
-            image_and_broadcast(
-                field,
-                ws,
-                cfg,
-                &mut team,
-                round,
-                k,
-                &mut channel,
-                &mut measured,
-                &mut stats,
-            )?;
+            flight.image_and_broadcast(&mut team, round, k)?;
         }
     }
     loop {
@@ -342,17 +337,7 @@ pub fn run_mission(
                 logs: &mut logs,
                 alive: &alive,
             };
-            image_and_broadcast(
-                field,
-                ws,
-                cfg,
-                &mut team,
-                round,
-                k,
-                &mut channel,
-                &mut measured,
-                &mut stats,
-            )?;
+            flight.image_and_broadcast(&mut team, round, k)?;
         }
         if !moved {
             break;
@@ -365,6 +350,11 @@ pub fn run_mission(
             .map_err(|e| MissionError::Drone(d.id(), e))?;
         log.own_estimate = est[..q].to_vec();
     }
+    let Flight {
+        mut measured,
+        stats,
+        ..
+    } = flight;
     let true_values = true_quantiles(field, &cfg.drone.quantiles);
     measured.sort_by(f64::total_cmp);
     let estimated_values: Vec<f64> = cfg
@@ -401,73 +391,91 @@ struct Team<'a> {
     alive: &'a [bool],
 }
 
-/// Drone `k` images its cell, absorbs it, and the channel carries the frame to others.
-// The receivers are indexed: the sender `k` is borrowed from the same slice.
-#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
-fn image_and_broadcast(
-    field: &Field,
-    ws: &Workspace,
-    cfg: &MissionConfig,
-    team: &mut Team<'_>,
-    round: u16,
-    k: usize,
-    channel: &mut Xoshiro256PlusPlus,
-    measured: &mut Vec<f64>,
-    stats: &mut (usize, usize, usize),
-) -> Result<(), MissionError> {
-    let drones = &mut *team.drones;
-    let cell = drones[k].cell();
-    let pixels = camera_image(
-        field,
-        ws,
-        cell,
-        cfg.noise_sd,
-        cfg.seed,
-        k as u8,
-        drones[k].step(),
-    );
-    let frame = drones[k]
-        .observe(&pixels)
-        .map_err(|e| MissionError::Drone(k as u8, e))?;
-    measured.extend(frame.values().flatten());
-    stats.0 += 1;
-    let mut buf = [0u8; MAX_FRAME_LEN];
-    let len = drones[k]
-        .encode(&frame, &mut buf)
-        .map_err(|e| MissionError::Drone(k as u8, e))?;
-    let bytes = &buf[..len];
-    let blackout = cfg.blackout.is_some_and(|(a, b)| (a..=b).contains(&round));
-    let (sx, sy) = ws.cell_centre_m(cell);
-    for m in 0..drones.len() {
-        if m == k || !team.alive[m] {
-            continue;
-        }
-        let deliver = match cfg.comm {
-            Comm::None | Comm::Partitioned => false,
-            Comm::Full => true,
-            Comm::Stochastic { eta, r } => {
-                let (rx, ry) = ws.cell_centre_m(drones[m].cell());
-                let dist = ((sx - rx).powi(2) + (sy - ry).powi(2)).sqrt();
-                let p = 1.0 / (1.0 + (eta * (dist - r)).exp());
-                let u = (channel.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-                u < p
+/// What a mission shares across its rounds: the field, the settings, the channel's draws
+/// and what has been measured and sent so far.
+struct Flight<'a> {
+    field: &'a Field,
+    ws: &'a Workspace,
+    cfg: &'a MissionConfig,
+    channel: Xoshiro256PlusPlus,
+    measured: Vec<f64>,
+    /// Images taken, frames sent, frames delivered.
+    stats: (usize, usize, usize),
+}
+
+impl Flight<'_> {
+    /// Drone `k` images its cell, absorbs it, and the channel carries the frame to others.
+    // The receivers are indexed: the sender `k` is borrowed from the same slice.
+    #[allow(clippy::needless_range_loop)]
+    fn image_and_broadcast(
+        &mut self,
+        team: &mut Team<'_>,
+        round: u16,
+        k: usize,
+    ) -> Result<(), MissionError> {
+        let Self {
+            field,
+            ws,
+            cfg,
+            channel,
+            measured,
+            stats,
+        } = self;
+        let (field, ws, cfg) = (*field, *ws, *cfg);
+        let drones = &mut *team.drones;
+        let cell = drones[k].cell();
+        let pixels = camera_image(
+            field,
+            ws,
+            cell,
+            cfg.noise_sd,
+            cfg.seed,
+            k as u8,
+            drones[k].step(),
+        );
+        let frame = drones[k]
+            .observe(&pixels)
+            .map_err(|e| MissionError::Drone(k as u8, e))?;
+        measured.extend(frame.values().flatten());
+        stats.0 += 1;
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let len = drones[k]
+            .encode(&frame, &mut buf)
+            .map_err(|e| MissionError::Drone(k as u8, e))?;
+        let bytes = &buf[..len];
+        let blackout = cfg.blackout.is_some_and(|(a, b)| (a..=b).contains(&round));
+        let (sx, sy) = ws.cell_centre_m(cell);
+        for m in 0..drones.len() {
+            if m == k || !team.alive[m] {
+                continue;
             }
-        };
-        if matches!(cfg.comm, Comm::Full | Comm::Stochastic { .. }) {
-            stats.1 += 1;
+            let deliver = match cfg.comm {
+                Comm::None | Comm::Partitioned => false,
+                Comm::Full => true,
+                Comm::Stochastic { eta, r } => {
+                    let (rx, ry) = ws.cell_centre_m(drones[m].cell());
+                    let dist = ((sx - rx).powi(2) + (sy - ry).powi(2)).sqrt();
+                    let p = 1.0 / (1.0 + (eta * (dist - r)).exp());
+                    let u = (channel.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+                    u < p
+                }
+            };
+            if matches!(cfg.comm, Comm::Full | Comm::Stochastic { .. }) {
+                stats.1 += 1;
+            }
+            if deliver && !blackout {
+                // What a drone learns from another it learns by decoding and authenticating
+                // the frame's bytes.
+                drones[m]
+                    .receive_bytes(bytes)
+                    .map_err(|e| MissionError::Drone(m as u8, e))?;
+                let tag = u16::try_from(drones[m].images_own()).unwrap_or(u16::MAX);
+                team.logs[m].received.push((tag, bytes.to_vec()));
+                stats.2 += 1;
+            }
         }
-        if deliver && !blackout {
-            // What a drone learns from another it learns by decoding and authenticating
-            // the frame's bytes.
-            drones[m]
-                .receive_bytes(bytes)
-                .map_err(|e| MissionError::Drone(m as u8, e))?;
-            let tag = u16::try_from(drones[m].images_own()).unwrap_or(u16::MAX);
-            team.logs[m].received.push((tag, bytes.to_vec()));
-            stats.2 += 1;
-        }
+        Ok(())
     }
-    Ok(())
 }
 
 /// The image drone `drone` takes over `cell` at its mission step `step`: the field's
