@@ -391,6 +391,31 @@ struct Team<'a> {
     alive: &'a [bool],
 }
 
+/// Whether the channel carries a frame sent from `from` to a drone at `to`: never without
+/// communication, always with full communication, and stochastically with probability
+/// `1 / (1 + exp(eta (distance - r)))` at the cells' centre distance (metres), one draw
+/// from `channel` per attempt.
+pub fn channel_delivers(
+    comm: &Comm,
+    ws: &Workspace,
+    from: Cell,
+    to: Cell,
+    channel: &mut Xoshiro256PlusPlus,
+) -> bool {
+    match *comm {
+        Comm::None | Comm::Partitioned => false,
+        Comm::Full => true,
+        Comm::Stochastic { eta, r } => {
+            let (sx, sy) = ws.cell_centre_m(from);
+            let (rx, ry) = ws.cell_centre_m(to);
+            let dist = ((sx - rx).powi(2) + (sy - ry).powi(2)).sqrt();
+            let p = 1.0 / (1.0 + (eta * (dist - r)).exp());
+            let u = (channel.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+            u < p
+        }
+    }
+}
+
 /// What a mission shares across its rounds: the field, the settings, the channel's draws
 /// and what has been measured and sent so far.
 struct Flight<'a> {
@@ -444,22 +469,11 @@ impl Flight<'_> {
             .map_err(|e| MissionError::Drone(k as u8, e))?;
         let bytes = &buf[..len];
         let blackout = cfg.blackout.is_some_and(|(a, b)| (a..=b).contains(&round));
-        let (sx, sy) = ws.cell_centre_m(cell);
         for m in 0..drones.len() {
             if m == k || !team.alive[m] {
                 continue;
             }
-            let deliver = match cfg.comm {
-                Comm::None | Comm::Partitioned => false,
-                Comm::Full => true,
-                Comm::Stochastic { eta, r } => {
-                    let (rx, ry) = ws.cell_centre_m(drones[m].cell());
-                    let dist = ((sx - rx).powi(2) + (sy - ry).powi(2)).sqrt();
-                    let p = 1.0 / (1.0 + (eta * (dist - r)).exp());
-                    let u = (channel.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-                    u < p
-                }
-            };
+            let deliver = channel_delivers(&cfg.comm, ws, cell, drones[m].cell(), channel);
             if matches!(cfg.comm, Comm::Full | Comm::Stochastic { .. }) {
                 stats.1 += 1;
             }

@@ -28,8 +28,8 @@ use super::ipp::{RefIppProblem, RefState};
 use super::pomcpow::RefPomcpow;
 use crate::dataset::Field;
 use crate::mission::{
-    camera_image, stream, true_quantiles, Comm, MissionConfig, MissionError, MissionResult,
-    Planner, RobotLog,
+    camera_image, channel_delivers, stream, true_quantiles, Comm, MissionConfig, MissionError,
+    MissionResult, Planner, RobotLog,
 };
 use crate::team::{budgets, partitions, start_cells};
 use qipp_core::drone::{Drone, DroneError, DroneSettings};
@@ -556,22 +556,11 @@ fn image_and_broadcast<A: Agent>(
     out.measured.extend(frame.values().flatten());
     out.images += 1;
     let blackout = cfg.blackout.is_some_and(|(a, b)| (a..=b).contains(&round));
-    let (sx, sy) = ws.cell_centre_m(cell);
     for m in 0..drones.len() {
         if m == k || !alive[m] {
             continue;
         }
-        let deliver = match cfg.comm {
-            Comm::None | Comm::Partitioned => false,
-            Comm::Full => true,
-            Comm::Stochastic { eta, r } => {
-                let (rx, ry) = ws.cell_centre_m(drones[m].cell());
-                let dist = ((sx - rx).powi(2) + (sy - ry).powi(2)).sqrt();
-                let p = 1.0 / (1.0 + (eta * (dist - r)).exp());
-                let u = (channel.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-                u < p
-            }
-        };
+        let deliver = channel_delivers(&cfg.comm, ws, cell, drones[m].cell(), channel);
         if matches!(cfg.comm, Comm::Full | Comm::Stochastic { .. }) {
             out.sent += 1;
         }
