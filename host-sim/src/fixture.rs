@@ -15,7 +15,7 @@
 //! The quantisation step (1.5e-5 of the normalised range) is far below the camera noise
 //! (sd 0.05) and the frame quantisation (6.1e-5).
 //!
-//! Files written by [`write`] (about 32 KiB in all, commit-ready):
+//! Files written by [`write()`] (about 32 KiB in all, commit-ready):
 //! * `field.bin`: `nx * ny` little-endian `u16` codes, row-major (`j * nx + i`);
 //! * `frames.bin`: drone 0's received frames, records `[tag u16][len u16][bytes]`
 //!   (little-endian; `tag` = own images drone 0 had taken when it arrived);

@@ -205,12 +205,26 @@ pub fn true_quantiles(field: &Field, q: &QuantileSet) -> Vec<f64> {
         .collect()
 }
 
-/// Runs one mission.
-pub fn run_mission(
+/// A team's start cells, per-drone budgets, allowed cells and (partitioned) regions.
+pub struct TeamLayout {
+    /// Start cell of each drone.
+    pub starts: Vec<Cell>,
+    /// Steps of each drone.
+    pub budget: Vec<u16>,
+    /// The cells each drone may enter.
+    pub allowed: Vec<CellSet>,
+    /// The owner of each cell when partitioned.
+    pub regions: Option<Vec<u8>>,
+}
+
+/// Checks a mission's settings against the field and lays out its team: starts by
+/// Lloyd's algorithm (spread 1 when partitioned) from stream 1 of the seed, budgets,
+/// and Voronoi regions when partitioned. Shared by every team loop.
+pub fn team_layout(
     field: &Field,
     ws: &Workspace,
     cfg: &MissionConfig,
-) -> Result<MissionResult, MissionError> {
+) -> Result<TeamLayout, MissionError> {
     let n = cfg.robots;
     if n == 0 || n > qipp_core::config::MAX_DRONES {
         return Err(MissionError::Config(format!(
@@ -229,7 +243,6 @@ pub fn run_mission(
             "field and workspace rasters differ".into(),
         ));
     }
-    let mask = field.mask();
     let spread = if cfg.comm == Comm::Partitioned {
         1.0
     } else {
@@ -243,6 +256,28 @@ pub fn run_mission(
     } else {
         (vec![CellSet::ALL; n], None)
     };
+    Ok(TeamLayout {
+        starts,
+        budget,
+        allowed,
+        regions,
+    })
+}
+
+/// Runs one mission.
+pub fn run_mission(
+    field: &Field,
+    ws: &Workspace,
+    cfg: &MissionConfig,
+) -> Result<MissionResult, MissionError> {
+    let TeamLayout {
+        starts,
+        budget,
+        allowed,
+        regions,
+    } = team_layout(field, ws, cfg)?;
+    let n = cfg.robots;
+    let mask = field.mask();
     let mut flight = Flight {
         field,
         ws,

@@ -2,13 +2,13 @@
 //! host-side reference agents, each holding an exact GP ([`ExactGp`]) and the unbounded
 //! planner ([`RefPomcpow`]) over the exact lake problem ([`RefIppProblem`]).
 //!
-//! Shared with `run_mission`, so that a mission differs only in the models: the start
-//! cells ([`start_cells`]), budgets and partitions, the RNG streams derived from the
-//! mission seed ([`stream`]: channel 3, each planner `100 + k`), the images
-//! ([`camera_image`]: same noise per drone and step), the channel model and its draws,
-//! dropouts and blackouts, the frames' quantisation (measured values are the frame's
-//! codes, as the core drone ingests them), the score ([`true_quantiles`], pooled
-//! measurements, RMSE).
+//! Shared with `run_mission`, so that a mission differs only in the models: the checks,
+//! start cells, budgets and partitions ([`team_layout`]), the RNG streams derived from
+//! the mission seed ([`stream`]: channel 3, each planner `100 + k`), the images
+//! ([`camera_image`]: same noise per drone and step), the channel model and its draws
+//! ([`channel_delivers`]), dropouts and blackouts, the frames' quantisation (measured
+//! values are the frame's codes, as the core drone ingests them), the score
+//! ([`true_quantiles`], pooled measurements, RMSE).
 //!
 //! Duplicated here (small): the loop itself, [`run_team`], because `run_mission` is
 //! written for the core drone. It is generic over an [`Agent`], and the core
@@ -28,10 +28,9 @@ use super::ipp::{RefIppProblem, RefState};
 use super::pomcpow::RefPomcpow;
 use crate::dataset::Field;
 use crate::mission::{
-    camera_image, channel_delivers, stream, true_quantiles, Comm, MissionConfig, MissionError,
-    MissionResult, Planner, RobotLog,
+    camera_image, channel_delivers, stream, team_layout, true_quantiles, Comm, MissionConfig,
+    MissionError, MissionResult, Planner, RobotLog, TeamLayout,
 };
-use crate::team::{budgets, partitions, start_cells};
 use qipp_core::drone::{Drone, DroneError, DroneSettings};
 use qipp_core::geometry::{Cell, Mask, Workspace};
 use qipp_core::ipp::CellSet;
@@ -369,19 +368,6 @@ pub fn run_team<A: Agent>(
     cfg: &MissionConfig,
     mut make: impl FnMut(usize, &DroneSettings, &CellSet, Cell) -> Result<A, String>,
 ) -> Result<MissionResult, MissionError> {
-    let n = cfg.robots;
-    if n == 0 || n > qipp_core::config::MAX_DRONES {
-        return Err(MissionError::Config(format!(
-            "robots must be 1 to {}, got {n}",
-            qipp_core::config::MAX_DRONES
-        )));
-    }
-    if !(0.0..=1.0).contains(&cfg.spread) {
-        return Err(MissionError::Config(format!(
-            "spread must be in [0, 1], got {}",
-            cfg.spread
-        )));
-    }
     if cfg.planner != Planner::Pomcpow {
         return Err(MissionError::Config(
             "the reference loop plans with POMCPOW only (random and lawnmower paths do not \
@@ -389,25 +375,14 @@ pub fn run_team<A: Agent>(
                 .into(),
         ));
     }
-    if field.nx != ws.raster.nx || field.ny != ws.raster.ny {
-        return Err(MissionError::Config(
-            "field and workspace rasters differ".into(),
-        ));
-    }
+    let TeamLayout {
+        starts,
+        budget,
+        allowed,
+        regions,
+    } = team_layout(field, ws, cfg)?;
+    let n = cfg.robots;
     let fail = |k: usize| move |e: String| MissionError::Config(format!("drone {k}: {e}"));
-    let spread = if cfg.comm == Comm::Partitioned {
-        1.0
-    } else {
-        cfg.spread
-    };
-    let starts = start_cells(ws, n, spread, &mut stream(cfg.seed, 1));
-    let budget = budgets(cfg.budget, n, cfg.budget_type);
-    let (allowed, regions) = if cfg.comm == Comm::Partitioned {
-        let (sets, owner) = partitions(ws, &starts);
-        (sets, Some(owner))
-    } else {
-        (vec![CellSet::ALL; n], None)
-    };
     let mut channel = stream(cfg.seed, 3);
     let mut drones = Vec::with_capacity(n);
     for k in 0..n {
