@@ -4,7 +4,8 @@
 //! * `unbounded_solver_replays_the_bounded_one_on_the_core_problem`: on the core's own
 //!   lake problem the reference POMCPOW returns the bounded solver's plan bit for bit, so
 //!   what differs between the two configurations is the model, not the search.
-//! * `small_comparison_agrees_loosely` (CI): 3 seeds, budget 5, one drone, one field.
+//! * `small_comparison_agrees_loosely_on_*` (CI): 3 seeds, budget 5, one drone, on the
+//!   shipped `st-clair` field and, when it is beside the checkout, the first Baltic day.
 //! * `full_comparison` (ignored; `cargo test --release -p qipp-tests --test
 //!   core_vs_reference -- --ignored --nocapture`): 20 seeds per field on the four Baltic
 //!   days, quartiles and extrema, budget 15, one drone, the paper's planner settings;
@@ -27,10 +28,19 @@ use qipp_core::quantile::QuantileSet;
 use qipp_sim::dataset::{load, LoadOptions};
 use qipp_sim::mission::{camera_image, stream, Comm};
 use qipp_sim::reference::compare::{
-    markdown, run_pairs, summarise, verdict, verdict_markdown, CompareSpec, BALTIC_FIELDS,
+    markdown, run_pairs, summarise, verdict, verdict_markdown, CompareSpec,
 };
 use qipp_sim::reference::pomcpow::RefPomcpow;
 use std::path::PathBuf;
+
+/// The four Baltic days, relative to the repository root: our data beside the
+/// checkout, not in the repository (a lone clone skips what needs them).
+const BALTIC_FIELDS: [&str; 4] = [
+    "../shared/data/baltic-chl/chl-2021-04-14.npy",
+    "../shared/data/baltic-chl/chl-2021-04-15.npy",
+    "../shared/data/baltic-chl/chl-2021-04-16.npy",
+    "../shared/data/baltic-chl/chl-2021-04-17.npy",
+];
 
 /// The Baltic days present beside the checkout.
 fn baltic() -> Vec<String> {
@@ -130,17 +140,15 @@ fn unbounded_solver_replays_the_bounded_one_on_the_core_problem() {
     }
 }
 
-#[test]
-fn small_comparison_agrees_loosely() {
-    let fields = baltic();
-    let datasets = match fields.first() {
-        Some(f) => vec![f.clone()],
-        None => {
-            eprintln!("../shared/data/baltic-chl not found beside the checkout: using synthetic-A");
-            vec!["synthetic-A".to_string()]
-        }
-    };
-    let s = spec(datasets, 3, 5, vec![QuantileSet::quartiles()]);
+/// Three seeds, budget 5, one drone, quartiles on `dataset`: the bounded core and the
+/// reference fly the same missions and agree loosely.
+fn small_comparison_agrees_loosely(dataset: &str) {
+    let s = spec(
+        vec![dataset.to_string()],
+        3,
+        5,
+        vec![QuantileSet::quartiles()],
+    );
     let runs = run_pairs(&s, 1, &|_| {}).unwrap();
     let groups = summarise(&runs);
     eprintln!("{}", markdown(&groups));
@@ -171,6 +179,22 @@ fn small_comparison_agrees_loosely() {
         g.median_rmse_reference < 3.0 * g.median_rmse_bounded + 0.02,
         "{g:?}"
     );
+}
+
+/// The small comparison on the first Baltic day (data beside the checkout, not shipped).
+#[test]
+fn small_comparison_agrees_loosely_on_baltic() {
+    match baltic().first() {
+        Some(f) => small_comparison_agrees_loosely(f),
+        None => eprintln!("skipped: ../shared/data/baltic-chl not found beside the checkout"),
+    }
+}
+
+/// The same property on the real field the repository ships (Lake St. Clair), so a lone
+/// clone checks it too.
+#[test]
+fn small_comparison_agrees_loosely_on_st_clair() {
+    small_comparison_agrees_loosely("st-clair");
 }
 
 /// An environment knob of the full comparison.

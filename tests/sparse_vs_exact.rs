@@ -22,9 +22,9 @@ fn baltic(day: &str) -> Option<PathBuf> {
 }
 
 /// (max |mean diff|, max variance relative error) after `images` random images.
-fn compare(path: &std::path::Path, images: usize, seed: u64) -> (f64, f64) {
+fn compare(dataset: &str, images: usize, seed: u64) -> (f64, f64) {
     let ws = Workspace::paper();
-    let field = load(path.to_str().unwrap(), &LoadOptions::default(), 125, 125).unwrap();
+    let field = load(dataset, &LoadOptions::default(), 125, 125).unwrap();
     let gs = GpSettings::default();
     let mut sparse = Box::new(SparseGp::EMPTY);
     sparse.reset(gs, 80.0, 60.0).unwrap();
@@ -64,27 +64,43 @@ fn compare(path: &std::path::Path, images: usize, seed: u64) -> (f64, f64) {
     worst
 }
 
-#[test]
-fn sparse_matches_exact_on_the_baltic_fields() {
-    let days: Vec<PathBuf> = ["14", "15", "16", "17"]
-        .iter()
-        .filter_map(|d| baltic(d))
-        .collect();
-    if days.is_empty() {
-        eprintln!("skipped: ../shared/data/baltic-chl not found beside the checkout");
-        return;
-    }
+/// Checks the targets on each dataset at 1, 10, 40 and 120 images.
+fn check_targets(datasets: &[String]) {
     let mut report = Vec::new();
-    for (k, path) in days.iter().enumerate() {
+    for (k, dataset) in datasets.iter().enumerate() {
         for images in [1, 10, 40, 120] {
-            let (dm, dv) = compare(path, images, 11 + k as u64);
+            let (dm, dv) = compare(dataset, images, 11 + k as u64);
             report.push(format!(
-                "{} images={images}: max|dmean|={dm:.2e} max var rel err={dv:.2e}",
-                path.display()
+                "{dataset} images={images}: max|dmean|={dm:.2e} max var rel err={dv:.2e}"
             ));
             assert!(dm <= 0.01, "{}", report.last().unwrap());
             assert!(dv <= 0.05, "{}", report.last().unwrap());
         }
     }
     eprintln!("{}", report.join("\n"));
+}
+
+#[test]
+fn sparse_matches_exact_on_the_baltic_fields() {
+    let days: Vec<String> = ["14", "15", "16", "17"]
+        .iter()
+        .filter_map(|d| baltic(d))
+        .map(|p| p.to_string_lossy().into_owned())
+        .collect();
+    if days.is_empty() {
+        eprintln!("skipped: ../shared/data/baltic-chl not found beside the checkout");
+        return;
+    }
+    check_targets(&days);
+}
+
+/// The same targets on the fields the repository ships (a real one and two synthetic
+/// blooms), so a lone clone checks them too.
+#[test]
+fn sparse_matches_exact_on_the_shipped_fields() {
+    check_targets(&[
+        "st-clair".into(),
+        "synthetic-A".into(),
+        "synthetic-B".into(),
+    ]);
 }

@@ -491,20 +491,16 @@ pub fn markdown(groups: &[GroupReport]) -> String {
     s
 }
 
-/// The four Baltic days, relative to the repository root.
-pub const BALTIC_FIELDS: [&str; 4] = [
-    "../shared/data/baltic-chl/chl-2021-04-14.npy",
-    "../shared/data/baltic-chl/chl-2021-04-15.npy",
-    "../shared/data/baltic-chl/chl-2021-04-16.npy",
-    "../shared/data/baltic-chl/chl-2021-04-17.npy",
-];
+/// What `qipp compare-reference` flies without `--datasets`: the real field the
+/// repository ships, so the default works on any clone.
+pub const DEFAULT_COMPARE_DATASETS: [&str; 1] = ["st-clair"];
 
 /// `qipp compare-reference`: fly the same missions with the bounded core and the exact
 /// reference and report how they compare.
 #[derive(Args, Debug)]
 pub struct CompareArgs {
-    /// Datasets, comma-separated (default: the four Baltic days, relative to the
-    /// repository root).
+    /// Datasets, comma-separated (default: the shipped `st-clair`; the committed
+    /// 80-seed comparison used the four Baltic days, see docs/results).
     #[arg(long, value_delimiter = ',')]
     pub datasets: Vec<String>,
     #[command(flatten)]
@@ -548,7 +544,10 @@ pub struct CompareArgs {
 pub fn compare_cmd(a: &CompareArgs) -> crate::cli::CliResult {
     use crate::cli::CliError;
     let datasets = if a.datasets.is_empty() {
-        BALTIC_FIELDS.iter().map(|s| s.to_string()).collect()
+        DEFAULT_COMPARE_DATASETS
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
     } else {
         a.datasets.clone()
     };
