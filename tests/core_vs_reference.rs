@@ -79,7 +79,7 @@ fn unbounded_solver_replays_the_bounded_one_on_the_core_problem() {
     let ws = Workspace::paper();
     let field = load("synthetic-A", &LoadOptions::default(), 125, 125).unwrap();
     let mask: Mask = field.mask();
-    let mut gp = Box::new(SparseGp::EMPTY);
+    let mut gp = Box::new(<SparseGp>::EMPTY);
     gp.reset(GpSettings::default(), 80.0, 60.0).unwrap();
     for (t, cell) in [Cell::new(12, 12), Cell::new(13, 12), Cell::new(13, 13)]
         .into_iter()
@@ -93,11 +93,11 @@ fn unbounded_solver_replays_the_bounded_one_on_the_core_problem() {
             .collect();
         gp.absorb_points(&pts).unwrap();
     }
-    let mut objective = Box::new(Objective::EMPTY);
+    let mut objective = Box::new(<Objective>::EMPTY);
     objective
         .reset(&ws.raster, &mask, 5, &gp, &QuantileSet::quartiles())
         .unwrap();
-    let mut problem = Box::new(IppProblem::EMPTY);
+    let mut problem = Box::new(<IppProblem>::EMPTY);
     problem
         .configure(&ws, &CellSet::ALL, Imagine::Sample, 1e-4, 0.8, &gp)
         .unwrap();
@@ -106,7 +106,7 @@ fn unbounded_solver_replays_the_bounded_one_on_the_core_problem() {
         let root_cell = Cell::new(13, 13);
         problem.prepare(root_cell, settings.max_depth).unwrap();
         let root = problem.root_state(root_cell, 12, &objective);
-        let mut tree = Box::new(PlanTree::new());
+        let mut tree = Box::new(<PlanTree>::new());
         let bounded = {
             let mut view = IppView {
                 problem: &mut problem,

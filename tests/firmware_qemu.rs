@@ -235,7 +235,7 @@ fn firmware_mission_under_qemu_equals_host_sim() {
     const KIB: u64 = 1024;
     let ram = fw.static_ram + fw.stack_peak;
     // Flash and instructions are within their targets and must stay so (an all-zero
-    // `Drone::EMPTY` keeps the drone's static out of flash); RAM is over (the drone's
+    // `<Drone>::EMPTY` keeps the drone's static out of flash); RAM is over (the drone's
     // default capacities are for the host's larger problems) and only reported unless
     // QIPP_ENFORCE_FIRMWARE_TARGETS=1.
     let enforce_all = std::env::var("QIPP_ENFORCE_FIRMWARE_TARGETS").is_ok_and(|v| v == "1");

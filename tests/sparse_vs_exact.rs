@@ -26,7 +26,7 @@ fn compare(dataset: &str, images: usize, seed: u64) -> (f64, f64) {
     let ws = Workspace::paper();
     let field = load(dataset, &LoadOptions::default(), 125, 125).unwrap();
     let gs = GpSettings::default();
-    let mut sparse = Box::new(SparseGp::EMPTY);
+    let mut sparse = Box::new(<SparseGp>::EMPTY);
     sparse.reset(gs, 80.0, 60.0).unwrap();
     let mut exact = ExactGp::new(ExactGpSettings {
         lengthscale_m: gs.lengthscale_m,

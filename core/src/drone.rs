@@ -21,36 +21,30 @@
 //! canonical order (step, sender, seq) and without duplicates, before the next plan or
 //! estimate. So frames that arrive twice or out of order between two plans change the
 //! belief exactly as one in-order delivery does, bit for bit. A full queue
-//! ([`MAX_PENDING`] frames) is absorbed at once before the next frame joins it.
+//! ([`Capacity::PENDING`] frames) is absorbed at once before the next frame joins it.
+//!
+//! # Capacity
+//! Everything the drone stores is sized by its profile `C` ([`crate::capacity`]):
+//! `Drone<Paper>` for the paper's settings on a small chip, `Drone<Host>` (the default)
+//! for the simulator. [`Drone::reset`] refuses settings the profile cannot hold with
+//! [`DroneError::Capacity`].
 
+use crate::capacity::{Capacity, CapacityError, Host, Storage};
 use crate::config::MAX_IMAGE_PIXELS;
 use crate::geometry::{Cell, Mask, Workspace};
 use crate::gp::{GpError, GpSettings, SparseGp};
-use crate::ipp::{CellSet, Imagine, IppError, IppProblem, IppState, IppView};
+use crate::ipp::{CellSet, Imagine, IppError, IppProblem, IppView};
 use crate::objective::{Objective, ObjectiveError, ObjectiveSettings};
-use crate::pomcpow::{Pomcpow, PomcpowSettings, SearchError, Tree};
+use crate::pomcpow::{PomcpowSettings, SearchError, SearchTree};
 use crate::quantile::QuantileSet;
 use crate::wire::{
     MissionKey, ObservationFrame, Policy, Receiver, RxCounters, WireError, ALL_DRONES,
 };
-use heapless::Vec;
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-/// Tree arena sizes of the drone's planner. 100 queries of depth 4 add at most 400
-/// observation nodes and particles; action nodes are bounded by the widening
-/// (`k_a N^alpha_a` <= 16 per node) in practice far below 512.
-pub const PLAN_ACTION_NODES: usize = 512;
-/// Observation-node arena of the drone's planner.
-pub const PLAN_OBS_NODES: usize = 512;
-/// Particle arena of the drone's planner.
-pub const PLAN_PARTICLES: usize = 512;
-
-/// Frames received but not yet absorbed (see the module docs). 16 frames, about 2.6 KB.
-pub const MAX_PENDING: usize = 16;
-
-/// The drone's search tree.
-pub type PlanTree = Tree<IppState, Cell, f32, PLAN_ACTION_NODES, PLAN_OBS_NODES, PLAN_PARTICLES>;
+/// The search tree of a drone of profile `C`.
+pub type PlanTree<C = Host> = <C as Capacity>::Tree;
 
 /// What a drone is told before a mission.
 #[derive(Debug, Clone)]
@@ -112,6 +106,9 @@ pub enum DroneError {
     Search(SearchError),
     /// From a frame.
     Wire(WireError),
+    /// The settings or the workspace do not fit the drone's capacity profile: this
+    /// capacity is too small (see [`crate::capacity::Capacity`]).
+    Capacity(CapacityError),
     /// [`Drone::reset`] has not succeeded yet.
     NotReset,
     /// The start cell is outside the grid or not allowed.
@@ -132,12 +129,18 @@ impl From<GpError> for DroneError {
 }
 impl From<ObjectiveError> for DroneError {
     fn from(e: ObjectiveError) -> Self {
-        Self::Objective(e)
+        match e {
+            ObjectiveError::Capacity(c) => Self::Capacity(c),
+            e => Self::Objective(e),
+        }
     }
 }
 impl From<IppError> for DroneError {
     fn from(e: IppError) -> Self {
-        Self::Ipp(e)
+        match e {
+            IppError::Capacity(c) => Self::Capacity(c),
+            e => Self::Ipp(e),
+        }
     }
 }
 impl From<SearchError> for DroneError {
@@ -175,17 +178,16 @@ pub struct PlanOutcome {
     pub particles: usize,
 }
 
-/// One drone. About 450 KB with the default capacities (GP 100 KB, planner tree 100 KB,
-/// objective raster 82 KB, cell cache 157 KB); build it in place ([`Drone::EMPTY`] then
-/// [`Drone::reset`]).
-pub struct Drone {
+/// One drone, its storage sized by the profile `C` (per-part sizes of each profile in
+/// `core/README.md`); build it in place ([`Drone::EMPTY`] then [`Drone::reset`]).
+pub struct Drone<C: Capacity = Host> {
     settings: DroneSettings,
     ws: Workspace,
     mask: Mask,
-    gp: SparseGp,
-    objective: Objective,
-    problem: IppProblem,
-    tree: PlanTree,
+    gp: SparseGp<C>,
+    objective: Objective<C>,
+    problem: IppProblem<C>,
+    tree: C::Tree,
     cell: Cell,
     budget_left: u16,
     seq: u32,
@@ -195,14 +197,26 @@ pub struct Drone {
     rng: Option<Xoshiro256PlusPlus>,
     images: u32,
     rx: Receiver,
-    pending: Vec<ObservationFrame, MAX_PENDING>,
+    /// Frames queued for absorption, `pending[..n_pending]`.
+    pending: C::Pending,
+    n_pending: usize,
 }
 
-impl Drone {
+impl<C: Capacity> Drone<C> {
+    /// The profile's storage types have the lengths its constants say (a compile-time
+    /// check on a hand-written profile, made where [`Drone::EMPTY`] is used).
+    const CONSISTENT: () = assert!(C::CONSISTENT, "capacity profile inconsistent");
+
     /// An unset drone. Every byte of it is zero (placeholders are zeros, never defaults),
-    /// so a `static` initialised with it goes to `.bss`: no flash image of its ~450 KB.
-    /// Keep it so; the firmware's memory test checks the flash size.
-    pub const EMPTY: Self = Self {
+    /// so a `static` initialised with it goes to `.bss`: no flash image of it. Keep it
+    /// so; the firmware's memory test checks the flash size.
+    pub const EMPTY: Self = {
+        #[allow(clippy::let_unit_value)]
+        let () = Self::CONSISTENT;
+        Self::UNSET
+    };
+
+    const UNSET: Self = Self {
         settings: DroneSettings {
             id: 0,
             gp: GpSettings {
@@ -231,7 +245,7 @@ impl Drone {
         gp: SparseGp::EMPTY,
         objective: Objective::EMPTY,
         problem: IppProblem::EMPTY,
-        tree: PlanTree::new(),
+        tree: C::Tree::EMPTY,
         cell: Cell::new(0, 0),
         budget_left: 0,
         seq: 0,
@@ -240,12 +254,15 @@ impl Drone {
         rng: None,
         images: 0,
         rx: Receiver::new(None, Policy::RequireSigned, 0),
-        pending: Vec::new(),
+        pending: C::Pending::ZERO,
+        n_pending: 0,
     };
 
     /// Sets up a mission: settings, workspace, no-data mask, the cells this drone may
     /// enter, its start cell and the seed of its planner's RNG. The belief starts at
-    /// the prior. On error the drone must be reset again before use.
+    /// the prior. Settings that do not fit the profile are refused with
+    /// [`DroneError::Capacity`] before anything changes; on any other error the drone
+    /// must be reset again before use.
     pub fn reset(
         &mut self,
         settings: &DroneSettings,
@@ -262,6 +279,7 @@ impl Drone {
             .planner
             .validate()
             .map_err(|b| DroneError::Search(SearchError::BadSettings(b)))?;
+        Self::fits(settings, ws)?;
         self.gp
             .reset(settings.gp, ws.raster.width_m, ws.raster.height_m)?;
         self.objective.reset(
@@ -295,7 +313,46 @@ impl Drone {
             settings.team & !(1 << settings.id),
         )
         .expect_camera(ws.cam_x as u8, ws.cam_y as u8);
-        self.pending.clear();
+        self.n_pending = 0;
+        Ok(())
+    }
+
+    /// Checks `settings` and `ws` against every capacity of the profile that a setting
+    /// alone decides (the objective raster's size, which also depends on the mask, is
+    /// checked by [`Objective::reset`]).
+    pub fn fits(settings: &DroneSettings, ws: &Workspace) -> Result<(), DroneError> {
+        let fail = |c| Err(DroneError::Capacity(c));
+        let (gp, planner) = (&settings.gp, &settings.planner);
+        if gp.features_x > C::FEATURES_X || gp.features_y > C::FEATURES_Y {
+            return fail(CapacityError::Features);
+        }
+        if settings.quantiles.len() > C::QUANTILES {
+            return fail(CapacityError::Quantiles);
+        }
+        if ws.cols > C::GRID_SIDE || ws.rows > C::GRID_SIDE {
+            return fail(CapacityError::GridSide);
+        }
+        let depth = planner.max_depth;
+        if depth > C::DEPTH {
+            return fail(CapacityError::Depth);
+        }
+        // A search of depth d reaches the cells within d moves: a diamond of
+        // 2 d^2 + 2 d + 1.
+        if 2 * depth * depth + 2 * depth + 1 > C::PLAN_CELLS {
+            return fail(CapacityError::PlanCells);
+        }
+        // Each query adds at most one action node and one particle per level and one
+        // observation node in all (then it rolls out): the tree never fills.
+        let queries = planner.tree_queries as usize;
+        if queries.saturating_mul(depth) > C::ACTION_NODES {
+            return fail(CapacityError::ActionNodes);
+        }
+        if queries.saturating_add(1) > C::OBS_NODES {
+            return fail(CapacityError::ObsNodes);
+        }
+        if queries.saturating_mul(depth) > C::PARTICLES {
+            return fail(CapacityError::Particles);
+        }
         Ok(())
     }
 
@@ -330,7 +387,7 @@ impl Drone {
     }
 
     /// Its belief (read only).
-    pub fn belief(&self) -> &SparseGp {
+    pub fn belief(&self) -> &SparseGp<C> {
         &self.gp
     }
 
@@ -387,18 +444,27 @@ impl Drone {
             return Err(DroneError::BadImage);
         }
         if self
-            .pending
+            .pending_frames()
             .iter()
             .any(|p| p.sender == frame.sender && p.seq == frame.seq)
         {
             return Ok(());
         }
-        if self.pending.is_full() {
+        if self.n_pending >= C::PENDING {
             self.flush_pending()?;
         }
-        self.pending
-            .push(frame.clone())
-            .map_err(|_| DroneError::BadImage)
+        let slot = self
+            .pending
+            .as_mut_slice()
+            .get_mut(self.n_pending)
+            .ok_or(DroneError::BadImage)?;
+        *slot = frame.clone();
+        self.n_pending += 1;
+        Ok(())
+    }
+
+    fn pending_frames(&self) -> &[ObservationFrame] {
+        self.pending.as_slice().get(..self.n_pending).unwrap_or(&[])
     }
 
     /// What the receive path has accepted and dropped, by cause.
@@ -408,17 +474,22 @@ impl Drone {
 
     /// Frames queued and not yet absorbed.
     pub fn pending(&self) -> usize {
-        self.pending.len()
+        self.n_pending
     }
 
     /// Absorbs the queued frames in the canonical order (step, sender, seq).
     fn flush_pending(&mut self) -> Result<(), DroneError> {
-        self.pending
-            .sort_unstable_by_key(|f| (f.step, f.sender, f.seq));
+        let n = self.n_pending;
+        if let Some(queued) = self.pending.as_mut_slice().get_mut(..n) {
+            queued.sort_unstable_by_key(|f| (f.step, f.sender, f.seq));
+        }
+        self.n_pending = 0;
         let mut result = Ok(());
-        let frames = core::mem::take(&mut self.pending);
-        for f in frames.iter() {
-            if let Err(e) = self.absorb_frame(f) {
+        for k in 0..n {
+            let Some(f) = self.pending.as_slice().get(k).cloned() else {
+                break;
+            };
+            if let Err(e) = self.absorb_frame(&f) {
                 result = Err(e);
             }
         }
@@ -468,7 +539,6 @@ impl Drone {
         let root = self
             .problem
             .root_state(self.cell, self.budget_left, &self.objective);
-        let mut planner = Pomcpow::new(self.settings.planner, &mut self.tree)?;
         let mut view = IppView {
             problem: &mut self.problem,
             gp: &self.gp,
@@ -476,7 +546,9 @@ impl Drone {
             objective: &mut self.objective,
         };
         let rng = self.rng.as_mut().ok_or(DroneError::NotReset)?;
-        let plan = planner.plan(&mut view, &[root], rng)?;
+        let plan = self
+            .tree
+            .plan(self.settings.planner, &mut view, &[root], rng)?;
         Ok(PlanOutcome {
             next: plan.action,
             q: plan.q,
@@ -508,7 +580,7 @@ impl Drone {
     }
 
     fn refresh_base(&mut self) -> Result<(), DroneError> {
-        if !self.pending.is_empty() {
+        if self.n_pending > 0 {
             self.flush_pending()?;
         }
         if self.base_stale {

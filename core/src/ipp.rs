@@ -1,7 +1,8 @@
 //! Informative path planning: the lake problem on the POMCPOW solver's interface.
 //!
 //! * State: the drone's cell, its remaining budget, and the imagined images along the
-//!   simulated path (cell and a standard-normal draw each, at most `MAX_DEPTH`), plus the
+//!   simulated path (cell and a standard-normal draw each, at most the profile's
+//!   [`Capacity::DEPTH`]), plus the
 //!   standard errors of the imagined mean so far. The belief itself is never copied:
 //!   every imagined quantity is a low-rank correction of the drone's real belief,
 //!   recomputed from the path.
@@ -27,9 +28,10 @@
 //! the GP mean does not move and only the variance term rewards a stop. The default,
 //! `Imagine::Sample`, draws from the predictive distribution.
 
-use crate::config::{MAX_DEPTH, MAX_FEATURES, MAX_GRID_SIDE, MAX_PLAN_CELLS, MAX_QUANTILES};
+use crate::capacity::{Capacity, CapacityError, Host, Storage, Zeroed};
+use crate::config::{MAX_GRID_SIDE, MAX_QUANTILES};
 use crate::geometry::{Cell, Mask, Move, Workspace};
-use crate::gp::{AxisTable, SparseGp};
+use crate::gp::{AxisTable, SparseGp, MAX_AXIS};
 use crate::objective::{objective_value, Objective, ObjectiveError};
 use crate::pomcpow::Problem;
 use rand_core::RngCore;
@@ -54,44 +56,25 @@ pub struct Imagined {
     pub z: f32,
 }
 
-/// A simulated state of the drone.
+impl Zeroed for Imagined {
+    const ZERO: Self = Self { slot: 0, z: 0.0 };
+}
+
+/// A simulated state of the drone; `C` sets the path's and the quantiles' capacity.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct IppState {
+pub struct IppState<C: Capacity = Host> {
     /// Where the drone is.
     pub cell: Cell,
     /// Steps it may still take.
     pub budget: u16,
     /// Imagined images so far on this simulated path.
     pub depth: u8,
-    /// The imagined images, `path[..depth]`.
-    pub path: [Imagined; MAX_DEPTH],
+    /// The imagined images, `path[..depth]` ([`Capacity::DEPTH`] at most).
+    pub path: C::Path,
     /// Standard errors of the imagined mean after `path`, one per quantile.
-    pub se: [f32; MAX_QUANTILES],
+    pub se: C::QuantilesF32,
 }
 
-/// Per-cell quantities of the real belief, computed once per planning step.
-#[derive(Clone)]
-struct CellEntry {
-    cell: Cell,
-    /// Data pixels in the footprint.
-    n: u16,
-    /// The footprint-mean feature vector `a` (kept: shoreline footprints cost 25
-    /// feature evaluations to rebuild).
-    a: [f64; MAX_FEATURES],
-    /// `g = A^-1 a`.
-    g: [f64; MAX_FEATURES],
-}
-
-impl CellEntry {
-    const EMPTY: Self = Self {
-        cell: Cell::new(0, 0),
-        n: 0,
-        a: [0.0; MAX_FEATURES],
-        g: [0.0; MAX_FEATURES],
-    };
-}
-
-const CACHE_SIDE: usize = 2 * MAX_DEPTH + 1;
 const NO_SLOT: u8 = u8::MAX;
 
 /// Cells allowed to a drone (its partition; all cells by default). 512 bytes.
@@ -135,8 +118,10 @@ impl CellSet {
 }
 
 /// The IPP problem: the real belief (borrowed), the objective raster and the per-step
-/// cell cache. Built per planning step by [`IppProblem::prepare`].
-pub struct IppProblem {
+/// cell cache, sized by the profile `C` ([`Capacity::GRID_SIDE`],
+/// [`Capacity::PLAN_CELLS`], [`Capacity::DEPTH`]). Built per planning step by
+/// [`IppProblem::prepare`].
+pub struct IppProblem<C: Capacity = Host> {
     ws: Workspace,
     allowed: CellSet,
     imagine: Imagine,
@@ -144,15 +129,23 @@ pub struct IppProblem {
     discount: f64,
     noise_var: f64,
     /// Per-cell mean axis features over the footprint's columns / rows.
-    cell_fx: AxisTable<MAX_GRID_SIDE>,
-    cell_fy: AxisTable<MAX_GRID_SIDE>,
+    cell_fx: AxisTable<C::GridAxis>,
+    cell_fy: AxisTable<C::GridAxis>,
     root: Cell,
-    slot_of: [u8; CACHE_SIDE * CACHE_SIDE],
-    cache: [CellEntry; MAX_PLAN_CELLS],
+    /// Cache slot of each cell within `DEPTH` moves of the root (a `(2 DEPTH + 1)^2`
+    /// square), `NO_SLOT` if not cached yet.
+    slot_of: C::Slots,
+    /// Per cached cell: the cell, the data pixels in its footprint, the footprint-mean
+    /// feature vector `a` (kept: shoreline footprints cost 25 feature evaluations to
+    /// rebuild) and `g = A^-1 a`, each `D` long.
+    cache_cell: C::CellKeys,
+    cache_n: C::CellCounts,
+    cache_a: C::CellVectors,
+    cache_g: C::CellVectors,
     cached: usize,
-    /// Path-conditioning scratch (`u_i` rows), kept here so a step does not zero 8.6 KB
-    /// of stack each time; rows are written before they are read.
-    scratch_u: [[f64; MAX_FEATURES]; MAX_DEPTH + 1],
+    /// Path-conditioning scratch (`u_i` rows, `D` long each), kept here so a step does
+    /// not zero 6 KB of stack each time; rows are written before they are read.
+    scratch_u: C::PathVectors,
     /// Cache misses this step (for profiling).
     pub misses: u32,
     /// Generative steps this step (for profiling).
@@ -163,8 +156,10 @@ pub struct IppProblem {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum IppError {
-    /// Depth zero or above [`MAX_DEPTH`].
+    /// Depth zero or above the profile's [`Capacity::DEPTH`].
     TooDeep,
+    /// The workspace does not fit the profile.
+    Capacity(CapacityError),
     /// From the objective.
     Objective(ObjectiveError),
 }
@@ -175,7 +170,7 @@ impl From<ObjectiveError> for IppError {
     }
 }
 
-impl IppProblem {
+impl<C: Capacity> IppProblem<C> {
     /// An unset problem, all zero bytes (see [`crate::drone::Drone::EMPTY`]);
     /// [`IppProblem::configure`] and [`IppProblem::prepare`] set every field before use.
     pub const EMPTY: Self = Self {
@@ -188,10 +183,13 @@ impl IppProblem {
         cell_fx: AxisTable::EMPTY,
         cell_fy: AxisTable::EMPTY,
         root: Cell::new(0, 0),
-        slot_of: [0; CACHE_SIDE * CACHE_SIDE],
-        cache: [CellEntry::EMPTY; MAX_PLAN_CELLS],
+        slot_of: C::Slots::ZERO,
+        cache_cell: C::CellKeys::ZERO,
+        cache_n: C::CellCounts::ZERO,
+        cache_a: C::CellVectors::ZERO,
+        cache_g: C::CellVectors::ZERO,
         cached: 0,
-        scratch_u: [[0.0; MAX_FEATURES]; MAX_DEPTH + 1],
+        scratch_u: C::PathVectors::ZERO,
         misses: 0,
         steps: 0,
     };
@@ -205,9 +203,12 @@ impl IppProblem {
         imagine: Imagine,
         variance_weight: f64,
         discount: f64,
-        gp: &SparseGp,
+        gp: &SparseGp<C>,
     ) -> Result<(), IppError> {
         let gp_err = |e| IppError::Objective(ObjectiveError::Gp(e));
+        if ws.cols > C::GRID_SIDE || ws.rows > C::GRID_SIDE {
+            return Err(IppError::Capacity(CapacityError::GridSide));
+        }
         self.ws = *ws;
         self.allowed = allowed.clone();
         self.imagine = imagine;
@@ -222,7 +223,7 @@ impl IppProblem {
                          count: usize,
                          coord: &dyn Fn(usize) -> f64,
                          out: &mut [f64]| {
-            let mut tmp = [0.0; crate::gp::MAX_AXIS];
+            let mut tmp = [0.0; MAX_AXIS];
             out.iter_mut().for_each(|o| *o = 0.0);
             for p in first..first + count {
                 axis.eval(coord(p), &mut tmp);
@@ -231,16 +232,16 @@ impl IppProblem {
                 }
             }
         };
-        let mut cx = [[0.0; crate::gp::MAX_AXIS]; MAX_GRID_SIDE];
-        for (c, row) in cx.iter_mut().enumerate().take(ws.cols) {
-            mean_axis(gp.axis_x(), c * ws.cam_x, ws.cam_x, &|i| r.x_m(i), row);
-        }
-        let mut cy = [[0.0; crate::gp::MAX_AXIS]; MAX_GRID_SIDE];
-        for (c, row) in cy.iter_mut().enumerate().take(ws.rows) {
-            mean_axis(gp.axis_y(), c * ws.cam_y, ws.cam_y, &|j| r.y_m(j), row);
-        }
-        self.cell_fx.set_rows(&cx[..ws.cols]).map_err(gp_err)?;
-        self.cell_fy.set_rows(&cy[..ws.rows]).map_err(gp_err)?;
+        self.cell_fx
+            .fill_with(ws.cols, |c, row| {
+                mean_axis(gp.axis_x(), c * ws.cam_x, ws.cam_x, &|i| r.x_m(i), row)
+            })
+            .map_err(gp_err)?;
+        self.cell_fy
+            .fill_with(ws.rows, |c, row| {
+                mean_axis(gp.axis_y(), c * ws.cam_y, ws.cam_y, &|j| r.y_m(j), row)
+            })
+            .map_err(gp_err)?;
         Ok(())
     }
 
@@ -252,11 +253,14 @@ impl IppProblem {
     /// Starts a planning step from `root`: forgets the cell cache. The objective raster
     /// must already hold the real belief's base (see [`Objective::set_base`]).
     pub fn prepare(&mut self, root: Cell, depth: usize) -> Result<(), IppError> {
-        if depth == 0 || depth > MAX_DEPTH {
+        if depth == 0 || depth > C::DEPTH {
             return Err(IppError::TooDeep);
         }
         self.root = root;
-        self.slot_of = [NO_SLOT; CACHE_SIDE * CACHE_SIDE];
+        self.slot_of
+            .as_mut_slice()
+            .iter_mut()
+            .for_each(|s| *s = NO_SLOT);
         self.cached = 0;
         self.misses = 0;
         self.steps = 0;
@@ -265,57 +269,49 @@ impl IppProblem {
 
     /// The root state for a drone at `cell` with `budget` steps left and the objective's
     /// base standard errors.
-    pub fn root_state(&self, cell: Cell, budget: u16, objective: &Objective) -> IppState {
-        let mut se = [0.0f32; MAX_QUANTILES];
-        for (s, b) in se.iter_mut().zip(objective.se_base()) {
+    pub fn root_state(&self, cell: Cell, budget: u16, objective: &Objective<C>) -> IppState<C> {
+        let mut se = C::QuantilesF32::ZERO;
+        for (s, b) in se.as_mut_slice().iter_mut().zip(objective.se_base()) {
             *s = *b as f32;
         }
         IppState {
             cell,
             budget,
             depth: 0,
-            path: [Imagined::default(); MAX_DEPTH],
+            path: C::Path::ZERO,
             se,
         }
     }
 
     /// The footprint-mean feature vector `a_c` of `cell` into `out`, and the number of
     /// data pixels in its footprint.
-    fn footprint_features(
-        &self,
-        cell: Cell,
-        gp: &SparseGp,
-        mask: &Mask,
-        out: &mut [f64; MAX_FEATURES],
-    ) -> u16 {
-        footprint_features(&self.ws, &self.cell_fx, &self.cell_fy, cell, gp, mask, out)
-    }
-
     /// The cache slot of `cell`, filling it on first use.
-    fn slot(&mut self, cell: Cell, gp: &SparseGp, mask: &Mask) -> Option<u8> {
-        let dc = cell.col as isize - self.root.col as isize + MAX_DEPTH as isize;
-        let dr = cell.row as isize - self.root.row as isize + MAX_DEPTH as isize;
-        if dc < 0 || dr < 0 || dc as usize >= CACHE_SIDE || dr as usize >= CACHE_SIDE {
+    fn slot(&mut self, cell: Cell, gp: &SparseGp<C>, mask: &Mask) -> Option<u8> {
+        let side = 2 * C::DEPTH + 1;
+        let dc = cell.col as isize - self.root.col as isize + C::DEPTH as isize;
+        let dr = cell.row as isize - self.root.row as isize + C::DEPTH as isize;
+        if dc < 0 || dr < 0 || dc as usize >= side || dr as usize >= side {
             return None;
         }
-        let k = dr as usize * CACHE_SIDE + dc as usize;
-        let existing = *self.slot_of.get(k)?;
+        let k = dr as usize * side + dc as usize;
+        let existing = *self.slot_of.as_slice().get(k)?;
         if existing != NO_SLOT {
             return Some(existing);
         }
-        if self.cached >= MAX_PLAN_CELLS {
+        if self.cached >= C::PLAN_CELLS {
             return None;
         }
-        let mut a = [0.0; MAX_FEATURES];
-        let n = self.footprint_features(cell, gp, mask, &mut a);
-        let entry = &mut self.cache[self.cached];
-        entry.cell = cell;
-        entry.n = n;
-        entry.a = a;
-        entry.g = a;
-        gp.solve(&mut entry.g);
+        let d = C::FEATURES;
+        let range = self.cached * d..(self.cached + 1) * d;
+        let a = self.cache_a.as_mut_slice().get_mut(range.clone())?;
+        let n = footprint_features(&self.ws, &self.cell_fx, &self.cell_fy, cell, gp, mask, a);
+        let g = self.cache_g.as_mut_slice().get_mut(range)?;
+        g.copy_from_slice(a);
+        gp.solve(g);
+        self.cache_cell.as_mut_slice()[self.cached] = cell;
+        self.cache_n.as_mut_slice()[self.cached] = n;
         let slot = self.cached as u8;
-        self.slot_of[k] = slot;
+        self.slot_of.as_mut_slice()[k] = slot;
         self.cached += 1;
         self.misses += 1;
         Some(slot)
@@ -326,65 +322,67 @@ impl IppProblem {
     #[allow(clippy::too_many_arguments)]
     fn imagine_at(
         &mut self,
-        s: &IppState,
+        s: &IppState<C>,
         cell: Cell,
-        gp: &SparseGp,
+        gp: &SparseGp<C>,
         mask: &Mask,
-        objective: &mut Objective,
+        objective: &mut Objective<C>,
         rng: &mut Xoshiro256PlusPlus,
         se_after: &mut [f64; MAX_QUANTILES],
     ) -> Option<(f64, Imagined)> {
         self.steps += 1;
         let d = gp.features();
-        let depth = (s.depth as usize).min(MAX_DEPTH);
+        // Cache and path rows are `C::FEATURES` apart; the belief uses the first `d`.
+        let stride = C::FEATURES;
+        let depth = (s.depth as usize).min(C::DEPTH);
         let new_slot = self.slot(cell, gp, mask)?;
         // Path conditioning: u_i = g'_i / sqrt(S'_i), g'_i = g_i - sum_{l<i} u_l (u_l^T a_i).
         let (noise_var, imagine, variance_weight) =
             (self.noise_var, self.imagine, self.variance_weight);
-        let Self {
-            cache,
-            scratch_u: u,
-            ..
-        } = self;
-        let mut delta = [0.0; MAX_FEATURES];
+        let (cache_a, cache_g, cache_n) = (
+            self.cache_a.as_slice(),
+            self.cache_g.as_slice(),
+            self.cache_n.as_slice(),
+        );
+        let u = self.scratch_u.as_mut_slice();
+        let mut delta = C::Features::ZERO;
+        let delta = delta.as_mut_slice();
         let mut last = (0.0, 0u16);
+        let path = s.path.as_slice();
         for step in 0..=depth {
             let (slot, z) = if step < depth {
-                (s.path[step].slot, s.path[step].z as f64)
+                let im = path.get(step)?;
+                (im.slot, im.z as f64)
             } else {
                 (new_slot, 0.0)
             };
-            let entry = cache.get(slot as usize)?;
-            let n = entry.n;
+            let slot = slot as usize;
+            let n = *cache_n.get(slot)?;
+            let (head, tail) = u.split_at_mut(step * stride);
+            let ui = tail.get_mut(..d)?;
             if n == 0 {
                 // An all-land footprint carries no information: its row is zero.
-                u[step][..d].iter_mut().for_each(|x| *x = 0.0);
+                ui.iter_mut().for_each(|x| *x = 0.0);
                 if step == depth {
                     last = (0.0, 0);
                 }
                 continue;
             }
-            let a = &entry.a;
-            let (head, tail) = u.split_at_mut(step);
-            let ui = &mut tail[0];
-            ui[..d].copy_from_slice(&entry.g[..d]);
-            for ul in head.iter() {
-                let proj: f64 = ul[..d].iter().zip(&a[..d]).map(|(x, y)| x * y).sum();
-                for (x, y) in ui[..d].iter_mut().zip(&ul[..d]) {
+            let a = cache_a.get(slot * stride..slot * stride + d)?;
+            ui.copy_from_slice(cache_g.get(slot * stride..slot * stride + d)?);
+            for ul in head.chunks_exact(stride) {
+                let ul = &ul[..d];
+                let proj: f64 = ul.iter().zip(a).map(|(x, y)| x * y).sum();
+                for (x, y) in ui.iter_mut().zip(ul) {
                     *x -= proj * y;
                 }
             }
-            let var_mean: f64 = ui[..d]
-                .iter()
-                .zip(&a[..d])
-                .map(|(x, y)| x * y)
-                .sum::<f64>()
-                .max(0.0);
+            let var_mean: f64 = ui.iter().zip(a).map(|(x, y)| x * y).sum::<f64>().max(0.0);
             let s_pred = var_mean + noise_var / n as f64;
             let inv = 1.0 / libm::sqrt(s_pred);
-            ui[..d].iter_mut().for_each(|x| *x *= inv);
+            ui.iter_mut().for_each(|x| *x *= inv);
             if step < depth {
-                for (dl, x) in delta[..d].iter_mut().zip(&ui[..d]) {
+                for (dl, x) in delta[..d].iter_mut().zip(ui.iter()) {
                     *dl += x * z;
                 }
             } else {
@@ -396,8 +394,8 @@ impl IppProblem {
             Imagine::Sample => standard_normal(rng),
         };
         let sig = libm::sqrt(gp.settings().signal_var);
-        let un = &u[depth];
-        for (dl, x) in delta[..d].iter_mut().zip(&un[..d]) {
+        let un = u.get(depth * stride..depth * stride + d)?;
+        for (dl, x) in delta[..d].iter_mut().zip(un) {
             *dl = sig * (*dl + x * z);
         }
         let q = objective.quantiles().len();
@@ -405,7 +403,7 @@ impl IppProblem {
             .se_with_delta(gp, &delta[..d], &mut se_after[..q])
             .ok()?;
         let mut before = [0.0; MAX_QUANTILES];
-        for (b, s) in before.iter_mut().zip(&s.se) {
+        for (b, s) in before.iter_mut().zip(s.se.as_slice()) {
             *b = *s as f64;
         }
         let (var_mean, n) = last;
@@ -427,14 +425,14 @@ impl IppProblem {
 
 /// The footprint-mean feature vector `a_c` of `cell` into `out` (from the per-cell mean
 /// axis tables when the footprint is all data), and the number of data pixels in it.
-fn footprint_features(
+fn footprint_features<C: Capacity>(
     ws: &Workspace,
-    cell_fx: &AxisTable<MAX_GRID_SIDE>,
-    cell_fy: &AxisTable<MAX_GRID_SIDE>,
+    cell_fx: &AxisTable<C::GridAxis>,
+    cell_fy: &AxisTable<C::GridAxis>,
     cell: Cell,
-    gp: &SparseGp,
+    gp: &SparseGp<C>,
     mask: &Mask,
-    out: &mut [f64; MAX_FEATURES],
+    out: &mut [f64],
 ) -> u16 {
     let (dx, dy) = (gp.axis_x().len(), gp.axis_y().len());
     let s = libm::sqrt(gp.settings().signal_var);
@@ -460,15 +458,13 @@ fn footprint_features(
     if n == 0 {
         return 0;
     }
-    let mut phi = [0.0; MAX_FEATURES];
+    let mut phi = C::Features::ZERO;
+    let phi = phi.as_mut_slice();
     for (i, j) in ws.footprint(cell) {
         if mask.is_no_data(raster.index(i, j)) {
             continue;
         }
-        if gp
-            .feature_vector(raster.x_m(i), raster.y_m(j), &mut phi)
-            .is_ok()
-        {
+        if gp.feature_vector(raster.x_m(i), raster.y_m(j), phi).is_ok() {
             for (o, p) in out.iter_mut().zip(&phi[..dx * dy]) {
                 *o += p / n as f64;
             }
@@ -485,19 +481,19 @@ pub fn standard_normal(rng: &mut Xoshiro256PlusPlus) -> f64 {
 }
 
 /// The problem as the solver sees it: the IPP problem with the borrowed real belief.
-pub struct IppView<'a> {
+pub struct IppView<'a, C: Capacity = Host> {
     /// The per-step problem state.
-    pub problem: &'a mut IppProblem,
+    pub problem: &'a mut IppProblem<C>,
     /// The real belief (read only).
-    pub gp: &'a SparseGp,
+    pub gp: &'a SparseGp<C>,
     /// The no-data mask.
     pub mask: &'a Mask,
     /// The objective raster holding the real belief's base.
-    pub objective: &'a mut Objective,
+    pub objective: &'a mut Objective<C>,
 }
 
-impl Problem for IppView<'_> {
-    type State = IppState;
+impl<C: Capacity> Problem for IppView<'_, C> {
+    type State = IppState<C>;
     type Action = Cell;
     type Obs = f32;
 
@@ -505,11 +501,11 @@ impl Problem for IppView<'_> {
         self.problem.discount
     }
 
-    fn is_terminal(&self, s: &IppState) -> bool {
-        s.budget == 0 || s.depth as usize >= MAX_DEPTH
+    fn is_terminal(&self, s: &IppState<C>) -> bool {
+        s.budget == 0 || s.depth as usize >= C::DEPTH
     }
 
-    fn actions(&self, s: &IppState, out: &mut [Cell]) -> usize {
+    fn actions(&self, s: &IppState<C>, out: &mut [Cell]) -> usize {
         let mut n = 0;
         for mv in Move::ALL {
             if let Some(c) = self.problem.ws.step(s.cell, mv) {
@@ -526,10 +522,10 @@ impl Problem for IppView<'_> {
 
     fn step(
         &mut self,
-        s: &IppState,
+        s: &IppState<C>,
         a: Cell,
         rng: &mut Xoshiro256PlusPlus,
-    ) -> (IppState, f32, f64) {
+    ) -> (IppState<C>, f32, f64) {
         let mut se = [0.0; MAX_QUANTILES];
         let mut next = *s;
         next.cell = a;
@@ -539,11 +535,11 @@ impl Problem for IppView<'_> {
             .imagine_at(s, a, self.gp, self.mask, self.objective, rng, &mut se)
         {
             Some((reward, im)) => {
-                if let Some(p) = next.path.get_mut(s.depth as usize) {
+                if let Some(p) = next.path.as_mut_slice().get_mut(s.depth as usize) {
                     *p = im;
                 }
                 next.depth = s.depth.saturating_add(1);
-                for (n, v) in next.se.iter_mut().zip(&se) {
+                for (n, v) in next.se.as_mut_slice().iter_mut().zip(&se) {
                     *n = *v as f32;
                 }
                 (next, im.z, reward)
@@ -551,17 +547,22 @@ impl Problem for IppView<'_> {
             // Outside the cache (cannot happen within the planning depth) or an objective
             // error: no reward, and the path does not grow.
             None => {
-                next.depth = s.depth.saturating_add(1).min(MAX_DEPTH as u8);
+                next.depth = s.depth.saturating_add(1).min(C::DEPTH as u8);
                 (next, 0.0, 0.0)
             }
         }
     }
 
-    fn obs_weight(&self, _s: &IppState, _a: Cell, _sp: &IppState, _o: &f32) -> f64 {
+    fn obs_weight(&self, _s: &IppState<C>, _a: Cell, _sp: &IppState<C>, _o: &f32) -> f64 {
         1.0
     }
 
-    fn estimate_value(&mut self, s: &IppState, depth: usize, rng: &mut Xoshiro256PlusPlus) -> f64 {
+    fn estimate_value(
+        &mut self,
+        s: &IppState<C>,
+        depth: usize,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> f64 {
         crate::pomcpow::random_rollout(self, s, depth, rng)
     }
 }

@@ -5,13 +5,15 @@
 //! as well as possible.
 //!
 //! `#![no_std]`, no `alloc`, no `unsafe`, no panics on any input: every fallible call
-//! returns a typed error. All storage is fixed at compile time (see [`config`]) and owned
-//! by the caller, so the firmware can put every structure in a `static` and the host can
-//! put it in a `Box`.
+//! returns a typed error. All storage is fixed at compile time and owned by the caller,
+//! so the firmware can put every structure in a `static` and the host can put it in a
+//! `Box`: a drone's storage is sized by its capacity profile ([`capacity`]), the fixed
+//! limits of frames, geometry and solver are in [`config`].
 //!
 //! | module | concept |
 //! | --- | --- |
-//! | [`config`] | every capacity, with its default and why |
+//! | [`capacity`] | capacity profiles: a drone's storage sizes as a type (`Paper`, `Host`, your own) |
+//! | [`config`] | the fixed limits of frames, geometry and the solver |
 //! | [`geometry`] | workspace (metres), planning grid, moves, camera footprint, pixel raster, no-data mask |
 //! | [`gp`] | squared-exponential kernel and the sparse, separable, fixed-size GP belief |
 //! | [`quantile`] | numpy-linear quantiles and Maritz-Jarrett standard errors |
@@ -28,6 +30,7 @@
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
+pub mod capacity;
 pub mod config;
 pub mod drone;
 pub mod geometry;

@@ -14,7 +14,7 @@
 //! error; the cost is 25 times lower.
 //!
 //! # Hot path
-//! [`ObjectiveRaster::set_base`] evaluates the current mean once per real step, sorts it
+//! [`Objective::set_base`] evaluates the current mean once per real step, sorts it
 //! and computes `se_before`. Each imagined image then costs one grid evaluation of the
 //! *change* of the mean (`ny Dx Dy + nx ny Dx` flops), a partial sort, and the
 //! Maritz-Jarrett sums over each quantile's precomputed weight window.
@@ -27,17 +27,21 @@
 //! mean by up to the prior standard deviation over a lengthscale, so it reorders much of
 //! the raster: sorting from the base order (insertion sort) was tried and lost.
 
-use crate::config::{MAX_OBJECTIVE_POINTS, MAX_QUANTILES, MJ_WINDOW};
+use crate::capacity::{Capacity, CapacityError, Host, Storage};
+use crate::config::MAX_QUANTILES;
 use crate::geometry::{Mask, Raster};
 use crate::gp::{AxisTable, GpError, SparseGp};
-use crate::quantile::{quantile_sorted, MjWeights, QuantileError, QuantileSet};
+use crate::quantile::{quantile_sorted, MjWindow, QuantileError, QuantileSet};
 
 /// Why the objective could not be set up or evaluated.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum ObjectiveError {
-    /// Stride zero, or the strided raster exceeds the capacity.
+    /// Stride zero, or the strided raster has more than `u16::MAX` points.
     TooManyPoints,
+    /// The strided raster, its side or the quantile set exceeds the profile's capacity
+    /// (or the Maritz-Jarrett window it needs does).
+    Capacity(CapacityError),
     /// No data pixel on the objective raster.
     NoData,
     /// From the GP.
@@ -84,9 +88,6 @@ impl Default for ObjectiveSettings {
 /// never on the Baltic test fields.
 pub const DEFAULT_VARIANCE_WEIGHT: f64 = 1e-2;
 
-/// Side capacity of the objective raster's axis tables.
-pub const OBJECTIVE_SIDE: usize = 64;
-
 /// `d / |Q| + c * var_sum`: the paper's objective from its two parts.
 pub fn objective_value(se_before: &[f64], se_after: &[f64], variance_sum: f64, c: f64) -> f64 {
     let q = se_before.len().max(1) as f64;
@@ -99,51 +100,48 @@ pub fn objective_value(se_before: &[f64], se_after: &[f64], variance_sum: f64, c
 }
 
 /// The strided raster of GP means on which standard errors are taken, with its sorted
-/// base order and Maritz-Jarrett weights. `P` points, `S` columns/rows, `W` weights per
-/// quantile. [`Objective`] is the planner's instance (82,480 bytes on 64-bit targets;
-/// see `core/README.md`).
+/// base order and Maritz-Jarrett weights, sized by the profile `C`
+/// ([`Capacity::OBJECTIVE_POINTS`], [`Capacity::OBJECTIVE_SIDE`],
+/// [`Capacity::MJ_WINDOW`], [`Capacity::QUANTILES`]; sizes in `core/README.md`).
 #[derive(Clone)]
-pub struct ObjectiveRaster<const P: usize, const S: usize, const W: usize> {
-    tx: AxisTable<S>,
-    ty: AxisTable<S>,
+pub struct Objective<C: Capacity = Host> {
+    tx: AxisTable<C::ObjectiveAxis>,
+    ty: AxisTable<C::ObjectiveAxis>,
     /// Grid index (`j * nx + i` of the strided grid) of each data point.
-    data: [u16; P],
+    data: C::PointsU16,
     n_data: usize,
     /// Scratch: the whole strided grid; then the sorted mean (after an imagined image,
     /// valid in `ranks` only).
-    grid: [f64; P],
+    grid: C::PointsF64,
     /// Base mean at the data points.
-    base: [f64; P],
+    base: C::PointsF64,
     /// Data points in ascending order of the base mean.
-    order: [u16; P],
+    order: C::PointsU16,
     /// Scratch: order keys of the imagined mean.
-    keys: [u64; P],
+    keys: C::PointsU64,
     /// The ranks (0-based, half-open) that the standard errors read: the union of the
     /// quantiles' weight windows.
     ranks: (usize, usize),
     quantiles: QuantileSet,
-    weights: [MjWeights<W>; MAX_QUANTILES],
-    se_base: [f64; MAX_QUANTILES],
+    weights: C::MjWindows,
+    se_base: C::QuantilesF64,
 }
 
-/// The planner's objective raster: up to 1,024 points (stride >= 4 on the paper's raster).
-pub type Objective = ObjectiveRaster<MAX_OBJECTIVE_POINTS, OBJECTIVE_SIDE, MJ_WINDOW>;
-
-impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
+impl<C: Capacity> Objective<C> {
     /// An unset objective raster.
     pub const EMPTY: Self = Self {
         tx: AxisTable::EMPTY,
         ty: AxisTable::EMPTY,
-        data: [0; P],
+        data: C::PointsU16::ZERO,
         n_data: 0,
-        grid: [0.0; P],
-        base: [0.0; P],
-        order: [0; P],
-        keys: [0; P],
+        grid: C::PointsF64::ZERO,
+        base: C::PointsF64::ZERO,
+        order: C::PointsU16::ZERO,
+        keys: C::PointsU64::ZERO,
         ranks: (0, 0),
         quantiles: QuantileSet::EMPTY,
-        weights: [MjWeights::EMPTY; MAX_QUANTILES],
-        se_base: [0.0; MAX_QUANTILES],
+        weights: C::MjWindows::ZERO,
+        se_base: C::QuantilesF64::ZERO,
     };
 
     /// Chooses the strided points of `raster` that `mask` says have data, precomputes
@@ -153,7 +151,7 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
         raster: &Raster,
         mask: &Mask,
         stride: usize,
-        gp: &SparseGp,
+        gp: &SparseGp<C>,
         quantiles: &QuantileSet,
     ) -> Result<(), ObjectiveError> {
         if stride == 0 {
@@ -162,8 +160,17 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
         let off = stride / 2;
         let nx = raster.nx.saturating_sub(off).div_ceil(stride);
         let ny = raster.ny.saturating_sub(off).div_ceil(stride);
-        if nx == 0 || ny == 0 || nx > S || ny > S || nx * ny > P || nx * ny > u16::MAX as usize {
+        if nx == 0 || ny == 0 || nx * ny > u16::MAX as usize {
             return Err(ObjectiveError::TooManyPoints);
+        }
+        if nx > C::OBJECTIVE_SIDE || ny > C::OBJECTIVE_SIDE {
+            return Err(ObjectiveError::Capacity(CapacityError::ObjectiveSide));
+        }
+        if nx * ny > C::OBJECTIVE_POINTS {
+            return Err(ObjectiveError::Capacity(CapacityError::ObjectivePoints));
+        }
+        if quantiles.len() > C::QUANTILES {
+            return Err(ObjectiveError::Capacity(CapacityError::Quantiles));
         }
         self.tx
             .fill(gp.axis_x(), (0..nx).map(|a| raster.x_m(off + a * stride)))?;
@@ -171,10 +178,11 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
             .fill(gp.axis_y(), (0..ny).map(|b| raster.y_m(off + b * stride)))?;
         self.n_data = 0;
         self.ranks = (0, 0);
+        let data = self.data.as_mut_slice();
         for b in 0..ny {
             for a in 0..nx {
                 if !mask.is_no_data(raster.index(off + a * stride, off + b * stride)) {
-                    self.data[self.n_data] = (b * nx + a) as u16;
+                    data[self.n_data] = (b * nx + a) as u16;
                     self.n_data += 1;
                 }
             }
@@ -184,8 +192,18 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
         }
         self.quantiles = quantiles.clone();
         let mut ranks = (self.n_data, 0);
-        for (w, &p) in self.weights.iter_mut().zip(quantiles.as_slice()) {
-            *w = MjWeights::new(self.n_data, p)?;
+        for (w, &p) in self
+            .weights
+            .as_mut_slice()
+            .iter_mut()
+            .zip(quantiles.as_slice())
+        {
+            *w = match C::Mj::new(self.n_data, p) {
+                Err(QuantileError::WindowTooSmall { .. }) => {
+                    return Err(ObjectiveError::Capacity(CapacityError::MjWindow))
+                }
+                other => other?,
+            };
             ranks = (ranks.0.min(w.start()), ranks.1.max(w.start() + w.len()));
         }
         self.ranks = (ranks.0.min(ranks.1), ranks.1);
@@ -209,34 +227,37 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
 
     /// Standard errors of the base mean, one per quantile.
     pub fn se_base(&self) -> &[f64] {
-        &self.se_base[..self.quantiles.len()]
+        &self.se_base.as_slice()[..self.quantiles.len()]
     }
 
     /// Evaluates the GP mean at the data points, sorts it and computes `se_before`.
     /// Call after every real change of the belief.
-    pub fn set_base(&mut self, gp: &SparseGp) -> Result<(), ObjectiveError> {
+    pub fn set_base(&mut self, gp: &SparseGp<C>) -> Result<(), ObjectiveError> {
         let n = self.n_data;
+        let grid = self.grid.as_mut_slice();
         gp.eval_grid(
             gp.mean_weights(),
             gp.settings().prior_mean,
             &self.tx,
             &self.ty,
-            &mut self.grid,
+            grid,
         )?;
-        for (b, &g) in self.base[..n].iter_mut().zip(&self.data[..n]) {
-            *b = self.grid[g as usize];
+        let base = self.base.as_mut_slice();
+        for (b, &g) in base[..n].iter_mut().zip(&self.data.as_slice()[..n]) {
+            *b = grid[g as usize];
         }
-        for (k, o) in self.order[..n].iter_mut().enumerate() {
+        let order = self.order.as_mut_slice();
+        for (k, o) in order[..n].iter_mut().enumerate() {
             *o = k as u16;
         }
-        let base = &self.base;
-        self.order[..n].sort_unstable_by(|&a, &b| base[a as usize].total_cmp(&base[b as usize]));
-        for (s, &o) in self.grid[..n].iter_mut().zip(&self.order[..n]) {
-            *s = self.base[o as usize];
+        order[..n].sort_unstable_by(|&a, &b| base[a as usize].total_cmp(&base[b as usize]));
+        for (s, &o) in grid[..n].iter_mut().zip(&order[..n]) {
+            *s = base[o as usize];
         }
         let mut se = [0.0; MAX_QUANTILES];
         self.se_of_sorted(&mut se)?;
-        self.se_base = se;
+        let q = self.quantiles.len();
+        self.se_base.as_mut_slice()[..q].copy_from_slice(&se[..q]);
         Ok(())
     }
 
@@ -244,26 +265,33 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
     /// (`mu + (fx (x) fy)^T delta_w`), into `se_out[..|Q|]`.
     pub fn se_with_delta(
         &mut self,
-        gp: &SparseGp,
+        gp: &SparseGp<C>,
         delta_w: &[f64],
         se_out: &mut [f64],
     ) -> Result<(), ObjectiveError> {
         let n = self.n_data;
-        gp.eval_grid(delta_w, 0.0, &self.tx, &self.ty, &mut self.grid)?;
-        for ((k, &b), &g) in self.keys[..n].iter_mut().zip(&self.base).zip(&self.data) {
-            *k = order_key(b + self.grid.get(g as usize).copied().unwrap_or(f64::NAN));
+        let grid = self.grid.as_mut_slice();
+        gp.eval_grid(delta_w, 0.0, &self.tx, &self.ty, grid)?;
+        let keys = &mut self.keys.as_mut_slice()[..n];
+        for ((k, &b), &g) in keys
+            .iter_mut()
+            .zip(self.base.as_slice())
+            .zip(self.data.as_slice())
+        {
+            *k = order_key(b + grid.get(g as usize).copied().unwrap_or(f64::NAN));
         }
         let (lo, hi) = self.ranks;
-        sort_ranks(&mut self.keys[..n], lo, hi);
-        for (s, &k) in self.grid[lo..hi].iter_mut().zip(&self.keys[lo..hi]) {
+        sort_ranks(keys, lo, hi);
+        for (s, &k) in grid[lo..hi].iter_mut().zip(&keys[lo..hi]) {
             *s = from_order_key(k);
         }
         self.se_of_sorted(se_out)
     }
 
     fn se_of_sorted(&self, se_out: &mut [f64]) -> Result<(), ObjectiveError> {
-        let sorted = &self.grid[..self.n_data];
-        for (out, w) in se_out.iter_mut().zip(&self.weights[..self.quantiles.len()]) {
+        let sorted = &self.grid.as_slice()[..self.n_data];
+        let weights = &self.weights.as_slice()[..self.quantiles.len()];
+        for (out, w) in se_out.iter_mut().zip(weights) {
             *out = w.se(sorted)?;
         }
         Ok(())
@@ -272,10 +300,12 @@ impl<const P: usize, const S: usize, const W: usize> ObjectiveRaster<P, S, W> {
     /// The quantiles of the base mean (the drone's own estimate, the paper's
     /// `quantiles(mu(X#), Q)`), into `out[..|Q|]`.
     pub fn base_quantiles(&self, out: &mut [f64]) -> Result<(), ObjectiveError> {
-        let mut sorted_base = [0.0; P];
+        let mut sorted_base = C::PointsF64::ZERO;
+        let sorted_base = sorted_base.as_mut_slice();
         let n = self.n_data;
-        for (s, &o) in sorted_base[..n].iter_mut().zip(&self.order[..n]) {
-            *s = self.base[o as usize];
+        let base = self.base.as_slice();
+        for (s, &o) in sorted_base[..n].iter_mut().zip(&self.order.as_slice()[..n]) {
+            *s = base[o as usize];
         }
         for (o, &p) in out.iter_mut().zip(self.quantiles.as_slice()) {
             *o = quantile_sorted(&sorted_base[..n], p)?;

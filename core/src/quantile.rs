@@ -148,9 +148,10 @@ pub fn mj_se_sorted(sorted: &[f64], p: f64) -> Result<f64, QuantileError> {
 /// (0-based) in a window of at most `W` ranks.
 ///
 /// Computing the weights costs one incomplete beta per rank of the window; [`se`] is then
-/// a dot product over the window only. `W = `[`crate::config::MJ_WINDOW`] (384) holds
+/// a dot product over the window only. `W = 384` holds
 /// every `p` for `n` up to ~2050 (n = 625: at most 207 ranks, at the median); n = 15625
-/// needs 1061 at the median.
+/// needs 1061 at the median. A profile's objective uses its own `W`
+/// ([`crate::capacity::Capacity::MJ_WINDOW`]).
 ///
 /// [`se`]: MjWeights::se
 #[derive(Debug, Clone, PartialEq)]
@@ -274,6 +275,45 @@ impl<const W: usize> MjWeights<W> {
     /// Total weight of the ranks left out (both tails, below 2e-17).
     pub fn tail_mass(&self) -> f64 {
         self.tail
+    }
+}
+
+impl<const W: usize> crate::capacity::Zeroed for MjWeights<W> {
+    const ZERO: Self = Self::EMPTY;
+}
+
+/// [`MjWeights`] of any window, as a trait: lets a capacity profile name its window as a
+/// type ([`crate::capacity::Capacity::Mj`]).
+pub trait MjWindow: Sized {
+    /// Most ranks kept.
+    const WINDOW: usize;
+    /// [`MjWeights::new`].
+    fn new(n: usize, p: f64) -> Result<Self, QuantileError>;
+    /// [`MjWeights::se`].
+    fn se(&self, sorted: &[f64]) -> Result<f64, QuantileError>;
+    /// [`MjWeights::start`].
+    fn start(&self) -> usize;
+    /// [`MjWeights::len`].
+    fn len(&self) -> usize;
+    /// [`MjWeights::is_empty`].
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+impl<const W: usize> MjWindow for MjWeights<W> {
+    const WINDOW: usize = W;
+    fn new(n: usize, p: f64) -> Result<Self, QuantileError> {
+        MjWeights::new(n, p)
+    }
+    fn se(&self, sorted: &[f64]) -> Result<f64, QuantileError> {
+        MjWeights::se(self, sorted)
+    }
+    fn start(&self) -> usize {
+        MjWeights::start(self)
+    }
+    fn len(&self) -> usize {
+        MjWeights::len(self)
     }
 }
 

@@ -2,7 +2,10 @@
 //! reordered frames), planning determinism, the GP at capacity and under abuse.
 
 use proptest::prelude::*;
-use qipp_core::drone::{Drone, DroneError, DroneSettings, MAX_PENDING};
+use qipp_core::capacity::{Capacity, Host};
+use qipp_core::drone::{Drone, DroneError, DroneSettings};
+
+const MAX_PENDING: usize = Host::PENDING;
 use qipp_core::geometry::{Cell, Mask, Workspace};
 use qipp_core::gp::{GpError, GpSettings, SparseGp};
 use qipp_core::ipp::CellSet;
@@ -22,7 +25,7 @@ fn settings(id: u8) -> DroneSettings {
 
 fn drone(id: u8) -> Box<Drone> {
     let ws = Workspace::paper();
-    let mut d = Box::new(Drone::EMPTY);
+    let mut d = Box::new(<Drone>::EMPTY);
     d.reset(
         &settings(id),
         &ws,
@@ -164,7 +167,7 @@ fn unsigned_frames_only_by_explicit_setting() {
         d.receive_bytes(&buf[..len]),
         Err(DroneError::Wire(WireError::Unsigned))
     );
-    let mut open = Box::new(Drone::EMPTY);
+    let mut open = Box::new(<Drone>::EMPTY);
     let s = DroneSettings {
         key: None,
         policy: Policy::AcceptUnsigned,
@@ -223,7 +226,7 @@ fn moves_and_budget_are_checked() {
     assert_eq!(d.move_to(Cell::new(14, 12)), Err(DroneError::BadMove));
     assert_eq!(d.observe(&[0.5; 3]), Err(DroneError::BadImage));
     let ws = Workspace::paper();
-    let mut one = Box::new(Drone::EMPTY);
+    let mut one = Box::new(<Drone>::EMPTY);
     let s = DroneSettings {
         budget: 1,
         ..settings(0)
@@ -240,7 +243,7 @@ fn moves_and_budget_are_checked() {
     one.move_to(Cell::new(1, 0)).unwrap();
     assert_eq!(one.plan(), Err(DroneError::BudgetSpent));
     assert_eq!(one.move_to(Cell::new(2, 0)), Err(DroneError::BudgetSpent));
-    let mut bad = Box::new(Drone::EMPTY);
+    let mut bad = Box::new(<Drone>::EMPTY);
     assert_eq!(
         bad.reset(
             &s,
@@ -261,7 +264,7 @@ fn gp_after_ten_thousand_images_is_correct_and_the_same_size() {
     // type's size is what it was (memory fixed at compile time).
     let ws = Workspace::paper();
     let size_before = core::mem::size_of::<SparseGp>();
-    let mut gp = Box::new(SparseGp::EMPTY);
+    let mut gp = Box::new(<SparseGp>::EMPTY);
     gp.reset(
         GpSettings {
             prior_mean: 0.5,
@@ -302,7 +305,7 @@ fn gp_after_ten_thousand_images_is_correct_and_the_same_size() {
 
 #[test]
 fn gp_handles_near_duplicates_and_rejects_extremes() {
-    let mut gp = Box::new(SparseGp::EMPTY);
+    let mut gp = Box::new(<SparseGp>::EMPTY);
     gp.reset(GpSettings::default(), 80.0, 60.0).unwrap();
     // 1,000 measurements of nearly the same point: the information form stays SPD.
     let pts: Vec<(f64, f64, f64)> = (0..1000)
@@ -384,13 +387,15 @@ proptest! {
         let before = fingerprint(&mut d);
         let r = d.receive_bytes(&bytes);
         prop_assert!(r.is_err());
-        let mut good = frames(1, 1, &KEY).remove(0);
+        let original = frames(1, 1, &KEY).remove(0);
+        let mut good = original.clone();
         for (at, x) in &flips {
             if let Some(b) = good.get_mut(*at) {
                 *b ^= x;
             }
         }
-        let changed = flips.iter().any(|(at, x)| *at < good.len() && *x != 0);
+        // Two flips of one byte by the same value cancel: compare the bytes.
+        let changed = good != original;
         let r = d.receive_bytes(&good);
         if changed {
             prop_assert!(r.is_err());

@@ -1,84 +1,196 @@
-//! Keeps the limits table in `core/README.md` true: every row names a constant or a
-//! size and its value, and this test checks each against the code.
+//! Keeps the two tables in `core/README.md` true: the fixed limits (every row a constant
+//! of `config` or `wire` and its value) and the capacity profiles (every row a capacity
+//! or a `size_of` per profile). A row without a check, or a check without a row, fails.
 
+use qipp_core::capacity::{Capacity, Host, Paper};
 use qipp_core::config::*;
+use qipp_core::drone::{Drone, PlanTree};
+use qipp_core::gp::SparseGp;
+use qipp_core::ipp::IppProblem;
+use qipp_core::objective::Objective;
+use std::mem::size_of;
 
-fn table() -> Vec<(String, String)> {
+/// The rows of the table after `marker`: first cell (backticks trimmed), then the other
+/// cells with thousands separators and backticks removed.
+fn table(marker: &str) -> Vec<(String, Vec<String>)> {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
-    let start = text.find("<!-- limits -->").expect("limits marker");
+    let start = text.find(marker).expect("table marker");
     text[start..]
         .lines()
         .skip(3)
         .take_while(|l| l.starts_with('|'))
         .map(|l| {
             let cells: Vec<&str> = l.split('|').map(str::trim).collect();
-            (
-                cells[1].trim_matches('`').to_string(),
-                cells[2].replace([',', '`'], ""),
-            )
+            let rest = cells[2..cells.len() - 1]
+                .iter()
+                .map(|c| c.replace([',', '`'], ""))
+                .collect();
+            (cells[1].trim_matches('`').to_string(), rest)
         })
         .collect()
 }
 
-#[test]
-fn readme_limits_match_the_code() {
-    let sizes: Vec<(&str, usize)> = vec![
-        ("MAX_GRID_SIDE", MAX_GRID_SIDE),
-        ("MAX_CAMERA_SIDE", MAX_CAMERA_SIDE),
-        ("MAX_IMAGE_PIXELS", MAX_IMAGE_PIXELS),
-        ("MAX_RASTER_SIDE", MAX_RASTER_SIDE),
-        ("MAX_FEATURES_X", MAX_FEATURES_X),
-        ("MAX_FEATURES_Y", MAX_FEATURES_Y),
-        ("MAX_FEATURES", MAX_FEATURES),
-        ("MAX_QUANTILES", MAX_QUANTILES),
-        ("MAX_OBJECTIVE_POINTS", MAX_OBJECTIVE_POINTS),
-        ("MJ_WINDOW", MJ_WINDOW),
-        ("MAX_DRONES", MAX_DRONES),
-        ("MAX_PLAN_CELLS", MAX_PLAN_CELLS),
-        ("MAX_DEPTH", MAX_DEPTH),
-        ("MAX_PENDING", qipp_core::drone::MAX_PENDING),
-        ("MAX_FRAME_LEN", qipp_core::wire::MAX_FRAME_LEN),
-        (
-            "PAPER_SIGNED_FRAME_LEN",
-            qipp_core::wire::PAPER_SIGNED_FRAME_LEN,
-        ),
-        (
-            "size_of::<SparseGp>()",
-            core::mem::size_of::<qipp_core::gp::SparseGp>(),
-        ),
-        (
-            "size_of::<Objective>()",
-            core::mem::size_of::<qipp_core::objective::Objective>(),
-        ),
-        (
-            "size_of::<IppProblem>()",
-            core::mem::size_of::<qipp_core::ipp::IppProblem>(),
-        ),
-        (
-            "size_of::<PlanTree>()",
-            core::mem::size_of::<qipp_core::drone::PlanTree>(),
-        ),
-        (
-            "size_of::<Drone>()",
-            core::mem::size_of::<qipp_core::drone::Drone>(),
-        ),
-    ];
-    let rows = table();
-    for (name, value) in &sizes {
+fn check(marker: &str, want: &[(&str, Vec<usize>)]) {
+    let rows = table(marker);
+    for (name, values) in want {
         let row = rows
             .iter()
             .find(|(n, _)| n == name)
             .unwrap_or_else(|| panic!("README has no row for {name}"));
-        assert_eq!(
-            row.1,
-            value.to_string(),
-            "README says {name} = {}, code says {value}",
-            row.1
-        );
+        for (k, v) in values.iter().enumerate() {
+            assert_eq!(
+                row.1[k],
+                v.to_string(),
+                "README says {name} = {}, code says {v}",
+                row.1[k]
+            );
+        }
     }
     assert_eq!(
         rows.len(),
-        sizes.len(),
+        want.len(),
         "README rows without a check: {rows:?}"
     );
+}
+
+#[test]
+fn readme_limits_match_the_code() {
+    check(
+        "<!-- limits -->",
+        &[
+            ("MAX_GRID_SIDE", vec![MAX_GRID_SIDE]),
+            ("MAX_CAMERA_SIDE", vec![MAX_CAMERA_SIDE]),
+            ("MAX_IMAGE_PIXELS", vec![MAX_IMAGE_PIXELS]),
+            ("MAX_RASTER_SIDE", vec![MAX_RASTER_SIDE]),
+            ("MAX_AXIS", vec![qipp_core::gp::MAX_AXIS]),
+            ("MAX_QUANTILES", vec![MAX_QUANTILES]),
+            ("MAX_DRONES", vec![MAX_DRONES]),
+            ("MAX_DEPTH", vec![MAX_DEPTH]),
+            ("MAX_FRAME_LEN", vec![qipp_core::wire::MAX_FRAME_LEN]),
+            (
+                "PAPER_SIGNED_FRAME_LEN",
+                vec![qipp_core::wire::PAPER_SIGNED_FRAME_LEN],
+            ),
+        ],
+    );
+}
+
+/// One row of the profile table: the value for each profile, in the table's order.
+macro_rules! per_profile {
+    ($name:expr, $f:ident) => {
+        ($name, vec![$f::<Paper>(), $f::<Host>()])
+    };
+}
+
+#[test]
+fn readme_profiles_match_the_code() {
+    fn fx<C: Capacity>() -> usize {
+        C::FEATURES_X
+    }
+    fn fy<C: Capacity>() -> usize {
+        C::FEATURES_Y
+    }
+    fn q<C: Capacity>() -> usize {
+        C::QUANTILES
+    }
+    fn points<C: Capacity>() -> usize {
+        C::OBJECTIVE_POINTS
+    }
+    fn side<C: Capacity>() -> usize {
+        C::OBJECTIVE_SIDE
+    }
+    fn mj<C: Capacity>() -> usize {
+        C::MJ_WINDOW
+    }
+    fn grid<C: Capacity>() -> usize {
+        C::GRID_SIDE
+    }
+    fn cells<C: Capacity>() -> usize {
+        C::PLAN_CELLS
+    }
+    fn depth<C: Capacity>() -> usize {
+        C::DEPTH
+    }
+    fn na<C: Capacity>() -> usize {
+        C::ACTION_NODES
+    }
+    fn no<C: Capacity>() -> usize {
+        C::OBS_NODES
+    }
+    fn np<C: Capacity>() -> usize {
+        C::PARTICLES
+    }
+    fn pending<C: Capacity>() -> usize {
+        C::PENDING
+    }
+    fn gp<C: Capacity>() -> usize {
+        size_of::<SparseGp<C>>()
+    }
+    fn objective<C: Capacity>() -> usize {
+        size_of::<Objective<C>>()
+    }
+    fn problem<C: Capacity>() -> usize {
+        size_of::<IppProblem<C>>()
+    }
+    fn tree<C: Capacity>() -> usize {
+        size_of::<PlanTree<C>>()
+    }
+    fn drone<C: Capacity>() -> usize {
+        size_of::<Drone<C>>()
+    }
+    check(
+        "<!-- profiles -->",
+        &[
+            per_profile!("FEATURES_X", fx),
+            per_profile!("FEATURES_Y", fy),
+            per_profile!("QUANTILES", q),
+            per_profile!("OBJECTIVE_POINTS", points),
+            per_profile!("OBJECTIVE_SIDE", side),
+            per_profile!("MJ_WINDOW", mj),
+            per_profile!("GRID_SIDE", grid),
+            per_profile!("PLAN_CELLS", cells),
+            per_profile!("DEPTH", depth),
+            per_profile!("ACTION_NODES", na),
+            per_profile!("OBS_NODES", no),
+            per_profile!("PARTICLES", np),
+            per_profile!("PENDING", pending),
+            per_profile!("size_of::<SparseGp<C>>()", gp),
+            per_profile!("size_of::<Objective<C>>()", objective),
+            per_profile!("size_of::<IppProblem<C>>()", problem),
+            per_profile!("size_of::<PlanTree<C>>()", tree),
+            per_profile!("size_of::<Drone<C>>()", drone),
+        ],
+    );
+}
+
+#[test]
+fn print_profile_sizes() {
+    // `cargo test -p qipp-core --test limits -- --nocapture` prints the rows.
+    for (name, sizes) in [
+        (
+            "SparseGp",
+            [size_of::<SparseGp<Paper>>(), size_of::<SparseGp<Host>>()],
+        ),
+        (
+            "Objective",
+            [size_of::<Objective<Paper>>(), size_of::<Objective<Host>>()],
+        ),
+        (
+            "IppProblem",
+            [
+                size_of::<IppProblem<Paper>>(),
+                size_of::<IppProblem<Host>>(),
+            ],
+        ),
+        (
+            "PlanTree",
+            [size_of::<PlanTree<Paper>>(), size_of::<PlanTree<Host>>()],
+        ),
+        (
+            "Drone",
+            [size_of::<Drone<Paper>>(), size_of::<Drone<Host>>()],
+        ),
+    ] {
+        eprintln!("{name}: Paper {} Host {}", sizes[0], sizes[1]);
+    }
 }

@@ -7,7 +7,9 @@
 //! `scipy.stats.mstats.mjci` to 1e-9 relative or within scipy's own rounding, which
 //! reaches ~4e-9 relative at n = 15625 (its weights sum to 1 only within ~1e-12).
 
-use qipp_core::config::MJ_WINDOW;
+use qipp_core::capacity::{Capacity, Host};
+
+const MJ_WINDOW: usize = Host::MJ_WINDOW;
 use qipp_core::quantile::{betainc, mj_se_sorted, quantile_sorted, MjWeights, QuantileError};
 use serde_json::Value;
 

@@ -19,7 +19,7 @@ static DRONE: Mutex<Option<Box<Drone>>> = Mutex::new(None);
 fn fresh() -> Box<Drone> {
     let ws = Workspace::paper();
     let s = DroneSettings { id: 0, key: Some(KEY.clone()), team: 0b11, ..DroneSettings::default() };
-    let mut d = Box::new(Drone::EMPTY);
+    let mut d = Box::new(<Drone>::EMPTY);
     d.reset(&s, &ws, &Mask::all_data(ws.raster.len()), &CellSet::ALL, Cell::new(12, 12), 1)
         .expect("reset");
     d

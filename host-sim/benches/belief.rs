@@ -51,9 +51,12 @@
 
 use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{BatchSize, BenchmarkGroup, Criterion, SamplingMode, Throughput};
-use qipp_core::config::{MAX_FEATURES, MAX_RASTER_SIDE};
+use qipp_core::capacity::{Capacity, Host};
+use qipp_core::config::MAX_RASTER_SIDE;
+
+const MAX_FEATURES: usize = Host::FEATURES;
 use qipp_core::geometry::{Cell, Mask, Move, Workspace};
-use qipp_core::gp::{AxisTable, GpSettings, SparseGp};
+use qipp_core::gp::{AxisTable, GpSettings, SparseGp, MAX_AXIS};
 use qipp_core::ipp::{standard_normal, CellSet, Imagine, IppProblem, IppState, IppView};
 use qipp_core::objective::{objective_value, Objective, DEFAULT_VARIANCE_WEIGHT};
 use qipp_core::pomcpow::Problem;
@@ -167,7 +170,7 @@ impl World {
     }
 
     fn sparse(&self, n: usize) -> Box<SparseGp> {
-        let mut gp = Box::new(SparseGp::EMPTY);
+        let mut gp = Box::new(<SparseGp>::EMPTY);
         gp.reset(self.gs, self.ws.raster.width_m, self.ws.raster.height_m)
             .expect("sparse reset");
         for img in &self.images[..n] {
@@ -237,11 +240,11 @@ struct Planner {
 
 impl Planner {
     fn new(w: &World, gp: &SparseGp) -> Self {
-        let mut objective = Box::new(Objective::EMPTY);
+        let mut objective = Box::new(<Objective>::EMPTY);
         objective
             .reset(&w.ws.raster, &w.mask, STRIDE, gp, &w.quantiles)
             .expect("objective reset");
-        let mut problem = Box::new(IppProblem::EMPTY);
+        let mut problem = Box::new(<IppProblem>::EMPTY);
         problem
             .configure(
                 &w.ws,
@@ -330,8 +333,8 @@ fn benches<M: Measurement>(c: &mut Criterion<M>) {
         });
         g.finish();
 
-        let mut tx = Box::new(AxisTable::<MAX_RASTER_SIDE>::EMPTY);
-        let mut ty = Box::new(AxisTable::<MAX_RASTER_SIDE>::EMPTY);
+        let mut tx = Box::new(AxisTable::<[f64; MAX_RASTER_SIDE * MAX_AXIS]>::EMPTY);
+        let mut ty = Box::new(AxisTable::<[f64; MAX_RASTER_SIDE * MAX_AXIS]>::EMPTY);
         tx.fill(sparse.axis_x(), (0..nx).map(|i| w.ws.raster.x_m(i)))
             .expect("tx");
         ty.fill(sparse.axis_y(), (0..ny).map(|j| w.ws.raster.y_m(j)))

@@ -27,7 +27,10 @@
 use crate::cli::{parse_quantiles, CliError, CliResult, DatasetArgs, PlannerArgs};
 use crate::dataset;
 use crate::mission::{camera_image, stream};
-use qipp_core::config::MAX_FEATURES;
+use qipp_core::capacity::{Capacity, Host};
+
+/// Features of the host profile.
+const MAX_FEATURES: usize = Host::FEATURES;
 use qipp_core::drone::{Drone, DroneSettings, PlanTree};
 use qipp_core::geometry::{Cell, Mask, Move, Workspace};
 use qipp_core::gp::SparseGp;
@@ -318,9 +321,9 @@ struct Replica {
 impl Replica {
     fn new() -> Self {
         Self {
-            objective: Box::new(Objective::EMPTY),
-            problem: Box::new(IppProblem::EMPTY),
-            tree: Box::new(PlanTree::new()),
+            objective: Box::new(<Objective>::EMPTY),
+            problem: Box::new(<IppProblem>::EMPTY),
+            tree: Box::new(<PlanTree>::new()),
         }
     }
 }
@@ -562,7 +565,7 @@ pub fn run(a: &BenchArgs) -> CliResult<Summary> {
     }
     let started = Instant::now();
     let mut samples: Vec<StepSample> = Vec::new();
-    let mut drone = Box::new(Drone::EMPTY);
+    let mut drone = Box::new(<Drone>::EMPTY);
     let mut replica = Replica::new();
     for seed in a.seed..a.seed.saturating_add(a.seeds) {
         let mut rng = stream(seed, 1);

@@ -591,7 +591,7 @@ fn map_cmd(a: &MapArgs) -> CliResult {
         gp.predict_many(&pixels)
             .map_err(|e| CliError(format!("exact GP: {e}")))?
     } else {
-        let mut gp = Box::new(SparseGp::EMPTY);
+        let mut gp = Box::new(<SparseGp>::EMPTY);
         gp.reset(gs, w, h).map_err(|e| {
             CliError(format!(
                 "sparse GP: {e:?} (the inducing grid must be finer than the lengthscale)"

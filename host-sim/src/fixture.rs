@@ -259,7 +259,7 @@ pub fn replay(
     key: [u8; KEY_LEN],
     frames: &[(u16, Vec<u8>)],
 ) -> Result<DroneRun, String> {
-    let mut d = Box::new(Drone::EMPTY);
+    let mut d = Box::new(<Drone>::EMPTY);
     let err = |what: &str, e: qipp_core::drone::DroneError| format!("replay: {what}: {e:?}");
     d.reset(
         &drone_settings(cfg.drone, cfg.budget, cfg.robots, key),

@@ -289,7 +289,7 @@ pub fn run_mission(
     let mut walk = stream(cfg.seed, 4);
     let mut drones: Vec<Box<Drone>> = Vec::with_capacity(n);
     for k in 0..n {
-        let mut d = Box::new(Drone::EMPTY);
+        let mut d = Box::new(<Drone>::EMPTY);
         let mut s = cfg.drone.clone();
         s.id = k as u8;
         s.budget = budget[k];

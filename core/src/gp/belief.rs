@@ -2,63 +2,70 @@
 
 use super::features::{AxisFactor, MAX_AXIS};
 use super::{GpError, GpSettings, PackedCholesky};
-use crate::config::MAX_FEATURES;
+use crate::capacity::{Capacity, Host, Storage};
 
 /// Axis features precomputed for a list of coordinates (a raster's columns or rows), so
-/// that grid evaluations cost no exponentials. `N` is the capacity in coordinates:
-/// `N * MAX_AXIS * 8` bytes (1.8 KB per 16 coordinates).
+/// that grid evaluations cost no exponentials. Stored feature-major (`MAX_AXIS` columns
+/// of [`Self::CAPACITY`] coordinates each) in `T`, so grid evaluation runs over
+/// contiguous coordinates and vectorises: `T::LEN * 8` bytes.
 #[derive(Clone)]
-pub struct AxisTable<const N: usize> {
+pub struct AxisTable<T> {
     n: usize,
-    f: [[f64; MAX_AXIS]; N],
-    /// The same, transposed (feature-major), so grid evaluation runs over contiguous
-    /// coordinates and vectorises.
-    t: [[f64; N]; MAX_AXIS],
+    t: T,
 }
 
-impl<const N: usize> AxisTable<N> {
+impl<T: Storage<f64>> AxisTable<T> {
+    /// Coordinates the table holds at most: `T::LEN / MAX_AXIS`.
+    pub const CAPACITY: usize = T::LEN / MAX_AXIS;
+
     /// An empty table.
-    pub const EMPTY: Self = Self {
-        n: 0,
-        f: [[0.0; MAX_AXIS]; N],
-        t: [[0.0; N]; MAX_AXIS],
-    };
+    pub const EMPTY: Self = Self { n: 0, t: T::ZERO };
 
     /// Fills the table with the axis features of `coords` (metres); extra coordinates
-    /// beyond `N` are an error.
+    /// beyond [`Self::CAPACITY`] are an error.
     pub fn fill(
         &mut self,
         axis: &AxisFactor,
         coords: impl Iterator<Item = f64>,
     ) -> Result<(), GpError> {
         self.n = 0;
+        let mut row = [0.0; MAX_AXIS];
         for t in coords {
-            let row = self.f.get_mut(self.n).ok_or(GpError::BufferTooSmall)?;
-            axis.eval(t, row);
+            axis.eval(t, &mut row);
+            self.set_row(self.n, &row)?;
             self.n += 1;
         }
-        self.transpose();
         Ok(())
     }
 
-    /// Sets the rows directly (e.g. averaged axis features); more than `N` is an error.
-    pub fn set_rows(&mut self, rows: &[[f64; MAX_AXIS]]) -> Result<(), GpError> {
-        let dst = self
-            .f
-            .get_mut(..rows.len())
-            .ok_or(GpError::BufferTooSmall)?;
-        dst.copy_from_slice(rows);
-        self.n = rows.len();
-        self.transpose();
-        Ok(())
-    }
-
-    fn transpose(&mut self) {
-        for (k, row) in self.f.iter().enumerate().take(self.n) {
-            for (a, v) in row.iter().enumerate() {
-                self.t[a][k] = *v;
-            }
+    /// Sets `n` rows directly, row `k` written by `row_of(k, row)` (e.g. averaged axis
+    /// features); more than [`Self::CAPACITY`] is an error.
+    pub fn fill_with(
+        &mut self,
+        n: usize,
+        mut row_of: impl FnMut(usize, &mut [f64; MAX_AXIS]),
+    ) -> Result<(), GpError> {
+        if n > Self::CAPACITY {
+            return Err(GpError::BufferTooSmall);
         }
+        let mut row = [0.0; MAX_AXIS];
+        for k in 0..n {
+            row_of(k, &mut row);
+            self.set_row(k, &row)?;
+        }
+        self.n = n;
+        Ok(())
+    }
+
+    fn set_row(&mut self, k: usize, row: &[f64; MAX_AXIS]) -> Result<(), GpError> {
+        if k >= Self::CAPACITY {
+            return Err(GpError::BufferTooSmall);
+        }
+        let t = self.t.as_mut_slice();
+        for (a, v) in row.iter().enumerate() {
+            t[a * Self::CAPACITY + k] = *v;
+        }
+        Ok(())
     }
 
     /// Coordinates held.
@@ -72,9 +79,20 @@ impl<const N: usize> AxisTable<N> {
     }
 
     /// Axis feature row of coordinate `k` (all `MAX_AXIS` slots; only the axis's first
-    /// `d` are meaningful).
-    pub fn row(&self, k: usize) -> &[f64; MAX_AXIS] {
-        &self.f[k.min(N.saturating_sub(1))]
+    /// `d` are meaningful), gathered from the columns.
+    pub fn row(&self, k: usize) -> [f64; MAX_AXIS] {
+        let k = k.min(Self::CAPACITY.saturating_sub(1));
+        let mut row = [0.0; MAX_AXIS];
+        for (a, r) in row.iter_mut().enumerate() {
+            *r = self.t.as_slice()[a * Self::CAPACITY + k];
+        }
+        row
+    }
+
+    /// Feature `a` of every coordinate held (`len()` values).
+    fn column(&self, a: usize) -> &[f64] {
+        let start = a * Self::CAPACITY;
+        self.t.as_slice().get(start..start + self.n).unwrap_or(&[])
     }
 }
 
@@ -91,27 +109,30 @@ pub const MAX_ABS_INPUT: f64 = 1e6;
 ///
 /// ```
 /// use qipp_core::gp::{GpSettings, SparseGp};
-/// let mut gp = Box::new(SparseGp::EMPTY);
+/// let mut gp = Box::new(<SparseGp>::EMPTY);
 /// gp.reset(GpSettings::default(), 80.0, 60.0).unwrap();
 /// gp.absorb_points(&[(40.0, 30.0, 0.8), (41.0, 30.0, 0.7)]).unwrap();
 /// assert!((gp.mean_at(40.5, 30.0) - 0.75).abs() < 0.05);
 /// assert!(gp.variance_at(40.5, 30.0) < 0.01);
 /// assert!(gp.variance_at(0.0, 0.0) > 0.9); // far from the data: about the prior
 /// ```
+///
+/// `C` sets the most features it holds ([`Capacity::FEATURES_X`] x
+/// [`Capacity::FEATURES_Y`]) and so its size.
 #[derive(Clone)]
-pub struct SparseGp {
+pub struct SparseGp<C: Capacity = Host> {
     settings: GpSettings,
     ax: AxisFactor,
     ay: AxisFactor,
-    chol: PackedCholesky,
+    chol: PackedCholesky<C::Packed>,
     /// `b = sigma^-2 Phi^T (y - m0)`.
-    b: [f64; MAX_FEATURES],
+    b: C::Features,
     /// Mean weights `sqrt(s2) A^-1 b`: the mean is `m0 + (fx (x) fy)^T w`.
-    w: [f64; MAX_FEATURES],
+    w: C::Features,
     absorbed: u64,
 }
 
-impl SparseGp {
+impl<C: Capacity> SparseGp<C> {
     /// An unset belief (no features); call [`SparseGp::reset`] before use.
     pub const EMPTY: Self = Self {
         settings: GpSettings {
@@ -125,8 +146,8 @@ impl SparseGp {
         ax: AxisFactor::EMPTY,
         ay: AxisFactor::EMPTY,
         chol: PackedCholesky::EMPTY,
-        b: [0.0; MAX_FEATURES],
-        w: [0.0; MAX_FEATURES],
+        b: C::Features::ZERO,
+        w: C::Features::ZERO,
         absorbed: 0,
     };
 
@@ -139,6 +160,9 @@ impl SparseGp {
         height_m: f64,
     ) -> Result<(), GpError> {
         settings.validate()?;
+        if settings.features_x > C::FEATURES_X || settings.features_y > C::FEATURES_Y {
+            return Err(GpError::TooManyFeatures);
+        }
         let ax = AxisFactor::new(settings.features_x, width_m, settings.lengthscale_m)?;
         let ay = AxisFactor::new(settings.features_y, height_m, settings.lengthscale_m)?;
         self.settings = settings;
@@ -146,8 +170,8 @@ impl SparseGp {
         self.ay = ay;
         self.chol
             .set_identity(settings.features_x * settings.features_y);
-        self.b = [0.0; MAX_FEATURES];
-        self.w = [0.0; MAX_FEATURES];
+        self.b = C::Features::ZERO;
+        self.w = C::Features::ZERO;
         self.absorbed = 0;
         Ok(())
     }
@@ -155,8 +179,8 @@ impl SparseGp {
     /// Forgets all data, keeping the settings.
     pub fn clear(&mut self) {
         self.chol.set_identity(self.features());
-        self.b = [0.0; MAX_FEATURES];
-        self.w = [0.0; MAX_FEATURES];
+        self.b = C::Features::ZERO;
+        self.w = C::Features::ZERO;
         self.absorbed = 0;
     }
 
@@ -187,7 +211,7 @@ impl SparseGp {
 
     /// The mean weights `w`: `mu(x) = m0 + (fx(x) (x) fy(y))^T w`.
     pub fn mean_weights(&self) -> &[f64] {
-        &self.w[..self.features()]
+        &self.w.as_slice()[..self.features()]
     }
 
     /// The feature vector `phi(x, y) = sqrt(s2) fx (x) fy` into `out[..D]`.
@@ -224,19 +248,20 @@ impl SparseGp {
             self.settings.noise_sd * self.settings.noise_sd,
         );
         let inv_sd = 1.0 / self.settings.noise_sd;
-        let mut phi = [0.0; MAX_FEATURES];
+        let mut phi = C::Features::ZERO;
+        let phi = phi.as_mut_slice();
         let mut n = 0;
         for &(x, y, v) in points {
             if v.is_nan() {
                 continue;
             }
-            self.feature_vector(x, y, &mut phi)?;
+            self.feature_vector(x, y, phi)?;
             let r = (v - m0) / var_n;
-            for (bj, pj) in self.b[..d].iter_mut().zip(&phi[..d]) {
+            for (bj, pj) in self.b.as_mut_slice()[..d].iter_mut().zip(&phi[..d]) {
                 *bj += pj * r;
             }
             phi[..d].iter_mut().for_each(|p| *p *= inv_sd);
-            self.chol.rank1_update(&mut phi);
+            self.chol.rank1_update(phi);
             n += 1;
         }
         if n > 0 {
@@ -248,10 +273,11 @@ impl SparseGp {
 
     fn refresh_weights(&mut self) {
         let d = self.features();
-        self.w[..d].copy_from_slice(&self.b[..d]);
-        self.chol.solve(&mut self.w);
+        let w = self.w.as_mut_slice();
+        w[..d].copy_from_slice(&self.b.as_slice()[..d]);
+        self.chol.solve(w);
         let s = libm::sqrt(self.settings.signal_var);
-        self.w[..d].iter_mut().for_each(|w| *w *= s);
+        w[..d].iter_mut().for_each(|w| *w *= s);
     }
 
     /// `v <- A^-1 v` (posterior covariance of the whitened weights times `v`).
@@ -271,16 +297,16 @@ impl SparseGp {
         let mut fy = [0.0; MAX_AXIS];
         self.ax.eval(x_m, &mut fx);
         self.ay.eval(y_m, &mut fy);
-        self.settings.prior_mean + bilinear(&self.w[..dx * dy], &fx[..dx], &fy[..dy])
+        self.settings.prior_mean + bilinear(&self.w.as_slice()[..dx * dy], &fx[..dx], &fy[..dy])
     }
 
     /// Posterior latent variance (without measurement noise) at `(x, y)` metres.
     pub fn variance_at(&self, x_m: f64, y_m: f64) -> f64 {
-        let mut phi = [0.0; MAX_FEATURES];
-        if self.feature_vector(x_m, y_m, &mut phi).is_err() {
+        let mut phi = C::Features::ZERO;
+        if self.feature_vector(x_m, y_m, phi.as_mut_slice()).is_err() {
             return self.settings.signal_var;
         }
-        self.variance_of_features(&mut phi)
+        self.variance_of_features(phi.as_mut_slice())
     }
 
     /// Latent variance for a feature vector `phi` (from [`SparseGp::feature_vector`]);
@@ -300,12 +326,12 @@ impl SparseGp {
     /// (nx) and `ty` (ny), with the weights `weights` (the belief's own
     /// [`SparseGp::mean_weights`] or a change of them) and offset `base` (the prior mean,
     /// or 0 for a change). Cost `ny Dx Dy + nx ny Dx`.
-    pub fn eval_grid<const NX: usize, const NY: usize>(
+    pub fn eval_grid<TX: Storage<f64>, TY: Storage<f64>>(
         &self,
         weights: &[f64],
         base: f64,
-        tx: &AxisTable<NX>,
-        ty: &AxisTable<NY>,
+        tx: &AxisTable<TX>,
+        ty: &AxisTable<TY>,
         out: &mut [f64],
     ) -> Result<(), GpError> {
         let (dx, dy) = (self.ax.len(), self.ay.len());
@@ -314,7 +340,8 @@ impl SparseGp {
         let out = out.get_mut(..nx * ny).ok_or(GpError::BufferTooSmall)?;
         let mut t = [0.0; MAX_AXIS];
         for (j, out_row) in out.chunks_exact_mut(nx).enumerate() {
-            let fy = &ty.row(j)[..dy];
+            let fy_row = ty.row(j);
+            let fy = &fy_row[..dy];
             for (ta, wrow) in t.iter_mut().zip(weights.chunks_exact(dy)) {
                 *ta = wrow.iter().zip(fy).map(|(w, f)| w * f).sum();
             }
@@ -325,8 +352,8 @@ impl SparseGp {
             let mut i0 = 0;
             for block in &mut blocks {
                 let mut acc = [base; BLOCK];
-                for (ta, col) in t[..dx].iter().zip(&tx.t) {
-                    if let Some(f) = col.get(i0..i0 + BLOCK) {
+                for (a, ta) in t[..dx].iter().enumerate() {
+                    if let Some(f) = tx.column(a).get(i0..i0 + BLOCK) {
                         for (a, f) in acc.iter_mut().zip(f) {
                             *a += ta * f;
                         }
@@ -337,8 +364,8 @@ impl SparseGp {
             }
             let rest = blocks.into_remainder();
             rest.iter_mut().for_each(|o| *o = base);
-            for (ta, col) in t[..dx].iter().zip(&tx.t) {
-                for (o, f) in rest.iter_mut().zip(col.get(i0..).unwrap_or(&[])) {
+            for (a, ta) in t[..dx].iter().enumerate() {
+                for (o, f) in rest.iter_mut().zip(tx.column(a).get(i0..).unwrap_or(&[])) {
                     *o += ta * f;
                 }
             }

@@ -3,26 +3,22 @@
 //! Storage is column-major packed: column `k` holds rows `k..n` contiguously, starting at
 //! `k n - k (k - 1) / 2`, so the rank-1 update and both solves run over contiguous memory.
 
-use crate::config::{MAX_FEATURES, PACKED_FEATURES};
+use crate::capacity::Storage;
 
-/// Cholesky factor `L` (lower) of an `n x n` SPD matrix, `n <= MAX_FEATURES`.
+/// Cholesky factor `L` (lower) of an `n x n` SPD matrix in the packed storage `P`
+/// (`n (n + 1) / 2 <= P::LEN`).
 #[derive(Clone)]
-pub struct PackedCholesky {
+pub struct PackedCholesky<P> {
     n: usize,
-    l: [f64; PACKED_FEATURES],
+    l: P,
 }
 
-impl PackedCholesky {
+impl<P: Storage<f64>> PackedCholesky<P> {
     /// An empty factor (n = 0). `const` so it can sit in a `static`.
-    pub const EMPTY: Self = Self {
-        n: 0,
-        l: [0.0; PACKED_FEATURES],
-    };
+    pub const EMPTY: Self = Self { n: 0, l: P::ZERO };
 
-    /// Dimension.
-    pub fn dim(&self) -> usize {
-        self.n
-    }
+    /// Largest dimension the storage holds.
+    pub const MAX_DIM: usize = max_dim(P::LEN);
 
     /// Start of column `k` in the packed array.
     #[inline]
@@ -30,13 +26,14 @@ impl PackedCholesky {
         k * self.n - k * k.saturating_sub(1) / 2
     }
 
-    /// Reset to the identity of dimension `n` (capped at `MAX_FEATURES`).
+    /// Reset to the identity of dimension `n` (capped at [`Self::MAX_DIM`]).
     pub fn set_identity(&mut self, n: usize) {
-        self.n = n.min(MAX_FEATURES);
-        self.l.iter_mut().for_each(|v| *v = 0.0);
+        self.n = n.min(Self::MAX_DIM);
+        let l = self.l.as_mut_slice();
+        l.iter_mut().for_each(|v| *v = 0.0);
         for k in 0..self.n {
-            let c = self.col(k);
-            self.l[c] = 1.0;
+            let c = k * self.n - k * k.saturating_sub(1) / 2;
+            l[c] = 1.0;
         }
     }
 
@@ -54,11 +51,12 @@ impl PackedCholesky {
                 continue;
             }
             let c = self.col(k);
-            let lkk = self.l[c];
+            let l = self.l.as_mut_slice();
+            let lkk = l[c];
             let r = libm::sqrt(lkk * lkk + xk * xk);
             let (cs, sn) = (r / lkk, xk / lkk);
-            self.l[c] = r;
-            let column = &mut self.l[c + 1..c + n - k];
+            l[c] = r;
+            let column = &mut l[c + 1..c + n - k];
             for (lik, xi) in column.iter_mut().zip(x[k + 1..].iter_mut()) {
                 *lik = (*lik + sn * *xi) / cs;
                 *xi = cs * *xi - sn * *lik;
@@ -73,12 +71,13 @@ impl PackedCholesky {
             Some(v) => v,
             None => return,
         };
+        let l = self.l.as_slice();
         for k in 0..n {
             let c = self.col(k);
-            let zk = v[k] / self.l[c];
+            let zk = v[k] / l[c];
             v[k] = zk;
             if zk != 0.0 {
-                for (vi, lik) in v[k + 1..].iter_mut().zip(&self.l[c + 1..c + n - k]) {
+                for (vi, lik) in v[k + 1..].iter_mut().zip(&l[c + 1..c + n - k]) {
                     *vi -= lik * zk;
                 }
             }
@@ -92,14 +91,15 @@ impl PackedCholesky {
             Some(v) => v,
             None => return,
         };
+        let l = self.l.as_slice();
         for k in (0..n).rev() {
             let c = self.col(k);
             let dot: f64 = v[k + 1..]
                 .iter()
-                .zip(&self.l[c + 1..c + n - k])
+                .zip(&l[c + 1..c + n - k])
                 .map(|(a, b)| a * b)
                 .sum();
-            v[k] = (v[k] - dot) / self.l[c];
+            v[k] = (v[k] - dot) / l[c];
         }
     }
 
@@ -110,6 +110,15 @@ impl PackedCholesky {
     }
 }
 
+/// The largest `n` with `n (n + 1) / 2 <= len`.
+const fn max_dim(len: usize) -> usize {
+    let mut n = 0;
+    while (n + 1) * (n + 2) / 2 <= len {
+        n += 1;
+    }
+    n
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -118,7 +127,8 @@ mod tests {
     fn update_then_solve_matches_dense() {
         // A = I + x x^T + y y^T for small n; check A w = v.
         let n = 5;
-        let mut ch = PackedCholesky::EMPTY;
+        let mut ch = PackedCholesky::<[f64; 15]>::EMPTY;
+        assert_eq!(PackedCholesky::<[f64; 15]>::MAX_DIM, 5);
         ch.set_identity(n);
         let xs = [[1.0, 0.5, -0.2, 0.0, 0.3], [0.0, 2.0, 1.0, -1.0, 0.5]];
         let mut a = [[0.0f64; 5]; 5];

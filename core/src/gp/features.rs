@@ -2,14 +2,10 @@
 //! factor of their 1-D kernel matrix.
 
 use super::GpError;
-use crate::config::{MAX_FEATURES_X, MAX_FEATURES_Y};
 
-/// Most inducing coordinates on either axis.
-pub const MAX_AXIS: usize = if MAX_FEATURES_X > MAX_FEATURES_Y {
-    MAX_FEATURES_X
-} else {
-    MAX_FEATURES_Y
-};
+/// Most inducing coordinates on either axis, in every profile: 14, the paper's x axis
+/// (80 m at about l / 2). It sizes the axis factors and the rows of the axis tables.
+pub const MAX_AXIS: usize = 14;
 
 /// Inducing coordinates `u_0..u_{d-1}` evenly over `[0, extent]` and the lower Cholesky
 /// factor `L` of `K_ab = exp(-(u_a - u_b)^2 / (2 l^2)) + jitter`. The axis feature of a

@@ -53,8 +53,9 @@ pub enum GpError {
     /// A setting is not finite and positive (lengthscale, signal variance, noise) or the
     /// prior mean is not finite.
     BadSettings,
-    /// More inducing features asked than [`crate::config::MAX_FEATURES_X`] /
-    /// [`crate::config::MAX_FEATURES_Y`] allow, or fewer than 2 along an axis.
+    /// More inducing features asked than the profile holds
+    /// ([`crate::capacity::Capacity::FEATURES_X`] / `FEATURES_Y`, at most [`MAX_AXIS`]),
+    /// or fewer than 2 along an axis.
     TooManyFeatures,
     /// The inducing spacing exceeds the lengthscale: the features cannot represent the
     /// kernel (use a larger workspace capacity or a longer lengthscale).
@@ -82,9 +83,12 @@ pub struct GpSettings {
     /// Constant prior mean, normalised units. 0.0 is scikit-learn's default
     /// (`normalize_y=False`).
     pub prior_mean: f64,
-    /// Inducing features along x (2..=MAX_FEATURES_X), spread evenly over `[0, W]`.
+    /// Inducing features along x (2..=the profile's `FEATURES_X`), spread evenly over
+    /// `[0, W]`. Default 14: spacing 80/13 = 6.2 m, about l/2, which keeps the posterior
+    /// mean within 0.01 of the exact GP after 120 images.
     pub features_x: usize,
-    /// Inducing features along y (2..=MAX_FEATURES_Y), spread evenly over `[0, H]`.
+    /// Inducing features along y (2..=the profile's `FEATURES_Y`), spread evenly over
+    /// `[0, H]`. Default 11: spacing 60/10 = 6 m.
     pub features_y: usize,
 }
 
@@ -95,8 +99,8 @@ impl Default for GpSettings {
             signal_var: 1.0,
             noise_sd: 0.05,
             prior_mean: 0.0,
-            features_x: crate::config::MAX_FEATURES_X,
-            features_y: crate::config::MAX_FEATURES_Y,
+            features_x: 14,
+            features_y: 11,
         }
     }
 }
@@ -114,8 +118,8 @@ impl GpSettings {
         }
         if self.features_x < 2
             || self.features_y < 2
-            || self.features_x > crate::config::MAX_FEATURES_X
-            || self.features_y > crate::config::MAX_FEATURES_Y
+            || self.features_x > MAX_AXIS
+            || self.features_y > MAX_AXIS
         {
             return Err(GpError::TooManyFeatures);
         }

@@ -110,7 +110,7 @@ mod tree;
 
 pub use criteria::FinalCriterion;
 pub use problem::{random_rollout, uniform_f64, uniform_index, Problem, MAX_ACTIONS};
-pub use search::{Plan, Pomcpow, SearchError};
+pub use search::{Plan, Pomcpow, SearchError, SearchTree};
 pub use settings::{BadSetting, PomcpowSettings};
 pub use tree::{
     ActionChildren, ActionNodeInfo, DefaultTree, ObsChildren, ObsNodeInfo, Particles, Tree,

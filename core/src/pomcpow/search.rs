@@ -185,6 +185,50 @@ where
     }
 }
 
+/// A [`Tree`] of any capacity, as a trait: lets a type that chooses its capacities
+/// elsewhere (a drone's capacity profile) hold its tree as an associated type and plan
+/// in it.
+pub trait SearchTree<S, A, O>: Sized {
+    /// An empty tree ([`Tree::new`]).
+    const EMPTY: Self;
+    /// Capacities: action nodes, observation nodes, particles.
+    const CAPACITY: (usize, usize, usize);
+    /// [`Pomcpow::new`] with `settings` in this tree, then [`Pomcpow::plan`].
+    fn plan<P>(
+        &mut self,
+        settings: PomcpowSettings,
+        problem: &mut P,
+        root_particles: &[S],
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Result<Plan<A>, SearchError>
+    where
+        P: Problem<State = S, Action = A, Obs = O>;
+}
+
+impl<S, A, O, const NA: usize, const NO: usize, const NP: usize> SearchTree<S, A, O>
+    for Tree<S, A, O, NA, NO, NP>
+where
+    S: Copy,
+    A: Copy + PartialEq + Default,
+    O: Copy,
+{
+    const EMPTY: Self = Tree::new();
+    const CAPACITY: (usize, usize, usize) = (NA, NO, NP);
+
+    fn plan<P>(
+        &mut self,
+        settings: PomcpowSettings,
+        problem: &mut P,
+        root_particles: &[S],
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Result<Plan<A>, SearchError>
+    where
+        P: Problem<State = S, Action = A, Obs = O>,
+    {
+        Pomcpow::new(settings, self)?.plan(problem, root_particles, rng)
+    }
+}
+
 /// One search in progress: the borrowed tree, problem and RNG, and the reward range
 /// seen so far (for the normalised UCB).
 struct Search<'a, P: Problem, const NA: usize, const NO: usize, const NP: usize> {

@@ -293,6 +293,19 @@ fn check_fields(
     Ok(())
 }
 
+impl crate::capacity::Zeroed for ObservationFrame {
+    /// A placeholder for queue storage: no pixels (never sent or absorbed).
+    const ZERO: Self = Self {
+        sender: 0,
+        seq: 0,
+        step: 0,
+        cell: Cell::new(0, 0),
+        cam_x: 0,
+        cam_y: 0,
+        pixels: Vec::new(),
+    };
+}
+
 impl ObservationFrame {
     /// A frame from pixel codes (row-major, `cam_x * cam_y` of them, [`NO_DATA`] for
     /// no-data). Errors: [`WireError::BadSender`] (`sender >= MAX_DRONES`),

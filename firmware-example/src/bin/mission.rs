@@ -11,8 +11,9 @@
 // firmware's own `unsafe` lives in the library, each with its justification.
 #![deny(unsafe_code)]
 
-use qipp_core::config::{MAX_IMAGE_PIXELS, MAX_QUANTILES};
-use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanOutcome, PlanTree};
+use qipp_core::capacity::{Capacity, Paper};
+use qipp_core::config::MAX_IMAGE_PIXELS;
+use qipp_core::drone::{DroneError, DroneSettings, PlanOutcome, PlanTree};
 use qipp_core::geometry::{Cell, Mask, Workspace};
 use qipp_core::gp::SparseGp;
 use qipp_core::ipp::{standard_normal, CellSet, IppProblem};
@@ -20,6 +21,10 @@ use qipp_core::objective::Objective;
 use qipp_core::wire::MissionKey;
 use qipp_firmware_example::{self as fw, fixture, memory, Counter};
 use rand_core::RngCore;
+
+/// The drone this firmware flies: sized exactly for the paper's settings
+/// (`qipp_core::capacity::Paper`); `Drone::reset` refuses settings that do not fit it.
+type Drone = qipp_core::drone::Drone<Paper>;
 
 /// Longest mission this build logs a path for (budget + 1 cells).
 const MAX_PATH: usize = 32;
@@ -57,8 +62,8 @@ fn main() -> ! {
         fixture::FRAME_COUNT
     );
 
-    // The drone (about 370 KiB): one static, built in place at boot (see README.md:
-    // Drone::EMPTY is not all-zero, so its image sits in .rodata and is copied here).
+    // The drone: one static, all zero bytes (`Drone::EMPTY`), so it sits in .bss and
+    // costs no flash.
     let Some(drone) = cortex_m::singleton!(: Drone = Drone::EMPTY) else {
         defmt::panic!("drone taken twice")
     };
@@ -146,7 +151,7 @@ fn main() -> ! {
         defmt::panic!("frames left over after the last image");
     }
 
-    let mut est = [0.0; MAX_QUANTILES];
+    let mut est = [0.0; Paper::QUANTILES];
     let q = match estimate(drone, &mut est) {
         Ok(q) => q,
         Err(e) => defmt::panic!("estimate: {}", e),
@@ -217,10 +222,10 @@ fn main() -> ! {
     );
     defmt::info!(
         "@drone-parts tree {=usize} gp {=usize} objective {=usize} ipp {=usize} mask {=usize}",
-        core::mem::size_of::<PlanTree>(),
-        core::mem::size_of::<SparseGp>(),
-        core::mem::size_of::<Objective>(),
-        core::mem::size_of::<IppProblem>(),
+        core::mem::size_of::<PlanTree<Paper>>(),
+        core::mem::size_of::<SparseGp<Paper>>(),
+        core::mem::size_of::<Objective<Paper>>(),
+        core::mem::size_of::<IppProblem<Paper>>(),
         core::mem::size_of::<Mask>()
     );
     if stack.reached_bottom {

@@ -346,7 +346,7 @@ pub fn run_core_mission_salted(
         if s.key.is_none() {
             s.key = Some(crate::mission::mission_key(cfg.seed));
         }
-        let mut d = Box::new(Drone::EMPTY);
+        let mut d = Box::new(<Drone>::EMPTY);
         d.reset(
             &s,
             ws,
