@@ -6,14 +6,15 @@
  *
  * QEMU (hw/arm/mps2.c, AN385/AN386/AN500 images): ZBT SSRAM1, 4 MiB at 0x0000_0000,
  * where the vector table is loaded (it stands in for flash here), and ZBT SSRAM2&3,
- * 4 MiB at 0x2000_0000. We use only 2 MiB of the first (the H743's flash) and 512 KiB
- * of the second (the H743's largest contiguous RAM, its AXI SRAM), so anything that
- * links here also fits the real part. For an STM32H743ZITx build with
+ * 4 MiB at 0x2000_0000. We use only 2 MiB of the first (the H743's flash) and 256 KiB
+ * of the second: the RAM budget of the paper-sized drone (`Drone<Paper>`, statics plus
+ * stack; an nRF52840's RAM, half the H743's AXI SRAM), so a drone that grows past it is
+ * a link error here, not a surprise on the part. For an STM32H743ZITx build with
  * QIPP_MEMORY_X=memory-stm32h743.x (FLASH at 0x0800_0000, RAM = AXI SRAM at
  * 0x2400_0000); see README.md.
  */
 MEMORY
 {
   FLASH : ORIGIN = 0x00000000, LENGTH = 2M
-  RAM   : ORIGIN = 0x20000000, LENGTH = 512K
+  RAM   : ORIGIN = 0x20000000, LENGTH = 256K
 }

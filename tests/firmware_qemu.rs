@@ -7,9 +7,10 @@
 //!
 //! Skipped, with a message, when `qemu-system-arm`, `defmt-print` or the
 //! `thumbv7em-none-eabihf` target is missing, unless `QIPP_REQUIRE_FIRMWARE=1`, when
-//! that is a failure. The flash (256 KiB) and instruction (100 M a planning step)
-//! targets fail the test when missed; the RAM target (256 KiB, missed) is reported, and
-//! fails it too under `QIPP_ENFORCE_FIRMWARE_TARGETS=1`.
+//! that is a failure. RAM (256 KiB, statics plus peak stack; also the linker's RAM
+//! region), flash (256 KiB) and instructions (100 M a planning step) fail the test when
+//! exceeded; the tighter goals (RAM 160 KiB, median 40 M instructions) are reported, and
+//! fail it too under `QIPP_ENFORCE_FIRMWARE_TARGETS=1`.
 
 use qipp_sim::fixture;
 use std::io::Write as _;
@@ -234,19 +235,13 @@ fn firmware_mission_under_qemu_equals_host_sim() {
     // The profile, against the targets.
     const KIB: u64 = 1024;
     let ram = fw.static_ram + fw.stack_peak;
-    // Flash and instructions are within their targets and must stay so (an all-zero
-    // `<Drone>::EMPTY` keeps the drone's static out of flash); RAM is over (the drone's
-    // default capacities are for the host's larger problems) and only reported unless
+    // RAM, flash and instructions are within their limits and must stay so (an all-zero
+    // `Drone::EMPTY` keeps the drone's static out of flash; the `Paper` profile sizes
+    // its RAM). The goals below them are reported, and enforced with
     // QIPP_ENFORCE_FIRMWARE_TARGETS=1.
-    let enforce_all = std::env::var("QIPP_ENFORCE_FIRMWARE_TARGETS").is_ok_and(|v| v == "1");
+    let enforce_goals = std::env::var("QIPP_ENFORCE_FIRMWARE_TARGETS").is_ok_and(|v| v == "1");
     let checks = [
-        (
-            "RAM (static + peak stack)",
-            ram,
-            256 * KIB,
-            "bytes",
-            enforce_all,
-        ),
+        ("RAM (static + peak stack)", ram, 256 * KIB, "bytes", true),
         (
             "flash (text + rodata + data image)",
             fw.flash,
@@ -260,6 +255,20 @@ fn firmware_mission_under_qemu_equals_host_sim() {
             100_000_000,
             "instructions",
             true,
+        ),
+        (
+            "goal: RAM (static + peak stack)",
+            ram,
+            160 * KIB,
+            "bytes",
+            enforce_goals,
+        ),
+        (
+            "goal: instructions per planning step (median)",
+            fw.median,
+            40_000_000,
+            "instructions",
+            enforce_goals,
         ),
     ];
     say(&format!(

@@ -180,10 +180,11 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
     type CellKeys: Storage<Cell> + Clone;
     /// `[u16; PLAN_CELLS]`.
     type CellCounts: Storage<u16> + Clone;
-    /// `[f64; PLAN_CELLS * D]`: one feature vector per cached cell.
-    type CellVectors: Storage<f64> + Clone;
-    /// `[f64; (DEPTH + 1) * D]`: path-conditioning rows.
-    type PathVectors: Storage<f64> + Clone;
+    /// `[f32; PLAN_CELLS * D]`: `A^-1 a` of each cached cell.
+    type CellVectors: Storage<f32> + Clone;
+    /// `[f64; PLAN_CELLS (PLAN_CELLS + 1) / 2]`: the cached cells' footprint-mean
+    /// covariances `a_i^T A^-1 a_j`, packed lower-triangular.
+    type CellGram: Storage<f64> + Clone;
     /// `[ObservationFrame; PENDING]`.
     type Pending: Storage<ObservationFrame> + Clone;
     /// The search tree: `Tree<IppState<Self>, Cell, f32, ACTION_NODES, OBS_NODES,
@@ -217,8 +218,8 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
         && <Self::Slots as Storage<u8>>::LEN == (2 * Self::DEPTH + 1) * (2 * Self::DEPTH + 1)
         && <Self::CellKeys as Storage<Cell>>::LEN == Self::PLAN_CELLS
         && <Self::CellCounts as Storage<u16>>::LEN == Self::PLAN_CELLS
-        && <Self::CellVectors as Storage<f64>>::LEN == Self::PLAN_CELLS * Self::FEATURES
-        && <Self::PathVectors as Storage<f64>>::LEN == (Self::DEPTH + 1) * Self::FEATURES
+        && <Self::CellVectors as Storage<f32>>::LEN == Self::PLAN_CELLS * Self::FEATURES
+        && <Self::CellGram as Storage<f64>>::LEN == Self::PLAN_CELLS * (Self::PLAN_CELLS + 1) / 2
         && <Self::Pending as Storage<ObservationFrame>>::LEN == Self::PENDING
         && <Self::Tree as SearchTree<IppState<Self>, Cell, f32>>::CAPACITY.0 == Self::ACTION_NODES
         && <Self::Tree as SearchTree<IppState<Self>, Cell, f32>>::CAPACITY.1 == Self::OBS_NODES
@@ -273,8 +274,8 @@ macro_rules! profile {
             type Slots = [u8; (2 * $depth + 1) * (2 * $depth + 1)];
             type CellKeys = [$crate::geometry::Cell; $cells];
             type CellCounts = [u16; $cells];
-            type CellVectors = [f64; $cells * $fx * $fy];
-            type PathVectors = [f64; ($depth + 1) * $fx * $fy];
+            type CellVectors = [f32; $cells * $fx * $fy];
+            type CellGram = [f64; $cells * ($cells + 1) / 2];
             type Pending = [$crate::wire::ObservationFrame; $pending];
             type Tree = $crate::pomcpow::Tree<
                 $crate::ipp::IppState<$name>,

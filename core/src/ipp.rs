@@ -17,12 +17,22 @@
 //! pixels, with noise variance `sigma^2 / n_c`. At the paper's scales the 25 pixels of an
 //! image span 3.2 m x 2.4 m, a quarter of the 12 m lengthscale (prior correlation above
 //! 0.96 across the footprint), so almost all of an image's information is its mean; the
-//! exact 25-pixel update is what real images get. This makes imagining rank one: with
-//! `g_c = A^-1 a_c` cached per cell once per planning step (one pair of triangular
-//! solves), an imagined image at depth `k` costs `O(k D)` for the path conditioning plus
-//! one grid evaluation of the mean change. The variance term is `n_c` times the posterior
-//! variance of the footprint mean, a lower bound on the pixels' summed variance that is
-//! within a few per cent of it at these scales.
+//! exact 25-pixel update is what real images get. This makes imagining rank one.
+//!
+//! # The cell cache and the path conditioning
+//! Once per planning step, the first time the search reaches a cell `i`, it caches
+//! `g_i = A^-1 a_i` (one pair of triangular solves) and the row `G_ij = a_i^T g_j` of the
+//! cached cells' footprint-mean covariances (`i + 1` dot products). An imagined path of
+//! `k` images then works in the `k`-dimensional span of its cells' `g`: a Gram-Schmidt
+//! of the `k x k` block of `G` (`O(k^3)` scalars) gives each image's posterior variance
+//! and the mean-weight change `sum_j beta_j g_j` (`k D` multiply-adds), and one grid
+//! evaluation of that change feeds the objective. `a` itself is not kept (it was half
+//! the cache: 41 x 1,232 B on the paper's settings), and `g` is stored as `f32` (its
+//! rounding, 6e-8 relative, is far below anything the objective resolves: the same
+//! paths and estimates on every mission measured, see the README); the products are
+//! taken in `f64`. The variance term is `n_c` times the posterior variance of the
+//! footprint mean, a lower bound on the pixels' summed variance that is within a few
+//! per cent of it at these scales.
 //!
 //! `Imagine::Mean` draws no noise (the imagined image equals the predicted mean); then
 //! the GP mean does not move and only the variance term rewards a stop. The default,
@@ -76,6 +86,9 @@ pub struct IppState<C: Capacity = Host> {
 }
 
 const NO_SLOT: u8 = u8::MAX;
+
+/// Images on one imagined path: the path's and the new one.
+const MAX_PATH: usize = crate::config::MAX_DEPTH + 1;
 
 /// Cells allowed to a drone (its partition; all cells by default). 512 bytes.
 #[derive(Clone, PartialEq, Eq)]
@@ -135,17 +148,17 @@ pub struct IppProblem<C: Capacity = Host> {
     /// Cache slot of each cell within `DEPTH` moves of the root (a `(2 DEPTH + 1)^2`
     /// square), `NO_SLOT` if not cached yet.
     slot_of: C::Slots,
-    /// Per cached cell: the cell, the data pixels in its footprint, the footprint-mean
-    /// feature vector `a` (kept: shoreline footprints cost 25 feature evaluations to
-    /// rebuild) and `g = A^-1 a`, each `D` long.
+    /// Per cached cell: the cell, the data pixels in its footprint, and `g = A^-1 a`
+    /// (`a` its footprint-mean feature vector), `D` long, stored as `f32` (see the
+    /// module docs).
     cache_cell: C::CellKeys,
     cache_n: C::CellCounts,
-    cache_a: C::CellVectors,
     cache_g: C::CellVectors,
+    /// `G_ij = a_i^T A^-1 a_j` of the cached cells, packed lower-triangular: the prior
+    /// covariances of their footprint means under the real belief (whitened units).
+    /// Path conditioning needs nothing else of `a`.
+    gram: C::CellGram,
     cached: usize,
-    /// Path-conditioning scratch (`u_i` rows, `D` long each), kept here so a step does
-    /// not zero 6 KB of stack each time; rows are written before they are read.
-    scratch_u: C::PathVectors,
     /// Cache misses this step (for profiling).
     pub misses: u32,
     /// Generative steps this step (for profiling).
@@ -186,10 +199,9 @@ impl<C: Capacity> IppProblem<C> {
         slot_of: C::Slots::ZERO,
         cache_cell: C::CellKeys::ZERO,
         cache_n: C::CellCounts::ZERO,
-        cache_a: C::CellVectors::ZERO,
         cache_g: C::CellVectors::ZERO,
+        gram: C::CellGram::ZERO,
         cached: 0,
-        scratch_u: C::PathVectors::ZERO,
         misses: 0,
         steps: 0,
     };
@@ -301,25 +313,51 @@ impl<C: Capacity> IppProblem<C> {
         if self.cached >= C::PLAN_CELLS {
             return None;
         }
-        let d = C::FEATURES;
-        let range = self.cached * d..(self.cached + 1) * d;
-        let a = self.cache_a.as_mut_slice().get_mut(range.clone())?;
+        let (i, stride, d) = (self.cached, C::FEATURES, gp.features());
+        let mut a = C::Features::ZERO;
+        let a = a.as_mut_slice();
         let n = footprint_features(&self.ws, &self.cell_fx, &self.cell_fy, cell, gp, mask, a);
-        let g = self.cache_g.as_mut_slice().get_mut(range)?;
+        let mut g = C::Features::ZERO;
+        let g = g.as_mut_slice();
         g.copy_from_slice(a);
         gp.solve(g);
-        self.cache_cell.as_mut_slice()[self.cached] = cell;
-        self.cache_n.as_mut_slice()[self.cached] = n;
-        let slot = self.cached as u8;
+        let stored = self
+            .cache_g
+            .as_mut_slice()
+            .get_mut(i * stride..i * stride + d)?;
+        for (s, v) in stored.iter_mut().zip(g.iter()) {
+            *s = *v as f32;
+        }
+        // Row i of G against every cached cell, itself included: a_i^T g_j, with the
+        // stored (rounded) g_j, so G is the covariance the conditioning works with.
+        let cache_g = self.cache_g.as_slice();
+        let row = self
+            .gram
+            .as_mut_slice()
+            .get_mut(i * (i + 1) / 2..=i * (i + 1) / 2 + i)?;
+        for (j, gij) in row.iter_mut().enumerate() {
+            let gj = cache_g.get(j * stride..j * stride + d)?;
+            *gij = a[..d].iter().zip(gj).map(|(x, y)| x * *y as f64).sum();
+        }
+        self.cache_cell.as_mut_slice()[i] = cell;
+        self.cache_n.as_mut_slice()[i] = n;
+        let slot = i as u8;
         self.slot_of.as_mut_slice()[k] = slot;
         self.cached += 1;
         self.misses += 1;
         Some(slot)
     }
 
+    /// `G_ij` of cache slots `i` and `j`.
+    fn gram_at(&self, i: u8, j: u8) -> Option<f64> {
+        let (i, j) = (i.max(j) as usize, i.min(j) as usize);
+        self.gram.as_slice().get(i * (i + 1) / 2 + j).copied()
+    }
+
     /// Imagines an image at `cell` after the images `path` and returns
     /// `(reward, z, se_after)`. `z` is drawn from `rng` unless `Imagine::Mean`.
-    #[allow(clippy::too_many_arguments)]
+    // Index loops over the small path matrices read as the formulas do.
+    #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
     fn imagine_at(
         &mut self,
         s: &IppState<C>,
@@ -332,75 +370,86 @@ impl<C: Capacity> IppProblem<C> {
     ) -> Option<(f64, Imagined)> {
         self.steps += 1;
         let d = gp.features();
-        // Cache and path rows are `C::FEATURES` apart; the belief uses the first `d`.
         let stride = C::FEATURES;
         let depth = (s.depth as usize).min(C::DEPTH);
         let new_slot = self.slot(cell, gp, mask)?;
-        // Path conditioning: u_i = g'_i / sqrt(S'_i), g'_i = g_i - sum_{l<i} u_l (u_l^T a_i).
-        let (noise_var, imagine, variance_weight) =
-            (self.noise_var, self.imagine, self.variance_weight);
-        let (cache_a, cache_g, cache_n) = (
-            self.cache_a.as_slice(),
-            self.cache_g.as_slice(),
-            self.cache_n.as_slice(),
-        );
-        let u = self.scratch_u.as_mut_slice();
-        let mut delta = C::Features::ZERO;
-        let delta = delta.as_mut_slice();
-        let mut last = (0.0, 0u16);
-        let path = s.path.as_slice();
-        for step in 0..=depth {
-            let (slot, z) = if step < depth {
-                let im = path.get(step)?;
-                (im.slot, im.z as f64)
-            } else {
-                (new_slot, 0.0)
-            };
-            let slot = slot as usize;
-            let n = *cache_n.get(slot)?;
-            let (head, tail) = u.split_at_mut(step * stride);
-            let ui = tail.get_mut(..d)?;
-            if n == 0 {
-                // An all-land footprint carries no information: its row is zero.
-                ui.iter_mut().for_each(|x| *x = 0.0);
-                if step == depth {
-                    last = (0.0, 0);
-                }
-                continue;
-            }
-            let a = cache_a.get(slot * stride..slot * stride + d)?;
-            ui.copy_from_slice(cache_g.get(slot * stride..slot * stride + d)?);
-            for ul in head.chunks_exact(stride) {
-                let ul = &ul[..d];
-                let proj: f64 = ul.iter().zip(a).map(|(x, y)| x * y).sum();
-                for (x, y) in ui.iter_mut().zip(ul) {
-                    *x -= proj * y;
-                }
-            }
-            let var_mean: f64 = ui.iter().zip(a).map(|(x, y)| x * y).sum::<f64>().max(0.0);
-            let s_pred = var_mean + noise_var / n as f64;
-            let inv = 1.0 / libm::sqrt(s_pred);
-            ui.iter_mut().for_each(|x| *x *= inv);
-            if step < depth {
-                for (dl, x) in delta[..d].iter_mut().zip(ui.iter()) {
-                    *dl += x * z;
-                }
-            } else {
-                last = (var_mean, n);
+        // The images of the path, then the new one: cache slots and draws.
+        let mut slots = [0u8; MAX_PATH];
+        let mut zs = [0.0f64; MAX_PATH];
+        for ((slot, z), im) in slots.iter_mut().zip(zs.iter_mut()).zip(s.path.as_slice()) {
+            (*slot, *z) = (im.slot, im.z as f64);
+        }
+        *slots.get_mut(depth)? = new_slot;
+        let k = depth + 1;
+        // G between the path's cells.
+        let mut g_path = [[0.0f64; MAX_PATH]; MAX_PATH];
+        for i in 0..k {
+            for j in 0..=i {
+                let v = self.gram_at(slots[i], slots[j])?;
+                g_path[i][j] = v;
+                g_path[j][i] = v;
             }
         }
-        let z = match imagine {
+        // Path conditioning (sequential Gram-Schmidt of the imagined observations): the
+        // whitened posterior weight direction of image i given images 0..i is
+        // u_i = sum_j r[i][j] g_j, with
+        //   c_i = e_i - sum_{l<i} r_l (r_l^T G e_i),   var_i = c_i^T G e_i  (>= 0),
+        //   r_i = c_i / sqrt(var_i + sigma^2 / n_i);
+        // `var_i` is the posterior variance of image i's footprint mean. The mean weight
+        // change is sig * sum_i z_i u_i. All-land footprints carry no information.
+        let mut r = [[0.0f64; MAX_PATH]; MAX_PATH];
+        let mut beta = [0.0f64; MAX_PATH];
+        let cache_n = self.cache_n.as_slice();
+        let mut last = (0.0, 0u16);
+        for i in 0..k {
+            let n = *cache_n.get(slots[i] as usize)?;
+            if n == 0 {
+                continue;
+            }
+            let mut c = [0.0f64; MAX_PATH];
+            c[i] = 1.0;
+            for l in 0..i {
+                let proj: f64 = (0..=l).map(|j| r[l][j] * g_path[j][i]).sum();
+                for j in 0..=l {
+                    c[j] -= proj * r[l][j];
+                }
+            }
+            let var_i = (0..=i).map(|j| c[j] * g_path[j][i]).sum::<f64>().max(0.0);
+            let inv = 1.0 / libm::sqrt(var_i + self.noise_var / n as f64);
+            for j in 0..=i {
+                r[i][j] = c[j] * inv;
+            }
+            if i < depth {
+                for j in 0..=i {
+                    beta[j] += zs[i] * r[i][j];
+                }
+            } else {
+                last = (var_i, n);
+            }
+        }
+        let z = match self.imagine {
             Imagine::Mean => 0.0,
             Imagine::Sample => standard_normal(rng),
         };
-        let sig = libm::sqrt(gp.settings().signal_var);
-        let un = u.get(depth * stride..depth * stride + d)?;
-        for (dl, x) in delta[..d].iter_mut().zip(un) {
-            *dl = sig * (*dl + x * z);
+        for j in 0..k {
+            beta[j] += z * r[depth][j];
         }
+        let sig = libm::sqrt(gp.settings().signal_var);
+        let mut delta = C::Features::ZERO;
+        let delta = &mut delta.as_mut_slice()[..d];
+        let cache_g = self.cache_g.as_slice();
+        for j in 0..k {
+            let b = sig * beta[j];
+            let start = slots[j] as usize * stride;
+            let gj = cache_g.get(start..start + d)?;
+            for (dl, x) in delta.iter_mut().zip(gj) {
+                *dl += b * *x as f64;
+            }
+        }
+        let variance_weight = self.variance_weight;
         let q = objective.quantiles().len();
         objective
-            .se_with_delta(gp, &delta[..d], &mut se_after[..q])
+            .se_with_delta(gp, delta, &mut se_after[..q])
             .ok()?;
         let mut before = [0.0; MAX_QUANTILES];
         for (b, s) in before.iter_mut().zip(s.se.as_slice()) {
