@@ -339,6 +339,8 @@ impl<C: Capacity> SparseGp<C> {
         let weights = weights.get(..dx * dy).ok_or(GpError::BufferTooSmall)?;
         let out = out.get_mut(..nx * ny).ok_or(GpError::BufferTooSmall)?;
         let mut t = [0.0; MAX_AXIS];
+        let cols: [&[f64]; MAX_AXIS] = core::array::from_fn(|a| tx.column(a));
+        let cols = &cols[..dx];
         for (j, out_row) in out.chunks_exact_mut(nx).enumerate() {
             let fy_row = ty.row(j);
             let fy = &fy_row[..dy];
@@ -352,8 +354,8 @@ impl<C: Capacity> SparseGp<C> {
             let mut i0 = 0;
             for block in &mut blocks {
                 let mut acc = [base; BLOCK];
-                for (a, ta) in t[..dx].iter().enumerate() {
-                    if let Some(f) = tx.column(a).get(i0..i0 + BLOCK) {
+                for (ta, col) in t[..dx].iter().zip(cols) {
+                    if let Some(f) = col.get(i0..i0 + BLOCK) {
                         for (a, f) in acc.iter_mut().zip(f) {
                             *a += ta * f;
                         }
@@ -364,8 +366,8 @@ impl<C: Capacity> SparseGp<C> {
             }
             let rest = blocks.into_remainder();
             rest.iter_mut().for_each(|o| *o = base);
-            for (a, ta) in t[..dx].iter().enumerate() {
-                for (o, f) in rest.iter_mut().zip(tx.column(a).get(i0..).unwrap_or(&[])) {
+            for (ta, col) in t[..dx].iter().zip(cols) {
+                for (o, f) in rest.iter_mut().zip(col.get(i0..).unwrap_or(&[])) {
                     *o += ta * f;
                 }
             }
