@@ -20,9 +20,9 @@
 //! Maritz-Jarrett sums over each quantile's precomputed weight window.
 //!
 //! The imagined mean is sorted as order-preserving integer keys by a radix sort on the
-//! keys' high halves and an insertion pass for the few keys those leave tied: exactly a
+//! keys' top 24 bits and an insertion pass for the few keys those leave tied: exactly a
 //! full sort's result, with no O(n log n) 64-bit compares (on the Cortex-M7 it took the
-//! planning step from 66.3 M to 62.0 M instructions against selecting the ranks the
+//! planning step from 66.3 M to 53.1 M instructions against selecting the ranks the
 //! Maritz-Jarrett windows read, n = 625: about ranks 77..546 for the quartiles, 482..625
 //! for the extrema, and sorting only those). An imagined image moves the mean by up to
 //! the prior standard deviation over a lengthscale, so it reorders much of the raster:
@@ -318,20 +318,29 @@ impl<C: Capacity> Objective<C> {
 }
 
 /// Sorts `keys` ascending, exactly as a comparison sort would: a least-significant-digit
-/// radix sort on the high 32 bits (four passes of 8 bits through `spare`, the same
-/// length; a pass is skipped when every key shares its digit), which leaves only keys of
-/// equal high halves out of order, then an insertion pass that orders those (they are
-/// adjacent and few: a high half resolves the value to about 1e-6). No comparison sort's
-/// O(n log n) 64-bit compares: on a 32-bit core the step's largest cost.
+/// radix sort on the top 24 bits (sign, exponent and 12 bits of mantissa: about 2e-4
+/// relative; three passes of 8 bits through `spare`, the same length, a pass skipped
+/// when every key shares its digit), which leaves only keys alike in those bits out of
+/// order, then an insertion pass that orders those (they are adjacent and few). No
+/// comparison sort's O(n log n) 64-bit compares: on a 32-bit core the step's largest
+/// cost.
+/// Digits of 8 bits the radix sort orders by (from the top of the key).
+const RADIX_PASSES: usize = 3;
+
 fn radix_sort(keys: &mut [u64], spare: &mut [u64]) {
+    const SHIFTS: [u32; RADIX_PASSES] = [40, 48, 56];
     let n = keys.len().min(spare.len());
+    // One pass counts every digit; then one scatter per digit that is not the same for
+    // all keys.
+    let mut count = [[0u32; 257]; RADIX_PASSES];
+    for &k in keys[..n].iter() {
+        for (c, shift) in count.iter_mut().zip(SHIFTS) {
+            c[((k >> shift) & 0xff) as usize + 1] += 1;
+        }
+    }
     let (mut src, mut dst) = (&mut keys[..n], &mut spare[..n]);
     let mut in_spare = false;
-    for shift in [32u32, 40, 48, 56] {
-        let mut count = [0u32; 257];
-        for &k in src.iter() {
-            count[((k >> shift) & 0xff) as usize + 1] += 1;
-        }
+    for (count, shift) in count.iter_mut().zip(SHIFTS) {
         if count.iter().any(|&c| c as usize == n) {
             continue;
         }
@@ -352,7 +361,7 @@ fn radix_sort(keys: &mut [u64], spare: &mut [u64]) {
         dst.copy_from_slice(src);
     }
     let keys = &mut keys[..n];
-    // Many keys alike in their high halves would make the insertion pass quadratic:
+    // Many keys alike in their top 24 bits would make the insertion pass quadratic:
     // past 4 n moves, finish with a comparison sort instead (the same result).
     let mut moves = 0;
     for i in 1..n {
@@ -424,7 +433,7 @@ mod tests {
     fn radix_sort_matches_a_full_sort() {
         // A scrambled 0..97 (40 is a unit mod the prime 97), then clustered and tied
         // values, signed zeros, a wide range and non-finite values; values that share
-        // their keys' high halves (a few pairs, and 300 of them: the fallback), and a
+        // their keys' top bits (a few pairs, and 300 of them: the fallback), and a
         // lake-like field of 625 means.
         let spread: Vec<f64> = (0..97).map(|k| ((k * 40) % 97) as f64).collect();
         let clustered: Vec<f64> = (0..300)
