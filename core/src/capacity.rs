@@ -40,7 +40,7 @@
 
 use crate::geometry::Cell;
 use crate::gp::MAX_AXIS;
-use crate::ipp::{Imagined, IppState};
+use crate::ipp::IppState;
 use crate::pomcpow::SearchTree;
 use crate::quantile::MjWindow;
 use crate::wire::ObservationFrame;
@@ -170,8 +170,10 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
     type QuantilesF64: Storage<f64> + Copy;
     /// `[f32; QUANTILES]`.
     type QuantilesF32: Storage<f32> + Copy + core::fmt::Debug + PartialEq;
-    /// `[Imagined; DEPTH]`: an imagined path.
-    type Path: Storage<Imagined> + Copy + core::fmt::Debug + PartialEq;
+    /// `[u8; DEPTH]`: the cache slots of an imagined path's cells.
+    type PathSlots: Storage<u8> + Copy + core::fmt::Debug + PartialEq;
+    /// `[f32; DEPTH]`: the standard-normal draws of an imagined path's images.
+    type PathDraws: Storage<f32> + Copy + core::fmt::Debug + PartialEq;
     /// `[f64; GRID_SIDE * MAX_AXIS]`: one per-cell axis table.
     type GridAxis: Storage<f64> + Clone;
     /// `[u8; (2 DEPTH + 1)^2]`: cache slot of each cell a search can reach.
@@ -213,7 +215,8 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
         && <Self::MjWindows as Storage<Self::Mj>>::LEN == Self::QUANTILES
         && <Self::QuantilesF64 as Storage<f64>>::LEN == Self::QUANTILES
         && <Self::QuantilesF32 as Storage<f32>>::LEN == Self::QUANTILES
-        && <Self::Path as Storage<Imagined>>::LEN == Self::DEPTH
+        && <Self::PathSlots as Storage<u8>>::LEN == Self::DEPTH
+        && <Self::PathDraws as Storage<f32>>::LEN == Self::DEPTH
         && <Self::GridAxis as Storage<f64>>::LEN == Self::GRID_SIDE * MAX_AXIS
         && <Self::Slots as Storage<u8>>::LEN == (2 * Self::DEPTH + 1) * (2 * Self::DEPTH + 1)
         && <Self::CellKeys as Storage<Cell>>::LEN == Self::PLAN_CELLS
@@ -269,7 +272,8 @@ macro_rules! profile {
             type MjWindows = [$crate::quantile::MjWeights<$w>; $q];
             type QuantilesF64 = [f64; $q];
             type QuantilesF32 = [f32; $q];
-            type Path = [$crate::ipp::Imagined; $depth];
+            type PathSlots = [u8; $depth];
+            type PathDraws = [f32; $depth];
             type GridAxis = [f64; $g * $crate::gp::MAX_AXIS];
             type Slots = [u8; (2 * $depth + 1) * (2 * $depth + 1)];
             type CellKeys = [$crate::geometry::Cell; $cells];

@@ -38,7 +38,7 @@
 //! the GP mean does not move and only the variance term rewards a stop. The default,
 //! `Imagine::Sample`, draws from the predictive distribution.
 
-use crate::capacity::{Capacity, CapacityError, Host, Storage, Zeroed};
+use crate::capacity::{Capacity, CapacityError, Host, Storage};
 use crate::config::{MAX_GRID_SIDE, MAX_QUANTILES};
 use crate::geometry::{Cell, Mask, Move, Workspace};
 use crate::gp::{AxisTable, SparseGp, MAX_AXIS};
@@ -66,10 +66,6 @@ pub struct Imagined {
     pub z: f32,
 }
 
-impl Zeroed for Imagined {
-    const ZERO: Self = Self { slot: 0, z: 0.0 };
-}
-
 /// A simulated state of the drone; `C` sets the path's and the quantiles' capacity.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IppState<C: Capacity = Host> {
@@ -79,9 +75,13 @@ pub struct IppState<C: Capacity = Host> {
     pub budget: u16,
     /// Imagined images so far on this simulated path.
     pub depth: u8,
-    /// The imagined images, `path[..depth]` ([`Capacity::DEPTH`] at most).
-    pub path: C::Path,
-    /// Standard errors of the imagined mean after `path`, one per quantile.
+    /// The imagined images, `slots[..depth]` and `draws[..depth]` ([`Capacity::DEPTH`] at
+    /// most): their cells' cache slots and their standard-normal draws, in two arrays so
+    /// that a tree particle carries no padding (16 B less each).
+    pub slots: C::PathSlots,
+    /// See [`IppState::slots`].
+    pub draws: C::PathDraws,
+    /// Standard errors of the imagined mean after the path, one per quantile.
     pub se: C::QuantilesF32,
 }
 
@@ -290,7 +290,8 @@ impl<C: Capacity> IppProblem<C> {
             cell,
             budget,
             depth: 0,
-            path: C::Path::ZERO,
+            slots: C::PathSlots::ZERO,
+            draws: C::PathDraws::ZERO,
             se,
         }
     }
@@ -376,8 +377,12 @@ impl<C: Capacity> IppProblem<C> {
         // The images of the path, then the new one: cache slots and draws.
         let mut slots = [0u8; MAX_PATH];
         let mut zs = [0.0f64; MAX_PATH];
-        for ((slot, z), im) in slots.iter_mut().zip(zs.iter_mut()).zip(s.path.as_slice()) {
-            (*slot, *z) = (im.slot, im.z as f64);
+        for ((slot, z), (&s_in, &z_in)) in slots
+            .iter_mut()
+            .zip(zs.iter_mut())
+            .zip(s.slots.as_slice().iter().zip(s.draws.as_slice()))
+        {
+            (*slot, *z) = (s_in, z_in as f64);
         }
         *slots.get_mut(depth)? = new_slot;
         let k = depth + 1;
@@ -584,8 +589,12 @@ impl<C: Capacity> Problem for IppView<'_, C> {
             .imagine_at(s, a, self.gp, self.mask, self.objective, rng, &mut se)
         {
             Some((reward, im)) => {
-                if let Some(p) = next.path.as_mut_slice().get_mut(s.depth as usize) {
-                    *p = im;
+                let k = s.depth as usize;
+                if let (Some(slot), Some(z)) = (
+                    next.slots.as_mut_slice().get_mut(k),
+                    next.draws.as_mut_slice().get_mut(k),
+                ) {
+                    (*slot, *z) = (im.slot, im.z);
                 }
                 next.depth = s.depth.saturating_add(1);
                 for (n, v) in next.se.as_mut_slice().iter_mut().zip(&se) {
