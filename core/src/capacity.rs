@@ -158,6 +158,8 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
     type ObjectiveAxis: Storage<f64> + Clone;
     /// `[u16; OBJECTIVE_POINTS]`.
     type PointsU16: Storage<u16> + Clone;
+    /// `[u32; OBJECTIVE_SIDE]`: per objective-raster row, the blocks holding data.
+    type ObjectiveRows: Storage<u32> + Clone;
     /// `[f64; OBJECTIVE_POINTS]`.
     type PointsF64: Storage<f64> + Clone;
     /// `[u64; OBJECTIVE_POINTS]`.
@@ -209,6 +211,7 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
         && <Self::Packed as Storage<f64>>::LEN == Self::FEATURES * (Self::FEATURES + 1) / 2
         && <Self::ObjectiveAxis as Storage<f64>>::LEN == Self::OBJECTIVE_SIDE * MAX_AXIS
         && <Self::PointsU16 as Storage<u16>>::LEN == Self::OBJECTIVE_POINTS
+        && <Self::ObjectiveRows as Storage<u32>>::LEN == Self::OBJECTIVE_SIDE
         && <Self::PointsF64 as Storage<f64>>::LEN == Self::OBJECTIVE_POINTS
         && <Self::PointsU64 as Storage<u64>>::LEN == Self::OBJECTIVE_POINTS
         && <Self::Mj as MjWindow>::WINDOW == Self::MJ_WINDOW
@@ -266,6 +269,7 @@ macro_rules! profile {
             type Packed = [f64; $fx * $fy * ($fx * $fy + 1) / 2];
             type ObjectiveAxis = [f64; $s * $crate::gp::MAX_AXIS];
             type PointsU16 = [u16; $p];
+            type ObjectiveRows = [u32; $s];
             type PointsF64 = [f64; $p];
             type PointsU64 = [u64; $p];
             type Mj = $crate::quantile::MjWeights<$w>;

@@ -31,7 +31,7 @@
 use crate::capacity::{Capacity, CapacityError, Host, Storage};
 use crate::config::MAX_QUANTILES;
 use crate::geometry::{Mask, Raster};
-use crate::gp::{AxisTable, GpError, SparseGp};
+use crate::gp::{AxisTable, GpError, SparseGp, GRID_BLOCK};
 use crate::quantile::{quantile_sorted, MjWindow, QuantileError, QuantileSet};
 
 /// Why the objective could not be set up or evaluated.
@@ -110,6 +110,9 @@ pub struct Objective<C: Capacity = Host> {
     ty: AxisTable<C::ObjectiveAxis>,
     /// Grid index (`j * nx + i` of the strided grid) of each data point.
     data: C::PointsU16,
+    /// Per strided-grid row, the blocks of [`GRID_BLOCK`] columns that hold a data point
+    /// (bit `i / GRID_BLOCK`): grid evaluations skip the others (land).
+    rows: C::ObjectiveRows,
     n_data: usize,
     /// Scratch: the whole strided grid; then the sorted mean (after an imagined image,
     /// valid in `ranks` only).
@@ -135,6 +138,7 @@ impl<C: Capacity> Objective<C> {
         tx: AxisTable::EMPTY,
         ty: AxisTable::EMPTY,
         data: C::PointsU16::ZERO,
+        rows: C::ObjectiveRows::ZERO,
         n_data: 0,
         grid: C::PointsF64::ZERO,
         base: C::PointsF64::ZERO,
@@ -182,11 +186,14 @@ impl<C: Capacity> Objective<C> {
         self.n_data = 0;
         self.ranks = (0, 0);
         let data = self.data.as_mut_slice();
+        let rows = self.rows.as_mut_slice();
         for b in 0..ny {
+            rows[b] = 0;
             for a in 0..nx {
                 if !mask.is_no_data(raster.index(off + a * stride, off + b * stride)) {
                     data[self.n_data] = (b * nx + a) as u16;
                     self.n_data += 1;
+                    rows[b] |= 1 << (a / GRID_BLOCK).min(31);
                 }
             }
         }
@@ -238,11 +245,13 @@ impl<C: Capacity> Objective<C> {
     pub fn set_base(&mut self, gp: &SparseGp<C>) -> Result<(), ObjectiveError> {
         let n = self.n_data;
         let grid = self.grid.as_mut_slice();
-        gp.eval_grid(
+        let rows = self.rows.as_slice();
+        gp.eval_grid_blocks(
             gp.mean_weights(),
             gp.settings().prior_mean,
             &self.tx,
             &self.ty,
+            |j| rows.get(j).copied().unwrap_or(0),
             grid,
         )?;
         let base = self.base.as_mut_slice();
@@ -274,7 +283,15 @@ impl<C: Capacity> Objective<C> {
     ) -> Result<(), ObjectiveError> {
         let n = self.n_data;
         let grid = self.grid.as_mut_slice();
-        gp.eval_grid(delta_w, 0.0, &self.tx, &self.ty, grid)?;
+        let rows = self.rows.as_slice();
+        gp.eval_grid_blocks(
+            delta_w,
+            0.0,
+            &self.tx,
+            &self.ty,
+            |j| rows.get(j).copied().unwrap_or(0),
+            grid,
+        )?;
         let keys = &mut self.keys.as_mut_slice()[..n];
         for ((k, &b), &g) in keys
             .iter_mut()

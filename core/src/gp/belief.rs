@@ -334,6 +334,22 @@ impl<C: Capacity> SparseGp<C> {
         ty: &AxisTable<TY>,
         out: &mut [f64],
     ) -> Result<(), GpError> {
+        self.eval_grid_blocks(weights, base, tx, ty, |_| u32::MAX, out)
+    }
+
+    /// [`SparseGp::eval_grid`] on part of the grid: in row `j`, only the blocks of
+    /// [`GRID_BLOCK`] outputs whose bit is set in `blocks(j)` (bit `b` for outputs
+    /// `b GRID_BLOCK ..`; the partial last block is bit `nx / GRID_BLOCK`); the other
+    /// outputs are left as they were. Each output computed is exactly `eval_grid`'s.
+    pub fn eval_grid_blocks<TX: Storage<f64>, TY: Storage<f64>>(
+        &self,
+        weights: &[f64],
+        base: f64,
+        tx: &AxisTable<TX>,
+        ty: &AxisTable<TY>,
+        blocks: impl Fn(usize) -> u32,
+        out: &mut [f64],
+    ) -> Result<(), GpError> {
         let (dx, dy) = (self.ax.len(), self.ay.len());
         let (nx, ny) = (tx.len(), ty.len());
         let weights = weights.get(..dx * dy).ok_or(GpError::BufferTooSmall)?;
@@ -341,7 +357,12 @@ impl<C: Capacity> SparseGp<C> {
         let mut t = [0.0; MAX_AXIS];
         let cols: [&[f64]; MAX_AXIS] = core::array::from_fn(|a| tx.column(a));
         let cols = &cols[..dx];
+        const BLOCK: usize = GRID_BLOCK;
         for (j, out_row) in out.chunks_exact_mut(nx).enumerate() {
+            let mask = blocks(j);
+            if mask == 0 {
+                continue;
+            }
             let fy_row = ty.row(j);
             let fy = &fy_row[..dy];
             for (ta, wrow) in t.iter_mut().zip(weights.chunks_exact(dy)) {
@@ -349,10 +370,13 @@ impl<C: Capacity> SparseGp<C> {
             }
             // Blocks of BLOCK outputs held in registers across the feature loop; each
             // output still sums base + t_0 f_0 + t_1 f_1 + ... in that order.
-            const BLOCK: usize = 8;
-            let mut blocks = out_row.chunks_exact_mut(BLOCK);
+            let mut row_blocks = out_row.chunks_exact_mut(BLOCK);
             let mut i0 = 0;
-            for block in &mut blocks {
+            for (b, block) in (&mut row_blocks).enumerate() {
+                if mask & (1 << b.min(31)) == 0 {
+                    i0 += BLOCK;
+                    continue;
+                }
                 let mut acc = [base; BLOCK];
                 for (ta, col) in t[..dx].iter().zip(cols) {
                     if let Some(f) = col.get(i0..i0 + BLOCK) {
@@ -364,7 +388,10 @@ impl<C: Capacity> SparseGp<C> {
                 block.copy_from_slice(&acc);
                 i0 += BLOCK;
             }
-            let rest = blocks.into_remainder();
+            let rest = row_blocks.into_remainder();
+            if rest.is_empty() || mask & (1 << (nx / BLOCK).min(31)) == 0 {
+                continue;
+            }
             rest.iter_mut().for_each(|o| *o = base);
             for (ta, col) in t[..dx].iter().zip(cols) {
                 for (o, f) in rest.iter_mut().zip(col.get(i0..).unwrap_or(&[])) {
@@ -375,6 +402,9 @@ impl<C: Capacity> SparseGp<C> {
         Ok(())
     }
 }
+
+/// Outputs per block of [`SparseGp::eval_grid_blocks`] (held in registers together).
+pub const GRID_BLOCK: usize = 8;
 
 /// The outer product `out[a dy + b] = s fx[a] fy[b]` (a 2-D feature vector from two axes).
 pub fn outer(fx: &[f64], fy: &[f64], s: f64, out: &mut [f64]) {

@@ -41,7 +41,7 @@ mod belief;
 mod cholesky;
 mod features;
 
-pub use belief::{outer, MAX_ABS_INPUT};
+pub use belief::{outer, GRID_BLOCK, MAX_ABS_INPUT};
 pub use belief::{AxisTable, SparseGp};
 pub use cholesky::PackedCholesky;
 pub use features::{AxisFactor, MAX_AXIS};
