@@ -186,14 +186,13 @@ impl<C: Capacity> Objective<C> {
         self.n_data = 0;
         self.ranks = (0, 0);
         let data = self.data.as_mut_slice();
-        let rows = self.rows.as_mut_slice();
-        for b in 0..ny {
-            rows[b] = 0;
+        for (b, row) in self.rows.as_mut_slice().iter_mut().enumerate().take(ny) {
+            *row = 0;
             for a in 0..nx {
                 if !mask.is_no_data(raster.index(off + a * stride, off + b * stride)) {
                     data[self.n_data] = (b * nx + a) as u16;
                     self.n_data += 1;
-                    rows[b] |= 1 << (a / GRID_BLOCK).min(31);
+                    *row |= 1 << (a / GRID_BLOCK).min(31);
                 }
             }
         }
