@@ -180,8 +180,6 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
     type GridAxis: Storage<f64> + Clone;
     /// `[u8; (2 DEPTH + 1)^2]`: cache slot of each cell a search can reach.
     type Slots: Storage<u8> + Clone;
-    /// `[Cell; PLAN_CELLS]`.
-    type CellKeys: Storage<Cell> + Clone;
     /// `[u16; PLAN_CELLS]`.
     type CellCounts: Storage<u16> + Clone;
     /// `[f32; PLAN_CELLS * D]`: `A^-1 a` of each cached cell.
@@ -222,7 +220,6 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
         && <Self::PathDraws as Storage<f32>>::LEN == Self::DEPTH
         && <Self::GridAxis as Storage<f64>>::LEN == Self::GRID_SIDE * MAX_AXIS
         && <Self::Slots as Storage<u8>>::LEN == (2 * Self::DEPTH + 1) * (2 * Self::DEPTH + 1)
-        && <Self::CellKeys as Storage<Cell>>::LEN == Self::PLAN_CELLS
         && <Self::CellCounts as Storage<u16>>::LEN == Self::PLAN_CELLS
         && <Self::CellVectors as Storage<f32>>::LEN == Self::PLAN_CELLS * Self::FEATURES
         && <Self::CellGram as Storage<f64>>::LEN == Self::PLAN_CELLS * (Self::PLAN_CELLS + 1) / 2
@@ -280,7 +277,6 @@ macro_rules! profile {
             type PathDraws = [f32; $depth];
             type GridAxis = [f64; $g * $crate::gp::MAX_AXIS];
             type Slots = [u8; (2 * $depth + 1) * (2 * $depth + 1)];
-            type CellKeys = [$crate::geometry::Cell; $cells];
             type CellCounts = [u16; $cells];
             type CellVectors = [f32; $cells * $fx * $fy];
             type CellGram = [f64; $cells * ($cells + 1) / 2];

@@ -148,10 +148,9 @@ pub struct IppProblem<C: Capacity = Host> {
     /// Cache slot of each cell within `DEPTH` moves of the root (a `(2 DEPTH + 1)^2`
     /// square), `NO_SLOT` if not cached yet.
     slot_of: C::Slots,
-    /// Per cached cell: the cell, the data pixels in its footprint, and `g = A^-1 a`
+    /// Per cached cell: the data pixels in its footprint, and `g = A^-1 a`
     /// (`a` its footprint-mean feature vector), `D` long, stored as `f32` (see the
     /// module docs).
-    cache_cell: C::CellKeys,
     cache_n: C::CellCounts,
     cache_g: C::CellVectors,
     /// `G_ij = a_i^T A^-1 a_j` of the cached cells, packed lower-triangular: the prior
@@ -197,7 +196,6 @@ impl<C: Capacity> IppProblem<C> {
         cell_fy: AxisTable::EMPTY,
         root: Cell::new(0, 0),
         slot_of: C::Slots::ZERO,
-        cache_cell: C::CellKeys::ZERO,
         cache_n: C::CellCounts::ZERO,
         cache_g: C::CellVectors::ZERO,
         gram: C::CellGram::ZERO,
@@ -340,7 +338,6 @@ impl<C: Capacity> IppProblem<C> {
             let gj = cache_g.get(j * stride..j * stride + d)?;
             *gij = a[..d].iter().zip(gj).map(|(x, y)| x * *y as f64).sum();
         }
-        self.cache_cell.as_mut_slice()[i] = cell;
         self.cache_n.as_mut_slice()[i] = n;
         let slot = i as u8;
         self.slot_of.as_mut_slice()[k] = slot;

@@ -112,7 +112,7 @@ fn smaller_profiles_name_the_capacity_they_lack() {
             stride: 6,
             ..ObjectiveSettings::default()
         },
-        ..fewer
+        ..fewer.clone()
     };
     assert_eq!(reset::<Tight>(&coarse, &ws), cap(CapacityError::MjWindow));
     let extrema = DroneSettings {
@@ -136,6 +136,21 @@ fn smaller_profiles_name_the_capacity_they_lack() {
     );
     let shallow = with_planner(|p| p.max_depth = 3);
     assert_eq!(reset::<FortyCells>(&shallow, &ws), Ok(()));
+    // One particle short of 100 queries x depth 4.
+    qipp_core::profile! {
+        struct FewParticles {
+            features_x: 14, features_y: 11, quantiles: 3,
+            objective_points: 625, objective_side: 25, mj_window: 208,
+            grid_side: 25, plan_cells: 41, depth: 4,
+            action_nodes: 400, obs_nodes: 101, particles: 399,
+            pending: 8,
+        }
+    }
+    assert_eq!(
+        reset::<FewParticles>(&DroneSettings::default(), &ws),
+        cap(CapacityError::Particles)
+    );
+    assert_eq!(reset::<FewParticles>(&fewer, &ws), Ok(()));
 }
 
 /// A smooth test field value at pixel (i, j).
