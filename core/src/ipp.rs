@@ -28,9 +28,9 @@
 //! and the mean-weight change `sum_j beta_j g_j` (`k D` multiply-adds), and one grid
 //! evaluation of that change feeds the objective. `a` itself is not kept (it was half
 //! the cache: 41 x 1,232 B on the paper's settings), and `g` is stored as `f32` (its
-//! rounding, 6e-8 relative, is far below anything the objective resolves: the same
-//! paths and estimates on every mission measured, see the README); the products are
-//! taken in `f64`. The variance term is `n_c` times the posterior variance of the
+//! rounding, 6e-8 relative, is far below anything the objective resolves; it changes a
+//! planned path only rarely, 3 of the default study's 2,760 missions, see the README);
+//! the products are taken in `f64`. The variance term is `n_c` times the posterior variance of the
 //! footprint mean, a lower bound on the pixels' summed variance that is within a few
 //! per cent of it at these scales.
 //!
