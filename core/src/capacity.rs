@@ -112,6 +112,24 @@ pub enum CapacityError {
     Particles,
 }
 
+impl core::fmt::Display for CapacityError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            Self::Features => "FEATURES_X / FEATURES_Y (inducing features along an axis)",
+            Self::Quantiles => "QUANTILES (quantiles estimated at once)",
+            Self::ObjectivePoints => "OBJECTIVE_POINTS (objective-raster points)",
+            Self::ObjectiveSide => "OBJECTIVE_SIDE (objective-raster columns or rows)",
+            Self::MjWindow => "MJ_WINDOW (Maritz-Jarrett weights per quantile)",
+            Self::GridSide => "GRID_SIDE (planning-grid columns or rows)",
+            Self::PlanCells => "PLAN_CELLS (cells a search of this depth reaches)",
+            Self::Depth => "DEPTH (planning depth)",
+            Self::ActionNodes => "ACTION_NODES (queries x depth)",
+            Self::ObsNodes => "OBS_NODES (queries + 1)",
+            Self::Particles => "PARTICLES (queries x depth)",
+        })
+    }
+}
+
 /// Every capacity of one drone. Implement it with [`profile!`](crate::profile), which
 /// derives the storage types from the constants; a hand-written implementation must
 /// give each storage type the length its doc states (checked by

@@ -343,6 +343,10 @@ pub struct RunArgs {
     /// sparse (the bounded core) | exact (reference: dense GP, unbounded tree).
     #[arg(long, default_value = "sparse", value_parser = ["sparse", "exact"])]
     model: String,
+    /// The core drones' capacity profile: host (roomy) | paper (the firmware's, sized
+    /// exactly for the paper's settings). A mission that fits both flies the same in both.
+    #[arg(long, default_value = "host", value_parser = ["host", "paper"])]
+    profile: String,
     /// Mission seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -461,10 +465,12 @@ fn run_cmd(a: &RunArgs) -> CliResult {
     if let Some(out) = &a.out {
         crate::output::check_writable(out)?;
     }
-    let res = if a.model == "exact" {
-        crate::reference::mission::run_reference_mission(&field, &ws, &cfg)
-    } else {
-        run_mission(&field, &ws, &cfg)
+    let res = match (a.model.as_str(), a.profile.as_str()) {
+        ("exact", _) => crate::reference::mission::run_reference_mission(&field, &ws, &cfg),
+        (_, "paper") => {
+            crate::mission::run_mission_with::<qipp_core::capacity::Paper>(&field, &ws, &cfg)
+        }
+        _ => run_mission(&field, &ws, &cfg),
     }
     .map_err(|e| CliError(format!("mission failed: {e}")))?;
     println!("rmse,{}", res.rmse);
@@ -474,7 +480,7 @@ fn run_cmd(a: &RunArgs) -> CliResult {
                 "dataset": a.dataset, "field": field.name, "source": field.source,
                 "robots": a.robots, "budget": a.budget, "budget_type": a.budget_type,
                 "comm": a.comm, "spread": a.spread, "quantiles": q.as_slice(),
-                "planner": a.planner, "model": a.model, "seed": a.seed,
+                "planner": a.planner, "model": a.model, "profile": a.profile, "seed": a.seed,
                 "queries": a.planner_args.queries, "depth": a.planner_args.depth,
                 "discount": a.planner_args.discount, "variance_weight": a.planner_args.variance_weight,
                 "stride": a.planner_args.stride, "imagine": a.planner_args.imagine,

@@ -11,6 +11,7 @@
 
 use crate::dataset::Field;
 use crate::team::{budgets, partitions, start_cells, BudgetType};
+use qipp_core::capacity::{Capacity, Host};
 use qipp_core::drone::{Drone, DroneError, DroneSettings};
 use qipp_core::geometry::{Cell, Move, Workspace};
 use qipp_core::ipp::{standard_normal, CellSet};
@@ -165,6 +166,10 @@ impl std::fmt::Display for MissionError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             MissionError::Config(s) => f.write_str(s),
+            MissionError::Drone(id, DroneError::Capacity(c)) => write!(
+                f,
+                "drone {id}: the settings do not fit the drone's capacity profile: {c} is too small"
+            ),
             MissionError::Drone(id, e) => write!(f, "drone {id}: {e:?}"),
         }
     }
@@ -270,6 +275,17 @@ pub fn run_mission(
     ws: &Workspace,
     cfg: &MissionConfig,
 ) -> Result<MissionResult, MissionError> {
+    run_mission_with::<Host>(field, ws, cfg)
+}
+
+/// [`run_mission`] with drones of capacity profile `C` (`Paper` checks that a mission
+/// fits the firmware's drone; a mission that fits flies the same in every profile, bit
+/// for bit).
+pub fn run_mission_with<C: Capacity>(
+    field: &Field,
+    ws: &Workspace,
+    cfg: &MissionConfig,
+) -> Result<MissionResult, MissionError> {
     let TeamLayout {
         starts,
         budget,
@@ -287,9 +303,9 @@ pub fn run_mission(
         stats: (0, 0, 0),
     };
     let mut walk = stream(cfg.seed, 4);
-    let mut drones: Vec<Box<Drone>> = Vec::with_capacity(n);
+    let mut drones: Vec<Box<Drone<C>>> = Vec::with_capacity(n);
     for k in 0..n {
-        let mut d = Box::new(<Drone>::EMPTY);
+        let mut d: Box<Drone<C>> = Box::new(Drone::EMPTY);
         let mut s = cfg.drone.clone();
         s.id = k as u8;
         s.budget = budget[k];
@@ -420,8 +436,8 @@ pub fn run_mission(
 }
 
 /// The team as the channel sees it.
-struct Team<'a> {
-    drones: &'a mut [Box<Drone>],
+struct Team<'a, C: Capacity> {
+    drones: &'a mut [Box<Drone<C>>],
     logs: &'a mut [RobotLog],
     alive: &'a [bool],
 }
@@ -467,9 +483,9 @@ impl Flight<'_> {
     /// Drone `k` images its cell, absorbs it, and the channel carries the frame to others.
     // The receivers are indexed: the sender `k` is borrowed from the same slice.
     #[allow(clippy::needless_range_loop)]
-    fn image_and_broadcast(
+    fn image_and_broadcast<C: Capacity>(
         &mut self,
-        team: &mut Team<'_>,
+        team: &mut Team<'_, C>,
         round: u16,
         k: usize,
     ) -> Result<(), MissionError> {

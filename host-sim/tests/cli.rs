@@ -250,3 +250,64 @@ fn bad_input_is_one_line_and_never_a_panic() {
     }
     assert!(!Path::new(out).exists(), "a failed map left an output file");
 }
+
+/// `--profile paper` flies the firmware's drone: the same mission as the host profile,
+/// bit for bit, and settings it cannot hold refused in one line naming the capacity.
+#[test]
+fn paper_profile_flies_the_same_and_refuses_what_does_not_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |profile: &str| -> serde_json::Value {
+        let out = dir.path().join(format!("{profile}.json"));
+        let (code, _, err) = qipp(&[
+            "run",
+            "--dataset",
+            "st-clair",
+            "--robots",
+            "3",
+            "--budget",
+            "4",
+            "--seed",
+            "2",
+            "--profile",
+            profile,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        serde_json::from_slice(&std::fs::read(out).unwrap()).unwrap()
+    };
+    let (host, paper) = (run("host"), run("paper"));
+    assert_eq!(paper["settings"]["profile"], "paper");
+    for key in [
+        "estimated_values",
+        "rmse",
+        "measurements",
+        "frames_delivered",
+    ] {
+        assert_eq!(host[key], paper[key], "{key}");
+    }
+    let paths = |v: &serde_json::Value| -> Vec<serde_json::Value> {
+        v["robots"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["path"].clone())
+            .collect()
+    };
+    assert_eq!(paths(&host), paths(&paper));
+    rejects(
+        &["run", "--profile", "paper", "--queries", "101"],
+        "ACTION_NODES",
+    );
+    rejects(&["run", "--profile", "paper", "--depth", "5"], "DEPTH");
+    rejects(
+        &[
+            "run",
+            "--profile",
+            "paper",
+            "--quantiles",
+            "0.1,0.25,0.5,0.75",
+        ],
+        "QUANTILES",
+    );
+}
