@@ -6,15 +6,16 @@
  *
  * QEMU (hw/arm/mps2.c, AN385/AN386/AN500 images): ZBT SSRAM1, 4 MiB at 0x0000_0000,
  * where the vector table is loaded (it stands in for flash here), and ZBT SSRAM2&3,
- * 4 MiB at 0x2000_0000. We use only 2 MiB of the first (the H743's flash) and 256 KiB
+ * 4 MiB at 0x2000_0000. We use only 2 MiB of the first (the H743's flash) and 160 KiB
  * of the second: the RAM budget of the paper-sized drone (`Drone<Paper>`, statics plus
- * stack; an nRF52840's RAM, half the H743's AXI SRAM), so a drone that grows past it is
- * a link error here, not a surprise on the part. For an STM32H743ZITx build with
+ * stack), so a drone that grows past it is a link error here, and a stack that grows
+ * into the statics is caught by the firmware's painted-stack check, not a surprise on
+ * the part. For an STM32H743ZITx build with
  * QIPP_MEMORY_X=memory-stm32h743.x (FLASH at 0x0800_0000, RAM = AXI SRAM at
  * 0x2400_0000); see README.md.
  */
 MEMORY
 {
   FLASH : ORIGIN = 0x00000000, LENGTH = 2M
-  RAM   : ORIGIN = 0x20000000, LENGTH = 256K
+  RAM   : ORIGIN = 0x20000000, LENGTH = 160K
 }

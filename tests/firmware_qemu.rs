@@ -7,9 +7,9 @@
 //!
 //! Skipped, with a message, when `qemu-system-arm`, `defmt-print` or the
 //! `thumbv7em-none-eabihf` target is missing, unless `QIPP_REQUIRE_FIRMWARE=1`, when
-//! that is a failure. RAM (256 KiB, statics plus peak stack; also the linker's RAM
-//! region), flash (256 KiB) and instructions (100 M a planning step) fail the test when
-//! exceeded; the tighter goals (RAM 160 KiB, median 40 M instructions) are reported, and
+//! that is a failure. RAM (160 KiB, statics plus peak stack; also the linker's RAM
+//! region), flash (256 KiB) and instructions (60 M at most a planning step) fail the test
+//! when exceeded; the goals (RAM 128 KiB, median 40 M instructions) are reported, and
 //! fail it too under `QIPP_ENFORCE_FIRMWARE_TARGETS=1`.
 
 use qipp_sim::fixture;
@@ -241,7 +241,7 @@ fn firmware_mission_under_qemu_equals_host_sim() {
     // QIPP_ENFORCE_FIRMWARE_TARGETS=1.
     let enforce_goals = std::env::var("QIPP_ENFORCE_FIRMWARE_TARGETS").is_ok_and(|v| v == "1");
     let checks = [
-        ("RAM (static + peak stack)", ram, 256 * KIB, "bytes", true),
+        ("RAM (static + peak stack)", ram, 160 * KIB, "bytes", true),
         (
             "flash (text + rodata + data image)",
             fw.flash,
@@ -252,14 +252,14 @@ fn firmware_mission_under_qemu_equals_host_sim() {
         (
             "instructions per planning step (max)",
             fw.max,
-            100_000_000,
+            60_000_000,
             "instructions",
             true,
         ),
         (
             "goal: RAM (static + peak stack)",
             ram,
-            160 * KIB,
+            128 * KIB,
             "bytes",
             enforce_goals,
         ),

@@ -5,7 +5,11 @@
 //! <= 5 % wherever the exact variance exceeds 1 % of the signal variance. The pixels
 //! compared are a fixed pseudo-random sample of 600 of the raster's 15,625 (the exact
 //! variance at every pixel would cost minutes in a debug build).
+//!
+//! Both profiles are held to the targets: the host's (`f64`) and the paper's, whose
+//! factor, weights and features are `f32` (the firmware's).
 
+use qipp_core::capacity::{Capacity, Host, Paper};
 use qipp_core::geometry::{Cell, Workspace};
 use qipp_core::gp::{GpSettings, SparseGp};
 use qipp_sim::dataset::{load, LoadOptions};
@@ -21,13 +25,16 @@ fn baltic(day: &str) -> Option<PathBuf> {
     p.exists().then_some(p)
 }
 
-/// (max |mean diff|, max variance relative error) after `images` random images.
-fn compare(dataset: &str, images: usize, seed: u64) -> (f64, f64) {
+/// Per profile (host, paper): (max |mean diff|, max variance relative error) after
+/// `images` random images.
+fn compare(dataset: &str, images: usize, seed: u64) -> [(f64, f64); 2] {
     let ws = Workspace::paper();
     let field = load(dataset, &LoadOptions::default(), 125, 125).unwrap();
     let gs = GpSettings::default();
-    let mut sparse = Box::new(<SparseGp>::EMPTY);
-    sparse.reset(gs, 80.0, 60.0).unwrap();
+    let mut host = Box::new(SparseGp::<Host>::EMPTY);
+    host.reset(gs, 80.0, 60.0).unwrap();
+    let mut paper = Box::new(SparseGp::<Paper>::EMPTY);
+    paper.reset(gs, 80.0, 60.0).unwrap();
     let mut exact = ExactGp::new(ExactGpSettings {
         lengthscale_m: gs.lengthscale_m,
         signal_var: gs.signal_var,
@@ -44,7 +51,8 @@ fn compare(dataset: &str, images: usize, seed: u64) -> (f64, f64) {
             .zip(img)
             .map(|((i, j), v)| (ws.raster.x_m(i), ws.raster.y_m(j), v))
             .collect();
-        sparse.absorb_points(&pts).unwrap();
+        host.absorb_points(&pts).unwrap();
+        paper.absorb_points(&pts).unwrap();
         exact.add_many(pts.iter().copied());
     }
     let probes: Vec<(f64, f64)> = (0..600)
@@ -54,10 +62,21 @@ fn compare(dataset: &str, images: usize, seed: u64) -> (f64, f64) {
         })
         .collect();
     let ex = exact.predict_many(&probes).unwrap();
+    [worst(&host, &probes, &ex), worst(&paper, &probes, &ex)]
+}
+
+/// (max |mean diff|, max variance relative error) of `sparse` against the exact
+/// `(mean, variance)` at `probes`.
+fn worst<C: Capacity>(
+    sparse: &SparseGp<C>,
+    probes: &[(f64, f64)],
+    ex: &[(f64, f64)],
+) -> (f64, f64) {
+    let signal_var = sparse.settings().signal_var;
     let mut worst = (0.0f64, 0.0f64);
-    for (&(x, y), &(m, v)) in probes.iter().zip(&ex) {
+    for (&(x, y), &(m, v)) in probes.iter().zip(ex) {
         worst.0 = worst.0.max((sparse.mean_at(x, y) - m).abs());
-        if v > 0.01 * gs.signal_var {
+        if v > 0.01 * signal_var {
             worst.1 = worst.1.max((sparse.variance_at(x, y) - v).abs() / v);
         }
     }
@@ -69,12 +88,14 @@ fn check_targets(datasets: &[String]) {
     let mut report = Vec::new();
     for (k, dataset) in datasets.iter().enumerate() {
         for images in [1, 10, 40, 120] {
-            let (dm, dv) = compare(dataset, images, 11 + k as u64);
-            report.push(format!(
-                "{dataset} images={images}: max|dmean|={dm:.2e} max var rel err={dv:.2e}"
-            ));
-            assert!(dm <= 0.01, "{}", report.last().unwrap());
-            assert!(dv <= 0.05, "{}", report.last().unwrap());
+            let both = compare(dataset, images, 11 + k as u64);
+            for (profile, (dm, dv)) in ["host", "paper"].iter().zip(both) {
+                report.push(format!(
+                    "{dataset} images={images} {profile}: max|dmean|={dm:.2e} max var rel err={dv:.2e}"
+                ));
+                assert!(dm <= 0.01, "{}", report.last().unwrap());
+                assert!(dv <= 0.05, "{}", report.last().unwrap());
+            }
         }
     }
     eprintln!("{}", report.join("\n"));

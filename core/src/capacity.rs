@@ -14,8 +14,10 @@
 //! A profile fixes *storage*; the settings (lengthscale, features, stride, queries, ...)
 //! stay runtime values. [`Drone::reset`](crate::drone::Drone::reset) refuses settings
 //! that do not fit with [`CapacityError`] naming the capacity: never a panic, never a
-//! silent truncation. Capacities never change numerics: a mission that fits two
-//! profiles gives the same result in both, bit for bit.
+//! silent truncation. Sizes never change numerics: a mission that fits two profiles of
+//! the same [`Capacity::Real`] gives the same result in both, bit for bit. The scalar
+//! does: the paper profile computes in `f32` (see [`crate::real`] and `core/README.md`
+//! for what that changes, measured).
 //!
 //! # Your own profile
 //! [`profile!`](crate::profile) writes the struct and its storage types from the numbers:
@@ -24,6 +26,7 @@
 //! qipp_core::profile! {
 //!     /// A smaller team on a 20 x 20 grid, 60 queries of depth 3.
 //!     pub struct Small {
+//!         real: f32,
 //!         features_x: 12, features_y: 10, quantiles: 3,
 //!         objective_points: 400, objective_side: 20, mj_window: 192,
 //!         grid_side: 20, plan_cells: 25, depth: 3,
@@ -43,6 +46,7 @@ use crate::gp::MAX_AXIS;
 use crate::ipp::IppState;
 use crate::pomcpow::SearchTree;
 use crate::quantile::MjWindow;
+use crate::real::Real;
 use crate::wire::ObservationFrame;
 
 /// A value whose placeholder is known in `const` context (all zero bytes where it can
@@ -168,22 +172,25 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
     /// team of `N` sends `N - 1` frames a round).
     const PENDING: usize;
 
-    /// `[f64; FEATURES_X * FEATURES_Y]`.
-    type Features: Storage<f64> + Clone;
-    /// `[f64; D (D + 1) / 2]`, `D = FEATURES_X * FEATURES_Y`: the packed Cholesky factor.
-    type Packed: Storage<f64> + Clone;
-    /// `[f64; OBJECTIVE_SIDE * MAX_AXIS]`: one objective axis table.
-    type ObjectiveAxis: Storage<f64> + Clone;
+    /// The scalar of the hot loops ([`crate::real`]): `f64` on the host, `f32` on the
+    /// paper profile.
+    type Real: Real;
+    /// `[Real; FEATURES_X * FEATURES_Y]`.
+    type Features: Storage<Self::Real> + Clone;
+    /// `[Real; D (D + 1) / 2]`, `D = FEATURES_X * FEATURES_Y`: the packed Cholesky factor.
+    type Packed: Storage<Self::Real> + Clone;
+    /// `[Real; OBJECTIVE_SIDE * MAX_AXIS]`: one objective axis table.
+    type ObjectiveAxis: Storage<Self::Real> + Clone;
     /// `[u16; OBJECTIVE_POINTS]`.
     type PointsU16: Storage<u16> + Clone;
     /// `[u32; OBJECTIVE_SIDE]`: per objective-raster row, the blocks holding data.
     type ObjectiveRows: Storage<u32> + Clone;
-    /// `[f64; OBJECTIVE_POINTS]`.
-    type PointsF64: Storage<f64> + Clone;
-    /// `[u64; OBJECTIVE_POINTS]`.
-    type PointsU64: Storage<u64> + Clone;
-    /// `MjWeights<MJ_WINDOW>`.
-    type Mj: MjWindow + Zeroed + Clone;
+    /// `[Real; OBJECTIVE_POINTS]`.
+    type PointsReal: Storage<Self::Real> + Clone;
+    /// `[Real::Key; OBJECTIVE_POINTS]`: sort keys.
+    type PointsKey: Storage<<Self::Real as Real>::Key> + Clone;
+    /// `MjWeights<MJ_WINDOW, Real>`.
+    type Mj: MjWindow<Self::Real> + Zeroed + Clone;
     /// `[Self::Mj; QUANTILES]`.
     type MjWindows: Storage<Self::Mj> + Clone;
     /// `[f64; QUANTILES]`.
@@ -194,17 +201,17 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
     type PathSlots: Storage<u8> + Copy + core::fmt::Debug + PartialEq;
     /// `[f32; DEPTH]`: the standard-normal draws of an imagined path's images.
     type PathDraws: Storage<f32> + Copy + core::fmt::Debug + PartialEq;
-    /// `[f64; GRID_SIDE * MAX_AXIS]`: one per-cell axis table.
-    type GridAxis: Storage<f64> + Clone;
+    /// `[Real; GRID_SIDE * MAX_AXIS]`: one per-cell axis table.
+    type GridAxis: Storage<Self::Real> + Clone;
     /// `[u8; (2 DEPTH + 1)^2]`: cache slot of each cell a search can reach.
     type Slots: Storage<u8> + Clone;
     /// `[u16; PLAN_CELLS]`.
     type CellCounts: Storage<u16> + Clone;
     /// `[f32; PLAN_CELLS * D]`: `A^-1 a` of each cached cell.
     type CellVectors: Storage<f32> + Clone;
-    /// `[f64; PLAN_CELLS (PLAN_CELLS + 1) / 2]`: the cached cells' footprint-mean
+    /// `[Real; PLAN_CELLS (PLAN_CELLS + 1) / 2]`: the cached cells' footprint-mean
     /// covariances `a_i^T A^-1 a_j`, packed lower-triangular.
-    type CellGram: Storage<f64> + Clone;
+    type CellGram: Storage<Self::Real> + Clone;
     /// `[ObservationFrame; PENDING]`.
     type Pending: Storage<ObservationFrame> + Clone;
     /// The search tree: `Tree<IppState<Self>, Cell, f32, ACTION_NODES, OBS_NODES,
@@ -223,24 +230,25 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
         && Self::DEPTH <= crate::config::MAX_DEPTH
         && Self::OBJECTIVE_POINTS <= u16::MAX as usize + 1
         && Self::PLAN_CELLS < u8::MAX as usize
-        && <Self::Features as Storage<f64>>::LEN == Self::FEATURES
-        && <Self::Packed as Storage<f64>>::LEN == Self::FEATURES * (Self::FEATURES + 1) / 2
-        && <Self::ObjectiveAxis as Storage<f64>>::LEN == Self::OBJECTIVE_SIDE * MAX_AXIS
+        && <Self::Features as Storage<Self::Real>>::LEN == Self::FEATURES
+        && <Self::Packed as Storage<Self::Real>>::LEN == Self::FEATURES * (Self::FEATURES + 1) / 2
+        && <Self::ObjectiveAxis as Storage<Self::Real>>::LEN == Self::OBJECTIVE_SIDE * MAX_AXIS
         && <Self::PointsU16 as Storage<u16>>::LEN == Self::OBJECTIVE_POINTS
         && <Self::ObjectiveRows as Storage<u32>>::LEN == Self::OBJECTIVE_SIDE
-        && <Self::PointsF64 as Storage<f64>>::LEN == Self::OBJECTIVE_POINTS
-        && <Self::PointsU64 as Storage<u64>>::LEN == Self::OBJECTIVE_POINTS
-        && <Self::Mj as MjWindow>::WINDOW == Self::MJ_WINDOW
+        && <Self::PointsReal as Storage<Self::Real>>::LEN == Self::OBJECTIVE_POINTS
+        && <Self::PointsKey as Storage<<Self::Real as Real>::Key>>::LEN == Self::OBJECTIVE_POINTS
+        && <Self::Mj as MjWindow<Self::Real>>::WINDOW == Self::MJ_WINDOW
         && <Self::MjWindows as Storage<Self::Mj>>::LEN == Self::QUANTILES
         && <Self::QuantilesF64 as Storage<f64>>::LEN == Self::QUANTILES
         && <Self::QuantilesF32 as Storage<f32>>::LEN == Self::QUANTILES
         && <Self::PathSlots as Storage<u8>>::LEN == Self::DEPTH
         && <Self::PathDraws as Storage<f32>>::LEN == Self::DEPTH
-        && <Self::GridAxis as Storage<f64>>::LEN == Self::GRID_SIDE * MAX_AXIS
+        && <Self::GridAxis as Storage<Self::Real>>::LEN == Self::GRID_SIDE * MAX_AXIS
         && <Self::Slots as Storage<u8>>::LEN == (2 * Self::DEPTH + 1) * (2 * Self::DEPTH + 1)
         && <Self::CellCounts as Storage<u16>>::LEN == Self::PLAN_CELLS
         && <Self::CellVectors as Storage<f32>>::LEN == Self::PLAN_CELLS * Self::FEATURES
-        && <Self::CellGram as Storage<f64>>::LEN == Self::PLAN_CELLS * (Self::PLAN_CELLS + 1) / 2
+        && <Self::CellGram as Storage<Self::Real>>::LEN
+            == Self::PLAN_CELLS * (Self::PLAN_CELLS + 1) / 2
         && <Self::Pending as Storage<ObservationFrame>>::LEN == Self::PENDING
         && <Self::Tree as SearchTree<IppState<Self>, Cell, f32>>::CAPACITY.0 == Self::ACTION_NODES
         && <Self::Tree as SearchTree<IppState<Self>, Cell, f32>>::CAPACITY.1 == Self::OBS_NODES
@@ -254,6 +262,7 @@ macro_rules! profile {
     (
         $(#[$meta:meta])*
         $vis:vis struct $name:ident {
+            real: $real:ty,
             features_x: $fx:expr, features_y: $fy:expr, quantiles: $q:expr,
             objective_points: $p:expr, objective_side: $s:expr, mj_window: $w:expr,
             grid_side: $g:expr, plan_cells: $cells:expr, depth: $depth:expr,
@@ -280,24 +289,25 @@ macro_rules! profile {
             const OBS_NODES: usize = $no;
             const PARTICLES: usize = $np;
             const PENDING: usize = $pending;
-            type Features = [f64; $fx * $fy];
-            type Packed = [f64; $fx * $fy * ($fx * $fy + 1) / 2];
-            type ObjectiveAxis = [f64; $s * $crate::gp::MAX_AXIS];
+            type Real = $real;
+            type Features = [$real; $fx * $fy];
+            type Packed = [$real; $fx * $fy * ($fx * $fy + 1) / 2];
+            type ObjectiveAxis = [$real; $s * $crate::gp::MAX_AXIS];
             type PointsU16 = [u16; $p];
             type ObjectiveRows = [u32; $s];
-            type PointsF64 = [f64; $p];
-            type PointsU64 = [u64; $p];
-            type Mj = $crate::quantile::MjWeights<$w>;
-            type MjWindows = [$crate::quantile::MjWeights<$w>; $q];
+            type PointsReal = [$real; $p];
+            type PointsKey = [<$real as $crate::real::Real>::Key; $p];
+            type Mj = $crate::quantile::MjWeights<$w, $real>;
+            type MjWindows = [$crate::quantile::MjWeights<$w, $real>; $q];
             type QuantilesF64 = [f64; $q];
             type QuantilesF32 = [f32; $q];
             type PathSlots = [u8; $depth];
             type PathDraws = [f32; $depth];
-            type GridAxis = [f64; $g * $crate::gp::MAX_AXIS];
+            type GridAxis = [$real; $g * $crate::gp::MAX_AXIS];
             type Slots = [u8; (2 * $depth + 1) * (2 * $depth + 1)];
             type CellCounts = [u16; $cells];
             type CellVectors = [f32; $cells * $fx * $fy];
-            type CellGram = [f64; $cells * ($cells + 1) / 2];
+            type CellGram = [$real; $cells * ($cells + 1) / 2];
             type Pending = [$crate::wire::ObservationFrame; $pending];
             type Tree = $crate::pomcpow::Tree<
                 $crate::ipp::IppState<$name>,
@@ -317,6 +327,7 @@ profile! {
     /// 100 queries of depth 4 (so 400 / 101 / 400 tree nodes, particles: never full),
     /// up to 3 quantiles, teams of up to 8 (7 frames a round). For the firmware.
     pub struct Paper {
+        real: f32,
         features_x: 14, features_y: 11, quantiles: 3,
         objective_points: 625, objective_side: 25, mj_window: 208,
         grid_side: 25, plan_cells: 41, depth: 4,
@@ -331,6 +342,7 @@ profile! {
     /// points (stride >= 4 on the paper's raster), up to 8 quantiles, depth up to 6
     /// (all 85 cells it reaches cached), up to 256 queries at depth 4.
     pub struct Host {
+        real: f64,
         features_x: 14, features_y: 14, quantiles: 8,
         objective_points: 1024, objective_side: 64, mj_window: 384,
         grid_side: 64, plan_cells: 85, depth: 6,

@@ -38,12 +38,13 @@
 //! the GP mean does not move and only the variance term rewards a stop. The default,
 //! `Imagine::Sample`, draws from the predictive distribution.
 
-use crate::capacity::{Capacity, CapacityError, Host, Storage};
+use crate::capacity::{Capacity, CapacityError, Host, Storage, Zeroed};
 use crate::config::{MAX_GRID_SIDE, MAX_QUANTILES};
 use crate::geometry::{Cell, Mask, Move, Workspace};
 use crate::gp::{AxisTable, SparseGp, MAX_AXIS};
 use crate::objective::{objective_value, Objective, ObjectiveError};
 use crate::pomcpow::Problem;
+use crate::real::Real;
 use rand_core::RngCore;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -142,8 +143,8 @@ pub struct IppProblem<C: Capacity = Host> {
     discount: f64,
     noise_var: f64,
     /// Per-cell mean axis features over the footprint's columns / rows.
-    cell_fx: AxisTable<C::GridAxis>,
-    cell_fy: AxisTable<C::GridAxis>,
+    cell_fx: AxisTable<C::GridAxis, C::Real>,
+    cell_fy: AxisTable<C::GridAxis, C::Real>,
     root: Cell,
     /// Cache slot of each cell within `DEPTH` moves of the root (a `(2 DEPTH + 1)^2`
     /// square), `NO_SLOT` if not cached yet.
@@ -325,7 +326,7 @@ impl<C: Capacity> IppProblem<C> {
             .as_mut_slice()
             .get_mut(i * stride..i * stride + d)?;
         for (s, v) in stored.iter_mut().zip(g.iter()) {
-            *s = *v as f32;
+            *s = v.to_f32();
         }
         // Row i of G against every cached cell, itself included: a_i^T g_j, with the
         // stored (rounded) g_j, so G is the covariance the conditioning works with.
@@ -336,7 +337,11 @@ impl<C: Capacity> IppProblem<C> {
             .get_mut(i * (i + 1) / 2..=i * (i + 1) / 2 + i)?;
         for (j, gij) in row.iter_mut().enumerate() {
             let gj = cache_g.get(j * stride..j * stride + d)?;
-            *gij = a[..d].iter().zip(gj).map(|(x, y)| x * *y as f64).sum();
+            *gij = a[..d]
+                .iter()
+                .zip(gj)
+                .map(|(x, y)| *x * C::Real::from_f32(*y))
+                .sum();
         }
         self.cache_n.as_mut_slice()[i] = n;
         let slot = i as u8;
@@ -349,7 +354,10 @@ impl<C: Capacity> IppProblem<C> {
     /// `G_ij` of cache slots `i` and `j`.
     fn gram_at(&self, i: u8, j: u8) -> Option<f64> {
         let (i, j) = (i.max(j) as usize, i.min(j) as usize);
-        self.gram.as_slice().get(i * (i + 1) / 2 + j).copied()
+        self.gram
+            .as_slice()
+            .get(i * (i + 1) / 2 + j)
+            .map(|g| g.to_f64())
     }
 
     /// Imagines an image at `cell` after the images `path` and returns
@@ -441,11 +449,11 @@ impl<C: Capacity> IppProblem<C> {
         let delta = &mut delta.as_mut_slice()[..d];
         let cache_g = self.cache_g.as_slice();
         for j in 0..k {
-            let b = sig * beta[j];
+            let b = C::Real::from_f64(sig * beta[j]);
             let start = slots[j] as usize * stride;
             let gj = cache_g.get(start..start + d)?;
             for (dl, x) in delta.iter_mut().zip(gj) {
-                *dl += b * *x as f64;
+                *dl += b * C::Real::from_f32(*x);
             }
         }
         let variance_weight = self.variance_weight;
@@ -478,15 +486,15 @@ impl<C: Capacity> IppProblem<C> {
 /// axis tables when the footprint is all data), and the number of data pixels in it.
 fn footprint_features<C: Capacity>(
     ws: &Workspace,
-    cell_fx: &AxisTable<C::GridAxis>,
-    cell_fy: &AxisTable<C::GridAxis>,
+    cell_fx: &AxisTable<C::GridAxis, C::Real>,
+    cell_fy: &AxisTable<C::GridAxis, C::Real>,
     cell: Cell,
     gp: &SparseGp<C>,
     mask: &Mask,
-    out: &mut [f64],
+    out: &mut [C::Real],
 ) -> u16 {
     let (dx, dy) = (gp.axis_x().len(), gp.axis_y().len());
-    let s = libm::sqrt(gp.settings().signal_var);
+    let s = C::Real::from_f64(libm::sqrt(gp.settings().signal_var));
     let raster = ws.raster;
     let mut n = 0u16;
     let mut all = true;
@@ -505,10 +513,11 @@ fn footprint_features<C: Capacity>(
         crate::gp::outer(&fx[..dx], &fy[..dy], s, &mut out[..dx * dy]);
         return n;
     }
-    out.iter_mut().for_each(|o| *o = 0.0);
+    out.iter_mut().for_each(|o| *o = C::Real::ZERO);
     if n == 0 {
         return 0;
     }
+    let n_real = C::Real::from_f64(n as f64);
     let mut phi = C::Features::ZERO;
     let phi = phi.as_mut_slice();
     for (i, j) in ws.footprint(cell) {
@@ -517,7 +526,7 @@ fn footprint_features<C: Capacity>(
         }
         if gp.feature_vector(raster.x_m(i), raster.y_m(j), phi).is_ok() {
             for (o, p) in out.iter_mut().zip(&phi[..dx * dy]) {
-                *o += p / n as f64;
+                *o += *p / n_real;
             }
         }
     }

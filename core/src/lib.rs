@@ -17,6 +17,7 @@
 //! | [`geometry`] | workspace (metres), planning grid, moves, camera footprint, pixel raster, no-data mask |
 //! | [`gp`] | squared-exponential kernel and the sparse, separable, fixed-size GP belief |
 //! | [`quantile`] | numpy-linear quantiles and Maritz-Jarrett standard errors |
+//! | [`real`] | the scalar of the hot loops: `f64` (host profile) or `f32` (paper profile) |
 //! | [`objective`] | the paper's quantile standard-error objective |
 //! | [`pomcpow`] | a bounded POMCPOW solver behind a small generative problem interface |
 //! | [`ipp`] | informative path planning: the lake problem on the solver's interface |
@@ -39,4 +40,5 @@ pub mod ipp;
 pub mod objective;
 pub mod pomcpow;
 pub mod quantile;
+pub mod real;
 pub mod wire;

@@ -28,11 +28,12 @@
 //! the prior standard deviation over a lengthscale, so it reorders much of the raster:
 //! sorting from the base order (insertion sort) was tried and lost.
 
-use crate::capacity::{Capacity, CapacityError, Host, Storage};
+use crate::capacity::{Capacity, CapacityError, Host, Storage, Zeroed};
 use crate::config::MAX_QUANTILES;
 use crate::geometry::{Mask, Raster};
 use crate::gp::{AxisTable, GpError, SparseGp, GRID_BLOCK};
 use crate::quantile::{quantile_sorted, MjWindow, QuantileError, QuantileSet};
+use crate::real::Real;
 
 /// Why the objective could not be set up or evaluated.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -106,8 +107,8 @@ pub fn objective_value(se_before: &[f64], se_after: &[f64], variance_sum: f64, c
 /// [`Capacity::MJ_WINDOW`], [`Capacity::QUANTILES`]; sizes in `core/README.md`).
 #[derive(Clone)]
 pub struct Objective<C: Capacity = Host> {
-    tx: AxisTable<C::ObjectiveAxis>,
-    ty: AxisTable<C::ObjectiveAxis>,
+    tx: AxisTable<C::ObjectiveAxis, C::Real>,
+    ty: AxisTable<C::ObjectiveAxis, C::Real>,
     /// Grid index (`j * nx + i` of the strided grid) of each data point.
     data: C::PointsU16,
     /// Per strided-grid row, the blocks of [`GRID_BLOCK`] columns that hold a data point
@@ -116,14 +117,14 @@ pub struct Objective<C: Capacity = Host> {
     n_data: usize,
     /// Scratch: the whole strided grid; then the sorted mean (after an imagined image,
     /// valid in `ranks` only).
-    grid: C::PointsF64,
+    grid: C::PointsReal,
     /// Base mean at the data points.
-    base: C::PointsF64,
+    base: C::PointsReal,
     /// Data points in ascending order of the base mean.
     order: C::PointsU16,
     /// Scratch: order keys of the imagined mean, and the radix sort's second buffer.
-    keys: C::PointsU64,
-    spare: C::PointsU64,
+    keys: C::PointsKey,
+    spare: C::PointsKey,
     /// The ranks (0-based, half-open) that the standard errors read: the union of the
     /// quantiles' weight windows.
     ranks: (usize, usize),
@@ -140,11 +141,11 @@ impl<C: Capacity> Objective<C> {
         data: C::PointsU16::ZERO,
         rows: C::ObjectiveRows::ZERO,
         n_data: 0,
-        grid: C::PointsF64::ZERO,
-        base: C::PointsF64::ZERO,
+        grid: C::PointsReal::ZERO,
+        base: C::PointsReal::ZERO,
         order: C::PointsU16::ZERO,
-        keys: C::PointsU64::ZERO,
-        spare: C::PointsU64::ZERO,
+        keys: C::PointsKey::ZERO,
+        spare: C::PointsKey::ZERO,
         ranks: (0, 0),
         quantiles: QuantileSet::EMPTY,
         weights: C::MjWindows::ZERO,
@@ -247,7 +248,7 @@ impl<C: Capacity> Objective<C> {
         let rows = self.rows.as_slice();
         gp.eval_grid_blocks(
             gp.mean_weights(),
-            gp.settings().prior_mean,
+            C::Real::from_f64(gp.settings().prior_mean),
             &self.tx,
             &self.ty,
             |j| rows.get(j).copied().unwrap_or(0),
@@ -261,7 +262,7 @@ impl<C: Capacity> Objective<C> {
         for (k, o) in order[..n].iter_mut().enumerate() {
             *o = k as u16;
         }
-        order[..n].sort_unstable_by(|&a, &b| base[a as usize].total_cmp(&base[b as usize]));
+        order[..n].sort_unstable_by_key(|&a| base[a as usize].order_key());
         for (s, &o) in grid[..n].iter_mut().zip(&order[..n]) {
             *s = base[o as usize];
         }
@@ -277,7 +278,7 @@ impl<C: Capacity> Objective<C> {
     pub fn se_with_delta(
         &mut self,
         gp: &SparseGp<C>,
-        delta_w: &[f64],
+        delta_w: &[C::Real],
         se_out: &mut [f64],
     ) -> Result<(), ObjectiveError> {
         let n = self.n_data;
@@ -285,7 +286,7 @@ impl<C: Capacity> Objective<C> {
         let rows = self.rows.as_slice();
         gp.eval_grid_blocks(
             delta_w,
-            0.0,
+            C::Real::ZERO,
             &self.tx,
             &self.ty,
             |j| rows.get(j).copied().unwrap_or(0),
@@ -297,12 +298,12 @@ impl<C: Capacity> Objective<C> {
             .zip(self.base.as_slice())
             .zip(self.data.as_slice())
         {
-            *k = order_key(b + grid.get(g as usize).copied().unwrap_or(f64::NAN));
+            *k = (b + grid.get(g as usize).copied().unwrap_or(C::Real::NAN)).order_key();
         }
         let (lo, hi) = self.ranks;
-        radix_sort(keys, &mut self.spare.as_mut_slice()[..n]);
+        radix_sort::<C::Real>(keys, &mut self.spare.as_mut_slice()[..n]);
         for (s, &k) in grid[lo..hi].iter_mut().zip(&keys[lo..hi]) {
-            *s = from_order_key(k);
+            *s = C::Real::from_order_key(k);
         }
         self.se_of_sorted(se_out)
     }
@@ -319,7 +320,7 @@ impl<C: Capacity> Objective<C> {
     /// The quantiles of the base mean (the drone's own estimate, the paper's
     /// `quantiles(mu(X#), Q)`), into `out[..|Q|]`.
     pub fn base_quantiles(&self, out: &mut [f64]) -> Result<(), ObjectiveError> {
-        let mut sorted_base = C::PointsF64::ZERO;
+        let mut sorted_base = C::PointsReal::ZERO;
         let sorted_base = sorted_base.as_mut_slice();
         let n = self.n_data;
         let base = self.base.as_slice();
@@ -334,29 +335,28 @@ impl<C: Capacity> Objective<C> {
 }
 
 /// Sorts `keys` ascending, exactly as a comparison sort would: a least-significant-digit
-/// radix sort on the top 24 bits (sign, exponent and 12 bits of mantissa: about 2e-4
-/// relative; three passes of 8 bits through `spare`, the same length, a pass skipped
-/// when every key shares its digit), which leaves only keys alike in those bits out of
-/// order, then an insertion pass that orders those (they are adjacent and few). No
-/// comparison sort's O(n log n) 64-bit compares: on a 32-bit core the step's largest
-/// cost.
-/// Digits of 8 bits the radix sort orders by (from the top of the key).
-const RADIX_PASSES: usize = 3;
-
-fn radix_sort(keys: &mut [u64], spare: &mut [u64]) {
-    const SHIFTS: [u32; RADIX_PASSES] = [40, 48, 56];
+/// radix sort on the top 24 bits (sign, exponent and 12 bits of mantissa for `f64`, 15
+/// for `f32`: about 2e-4 relative at worst; three passes of 8 bits through `spare`, the
+/// same length, a pass skipped when every key shares its digit), which leaves only keys
+/// alike in those bits out of order, then an insertion pass that orders those (they are
+/// adjacent and few). No comparison sort's O(n log n) wide compares: on a 32-bit core
+/// the step's largest cost.
+fn radix_sort<R: Real>(keys: &mut [R::Key], spare: &mut [R::Key]) {
+    /// Digits of 8 bits the radix sort orders by (from the top of the key).
+    const RADIX_PASSES: usize = 3;
+    let shifts: [u32; RADIX_PASSES] = [R::BITS - 24, R::BITS - 16, R::BITS - 8];
     let n = keys.len().min(spare.len());
     // One pass counts every digit; then one scatter per digit that is not the same for
     // all keys.
     let mut count = [[0u32; 257]; RADIX_PASSES];
     for &k in keys[..n].iter() {
-        for (c, shift) in count.iter_mut().zip(SHIFTS) {
-            c[((k >> shift) & 0xff) as usize + 1] += 1;
+        for (c, shift) in count.iter_mut().zip(shifts) {
+            c[R::digit(k, shift) + 1] += 1;
         }
     }
     let (mut src, mut dst) = (&mut keys[..n], &mut spare[..n]);
     let mut in_spare = false;
-    for (count, shift) in count.iter_mut().zip(SHIFTS) {
+    for (count, shift) in count.iter_mut().zip(shifts) {
         if count.iter().any(|&c| c as usize == n) {
             continue;
         }
@@ -364,7 +364,7 @@ fn radix_sort(keys: &mut [u64], spare: &mut [u64]) {
             count[d] += count[d - 1];
         }
         for &k in src.iter() {
-            let d = ((k >> shift) & 0xff) as usize;
+            let d = R::digit(k, shift);
             if let Some(slot) = dst.get_mut(count[d] as usize) {
                 *slot = k;
             }
@@ -396,42 +396,33 @@ fn radix_sort(keys: &mut [u64], spare: &mut [u64]) {
     }
 }
 
-/// The IEEE-754 total order as unsigned integers: flip all bits of negatives, the sign
-/// bit of positives.
-fn order_key(x: f64) -> u64 {
-    let b = x.to_bits();
-    if b >> 63 == 1 {
-        !b
-    } else {
-        b | (1 << 63)
-    }
-}
-
-fn from_order_key(k: u64) -> f64 {
-    f64::from_bits(if k >> 63 == 1 { k & !(1 << 63) } else { !k })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     extern crate std;
     use std::vec::Vec;
 
-    /// `radix_sort` orders the keys of `v` exactly as a full sort of the values does.
+    /// `radix_sort` orders the keys of `v` exactly as a full sort of the values does,
+    /// in `f64` and (the values rounded) in `f32`.
     fn check_sorted(v: &[f64]) {
-        let mut want = v.to_vec();
-        want.sort_by(f64::total_cmp);
-        let mut keys: Vec<u64> = v.iter().map(|&x| order_key(x)).collect();
-        let mut spare = std::vec![0u64; keys.len()];
-        radix_sort(&mut keys, &mut spare);
-        let got: Vec<u64> = keys.iter().map(|&k| from_order_key(k).to_bits()).collect();
-        let want: Vec<u64> = want.iter().map(|x| x.to_bits()).collect();
-        assert_eq!(got, want, "{v:?}");
+        check_sorted_in::<f64>(v);
+        check_sorted_in::<f32>(v);
+    }
+
+    fn check_sorted_in<R: Real>(v: &[f64]) {
+        let v: Vec<R> = v.iter().map(|&x| R::from_f64(x)).collect();
+        let mut want = v.clone();
+        want.sort_by_key(|x| x.order_key());
+        let mut keys: Vec<R::Key> = v.iter().map(|&x| x.order_key()).collect();
+        let mut spare = std::vec![R::Key::ZERO; keys.len()];
+        radix_sort::<R>(&mut keys, &mut spare);
+        let want: Vec<R::Key> = want.iter().map(|x| x.order_key()).collect();
+        assert_eq!(keys, want, "{v:?}");
     }
 
     #[test]
-    fn order_keys_round_trip() {
-        for x in [
+    fn order_keys_sort_as_total_cmp() {
+        let xs = [
             -3.5,
             -0.0,
             0.0,
@@ -440,8 +431,13 @@ mod tests {
             f64::MAX,
             -f64::MAX,
             f64::INFINITY,
-        ] {
-            assert_eq!(from_order_key(order_key(x)).to_bits(), x.to_bits());
+            f64::NAN,
+        ];
+        for a in xs {
+            for b in xs {
+                let want = a.total_cmp(&b);
+                assert_eq!(want, a.order_key().cmp(&b.order_key()), "{a} {b}");
+            }
         }
     }
 

@@ -54,6 +54,7 @@
 #![deny(clippy::indexing_slicing)]
 
 use crate::config::MAX_QUANTILES;
+use crate::real::Real;
 use libm::{exp, floor, fma, lgamma, log, log1p, sqrt};
 
 /// Why a quantile or standard error could not be computed.
@@ -89,16 +90,18 @@ pub enum QuantileError {
 /// `sorted` must be ascending (not checked: unsorted data give a meaningless value, never
 /// a panic). The virtual index is `(n - 1) p`, and the interpolation between its two
 /// neighbours is numpy's `_lerp` (from the nearer end), so the result is bit-identical.
-pub fn quantile_sorted(sorted: &[f64], p: f64) -> Result<f64, QuantileError> {
+/// `sorted` may be `f32` or `f64` (the interpolation is `f64`).
+pub fn quantile_sorted<R: Real>(sorted: &[R], p: f64) -> Result<f64, QuantileError> {
     let last = sorted.len().checked_sub(1).ok_or(QuantileError::Empty)?;
     check_p(p)?;
+    let at = |k: usize| finite(sorted.get(k).map(|v| v.to_f64()));
     let h = last as f64 * p;
     if h >= last as f64 {
-        return finite(sorted.get(last).copied());
+        return at(last);
     }
     let lo = floor(h) as usize;
-    let a = finite(sorted.get(lo).copied())?;
-    let b = finite(sorted.get(lo + 1).copied())?;
+    let a = at(lo)?;
+    let b = at(lo + 1)?;
     let g = h - lo as f64;
     let diff = b - a;
     Ok(if g >= 0.5 {
@@ -154,18 +157,21 @@ pub fn mj_se_sorted(sorted: &[f64], p: f64) -> Result<f64, QuantileError> {
 /// ([`crate::capacity::Capacity::MJ_WINDOW`]).
 ///
 /// [`se`]: MjWeights::se
+///
+/// `R` is the scalar the weights are stored and summed in (computed in `f64`, then
+/// rounded): `f32` on the paper profile ([`crate::real`]).
 #[derive(Debug, Clone, PartialEq)]
-pub struct MjWeights<const W: usize> {
+pub struct MjWeights<const W: usize, R = f64> {
     n: usize,
     p: f64,
     m: usize,
     start: usize,
     len: usize,
     tail: f64,
-    w: [f64; W],
+    w: [R; W],
 }
 
-impl<const W: usize> MjWeights<W> {
+impl<const W: usize, R: Real> MjWeights<W, R> {
     /// Placeholder for storage that is filled later (n = 0: [`se`](Self::se) returns
     /// [`QuantileError::Empty`] until replaced by [`new`](Self::new)).
     pub const EMPTY: Self = Self {
@@ -175,7 +181,7 @@ impl<const W: usize> MjWeights<W> {
         start: 0,
         len: 0,
         tail: 0.0,
-        w: [0.0; W],
+        w: [R::ZERO; W],
     };
 
     /// Weights for `n` data and probability `p` in `[0, 1]`.
@@ -184,11 +190,11 @@ impl<const W: usize> MjWeights<W> {
     /// and [`QuantileError::WindowTooSmall`] if more than `W` ranks carry weight.
     pub fn new(n: usize, p: f64) -> Result<Self, QuantileError> {
         let m = mj_rank(n, p)?;
-        let mut w = [0.0; W];
+        let mut w = [R::ZERO; W];
         let mut count = 0usize;
         let win = mj_walk(n, m, |_, wt| {
             if let Some(slot) = w.get_mut(count) {
-                *slot = wt;
+                *slot = R::from_f64(wt);
             }
             count += 1;
             Ok(())
@@ -213,7 +219,7 @@ impl<const W: usize> MjWeights<W> {
     }
 
     /// The standard error of the `p` quantile of `sorted` (ascending, length `n`).
-    pub fn se(&self, sorted: &[f64]) -> Result<f64, QuantileError> {
+    pub fn se(&self, sorted: &[R]) -> Result<f64, QuantileError> {
         if self.n == 0 {
             return Err(QuantileError::Empty);
         }
@@ -223,18 +229,22 @@ impl<const W: usize> MjWeights<W> {
                 got: sorted.len(),
             });
         }
-        let c = finite(sorted.get(self.m.wrapping_sub(1)).copied())?;
+        let c = match sorted.get(self.m.wrapping_sub(1)).copied() {
+            Some(v) if v.is_finite() => v,
+            Some(_) => return Err(QuantileError::NotFinite),
+            None => return Err(QuantileError::Empty),
+        };
         let xs = sorted
             .get(self.start..self.start + self.len)
             .ok_or(QuantileError::Empty)?;
-        let (s1, s2) = xs
-            .iter()
-            .zip(self.weights())
-            .fold((0.0, 0.0), |(s1, s2), (&x, &w)| {
-                let d = x - c;
-                (s1 + w * d, s2 + w * d * d)
-            });
-        se_from_sums(s1, s2)
+        let (s1, s2) =
+            xs.iter()
+                .zip(self.weights())
+                .fold((R::ZERO, R::ZERO), |(s1, s2), (&x, &w)| {
+                    let d = x - c;
+                    (s1 + w * d, s2 + w * d * d)
+                });
+        se_from_sums(s1.to_f64(), s2.to_f64())
     }
 
     /// Number of data the weights are for.
@@ -268,7 +278,7 @@ impl<const W: usize> MjWeights<W> {
     }
 
     /// The kept weights, for ranks `start()..start() + len()`.
-    pub fn weights(&self) -> &[f64] {
+    pub fn weights(&self) -> &[R] {
         self.w.get(..self.len).unwrap_or(&[])
     }
 
@@ -278,19 +288,19 @@ impl<const W: usize> MjWeights<W> {
     }
 }
 
-impl<const W: usize> crate::capacity::Zeroed for MjWeights<W> {
+impl<const W: usize, R: Real> crate::capacity::Zeroed for MjWeights<W, R> {
     const ZERO: Self = Self::EMPTY;
 }
 
 /// [`MjWeights`] of any window, as a trait: lets a capacity profile name its window as a
 /// type ([`crate::capacity::Capacity::Mj`]).
-pub trait MjWindow: Sized {
+pub trait MjWindow<R>: Sized {
     /// Most ranks kept.
     const WINDOW: usize;
     /// [`MjWeights::new`].
     fn new(n: usize, p: f64) -> Result<Self, QuantileError>;
     /// [`MjWeights::se`].
-    fn se(&self, sorted: &[f64]) -> Result<f64, QuantileError>;
+    fn se(&self, sorted: &[R]) -> Result<f64, QuantileError>;
     /// [`MjWeights::start`].
     fn start(&self) -> usize;
     /// [`MjWeights::len`].
@@ -301,12 +311,12 @@ pub trait MjWindow: Sized {
     }
 }
 
-impl<const W: usize> MjWindow for MjWeights<W> {
+impl<const W: usize, R: Real> MjWindow<R> for MjWeights<W, R> {
     const WINDOW: usize = W;
     fn new(n: usize, p: f64) -> Result<Self, QuantileError> {
         MjWeights::new(n, p)
     }
-    fn se(&self, sorted: &[f64]) -> Result<f64, QuantileError> {
+    fn se(&self, sorted: &[R]) -> Result<f64, QuantileError> {
         MjWeights::se(self, sorted)
     }
     fn start(&self) -> usize {
@@ -636,7 +646,7 @@ mod tests {
         // (n-1) p = 2.25: 4 + 0.25 * 4.
         assert_eq!(quantile_sorted(&x, 0.75), Ok(5.0));
         assert_eq!(quantile_sorted(&[7.0], 0.3), Ok(7.0));
-        assert_eq!(quantile_sorted(&[], 0.3), Err(QuantileError::Empty));
+        assert_eq!(quantile_sorted::<f64>(&[], 0.3), Err(QuantileError::Empty));
         assert_eq!(quantile_sorted(&x, 1.5), Err(QuantileError::BadProbability));
         assert_eq!(
             quantile_sorted(&x, f64::NAN),

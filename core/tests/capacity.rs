@@ -11,9 +11,22 @@ use qipp_core::pomcpow::PomcpowSettings;
 use qipp_core::quantile::QuantileSet;
 
 qipp_core::profile! {
+    /// The paper's sizes computing in `f64`, as the host profile does.
+    pub struct PaperF64 {
+        real: f64,
+        features_x: 14, features_y: 11, quantiles: 3,
+        objective_points: 625, objective_side: 25, mj_window: 208,
+        grid_side: 25, plan_cells: 41, depth: 4,
+        action_nodes: 400, obs_nodes: 101, particles: 400,
+        pending: 8,
+    }
+}
+
+qipp_core::profile! {
     /// The paper's profile with a smaller objective raster, Maritz-Jarrett window and
     /// tree, to reach the capacities `Paper` cannot (its side bounds its points).
     pub struct Tight {
+        real: f32,
         features_x: 14, features_y: 11, quantiles: 3,
         objective_points: 600, objective_side: 25, mj_window: 150,
         grid_side: 25, plan_cells: 41, depth: 4,
@@ -123,6 +136,7 @@ fn smaller_profiles_name_the_capacity_they_lack() {
     // Depth 4 reaches 41 cells: a profile caching 40 refuses it.
     qipp_core::profile! {
         struct FortyCells {
+            real: f32,
             features_x: 14, features_y: 11, quantiles: 3,
             objective_points: 625, objective_side: 25, mj_window: 208,
             grid_side: 25, plan_cells: 40, depth: 4,
@@ -139,6 +153,7 @@ fn smaller_profiles_name_the_capacity_they_lack() {
     // One particle short of 100 queries x depth 4.
     qipp_core::profile! {
         struct FewParticles {
+            real: f32,
             features_x: 14, features_y: 11, quantiles: 3,
             objective_points: 625, objective_side: 25, mj_window: 208,
             grid_side: 25, plan_cells: 41, depth: 4,
@@ -189,12 +204,30 @@ fn fly<C: Capacity>(settings: &DroneSettings, steps: usize) -> Vec<u64> {
 }
 
 #[test]
-fn a_mission_that_fits_both_profiles_is_the_same_in_both() {
+fn a_mission_that_fits_two_profiles_of_one_scalar_is_the_same_in_both() {
     for quantiles in [QuantileSet::quartiles(), QuantileSet::extrema()] {
         let s = DroneSettings {
             quantiles,
             ..DroneSettings::default()
         };
-        assert_eq!(fly::<Paper>(&s, 6), fly::<Host>(&s, 6));
+        assert_eq!(fly::<PaperF64>(&s, 6), fly::<Host>(&s, 6));
+    }
+}
+
+/// The paper profile computes in `f32`: its first plan's Q is the `f64` one to within
+/// the rounding (the same belief, the same seed), and the search fits its tree.
+#[test]
+fn the_f32_paper_profile_plans_as_the_f64_one_to_rounding() {
+    for quantiles in [QuantileSet::quartiles(), QuantileSet::extrema()] {
+        let s = DroneSettings {
+            quantiles,
+            ..DroneSettings::default()
+        };
+        let (f32_run, f64_run) = (fly::<Paper>(&s, 1), fly::<PaperF64>(&s, 1));
+        let (q32, q64) = (f64::from_bits(f32_run[2]), f64::from_bits(f64_run[2]));
+        assert!(
+            (q32 - q64).abs() <= 1e-3 * q64.abs(),
+            "Q f32 {q32} vs f64 {q64}"
+        );
     }
 }

@@ -123,6 +123,9 @@ fn readme_profiles_match_the_code() {
     fn pending<C: Capacity>() -> usize {
         C::PENDING
     }
+    fn real_bits<C: Capacity>() -> usize {
+        8 * size_of::<C::Real>()
+    }
     fn gp<C: Capacity>() -> usize {
         size_of::<SparseGp<C>>()
     }
@@ -154,6 +157,7 @@ fn readme_profiles_match_the_code() {
             per_profile!("OBS_NODES", no),
             per_profile!("PARTICLES", np),
             per_profile!("PENDING", pending),
+            per_profile!("Real", real_bits),
             per_profile!("size_of::<SparseGp<C>>()", gp),
             per_profile!("size_of::<Objective<C>>()", objective),
             per_profile!("size_of::<IppProblem<C>>()", problem),

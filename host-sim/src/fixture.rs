@@ -25,9 +25,11 @@
 
 use crate::dataset::{load, Field, LoadOptions};
 use crate::mission::{
-    camera_image, mission_key, run_mission, stream, Comm, MissionConfig, MissionResult, Planner,
+    camera_image, mission_key, run_mission_with, stream, Comm, MissionConfig, MissionResult,
+    Planner,
 };
 use crate::team::BudgetType;
+use qipp_core::capacity::Paper;
 use qipp_core::config::MAX_QUANTILES;
 use qipp_core::drone::{Drone, DroneSettings};
 use qipp_core::geometry::{Cell, Workspace};
@@ -207,7 +209,10 @@ pub fn build(cfg: &FixtureConfig) -> Result<Fixture, String> {
         dropouts: vec![],
         blackout: None,
     };
-    let mission = run_mission(&field, &ws, &mission_cfg).map_err(|e| e.to_string())?;
+    // The whole team flies the firmware's profile (`Paper`, f32 hot loops), so that the
+    // frames and the expected path are what the firmware must reproduce bit for bit.
+    let mission =
+        run_mission_with::<Paper>(&field, &ws, &mission_cfg).map_err(|e| e.to_string())?;
     let k = usize::from(cfg.drone);
     let log = mission
         .robots
@@ -259,7 +264,7 @@ pub fn replay(
     key: [u8; KEY_LEN],
     frames: &[(u16, Vec<u8>)],
 ) -> Result<DroneRun, String> {
-    let mut d = Box::new(<Drone>::EMPTY);
+    let mut d = Box::new(Drone::<Paper>::EMPTY);
     let err = |what: &str, e: qipp_core::drone::DroneError| format!("replay: {what}: {e:?}");
     d.reset(
         &drone_settings(cfg.drone, cfg.budget, cfg.robots, key),

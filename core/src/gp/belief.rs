@@ -2,24 +2,31 @@
 
 use super::features::{AxisFactor, MAX_AXIS};
 use super::{GpError, GpSettings, PackedCholesky};
-use crate::capacity::{Capacity, Host, Storage};
+use crate::capacity::{Capacity, Host, Storage, Zeroed};
+use crate::real::Real;
+use core::marker::PhantomData;
 
 /// Axis features precomputed for a list of coordinates (a raster's columns or rows), so
 /// that grid evaluations cost no exponentials. Stored feature-major (`MAX_AXIS` columns
-/// of [`Self::CAPACITY`] coordinates each) in `T`, so grid evaluation runs over
-/// contiguous coordinates and vectorises: `T::LEN * 8` bytes.
+/// of [`Self::CAPACITY`] coordinates each) in `T`, of scalars `R`, so grid evaluation
+/// runs over contiguous coordinates and vectorises: `T::LEN * size_of::<R>()` bytes.
 #[derive(Clone)]
-pub struct AxisTable<T> {
+pub struct AxisTable<T, R = f64> {
     n: usize,
     t: T,
+    _r: PhantomData<R>,
 }
 
-impl<T: Storage<f64>> AxisTable<T> {
+impl<R: Real, T: Storage<R>> AxisTable<T, R> {
     /// Coordinates the table holds at most: `T::LEN / MAX_AXIS`.
     pub const CAPACITY: usize = T::LEN / MAX_AXIS;
 
     /// An empty table.
-    pub const EMPTY: Self = Self { n: 0, t: T::ZERO };
+    pub const EMPTY: Self = Self {
+        n: 0,
+        t: T::ZERO,
+        _r: PhantomData,
+    };
 
     /// Fills the table with the axis features of `coords` (metres); extra coordinates
     /// beyond [`Self::CAPACITY`] are an error.
@@ -63,7 +70,7 @@ impl<T: Storage<f64>> AxisTable<T> {
         }
         let t = self.t.as_mut_slice();
         for (a, v) in row.iter().enumerate() {
-            t[a * Self::CAPACITY + k] = *v;
+            t[a * Self::CAPACITY + k] = R::from_f64(*v);
         }
         Ok(())
     }
@@ -80,9 +87,9 @@ impl<T: Storage<f64>> AxisTable<T> {
 
     /// Axis feature row of coordinate `k` (all `MAX_AXIS` slots; only the axis's first
     /// `d` are meaningful), gathered from the columns.
-    pub fn row(&self, k: usize) -> [f64; MAX_AXIS] {
+    pub fn row(&self, k: usize) -> [R; MAX_AXIS] {
         let k = k.min(Self::CAPACITY.saturating_sub(1));
-        let mut row = [0.0; MAX_AXIS];
+        let mut row = [R::ZERO; MAX_AXIS];
         for (a, r) in row.iter_mut().enumerate() {
             *r = self.t.as_slice()[a * Self::CAPACITY + k];
         }
@@ -90,7 +97,7 @@ impl<T: Storage<f64>> AxisTable<T> {
     }
 
     /// Feature `a` of every coordinate held (`len()` values).
-    fn column(&self, a: usize) -> &[f64] {
+    fn column(&self, a: usize) -> &[R] {
         let start = a * Self::CAPACITY;
         self.t.as_slice().get(start..start + self.n).unwrap_or(&[])
     }
@@ -124,7 +131,7 @@ pub struct SparseGp<C: Capacity = Host> {
     settings: GpSettings,
     ax: AxisFactor,
     ay: AxisFactor,
-    chol: PackedCholesky<C::Packed>,
+    chol: PackedCholesky<C::Packed, C::Real>,
     /// `b = sigma^-2 Phi^T (y - m0)`.
     b: C::Features,
     /// Mean weights `sqrt(s2) A^-1 b`: the mean is `m0 + (fx (x) fy)^T w`.
@@ -152,7 +159,8 @@ impl<C: Capacity> SparseGp<C> {
     };
 
     /// Sets the hyper-parameters and the `width x height` metre workspace, and forgets
-    /// all data (the prior). On error the belief is left unchanged.
+    /// all data (the prior). On a settings error the belief is left unchanged; if a kernel
+    /// matrix cannot be factorised (never seen for the SE kernel) it is left unset.
     pub fn reset(
         &mut self,
         settings: GpSettings,
@@ -163,11 +171,22 @@ impl<C: Capacity> SparseGp<C> {
         if settings.features_x > C::FEATURES_X || settings.features_y > C::FEATURES_Y {
             return Err(GpError::TooManyFeatures);
         }
-        let ax = AxisFactor::new(settings.features_x, width_m, settings.lengthscale_m)?;
-        let ay = AxisFactor::new(settings.features_y, height_m, settings.lengthscale_m)?;
+        let l = settings.lengthscale_m;
+        AxisFactor::check(settings.features_x, width_m, l)?;
+        AxisFactor::check(settings.features_y, height_m, l)?;
+        // In place: the factors are set only after every argument is checked, and a
+        // factorisation that fails (never for an SE kernel) leaves the belief unset.
+        let factored = self
+            .ax
+            .set(settings.features_x, width_m, l)
+            .and_then(|()| self.ay.set(settings.features_y, height_m, l));
+        if let Err(e) = factored {
+            self.ax.unset();
+            self.ay.unset();
+            self.chol.set_identity(0);
+            return Err(e);
+        }
         self.settings = settings;
-        self.ax = ax;
-        self.ay = ay;
         self.chol
             .set_identity(settings.features_x * settings.features_y);
         self.b = C::Features::ZERO;
@@ -210,21 +229,27 @@ impl<C: Capacity> SparseGp<C> {
     }
 
     /// The mean weights `w`: `mu(x) = m0 + (fx(x) (x) fy(y))^T w`.
-    pub fn mean_weights(&self) -> &[f64] {
+    pub fn mean_weights(&self) -> &[C::Real] {
         &self.w.as_slice()[..self.features()]
     }
 
     /// The feature vector `phi(x, y) = sqrt(s2) fx (x) fy` into `out[..D]`.
-    pub fn feature_vector(&self, x_m: f64, y_m: f64, out: &mut [f64]) -> Result<(), GpError> {
+    pub fn feature_vector(&self, x_m: f64, y_m: f64, out: &mut [C::Real]) -> Result<(), GpError> {
         let (dx, dy) = (self.ax.len(), self.ay.len());
         let out = out.get_mut(..dx * dy).ok_or(GpError::BufferTooSmall)?;
+        let (fx, fy) = self.axis_features(x_m, y_m);
+        let s = C::Real::from_f64(libm::sqrt(self.settings.signal_var));
+        outer(&fx[..dx], &fy[..dy], s, out);
+        Ok(())
+    }
+
+    /// The two axis features of `(x, y)` metres, rounded to `C::Real`.
+    fn axis_features(&self, x_m: f64, y_m: f64) -> ([C::Real; MAX_AXIS], [C::Real; MAX_AXIS]) {
         let mut fx = [0.0; MAX_AXIS];
         let mut fy = [0.0; MAX_AXIS];
         self.ax.eval(x_m, &mut fx);
         self.ay.eval(y_m, &mut fy);
-        let s = libm::sqrt(self.settings.signal_var);
-        outer(&fx[..dx], &fy[..dy], s, out);
-        Ok(())
+        (fx.map(C::Real::from_f64), fy.map(C::Real::from_f64))
     }
 
     /// Absorbs measured points `(x m, y m, value)`; a NaN value is no-data and skipped.
@@ -247,7 +272,7 @@ impl<C: Capacity> SparseGp<C> {
             self.settings.prior_mean,
             self.settings.noise_sd * self.settings.noise_sd,
         );
-        let inv_sd = 1.0 / self.settings.noise_sd;
+        let inv_sd = C::Real::from_f64(1.0 / self.settings.noise_sd);
         let mut phi = C::Features::ZERO;
         let phi = phi.as_mut_slice();
         let mut n = 0;
@@ -256,9 +281,9 @@ impl<C: Capacity> SparseGp<C> {
                 continue;
             }
             self.feature_vector(x, y, phi)?;
-            let r = (v - m0) / var_n;
+            let r = C::Real::from_f64((v - m0) / var_n);
             for (bj, pj) in self.b.as_mut_slice()[..d].iter_mut().zip(&phi[..d]) {
-                *bj += pj * r;
+                *bj += *pj * r;
             }
             phi[..d].iter_mut().for_each(|p| *p *= inv_sd);
             self.chol.rank1_update(phi);
@@ -276,28 +301,26 @@ impl<C: Capacity> SparseGp<C> {
         let w = self.w.as_mut_slice();
         w[..d].copy_from_slice(&self.b.as_slice()[..d]);
         self.chol.solve(w);
-        let s = libm::sqrt(self.settings.signal_var);
+        let s = C::Real::from_f64(libm::sqrt(self.settings.signal_var));
         w[..d].iter_mut().for_each(|w| *w *= s);
     }
 
     /// `v <- A^-1 v` (posterior covariance of the whitened weights times `v`).
-    pub fn solve(&self, v: &mut [f64]) {
+    pub fn solve(&self, v: &mut [C::Real]) {
         self.chol.solve(v);
     }
 
     /// `v <- L^-1 v`, so that `|L^-1 phi|^2 = phi^T A^-1 phi`.
-    pub fn solve_lower(&self, v: &mut [f64]) {
+    pub fn solve_lower(&self, v: &mut [C::Real]) {
         self.chol.solve_lower(v);
     }
 
     /// Posterior mean at `(x, y)` metres.
     pub fn mean_at(&self, x_m: f64, y_m: f64) -> f64 {
         let (dx, dy) = (self.ax.len(), self.ay.len());
-        let mut fx = [0.0; MAX_AXIS];
-        let mut fy = [0.0; MAX_AXIS];
-        self.ax.eval(x_m, &mut fx);
-        self.ay.eval(y_m, &mut fy);
-        self.settings.prior_mean + bilinear(&self.w.as_slice()[..dx * dy], &fx[..dx], &fy[..dy])
+        let (fx, fy) = self.axis_features(x_m, y_m);
+        self.settings.prior_mean
+            + bilinear(&self.w.as_slice()[..dx * dy], &fx[..dx], &fy[..dy]).to_f64()
     }
 
     /// Posterior latent variance (without measurement noise) at `(x, y)` metres.
@@ -311,28 +334,28 @@ impl<C: Capacity> SparseGp<C> {
 
     /// Latent variance for a feature vector `phi` (from [`SparseGp::feature_vector`]);
     /// `phi` is used as scratch.
-    pub fn variance_of_features(&self, phi: &mut [f64]) -> f64 {
+    pub fn variance_of_features(&self, phi: &mut [C::Real]) -> f64 {
         let d = self.features();
         let Some(phi) = phi.get_mut(..d) else {
             return self.settings.signal_var;
         };
-        let prior_kept: f64 = phi.iter().map(|p| p * p).sum();
+        let prior_kept: C::Real = phi.iter().map(|p| *p * *p).sum();
         self.chol.solve_lower(phi);
-        let post: f64 = phi.iter().map(|p| p * p).sum();
-        ((self.settings.signal_var - prior_kept).max(0.0) + post).max(0.0)
+        let post: C::Real = phi.iter().map(|p| *p * *p).sum();
+        ((self.settings.signal_var - prior_kept.to_f64()).max(0.0) + post.to_f64()).max(0.0)
     }
 
     /// Mean over a grid: `out[j * nx + i] = mu(x_i, y_j)` for the coordinates of `tx`
     /// (nx) and `ty` (ny), with the weights `weights` (the belief's own
     /// [`SparseGp::mean_weights`] or a change of them) and offset `base` (the prior mean,
     /// or 0 for a change). Cost `ny Dx Dy + nx ny Dx`.
-    pub fn eval_grid<TX: Storage<f64>, TY: Storage<f64>>(
+    pub fn eval_grid<TX: Storage<C::Real>, TY: Storage<C::Real>>(
         &self,
-        weights: &[f64],
-        base: f64,
-        tx: &AxisTable<TX>,
-        ty: &AxisTable<TY>,
-        out: &mut [f64],
+        weights: &[C::Real],
+        base: C::Real,
+        tx: &AxisTable<TX, C::Real>,
+        ty: &AxisTable<TY, C::Real>,
+        out: &mut [C::Real],
     ) -> Result<(), GpError> {
         self.eval_grid_blocks(weights, base, tx, ty, |_| u32::MAX, out)
     }
@@ -341,21 +364,21 @@ impl<C: Capacity> SparseGp<C> {
     /// [`GRID_BLOCK`] outputs whose bit is set in `blocks(j)` (bit `b` for outputs
     /// `b GRID_BLOCK ..`; the partial last block is bit `nx / GRID_BLOCK`); the other
     /// outputs are left as they were. Each output computed is exactly `eval_grid`'s.
-    pub fn eval_grid_blocks<TX: Storage<f64>, TY: Storage<f64>>(
+    pub fn eval_grid_blocks<TX: Storage<C::Real>, TY: Storage<C::Real>>(
         &self,
-        weights: &[f64],
-        base: f64,
-        tx: &AxisTable<TX>,
-        ty: &AxisTable<TY>,
+        weights: &[C::Real],
+        base: C::Real,
+        tx: &AxisTable<TX, C::Real>,
+        ty: &AxisTable<TY, C::Real>,
         blocks: impl Fn(usize) -> u32,
-        out: &mut [f64],
+        out: &mut [C::Real],
     ) -> Result<(), GpError> {
         let (dx, dy) = (self.ax.len(), self.ay.len());
         let (nx, ny) = (tx.len(), ty.len());
         let weights = weights.get(..dx * dy).ok_or(GpError::BufferTooSmall)?;
         let out = out.get_mut(..nx * ny).ok_or(GpError::BufferTooSmall)?;
-        let mut t = [0.0; MAX_AXIS];
-        let cols: [&[f64]; MAX_AXIS] = core::array::from_fn(|a| tx.column(a));
+        let mut t = [C::Real::ZERO; MAX_AXIS];
+        let cols: [&[C::Real]; MAX_AXIS] = core::array::from_fn(|a| tx.column(a));
         let cols = &cols[..dx];
         const BLOCK: usize = GRID_BLOCK;
         for (j, out_row) in out.chunks_exact_mut(nx).enumerate() {
@@ -366,7 +389,7 @@ impl<C: Capacity> SparseGp<C> {
             let fy_row = ty.row(j);
             let fy = &fy_row[..dy];
             for (ta, wrow) in t.iter_mut().zip(weights.chunks_exact(dy)) {
-                *ta = wrow.iter().zip(fy).map(|(w, f)| w * f).sum();
+                *ta = wrow.iter().zip(fy).map(|(w, f)| *w * *f).sum();
             }
             // Blocks of BLOCK outputs held in registers across the feature loop; each
             // output still sums base + t_0 f_0 + t_1 f_1 + ... in that order.
@@ -381,7 +404,7 @@ impl<C: Capacity> SparseGp<C> {
                 for (ta, col) in t[..dx].iter().zip(cols) {
                     if let Some(f) = col.get(i0..i0 + BLOCK) {
                         for (a, f) in acc.iter_mut().zip(f) {
-                            *a += ta * f;
+                            *a += *ta * *f;
                         }
                     }
                 }
@@ -395,7 +418,7 @@ impl<C: Capacity> SparseGp<C> {
             rest.iter_mut().for_each(|o| *o = base);
             for (ta, col) in t[..dx].iter().zip(cols) {
                 for (o, f) in rest.iter_mut().zip(col.get(i0..).unwrap_or(&[])) {
-                    *o += ta * f;
+                    *o += *ta * *f;
                 }
             }
         }
@@ -407,7 +430,7 @@ impl<C: Capacity> SparseGp<C> {
 pub const GRID_BLOCK: usize = 8;
 
 /// The outer product `out[a dy + b] = s fx[a] fy[b]` (a 2-D feature vector from two axes).
-pub fn outer(fx: &[f64], fy: &[f64], s: f64, out: &mut [f64]) {
+pub fn outer<R: Real>(fx: &[R], fy: &[R], s: R, out: &mut [R]) {
     for (row, &xa) in out.chunks_exact_mut(fy.len().max(1)).zip(fx) {
         for (o, &yb) in row.iter_mut().zip(fy) {
             *o = s * xa * yb;
@@ -416,9 +439,9 @@ pub fn outer(fx: &[f64], fy: &[f64], s: f64, out: &mut [f64]) {
 }
 
 /// `fx^T W fy` for `W` stored row-major `Dx x Dy`.
-pub(crate) fn bilinear(w: &[f64], fx: &[f64], fy: &[f64]) -> f64 {
+pub(crate) fn bilinear<R: Real>(w: &[R], fx: &[R], fy: &[R]) -> R {
     w.chunks_exact(fy.len().max(1))
         .zip(fx)
-        .map(|(row, &xa)| xa * row.iter().zip(fy).map(|(a, b)| a * b).sum::<f64>())
+        .map(|(row, &xa)| xa * row.iter().zip(fy).map(|(a, b)| *a * *b).sum::<R>())
         .sum()
 }

@@ -27,33 +27,48 @@ impl AxisFactor {
         l: [[0.0; MAX_AXIS]; MAX_AXIS],
     };
 
-    /// `d` inducing coordinates over `[0, extent_m]` for lengthscale `l_m`. The jitter
-    /// starts at 1e-10 and grows tenfold up to 1e-4 until the factorisation succeeds.
-    pub fn new(d: usize, extent_m: f64, l_m: f64) -> Result<Self, GpError> {
+    /// Checks the arguments of [`AxisFactor::set`] without touching any factor.
+    pub fn check(d: usize, extent_m: f64, l_m: f64) -> Result<(), GpError> {
         if !(2..=MAX_AXIS).contains(&d) {
             return Err(GpError::TooManyFeatures);
         }
         if !(extent_m.is_finite() && extent_m > 0.0 && l_m.is_finite() && l_m > 0.0) {
             return Err(GpError::BadSettings);
         }
-        let spacing = extent_m / (d - 1) as f64;
-        if spacing > l_m {
+        if extent_m / (d - 1) as f64 > l_m {
             return Err(GpError::SpacingTooCoarse);
         }
-        let mut me = Self::EMPTY;
-        me.d = d;
-        me.inv_two_l2 = 1.0 / (2.0 * l_m * l_m);
-        for (a, u) in me.u.iter_mut().take(d).enumerate() {
-            *u = a as f64 * spacing;
+        Ok(())
+    }
+
+    /// Sets `d` inducing coordinates over `[0, extent_m]` for lengthscale `l_m`, in
+    /// place (a drone has no stack to spare for a second factor). The jitter starts at
+    /// 1e-10 and grows tenfold up to 1e-4 until the factorisation succeeds. On an
+    /// argument error ([`AxisFactor::check`]) `self` is unchanged; if even the largest
+    /// jitter fails (an SE kernel matrix never does) it is left unset (`d = 0`).
+    pub fn set(&mut self, d: usize, extent_m: f64, l_m: f64) -> Result<(), GpError> {
+        Self::check(d, extent_m, l_m)?;
+        let spacing = extent_m / (d - 1) as f64;
+        self.d = d;
+        self.inv_two_l2 = 1.0 / (2.0 * l_m * l_m);
+        for (a, u) in self.u.iter_mut().enumerate() {
+            *u = if a < d { a as f64 * spacing } else { 0.0 };
         }
+        self.l = [[0.0; MAX_AXIS]; MAX_AXIS];
         let mut jitter = 1e-10;
         while jitter <= 1e-4 {
-            if me.factor(jitter) {
-                return Ok(me);
+            if self.factor(jitter) {
+                return Ok(());
             }
             jitter *= 10.0;
         }
+        self.d = 0;
         Err(GpError::IllConditioned)
+    }
+
+    /// Unsets the axis (`d = 0`).
+    pub fn unset(&mut self) {
+        self.d = 0;
     }
 
     fn factor(&mut self, jitter: f64) -> bool {

@@ -69,6 +69,10 @@ fn main() -> ! {
     };
 
     let ws = Workspace::paper();
+    defmt::info!(
+        "@stack before reset: peak {=u32} bytes",
+        memory::stack_use().peak
+    );
     setup(drone, &ws);
     defmt::info!(
         "@stack after reset: peak {=u32} bytes",

@@ -1,0 +1,221 @@
+//! The scalar a profile computes its hot loops in: `f64` or `f32`.
+//!
+//! The belief's factor, the axis tables, the objective raster and the cell cache are
+//! stored and multiplied in a profile's [`Capacity::Real`](crate::capacity::Capacity::Real).
+//! The host profile keeps `f64`. The paper profile uses `f32`. That halves the drone's
+//! largest parts, and it keeps the hot path on the single-precision FPU of a Cortex-M4F:
+//! there every `f64` operation is a software call of tens of instructions. Set-up work
+//! (kernel factors, Maritz-Jarrett weights, incomplete betas) stays `f64` in every
+//! profile.
+//!
+//! For `f64`, every conversion here is the identity. So code generic over `Real`
+//! computes, for the host profile, exactly what it computed before it was generic.
+
+use crate::capacity::Zeroed;
+use core::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
+
+/// A floating-point scalar: `f32` or `f64`.
+pub trait Real:
+    Copy
+    + Clone
+    + core::fmt::Debug
+    + PartialEq
+    + PartialOrd
+    + Default
+    + Zeroed
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+    + MulAssign
+    + DivAssign
+    + core::iter::Sum
+    + 'static
+{
+    /// The unsigned integer of the same width, in which values sort as keys.
+    type Key: Copy + Ord + Zeroed + core::fmt::Debug + 'static;
+    /// Bits of [`Real::Key`].
+    const BITS: u32;
+    /// 1.
+    const ONE: Self;
+    /// Not a number.
+    const NAN: Self;
+    /// Rounds an `f64` to this type (round to nearest; the identity for `f64`).
+    fn from_f64(x: f64) -> Self;
+    /// Widens to `f64` (exact).
+    fn to_f64(self) -> f64;
+    /// Widens an `f32` (exact).
+    fn from_f32(x: f32) -> Self;
+    /// Rounds to `f32` (the identity for `f32`).
+    fn to_f32(self) -> f32;
+    /// Square root (libm).
+    fn sqrt(self) -> Self;
+    /// True unless infinite or NaN.
+    fn is_finite(self) -> bool;
+    /// True for NaN.
+    fn is_nan(self) -> bool;
+    /// The larger of two values (the other if one is NaN).
+    fn max(self, other: Self) -> Self;
+    /// The IEEE-754 total order as an unsigned integer: flip all bits of negatives, the
+    /// sign bit of positives.
+    fn order_key(self) -> Self::Key;
+    /// Inverse of [`Real::order_key`].
+    fn from_order_key(k: Self::Key) -> Self;
+    /// The 8-bit digit of `k` at bit `shift`.
+    fn digit(k: Self::Key, shift: u32) -> usize;
+}
+
+impl Real for f64 {
+    type Key = u64;
+    const BITS: u32 = 64;
+    const ONE: Self = 1.0;
+    const NAN: Self = f64::NAN;
+    #[inline]
+    fn from_f64(x: f64) -> Self {
+        x
+    }
+    #[inline]
+    fn to_f64(self) -> f64 {
+        self
+    }
+    #[inline]
+    fn from_f32(x: f32) -> Self {
+        x as f64
+    }
+    #[inline]
+    fn to_f32(self) -> f32 {
+        self as f32
+    }
+    #[inline]
+    fn sqrt(self) -> Self {
+        libm::sqrt(self)
+    }
+    #[inline]
+    fn is_finite(self) -> bool {
+        f64::is_finite(self)
+    }
+    #[inline]
+    fn is_nan(self) -> bool {
+        f64::is_nan(self)
+    }
+    #[inline]
+    fn max(self, other: Self) -> Self {
+        f64::max(self, other)
+    }
+    #[inline]
+    fn order_key(self) -> u64 {
+        let b = self.to_bits();
+        if b >> 63 == 1 {
+            !b
+        } else {
+            b | (1 << 63)
+        }
+    }
+    #[inline]
+    fn from_order_key(k: u64) -> Self {
+        f64::from_bits(if k >> 63 == 1 { k & !(1 << 63) } else { !k })
+    }
+    #[inline]
+    fn digit(k: u64, shift: u32) -> usize {
+        ((k >> shift) & 0xff) as usize
+    }
+}
+
+impl Real for f32 {
+    type Key = u32;
+    const BITS: u32 = 32;
+    const ONE: Self = 1.0;
+    const NAN: Self = f32::NAN;
+    #[inline]
+    fn from_f64(x: f64) -> Self {
+        x as f32
+    }
+    #[inline]
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+    #[inline]
+    fn from_f32(x: f32) -> Self {
+        x
+    }
+    #[inline]
+    fn to_f32(self) -> f32 {
+        self
+    }
+    #[inline]
+    fn sqrt(self) -> Self {
+        libm::sqrtf(self)
+    }
+    #[inline]
+    fn is_finite(self) -> bool {
+        f32::is_finite(self)
+    }
+    #[inline]
+    fn is_nan(self) -> bool {
+        f32::is_nan(self)
+    }
+    #[inline]
+    fn max(self, other: Self) -> Self {
+        f32::max(self, other)
+    }
+    #[inline]
+    fn order_key(self) -> u32 {
+        let b = self.to_bits();
+        if b >> 31 == 1 {
+            !b
+        } else {
+            b | (1 << 31)
+        }
+    }
+    #[inline]
+    fn from_order_key(k: u32) -> Self {
+        f32::from_bits(if k >> 31 == 1 { k & !(1 << 31) } else { !k })
+    }
+    #[inline]
+    fn digit(k: u32, shift: u32) -> usize {
+        ((k >> shift) & 0xff) as usize
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn round_trip<R: Real>(xs: &[f64]) {
+        for &x in xs {
+            let r = R::from_f64(x);
+            let back = R::from_order_key(r.order_key());
+            assert!(back == r || (back.is_nan() && r.is_nan()), "{x}");
+        }
+        // Keys order as the values do.
+        for w in xs.windows(2) {
+            let (a, b) = (R::from_f64(w[0]), R::from_f64(w[1]));
+            if a < b {
+                assert!(a.order_key() < b.order_key(), "{a:?} {b:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn order_keys_round_trip_and_order() {
+        let xs = [
+            f64::NEG_INFINITY,
+            -1e30,
+            -3.5,
+            -1e-30,
+            -0.0,
+            0.0,
+            1e-30,
+            2.0,
+            1e30,
+            f64::INFINITY,
+        ];
+        round_trip::<f64>(&xs);
+        round_trip::<f32>(&xs);
+        assert!((-0.0f32).order_key() < 0.0f32.order_key());
+        assert!((-0.0f64).order_key() < 0.0f64.order_key());
+    }
+}
