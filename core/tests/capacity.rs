@@ -1,6 +1,7 @@
 //! Capacity profiles: settings a profile cannot hold are refused by `Drone::reset` with
 //! the capacity named, at exactly the boundary; and a mission that fits two profiles
-//! plans and estimates the same in both, bit for bit.
+//! of the same scalar plans and estimates the same in both, bit for bit; the f32 paper
+//! profile plans as its f64 twin to rounding.
 
 use qipp_core::capacity::{Capacity, CapacityError, Host, Paper};
 use qipp_core::drone::{Drone, DroneError, DroneSettings};

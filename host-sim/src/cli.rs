@@ -343,8 +343,9 @@ pub struct RunArgs {
     /// sparse (the bounded core) | exact (reference: dense GP, unbounded tree).
     #[arg(long, default_value = "sparse", value_parser = ["sparse", "exact"])]
     model: String,
-    /// The core drones' capacity profile: host (roomy) | paper (the firmware's, sized
-    /// exactly for the paper's settings). A mission that fits both flies the same in both.
+    /// The core drones' capacity profile: host (roomy, f64) | paper (the firmware's, sized
+    /// exactly for the paper's settings, its hot loops in f32: the same mission to
+    /// rounding, not bit for bit).
     #[arg(long, default_value = "host", value_parser = ["host", "paper"])]
     profile: String,
     /// Mission seed.

@@ -279,8 +279,8 @@ pub fn run_mission(
 }
 
 /// [`run_mission`] with drones of capacity profile `C` (`Paper` checks that a mission
-/// fits the firmware's drone; a mission that fits flies the same in every profile, bit
-/// for bit).
+/// fits the firmware's drone and flies it as the firmware does; profiles of the same
+/// scalar fly a mission that fits both the same, bit for bit).
 pub fn run_mission_with<C: Capacity>(
     field: &Field,
     ws: &Workspace,
