@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Cargo runner: boots the ELF on QEMU's mps2-an500 (Cortex-M7) and decodes its defmt
+# Cargo runner: boots the ELF on QEMU's mps2-an500 (Cortex-M7; QIPP_QEMU_MACHINE and
+# QIPP_QEMU_CPU pick another board, e.g. mps2-an386 / cortex-m4) and decodes its defmt
 # log with defmt-print. Exits with the firmware's semihosting exit status (0 success,
 # 1 on a panic or HardFault); a firmware that never exits is killed after
 # QIPP_QEMU_TIMEOUT seconds (default 600) with status 124.
@@ -17,7 +18,7 @@ for tool in qemu-system-arm defmt-print; do
 done
 set -o pipefail
 timeout --foreground "$timeout_s" \
-  qemu-system-arm -machine mps2-an500 -cpu cortex-m7 \
+  qemu-system-arm -machine "${QIPP_QEMU_MACHINE:-mps2-an500}" -cpu "${QIPP_QEMU_CPU:-cortex-m7}" \
     -display none -monitor none -serial none -nodefaults \
     -icount shift=0,align=off,sleep=off \
     -chardev stdio,id=semihosting,signal=off \

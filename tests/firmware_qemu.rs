@@ -1,6 +1,6 @@
 //! The firmware example under QEMU against host-sim: builds `firmware-example/`, runs
-//! its mission on QEMU's mps2-an500 (through `run-qemu.sh`, which decodes the defmt
-//! log with `defmt-print`), and checks that the firmware's path, per-step Q values and
+//! its mission on QEMU's mps2-an500 (Cortex-M7) and, built for a Cortex-M4F, on
+//! mps2-an386 (through `run-qemu.sh`, which decodes the defmt log with `defmt-print`), and checks that the firmware's path, per-step Q values and
 //! quantile estimate equal, bit for bit, what host-sim computes when it replays the
 //! same fixture (field, seed, start, frames). It also checks that the committed
 //! `expected.json` is what this host-sim computes (else the fixture is stale).
@@ -8,8 +8,8 @@
 //! Skipped, with a message, when `qemu-system-arm`, `defmt-print` or the
 //! `thumbv7em-none-eabihf` target is missing, unless `QIPP_REQUIRE_FIRMWARE=1`, when
 //! that is a failure. RAM (160 KiB, statics plus peak stack; also the linker's RAM
-//! region), flash (256 KiB) and instructions (60 M at most a planning step) fail the test
-//! when exceeded; the goals (RAM 128 KiB, median 40 M instructions) are reported, and
+//! region), flash (256 KiB) and instructions (60 M at most a planning step on the M7,
+//! 100 M on the M4F, whose `f64` is software) fail the test when exceeded; the goals (RAM 128 KiB, median 40 M instructions) are reported, and
 //! fail it too under `QIPP_ENFORCE_FIRMWARE_TARGETS=1`.
 
 use qipp_sim::fixture;
@@ -134,34 +134,83 @@ fn parse_log(log: &str) -> Result<FirmwareLog, String> {
     Ok(f)
 }
 
-/// Builds the firmware and runs it under QEMU; returns the decoded log.
-fn run_firmware() -> String {
+/// A QEMU board the firmware runs on, unchanged in its mission code.
+struct Board {
+    /// For messages.
+    name: &'static str,
+    /// `qemu-system-arm -machine` / `-cpu`.
+    machine: &'static str,
+    cpu: &'static str,
+    /// `RUSTFLAGS` replacing the crate's `.cargo/config.toml` ones (None: those), and the
+    /// target directory below `firmware-example/target`.
+    rustflags: Option<&'static str>,
+    target_subdir: &'static str,
+    /// Most instructions a planning step may take (the test fails above it).
+    max_instructions: u64,
+}
+
+/// QEMU's mps2-an500: a Cortex-M7 with a double-precision FPU (the crate's default).
+const CORTEX_M7: Board = Board {
+    name: "mps2-an500 (Cortex-M7)",
+    machine: "mps2-an500",
+    cpu: "cortex-m7",
+    rustflags: None,
+    target_subdir: "",
+    max_instructions: 60_000_000,
+};
+
+/// QEMU's mps2-an386: a Cortex-M4F, single-precision FPU only (`run-cortex-m4f.sh`).
+const CORTEX_M4F: Board = Board {
+    name: "mps2-an386 (Cortex-M4F)",
+    machine: "mps2-an386",
+    cpu: "cortex-m4",
+    rustflags: Some(
+        "-C target-cpu=cortex-m4 -C link-arg=-Tlink.x -C link-arg=-Tdefmt.x -C link-arg=--nmagic",
+    ),
+    target_subdir: "cortex-m4f",
+    max_instructions: 100_000_000,
+};
+
+/// Builds the firmware for `board` and runs it under QEMU; returns the decoded log.
+fn run_firmware(board: &Board) -> String {
     let dir = repo().join("firmware-example");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let target_dir = dir.join("target");
+    let target_dir = dir.join("target").join(board.target_subdir);
     // Run from the crate's directory so its .cargo/config.toml (target, rustflags,
     // runner) applies; drop the host build's flags and target directory.
-    let status = Command::new(&cargo)
+    let mut build = Command::new(&cargo);
+    build
         .args(["build", "--release", "--bin", "mission"])
         .current_dir(&dir)
         .env("CARGO_TARGET_DIR", &target_dir)
         .env_remove("RUSTFLAGS")
         .env_remove("CARGO_ENCODED_RUSTFLAGS")
-        .env_remove("CARGO_BUILD_TARGET")
+        .env_remove("CARGO_BUILD_TARGET");
+    if let Some(flags) = board.rustflags {
+        build.env("RUSTFLAGS", flags);
+    }
+    let status = build
         .status()
         .expect("running cargo build for firmware-example");
-    assert!(status.success(), "building firmware-example failed");
+    assert!(
+        status.success(),
+        "building firmware-example for {} failed",
+        board.name
+    );
     let elf = target_dir.join("thumbv7em-none-eabihf/release/mission");
     let out = Command::new(dir.join("run-qemu.sh"))
         .arg(&elf)
         .current_dir(&dir)
+        .env("QIPP_QEMU_MACHINE", board.machine)
+        .env("QIPP_QEMU_CPU", board.cpu)
         .output()
         .expect("running run-qemu.sh");
     let log = String::from_utf8_lossy(&out.stdout).into_owned();
     assert!(
         out.status.success(),
-        "the firmware exited with {:?} under QEMU\n--- log\n{log}\n--- stderr\n{}",
+        "the firmware exited with {:?} under QEMU {}\n--- log\n{log}\n--- stderr\n{}",
         out.status.code(),
+        board.name,
         String::from_utf8_lossy(&out.stderr)
     );
     log
@@ -169,6 +218,17 @@ fn run_firmware() -> String {
 
 #[test]
 fn firmware_mission_under_qemu_equals_host_sim() {
+    fly_and_check(&CORTEX_M7);
+}
+
+/// The same firmware built for a Cortex-M4F: every `f64` operation in software, the
+/// `f32` hot loops on its FPU; the same path and estimate bit for bit.
+#[test]
+fn firmware_on_a_cortex_m4f_equals_host_sim() {
+    fly_and_check(&CORTEX_M4F);
+}
+
+fn fly_and_check(board: &Board) {
     let required = std::env::var("QIPP_REQUIRE_FIRMWARE").is_ok_and(|v| v == "1");
     let missing = missing_prerequisites();
     if !missing.is_empty() {
@@ -190,7 +250,7 @@ fn firmware_mission_under_qemu_equals_host_sim() {
         &std::fs::read(fixture_dir.join("expected.json")).expect("expected.json"),
     )
     .expect("expected.json is JSON");
-    let log = run_firmware();
+    let log = run_firmware(board);
     let fw = parse_log(&log).unwrap_or_else(|e| panic!("{e}\n--- log\n{log}"));
     assert!(
         fw.done,
@@ -252,7 +312,7 @@ fn firmware_mission_under_qemu_equals_host_sim() {
         (
             "instructions per planning step (max)",
             fw.max,
-            60_000_000,
+            board.max_instructions,
             "instructions",
             true,
         ),
@@ -272,7 +332,8 @@ fn firmware_mission_under_qemu_equals_host_sim() {
         ),
     ];
     say(&format!(
-        "firmware_qemu: path and estimate equal host-sim bit for bit ({} steps); plan instructions median {} max {}",
+        "firmware_qemu {}: path and estimate equal host-sim bit for bit ({} steps); plan instructions median {} max {}",
+        board.name,
         fw.plan_counts.len(),
         fw.median,
         fw.max
@@ -281,7 +342,8 @@ fn firmware_mission_under_qemu_equals_host_sim() {
     for (what, value, target, unit, enforced) in checks {
         let verdict = if value <= target { "within" } else { "OVER" };
         say(&format!(
-            "firmware_qemu: {what}: {value} {unit}, target {target}: {verdict} ({:.0}%)",
+            "firmware_qemu {}: {what}: {value} {unit}, target {target}: {verdict} ({:.0}%)",
+            board.name,
             100.0 * value as f64 / target as f64
         ));
         if value > target && enforced {

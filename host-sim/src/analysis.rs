@@ -7,7 +7,7 @@ use crate::dataset::Field;
 use crate::figures::{box_plot, path_plot, BoxPlotSpec, PathPlotSpec, RegionGrid};
 use crate::stats::{box_stats, lower_error_test, median, stars, BoxStats};
 use crate::study::{mission_config, Key, Row};
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -696,13 +696,4 @@ fn fmt_meds(v: &[Option<f64>]) -> String {
         .map(|m| m.map_or("-".into(), |m| format!("{m:.4}")))
         .collect::<Vec<_>>()
         .join(" / ")
-}
-
-/// Groups rows by experiment (for tests).
-pub fn count_by_experiment(rows: &[Row]) -> HashMap<String, usize> {
-    let mut m = HashMap::new();
-    for r in rows {
-        *m.entry(r.experiment.clone()).or_insert(0) += 1;
-    }
-    m
 }

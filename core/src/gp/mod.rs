@@ -126,8 +126,3 @@ impl GpSettings {
         Ok(())
     }
 }
-
-/// The squared-exponential kernel `s2 exp(-r^2 / (2 l^2))` for a squared distance `r2` (m^2).
-pub fn se_kernel(r2: f64, lengthscale_m: f64, signal_var: f64) -> f64 {
-    signal_var * libm::exp(-r2 / (2.0 * lengthscale_m * lengthscale_m))
-}

@@ -128,11 +128,6 @@ impl RefDrone {
         self.step
     }
 
-    /// Observations held (data pixels).
-    pub fn observations(&self) -> usize {
-        self.data.len()
-    }
-
     /// Takes its own image (`pixels` in footprint order, NaN = no-data) through the
     /// frame's quantisation; returns the frame for the channel.
     pub fn observe(&mut self, pixels: &[f64]) -> Result<ObservationFrame, String> {
