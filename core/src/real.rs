@@ -68,117 +68,74 @@ pub trait Real:
     fn digit(k: Self::Key, shift: u32) -> usize;
 }
 
-impl Real for f64 {
-    type Key = u64;
-    const BITS: u32 = 64;
-    const ONE: Self = 1.0;
-    const NAN: Self = f64::NAN;
-    #[inline]
-    fn from_f64(x: f64) -> Self {
-        x
-    }
-    #[inline]
-    fn to_f64(self) -> f64 {
-        self
-    }
-    #[inline]
-    fn from_f32(x: f32) -> Self {
-        x as f64
-    }
-    #[inline]
-    fn to_f32(self) -> f32 {
-        self as f32
-    }
-    #[inline]
-    fn sqrt(self) -> Self {
-        libm::sqrt(self)
-    }
-    #[inline]
-    fn is_finite(self) -> bool {
-        f64::is_finite(self)
-    }
-    #[inline]
-    fn is_nan(self) -> bool {
-        f64::is_nan(self)
-    }
-    #[inline]
-    fn max(self, other: Self) -> Self {
-        f64::max(self, other)
-    }
-    #[inline]
-    fn order_key(self) -> u64 {
-        let b = self.to_bits();
-        if b >> 63 == 1 {
-            !b
-        } else {
-            b | (1 << 63)
+/// `impl Real` for a float `$t` with key `$key` of `$bits` bits and libm's `$sqrt`. The
+/// casts are the identity where the types agree.
+macro_rules! impl_real {
+    ($t:ty, $key:ty, $bits:expr, $sqrt:path) => {
+        impl Real for $t {
+            type Key = $key;
+            const BITS: u32 = $bits;
+            const ONE: Self = 1.0;
+            const NAN: Self = <$t>::NAN;
+            #[inline]
+            fn from_f64(x: f64) -> Self {
+                x as $t
+            }
+            #[inline]
+            fn to_f64(self) -> f64 {
+                self as f64
+            }
+            #[inline]
+            fn from_f32(x: f32) -> Self {
+                x as $t
+            }
+            #[inline]
+            fn to_f32(self) -> f32 {
+                self as f32
+            }
+            #[inline]
+            fn sqrt(self) -> Self {
+                $sqrt(self)
+            }
+            #[inline]
+            fn is_finite(self) -> bool {
+                <$t>::is_finite(self)
+            }
+            #[inline]
+            fn is_nan(self) -> bool {
+                <$t>::is_nan(self)
+            }
+            #[inline]
+            fn max(self, other: Self) -> Self {
+                <$t>::max(self, other)
+            }
+            #[inline]
+            fn order_key(self) -> $key {
+                let b = self.to_bits();
+                if b >> ($bits - 1) == 1 {
+                    !b
+                } else {
+                    b | (1 << ($bits - 1))
+                }
+            }
+            #[inline]
+            fn from_order_key(k: $key) -> Self {
+                <$t>::from_bits(if k >> ($bits - 1) == 1 {
+                    k & !(1 << ($bits - 1))
+                } else {
+                    !k
+                })
+            }
+            #[inline]
+            fn digit(k: $key, shift: u32) -> usize {
+                ((k >> shift) & 0xff) as usize
+            }
         }
-    }
-    #[inline]
-    fn from_order_key(k: u64) -> Self {
-        f64::from_bits(if k >> 63 == 1 { k & !(1 << 63) } else { !k })
-    }
-    #[inline]
-    fn digit(k: u64, shift: u32) -> usize {
-        ((k >> shift) & 0xff) as usize
-    }
+    };
 }
 
-impl Real for f32 {
-    type Key = u32;
-    const BITS: u32 = 32;
-    const ONE: Self = 1.0;
-    const NAN: Self = f32::NAN;
-    #[inline]
-    fn from_f64(x: f64) -> Self {
-        x as f32
-    }
-    #[inline]
-    fn to_f64(self) -> f64 {
-        self as f64
-    }
-    #[inline]
-    fn from_f32(x: f32) -> Self {
-        x
-    }
-    #[inline]
-    fn to_f32(self) -> f32 {
-        self
-    }
-    #[inline]
-    fn sqrt(self) -> Self {
-        libm::sqrtf(self)
-    }
-    #[inline]
-    fn is_finite(self) -> bool {
-        f32::is_finite(self)
-    }
-    #[inline]
-    fn is_nan(self) -> bool {
-        f32::is_nan(self)
-    }
-    #[inline]
-    fn max(self, other: Self) -> Self {
-        f32::max(self, other)
-    }
-    #[inline]
-    fn order_key(self) -> u32 {
-        let b = self.to_bits();
-        if b >> 31 == 1 {
-            !b
-        } else {
-            b | (1 << 31)
-        }
-    }
-    #[inline]
-    fn from_order_key(k: u32) -> Self {
-        f32::from_bits(if k >> 31 == 1 { k & !(1 << 31) } else { !k })
-    }
-    #[inline]
-    fn digit(k: u32, shift: u32) -> usize {
-        ((k >> shift) & 0xff) as usize
-    }
-}
+impl_real!(f64, u64, 64, libm::sqrt);
+impl_real!(f32, u32, 32, libm::sqrtf);
 
 #[cfg(test)]
 mod tests {

@@ -111,7 +111,7 @@ pub const MAX_ABS_INPUT: f64 = 1e6;
 
 /// The sparse GP belief (see the [module docs](super) for the model, costs and memory).
 ///
-/// About 100 KB, fixed; build it in place with [`SparseGp::reset`] (in a `static` on the
+/// About 100 KB in `f64`, 52 KB in `f32` ([`Capacity::Real`]), fixed; build it in place with [`SparseGp::reset`] (in a `static` on the
 /// firmware, a `Box` on the host).
 ///
 /// ```

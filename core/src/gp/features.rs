@@ -54,7 +54,7 @@ impl AxisFactor {
         for (a, u) in self.u.iter_mut().enumerate() {
             *u = if a < d { a as f64 * spacing } else { 0.0 };
         }
-        self.l = [[0.0; MAX_AXIS]; MAX_AXIS];
+        self.l.iter_mut().for_each(|row| row.fill(0.0));
         let mut jitter = 1e-10;
         while jitter <= 1e-4 {
             if self.factor(jitter) {

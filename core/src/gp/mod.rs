@@ -32,7 +32,7 @@
 //! | absorb one 25-pixel image | 25 updates + 2 triangular solves, ~0.95 M flops |
 //! | mean over the 125 x 125 raster | ny Dx Dy + nx ny Dx = 0.24 M flops |
 //! | latent variance at one pixel | one triangular solve, D^2 / 2 = 12 k flops |
-//! | memory of [`SparseGp`] | 95,480 B factor + 3 x 1,232 B vectors + axis factors: ~100 KB |
+//! | memory of [`SparseGp`] | `f64`: 95,480 B factor + 2 x 1,232 B vectors + axis factors, ~100 KB; `f32` (paper profile): ~52 KB |
 //!
 //! Error against the exact GP (measured by `host-sim` tests on the Baltic fields, see
 //! the README): mean within 0.01 and latent variance within 5 % up to 120 images.
