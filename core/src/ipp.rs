@@ -45,7 +45,7 @@ use crate::gp::{AxisTable, SparseGp, MAX_AXIS};
 use crate::objective::{objective_value, Objective, ObjectiveError};
 use crate::pomcpow::Problem;
 use crate::real::Real;
-use rand_core::RngCore;
+use crate::rng::standard_normal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// How imagined images are drawn.
@@ -531,13 +531,6 @@ fn footprint_features<C: Capacity>(
         }
     }
     n
-}
-
-/// A standard normal draw (Box-Muller on two 53-bit uniforms).
-pub fn standard_normal(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    let u1 = ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
-    let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-    libm::sqrt(-2.0 * libm::log(u1)) * libm::cos(2.0 * core::f64::consts::PI * u2)
 }
 
 /// The problem as the solver sees it: the IPP problem with the borrowed real belief.

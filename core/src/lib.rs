@@ -18,6 +18,7 @@
 //! | [`gp`] | squared-exponential kernel and the sparse, separable, fixed-size GP belief |
 //! | [`quantile`] | numpy-linear quantiles and Maritz-Jarrett standard errors |
 //! | [`real`] | the scalar of the hot loops: `f64` (host profile) or `f32` (paper profile) |
+//! | [`rng`] | seeded streams, uniforms, indices and normals: one copy for planner, simulator and firmware |
 //! | [`objective`] | the paper's quantile standard-error objective |
 //! | [`pomcpow`] | a bounded POMCPOW solver behind a small generative problem interface |
 //! | [`ipp`] | informative path planning: the lake problem on the solver's interface |
@@ -41,4 +42,5 @@ pub mod objective;
 pub mod pomcpow;
 pub mod quantile;
 pub mod real;
+pub mod rng;
 pub mod wire;

@@ -14,10 +14,11 @@ use crate::team::{budgets, partitions, start_cells, BudgetType};
 use qipp_core::capacity::{Capacity, Host};
 use qipp_core::drone::{Drone, DroneError, DroneSettings};
 use qipp_core::geometry::{Cell, Move, Workspace};
-use qipp_core::ipp::{standard_normal, CellSet};
+use qipp_core::ipp::CellSet;
 use qipp_core::quantile::{quantile_sorted, QuantileSet};
+use qipp_core::rng::{standard_normal, uniform_f64, uniform_index};
 use qipp_core::wire::MAX_FRAME_LEN;
-use rand_core::{RngCore, SeedableRng};
+use rand_core::RngCore;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::time::Instant;
 
@@ -177,13 +178,9 @@ impl std::fmt::Display for MissionError {
 
 impl std::error::Error for MissionError {}
 
-/// Derives an independent stream for `purpose` from the mission seed (SplitMix64).
-pub fn stream(seed: u64, purpose: u64) -> Xoshiro256PlusPlus {
-    let mut z = seed ^ purpose.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    Xoshiro256PlusPlus::seed_from_u64(z ^ (z >> 31))
-}
+/// Derives an independent stream for `purpose` from the mission seed (the core's, so
+/// that the firmware draws the same).
+pub use qipp_core::rng::stream;
 
 /// The simulated team's mission key, derived from the mission seed.
 pub fn mission_key(seed: u64) -> qipp_core::wire::MissionKey {
@@ -461,8 +458,7 @@ pub fn channel_delivers(
             let (rx, ry) = ws.cell_centre_m(to);
             let dist = ((sx - rx).powi(2) + (sy - ry).powi(2)).sqrt();
             let p = 1.0 / (1.0 + (eta * (dist - r)).exp());
-            let u = (channel.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-            u < p
+            uniform_f64(channel) < p
         }
     }
 }
@@ -583,8 +579,7 @@ fn random_neighbour(
     if options.is_empty() {
         return None;
     }
-    let k = ((rng.next_u64() as u128 * options.len() as u128) >> 64) as usize;
-    Some(options[k])
+    Some(options[uniform_index(rng, options.len())])
 }
 
 /// Boustrophedon: keep going along x in the sweep direction; at an edge (or the region's

@@ -2,17 +2,13 @@
 
 use qipp_core::geometry::{Cell, Workspace};
 use qipp_core::ipp::CellSet;
-use rand_core::RngCore;
+use qipp_core::rng::uniform_f64;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// Lloyd iterations (the paper's 100).
 pub const LLOYD_ITERATIONS: usize = 100;
 /// Samples per robot (the paper's 100 N).
 pub const LLOYD_SAMPLES_PER_ROBOT: usize = 100;
-
-fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-}
 
 /// Start cells of `n` robots spread by `alpha` in `[0, 1]`: Lloyd's algorithm over
 /// `100 n` uniform samples in the rectangle centred on the workspace whose sides are
@@ -31,8 +27,8 @@ pub fn start_cells(
     let samples: Vec<(f64, f64)> = (0..LLOYD_SAMPLES_PER_ROBOT * n.max(1))
         .map(|_| {
             (
-                cx + (uniform(rng) - 0.5) * rw,
-                cy + (uniform(rng) - 0.5) * rh,
+                cx + (uniform_f64(rng) - 0.5) * rw,
+                cy + (uniform_f64(rng) - 0.5) * rh,
             )
         })
         .collect();

@@ -109,7 +109,7 @@ mod settings;
 mod tree;
 
 pub use criteria::FinalCriterion;
-pub use problem::{random_rollout, uniform_f64, uniform_index, Problem, MAX_ACTIONS};
+pub use problem::{random_rollout, Problem, MAX_ACTIONS};
 pub use search::{Plan, Pomcpow, SearchError, SearchTree};
 pub use settings::{BadSetting, PomcpowSettings};
 pub use tree::{

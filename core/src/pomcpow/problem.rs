@@ -1,7 +1,7 @@
 //! The generative problem interface the solver reaches the problem through, and the
 //! random-number helpers (uniform index, uniform `[0, 1)`) it and problems share.
 
-use rand_core::RngCore;
+use crate::rng::uniform_index;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// Most actions [`Problem::actions`] can report for one state: the length of the
@@ -107,18 +107,4 @@ pub fn random_rollout<P: Problem>(
         state = sp;
     }
     total
-}
-
-/// A uniform index in `0..n` (0 when `n` is 0), by Lemire's multiply-shift: one draw,
-/// bias below `n / 2^64`.
-pub fn uniform_index(rng: &mut Xoshiro256PlusPlus, n: usize) -> usize {
-    let wide = (rng.next_u64() as u128) * (n as u128);
-    // wide >> 64 < n, so it fits in usize whenever n does.
-    (wide >> 64) as usize
-}
-
-/// A uniform `f64` in `[0, 1)` from the top 53 bits of one draw.
-pub fn uniform_f64(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    const SCALE: f64 = 1.0 / (1u64 << 53) as f64;
-    (rng.next_u64() >> 11) as f64 * SCALE
 }

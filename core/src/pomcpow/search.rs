@@ -7,9 +7,10 @@ use core::fmt;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::criteria::{select_final, select_ucb};
-use super::problem::{uniform_f64, uniform_index, Problem, MAX_ACTIONS};
+use super::problem::{Problem, MAX_ACTIONS};
 use super::settings::{BadSetting, PomcpowSettings};
 use super::tree::Tree;
+use crate::rng::{uniform_f64, uniform_index};
 
 /// The outcome of one search.
 #[derive(Debug, Clone, Copy, PartialEq)]

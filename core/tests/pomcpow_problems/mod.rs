@@ -2,7 +2,8 @@
 //! problem that exercises progressive widening.
 #![allow(dead_code)]
 
-use qipp_core::pomcpow::{random_rollout, uniform_f64, uniform_index, Problem, MAX_ACTIONS};
+use qipp_core::pomcpow::{random_rollout, Problem, MAX_ACTIONS};
+use qipp_core::rng::{uniform_f64, uniform_index};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 // ---- Tiger (Kaelbling, Littman & Cassandra 1998) -------------------------------------

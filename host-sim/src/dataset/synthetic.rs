@@ -29,6 +29,7 @@
 
 use core::f64::consts::PI;
 
+use qipp_core::rng::uniform_f64;
 use rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -62,34 +63,30 @@ pub struct Lake {
     blobs: Vec<Blob>,
 }
 
-fn unit(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    (rng.next_u64() >> 11) as f64 * (1.0 / 9_007_199_254_740_992.0)
-}
-
 impl Lake {
     /// The lake of `seed`.
     pub fn new(seed: u64) -> Self {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let corner = (rng.next_u64() >> 62) as u8;
-        let f = 0.06 + 0.06 * unit(&mut rng);
+        let f = 0.06 + 0.06 * uniform_f64(&mut rng);
         let r0 = libm::sqrt(4.0 * f * WIDTH_M * HEIGHT_M / PI);
         let mut wobble = [(0.0, 0.0); 4];
         for (k, w) in wobble.iter_mut().enumerate() {
-            let b = 0.15 * unit(&mut rng) / (k + 1) as f64;
-            let p = 2.0 * PI * unit(&mut rng);
+            let b = 0.15 * uniform_f64(&mut rng) / (k + 1) as f64;
+            let p = 2.0 * PI * uniform_f64(&mut rng);
             *w = (b, p);
         }
-        let gx = 0.6 * (unit(&mut rng) - 0.5);
-        let gy = 0.6 * (unit(&mut rng) - 0.5);
-        let count = 3 + (4.0 * unit(&mut rng)) as usize;
+        let gx = 0.6 * (uniform_f64(&mut rng) - 0.5);
+        let gy = 0.6 * (uniform_f64(&mut rng) - 0.5);
+        let count = 3 + (4.0 * uniform_f64(&mut rng)) as usize;
         let blobs = (0..count)
             .map(|_| {
-                let cx = WIDTH_M * unit(&mut rng);
-                let cy = HEIGHT_M * unit(&mut rng);
-                let sa = 6.0 + 10.0 * unit(&mut rng);
-                let sb = 6.0 + 10.0 * unit(&mut rng);
-                let theta = PI * unit(&mut rng);
-                let amp = 0.5 + 2.0 * unit(&mut rng);
+                let cx = WIDTH_M * uniform_f64(&mut rng);
+                let cy = HEIGHT_M * uniform_f64(&mut rng);
+                let sa = 6.0 + 10.0 * uniform_f64(&mut rng);
+                let sb = 6.0 + 10.0 * uniform_f64(&mut rng);
+                let theta = PI * uniform_f64(&mut rng);
+                let amp = 0.5 + 2.0 * uniform_f64(&mut rng);
                 Blob {
                     cx,
                     cy,

@@ -38,10 +38,11 @@
 use nalgebra::{Cholesky, DMatrix, DVector};
 use qipp_core::config::MAX_QUANTILES;
 use qipp_core::geometry::{Cell, Mask, Move, Workspace};
-use qipp_core::ipp::{standard_normal, CellSet, Imagine};
+use qipp_core::ipp::{CellSet, Imagine};
 use qipp_core::objective::objective_value;
 use qipp_core::pomcpow::{random_rollout, Problem};
 use qipp_core::quantile::{quantile_sorted, MjWeights, QuantileError, QuantileSet};
+use qipp_core::rng::standard_normal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::fmt;
 

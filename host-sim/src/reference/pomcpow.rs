@@ -23,9 +23,9 @@
 //! The only randomness is the caller's `Xoshiro256PlusPlus`.
 
 use qipp_core::pomcpow::{
-    uniform_f64, uniform_index, BadSetting, FinalCriterion, Plan, PomcpowSettings, Problem,
-    SearchError, MAX_ACTIONS,
+    BadSetting, FinalCriterion, Plan, PomcpowSettings, Problem, SearchError, MAX_ACTIONS,
 };
+use qipp_core::rng::{uniform_f64, uniform_index};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// An action node `ha`.
