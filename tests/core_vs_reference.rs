@@ -86,11 +86,7 @@ fn unbounded_solver_replays_the_bounded_one_on_the_core_problem() {
         .enumerate()
     {
         let img = camera_image(&field, &ws, cell, 0.05, 7, 0, t as u16);
-        let pts: Vec<(f64, f64, f64)> = ws
-            .footprint(cell)
-            .zip(img)
-            .map(|((i, j), v)| (ws.raster.x_m(i), ws.raster.y_m(j), v))
-            .collect();
+        let pts: Vec<(f64, f64, f64)> = ws.image_points(cell, img).collect();
         gp.absorb_points(&pts).unwrap();
     }
     let mut objective = Box::new(<Objective>::EMPTY);

@@ -46,11 +46,7 @@ fn compare(dataset: &str, images: usize, seed: u64) -> [(f64, f64); 2] {
     for t in 0..images {
         let cell = Cell::new((rng.next_u64() % 25) as u8, (rng.next_u64() % 25) as u8);
         let img = camera_image(&field, &ws, cell, 0.05, seed, 0, t as u16);
-        let pts: Vec<(f64, f64, f64)> = ws
-            .footprint(cell)
-            .zip(img)
-            .map(|((i, j), v)| (ws.raster.x_m(i), ws.raster.y_m(j), v))
-            .collect();
+        let pts: Vec<(f64, f64, f64)> = ws.image_points(cell, img).collect();
         host.absorb_points(&pts).unwrap();
         paper.absorb_points(&pts).unwrap();
         exact.add_many(pts.iter().copied());

@@ -282,6 +282,20 @@ impl Workspace {
         let j0 = cell.row as usize * self.cam_y;
         (0..self.image_pixels()).map(move |k| (i0 + k % self.cam_x, j0 + k / self.cam_x))
     }
+
+    /// The image taken over `cell` as points `(x m, y m, value)`, the values in
+    /// [`Workspace::footprint`] order (NaN = no-data): what [`crate::gp::SparseGp::absorb_points`]
+    /// takes.
+    pub fn image_points<'a>(
+        &'a self,
+        cell: Cell,
+        values: impl IntoIterator<Item = f64> + 'a,
+    ) -> impl Iterator<Item = (f64, f64, f64)> + 'a {
+        let r = self.raster;
+        self.footprint(cell)
+            .zip(values)
+            .map(move |((i, j), v)| (r.x_m(i), r.y_m(j), v))
+    }
 }
 
 /// Which raster pixels are no-data (land, masked). Measuring one yields nothing and it is
@@ -376,6 +390,25 @@ mod tests {
             }
         }
         assert!(seen.iter().all(|&s| s == 1));
+    }
+
+    #[test]
+    fn image_points_pair_each_pixel_with_its_value() {
+        let ws = Workspace::paper();
+        let cell = Cell::new(3, 7);
+        let values = (0..25).map(|k| k as f64);
+        let mut n = 0;
+        for (k, ((x, y, v), (i, j))) in ws
+            .image_points(cell, values)
+            .zip(ws.footprint(cell))
+            .enumerate()
+        {
+            assert_eq!((x, y, v), (ws.raster.x_m(i), ws.raster.y_m(j), k as f64));
+            n += 1;
+        }
+        assert_eq!(n, ws.image_pixels());
+        // Fewer values than pixels: as many points as values.
+        assert_eq!(ws.image_points(cell, [0.5, 0.25]).count(), 2);
     }
 
     #[test]

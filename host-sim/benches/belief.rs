@@ -103,10 +103,7 @@ struct World {
 
 fn points(field: &Field, ws: &Workspace, cell: Cell, step: u16) -> Points {
     let img = camera_image(field, ws, cell, 0.05, SEED, 0, step);
-    ws.footprint(cell)
-        .zip(img)
-        .map(|((i, j), v)| (ws.raster.x_m(i), ws.raster.y_m(j), v))
-        .collect()
+    ws.image_points(cell, img).collect()
 }
 
 impl World {

@@ -505,14 +505,6 @@ fn max(samples: &[StepSample], f: impl Fn(&StepSample) -> f64) -> f64 {
     samples.iter().map(f).fold(0.0, f64::max)
 }
 
-/// The image at `cell` as absorbable points (metres, value; NaN = no-data).
-fn image_points(ws: &Workspace, pixels: &[f64], cell: Cell) -> Vec<(f64, f64, f64)> {
-    ws.footprint(cell)
-        .zip(pixels)
-        .map(|((i, j), &v)| (ws.raster.x_m(i), ws.raster.y_m(j), v))
-        .collect()
-}
-
 /// Runs the bench and prints its table (or JSON).
 pub fn bench_cmd(a: &BenchArgs) -> CliResult {
     use std::io::Write;
@@ -612,7 +604,9 @@ pub fn run(a: &BenchArgs) -> CliResult<Summary> {
                     ..StepSample::default()
                 };
                 let next_pixels = camera_image(&field, &ws, out.next, noise, seed, 0, step);
-                let next_image = image_points(&ws, &next_pixels, out.next);
+                let next_image = ws
+                    .image_points(out.next, next_pixels.iter().copied())
+                    .collect::<Vec<_>>();
                 measure_parts(
                     &drone,
                     &settings,
