@@ -484,21 +484,13 @@ fn measure_parts(
     Ok(())
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_unstable_by(f64::total_cmp);
-    let m = v.len() / 2;
-    if v.len() % 2 == 1 {
-        v[m]
-    } else {
-        0.5 * (v[m - 1] + v[m])
-    }
+/// numpy's median (`stats::median`), NaN when there is none.
+fn median(v: &[f64]) -> f64 {
+    crate::stats::median(v).unwrap_or(f64::NAN)
 }
 
 fn med(samples: &[StepSample], f: impl Fn(&StepSample) -> f64) -> f64 {
-    median(&mut samples.iter().map(f).collect::<Vec<_>>())
+    median(&samples.iter().map(f).collect::<Vec<_>>())
 }
 
 fn max(samples: &[StepSample], f: impl Fn(&StepSample) -> f64) -> f64 {
@@ -914,8 +906,8 @@ mod tests {
 
     #[test]
     fn median_of_odd_and_even() {
-        assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(&mut [4.0, 1.0, 2.0, 3.0]), 2.5);
-        assert!(median(&mut []).is_nan());
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert!(median(&[]).is_nan());
     }
 }

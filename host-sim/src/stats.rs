@@ -329,37 +329,16 @@ fn sorted_finite(x: &[f64]) -> Vec<f64> {
     v
 }
 
-/// Quantile `q` in `[0, 1]` of already sorted, NaN-free data, numpy's default "linear"
-/// method including its interpolation formula (so results agree bit for bit).
-fn quantile_sorted(v: &[f64], q: f64) -> f64 {
-    let n = v.len();
-    let virtual_index = (n as f64 - 1.0) * q;
-    if virtual_index >= n as f64 - 1.0 {
-        return v[n - 1];
-    }
-    if virtual_index < 0.0 {
-        return v[0];
-    }
-    let prev = virtual_index.floor();
-    let gamma = virtual_index - prev;
-    let a = v[prev as usize];
-    let b = v[prev as usize + 1];
-    let diff = b - a;
-    if gamma >= 0.5 {
-        b - diff * (1.0 - gamma)
-    } else {
-        a + diff * gamma
-    }
+/// Quantile `q` of sorted, NaN-free data: the core's `numpy.quantile` (linear, bit for
+/// bit); `None` if empty, `q` is outside `[0, 1]` or a value it reads is infinite.
+fn quantile_sorted(v: &[f64], q: f64) -> Option<f64> {
+    qipp_core::quantile::quantile_sorted(v, q).ok()
 }
 
 /// Quantile `q` in `[0, 1]` like `numpy.quantile(x, q)` (linear), ignoring NaN; `None`
-/// if no value is left or `q` is outside `[0, 1]`.
+/// if no value is left, `q` is outside `[0, 1]` or a value it reads is infinite.
 pub fn quantile(x: &[f64], q: f64) -> Option<f64> {
-    let v = sorted_finite(x);
-    if v.is_empty() || !(0.0..=1.0).contains(&q) {
-        return None;
-    }
-    Some(quantile_sorted(&v, q))
+    quantile_sorted(&sorted_finite(x), q)
 }
 
 /// Median as `numpy.percentile(x, 50)` (what matplotlib's box plot uses), ignoring NaN.
@@ -374,9 +353,9 @@ pub fn quartiles(x: &[f64]) -> Option<(f64, f64, f64)> {
         return None;
     }
     Some((
-        quantile_sorted(&v, 0.25),
-        quantile_sorted(&v, 0.5),
-        quantile_sorted(&v, 0.75),
+        quantile_sorted(&v, 0.25)?,
+        quantile_sorted(&v, 0.5)?,
+        quantile_sorted(&v, 0.75)?,
     ))
 }
 
@@ -412,15 +391,16 @@ pub struct BoxStats {
     pub outliers: Vec<f64>,
 }
 
-/// Box-plot summary of `x` (NaN ignored); `None` if no value is left.
+/// Box-plot summary of `x` (NaN ignored); `None` if no value is left or a quartile reads
+/// an infinite value.
 pub fn box_stats(x: &[f64]) -> Option<BoxStats> {
     let v = sorted_finite(x);
     if v.is_empty() {
         return None;
     }
-    let q1 = quantile_sorted(&v, 0.25);
-    let median = quantile_sorted(&v, 0.5);
-    let q3 = quantile_sorted(&v, 0.75);
+    let q1 = quantile_sorted(&v, 0.25)?;
+    let median = quantile_sorted(&v, 0.5)?;
+    let q3 = quantile_sorted(&v, 0.75)?;
     let iqr = q3 - q1;
     let lo_limit = q1 - 1.5 * iqr;
     let hi_limit = q3 + 1.5 * iqr;

@@ -523,13 +523,12 @@ fn run_missions(
                     let cfg = mission_config(key, planner)?;
                     let r = run_mission(field, &ws, &cfg)
                         .map_err(|e| CliError(format!("{key:?}: {e}")))?;
-                    let mut ms: Vec<f64> = r
+                    let ms: Vec<f64> = r
                         .robots
                         .iter()
                         .flat_map(|l| l.plan_ms.iter().copied())
                         .collect();
-                    ms.sort_by(f64::total_cmp);
-                    let med = if ms.is_empty() { 0.0 } else { ms[ms.len() / 2] };
+                    let med = crate::stats::median(&ms).unwrap_or(0.0);
                     Ok(Row {
                         experiment: String::new(),
                         key: key.clone(),
