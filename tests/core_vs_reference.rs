@@ -24,6 +24,7 @@ use qipp_core::gp::{GpSettings, SparseGp};
 use qipp_core::ipp::{CellSet, Imagine, IppProblem, IppView};
 use qipp_core::objective::Objective;
 use qipp_core::pomcpow::{Pomcpow, PomcpowSettings};
+use qipp_core::probe::NoProbe;
 use qipp_core::quantile::QuantileSet;
 use qipp_sim::dataset::{load, LoadOptions};
 use qipp_sim::mission::{camera_image, stream, Comm};
@@ -109,6 +110,7 @@ fn unbounded_solver_replays_the_bounded_one_on_the_core_problem() {
                 gp: &gp,
                 mask: &mask,
                 objective: &mut objective,
+                probe: NoProbe,
             };
             Pomcpow::new(settings, &mut tree)
                 .unwrap()
@@ -122,6 +124,7 @@ fn unbounded_solver_replays_the_bounded_one_on_the_core_problem() {
             gp: &gp,
             mask: &mask,
             objective: &mut objective,
+            probe: NoProbe,
         };
         let unbounded = RefPomcpow::new(settings)
             .unwrap()

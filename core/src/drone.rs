@@ -36,6 +36,7 @@ use crate::gp::{GpError, GpSettings, SparseGp};
 use crate::ipp::{CellSet, Imagine, IppError, IppProblem, IppView};
 use crate::objective::{Objective, ObjectiveError, ObjectiveSettings};
 use crate::pomcpow::{PomcpowSettings, SearchError, SearchTree};
+use crate::probe::{within, NoProbe, Phase, Probe};
 use crate::quantile::QuantileSet;
 use crate::wire::{
     MissionKey, ObservationFrame, Policy, Receiver, RxCounters, WireError, ALL_DRONES,
@@ -530,10 +531,16 @@ impl<C: Capacity> Drone<C> {
 
     /// Plans the next cell with POMCPOW from the current belief (does not move).
     pub fn plan(&mut self) -> Result<PlanOutcome, DroneError> {
+        self.plan_with(NoProbe)
+    }
+
+    /// [`Drone::plan`], telling `probe` when each [`Phase`] starts and ends (for a
+    /// profiler; the plan is the same, bit for bit).
+    pub fn plan_with<P: Probe>(&mut self, mut probe: P) -> Result<PlanOutcome, DroneError> {
         if self.budget_left == 0 {
             return Err(DroneError::BudgetSpent);
         }
-        self.refresh_base()?;
+        self.refresh_base(&mut probe)?;
         let depth = self.settings.planner.max_depth;
         self.problem.prepare(self.cell, depth)?;
         let root = self
@@ -544,11 +551,15 @@ impl<C: Capacity> Drone<C> {
             gp: &self.gp,
             mask: &self.mask,
             objective: &mut self.objective,
+            probe: &mut probe,
         };
         let rng = self.rng.as_mut().ok_or(DroneError::NotReset)?;
+        view.probe.enter(Phase::Search);
         let plan = self
             .tree
-            .plan(self.settings.planner, &mut view, &[root], rng)?;
+            .plan(self.settings.planner, &mut view, &[root], rng);
+        view.probe.exit(Phase::Search);
+        let plan = plan?;
         Ok(PlanOutcome {
             next: plan.action,
             q: plan.q,
@@ -579,12 +590,12 @@ impl<C: Capacity> Drone<C> {
         Ok(())
     }
 
-    fn refresh_base(&mut self) -> Result<(), DroneError> {
+    fn refresh_base(&mut self, probe: &mut impl Probe) -> Result<(), DroneError> {
         if self.n_pending > 0 {
-            self.flush_pending()?;
+            within(probe, Phase::Frames, || self.flush_pending())?;
         }
         if self.base_stale {
-            self.objective.set_base(&self.gp)?;
+            within(probe, Phase::SetBase, || self.objective.set_base(&self.gp))?;
             self.base_stale = false;
         }
         Ok(())
@@ -593,7 +604,7 @@ impl<C: Capacity> Drone<C> {
     /// The drone's quantile estimate, the quantiles of its GP mean over the objective
     /// raster, into `out[..|Q|]`; returns |Q|.
     pub fn estimate(&mut self, out: &mut [f64]) -> Result<usize, DroneError> {
-        self.refresh_base()?;
+        self.refresh_base(&mut NoProbe)?;
         self.objective.base_quantiles(out)?;
         Ok(self.settings.quantiles.len().min(out.len()))
     }

@@ -44,6 +44,7 @@ use crate::geometry::{Cell, Mask, Move, Workspace};
 use crate::gp::{AxisTable, SparseGp, MAX_AXIS};
 use crate::objective::{objective_value, Objective, ObjectiveError};
 use crate::pomcpow::Problem;
+use crate::probe::{within, NoProbe, Phase, Probe};
 use crate::real::Real;
 use crate::rng::standard_normal;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -297,8 +298,15 @@ impl<C: Capacity> IppProblem<C> {
 
     /// The footprint-mean feature vector `a_c` of `cell` into `out`, and the number of
     /// data pixels in its footprint.
-    /// The cache slot of `cell`, filling it on first use.
-    fn slot(&mut self, cell: Cell, gp: &SparseGp<C>, mask: &Mask) -> Option<u8> {
+    /// The cache slot of `cell`, filling it on first use (as `probe`'s
+    /// [`Phase::CellSolve`]).
+    fn slot(
+        &mut self,
+        cell: Cell,
+        gp: &SparseGp<C>,
+        mask: &Mask,
+        probe: &mut impl Probe,
+    ) -> Option<u8> {
         let side = 2 * C::DEPTH + 1;
         let dc = cell.col as isize - self.root.col as isize + C::DEPTH as isize;
         let dr = cell.row as isize - self.root.row as isize + C::DEPTH as isize;
@@ -313,6 +321,13 @@ impl<C: Capacity> IppProblem<C> {
         if self.cached >= C::PLAN_CELLS {
             return None;
         }
+        within(probe, Phase::CellSolve, || {
+            self.fill_slot(k, cell, gp, mask)
+        })
+    }
+
+    /// Caches `cell` in the next free slot (`k` its place in `slot_of`).
+    fn fill_slot(&mut self, k: usize, cell: Cell, gp: &SparseGp<C>, mask: &Mask) -> Option<u8> {
         let (i, stride, d) = (self.cached, C::FEATURES, gp.features());
         let mut a = C::Features::ZERO;
         let a = a.as_mut_slice();
@@ -373,12 +388,13 @@ impl<C: Capacity> IppProblem<C> {
         objective: &mut Objective<C>,
         rng: &mut Xoshiro256PlusPlus,
         se_after: &mut [f64; MAX_QUANTILES],
+        probe: &mut impl Probe,
     ) -> Option<(f64, Imagined)> {
         self.steps += 1;
         let d = gp.features();
         let stride = C::FEATURES;
         let depth = (s.depth as usize).min(C::DEPTH);
-        let new_slot = self.slot(cell, gp, mask)?;
+        let new_slot = self.slot(cell, gp, mask, probe)?;
         // The images of the path, then the new one: cache slots and draws.
         let mut slots = [0u8; MAX_PATH];
         let mut zs = [0.0f64; MAX_PATH];
@@ -458,9 +474,10 @@ impl<C: Capacity> IppProblem<C> {
         }
         let variance_weight = self.variance_weight;
         let q = objective.quantiles().len();
-        objective
-            .se_with_delta(gp, delta, &mut se_after[..q])
-            .ok()?;
+        within(probe, Phase::Objective, || {
+            objective.se_with_delta(gp, delta, &mut se_after[..q])
+        })
+        .ok()?;
         let mut before = [0.0; MAX_QUANTILES];
         for (b, s) in before.iter_mut().zip(s.se.as_slice()) {
             *b = *s as f64;
@@ -533,8 +550,9 @@ fn footprint_features<C: Capacity>(
     n
 }
 
-/// The problem as the solver sees it: the IPP problem with the borrowed real belief.
-pub struct IppView<'a, C: Capacity = Host> {
+/// The problem as the solver sees it: the IPP problem with the borrowed real belief, and
+/// the probe told of each generative step ([`NoProbe`] unless profiling).
+pub struct IppView<'a, C: Capacity = Host, P: Probe = NoProbe> {
     /// The per-step problem state.
     pub problem: &'a mut IppProblem<C>,
     /// The real belief (read only).
@@ -543,9 +561,11 @@ pub struct IppView<'a, C: Capacity = Host> {
     pub mask: &'a Mask,
     /// The objective raster holding the real belief's base.
     pub objective: &'a mut Objective<C>,
+    /// Told of [`Phase::Imagine`], [`Phase::CellSolve`] and [`Phase::Objective`].
+    pub probe: P,
 }
 
-impl<C: Capacity> Problem for IppView<'_, C> {
+impl<C: Capacity, P: Probe> Problem for IppView<'_, C, P> {
     type State = IppState<C>;
     type Action = Cell;
     type Obs = f32;
@@ -583,10 +603,19 @@ impl<C: Capacity> Problem for IppView<'_, C> {
         let mut next = *s;
         next.cell = a;
         next.budget = s.budget.saturating_sub(1);
-        match self
-            .problem
-            .imagine_at(s, a, self.gp, self.mask, self.objective, rng, &mut se)
-        {
+        self.probe.enter(Phase::Imagine);
+        let imagined = self.problem.imagine_at(
+            s,
+            a,
+            self.gp,
+            self.mask,
+            self.objective,
+            rng,
+            &mut se,
+            &mut self.probe,
+        );
+        self.probe.exit(Phase::Imagine);
+        match imagined {
             Some((reward, im)) => {
                 let k = s.depth as usize;
                 if let (Some(slot), Some(z)) = (

@@ -21,6 +21,7 @@
 //! | [`rng`] | seeded streams, uniforms, indices and normals: one copy for planner, simulator and firmware |
 //! | [`objective`] | the paper's quantile standard-error objective |
 //! | [`pomcpow`] | a bounded POMCPOW solver behind a small generative problem interface |
+//! | [`probe`] | phases of a planning step, for a profiler (`Drone::plan_with`) |
 //! | [`ipp`] | informative path planning: the lake problem on the solver's interface |
 //! | [`wire`] | observation frames exchanged between drones (postcard + CRC + MAC) |
 //! | [`drone`] | the onboard agent: belief, budget, plan, ingest, estimate |
@@ -40,6 +41,7 @@ pub mod gp;
 pub mod ipp;
 pub mod objective;
 pub mod pomcpow;
+pub mod probe;
 pub mod quantile;
 pub mod real;
 pub mod rng;

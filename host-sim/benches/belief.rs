@@ -60,6 +60,7 @@ use qipp_core::gp::{AxisTable, GpSettings, SparseGp, MAX_AXIS};
 use qipp_core::ipp::{CellSet, Imagine, IppProblem, IppState, IppView};
 use qipp_core::objective::{objective_value, Objective, DEFAULT_VARIANCE_WEIGHT};
 use qipp_core::pomcpow::Problem;
+use qipp_core::probe::NoProbe;
 use qipp_core::quantile::{mj_se_sorted, QuantileSet};
 use qipp_core::rng::standard_normal;
 use qipp_sim::bench::CpuStamp;
@@ -268,6 +269,7 @@ impl Planner {
             gp,
             mask: &w.mask,
             objective: &mut self.objective,
+            probe: NoProbe,
         }
     }
 }

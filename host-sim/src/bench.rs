@@ -6,41 +6,35 @@
 //! image (not timed). One extra step per seed is planned first and not counted (first
 //! touch of the tree's memory).
 //!
-//! The split of a step into parts is measured side by side on the same state rather than
-//! by instrumenting the core: right after the timed `plan`, a replica of the drone's
-//! planning problem (same belief, settings and search) runs with its generative step
-//! wrapped in a timer, and the components are timed alone over `--reps` calls each:
-//! * GP: the cell-cache solves `g = A^-1 a` (`SparseGp::solve`), times the cells the
-//!   search cached;
-//! * objective: `Objective::se_with_delta` (grid evaluation of the mean change, sort,
-//!   Maritz-Jarrett) times the generative steps, plus the step's one `set_base`;
-//! * tree, the rest: the imagined-step path conditioning (generative-step time less the
-//!   two parts above) and the search itself (UCB, widening, arena; the replica's time
-//!   outside the generative step).
+//! The split of a step into parts is measured on the real [`Drone::plan`], side by side:
+//! a twin drone, given the same settings, images and moves (so the same state, checked
+//! by its plan being the same bit for bit), plans each step with
+//! [`Drone::plan_with`] and a [`PhaseClock`], the core's [`Probe`] hook, which sums the
+//! wall time of each [`Phase`]:
+//! * GP: the cell-cache fills (`A^-1 a` and its covariances, [`Phase::CellSolve`]);
+//! * objective: the objective of each imagined image ([`Phase::Objective`]) and the
+//!   step's one `set_base`;
+//! * tree, the rest: the imagined-step path conditioning (the generative steps less the
+//!   two parts above) and the search itself (UCB, widening, arena: the search less its
+//!   generative steps), and frames absorbed before the search.
 //!
 //! The parts are CPU times ([`CpuStamp`]: wall time less the waits for a core), so that
-//! other jobs on a shared machine do not inflate them; the planning step is reported in
-//! both CPU and wall time. The generative steps' CPU time is their share of the
-//! replica's wall time applied to its CPU time. Still noisy: compare medians, and
-//! ratios taken in one run.
+//! other jobs on a shared machine do not inflate them: each phase's share of the twin's
+//! wall time applied to the twin's CPU time. The headline planning step is the timed
+//! drone's, without the probe, in both CPU and wall time. Still noisy: compare medians,
+//! and ratios taken in one run.
 
 use crate::cli::{parse_quantiles, CliError, CliResult, DatasetArgs, PlannerArgs};
 use crate::dataset;
 use crate::mission::{camera_image, stream};
-use qipp_core::capacity::{Capacity, Host};
-
-/// Features of the host profile.
-const MAX_FEATURES: usize = Host::FEATURES;
 use qipp_core::drone::{Drone, DroneSettings, PlanTree};
-use qipp_core::geometry::{Cell, Mask, Move, Workspace};
+use qipp_core::geometry::{Cell, Move, Workspace};
 use qipp_core::gp::SparseGp;
-use qipp_core::ipp::{CellSet, IppProblem, IppState, IppView};
-use qipp_core::objective::Objective;
-use qipp_core::pomcpow::{random_rollout, Pomcpow, Problem};
-use rand_core::{RngCore, SeedableRng};
-use rand_xoshiro::Xoshiro256PlusPlus;
+use qipp_core::ipp::CellSet;
+use qipp_core::probe::{Phase, Probe};
+use rand_core::RngCore;
 use std::hint::black_box;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// `qipp bench` flags.
 #[derive(clap::Args, Debug)]
@@ -62,9 +56,8 @@ pub struct BenchArgs {
     /// Real images the drone takes (random walk) before the first timed step.
     #[arg(long, default_value_t = 20)]
     pub images: usize,
-    /// Calls per component timing (cell solve, objective of one imagined image; a quarter
-    /// as many image absorptions).
-    #[arg(long, default_value_t = 200)]
+    /// Image absorptions timed per step (on a copy of the belief).
+    #[arg(long, default_value_t = 50)]
     pub reps: usize,
     /// quartiles | extrema | comma-separated probabilities.
     #[arg(long, default_value = "quartiles")]
@@ -214,116 +207,74 @@ impl Stamp {
 /// Timings of one planning step. Seconds of CPU time unless said otherwise.
 #[derive(Debug, Clone, Copy, Default)]
 struct StepSample {
-    /// `Drone::plan`.
+    /// `Drone::plan` of the timed drone.
     plan: Span,
-    /// The replica search, all of it (its `set_base` included).
-    replica: Span,
-    /// Wall time inside the replica's generative steps (imagined images), summed.
-    generative_wall: f64,
-    /// Generative steps and cells cached by the replica.
-    steps: u32,
-    cells: u32,
+    /// `Drone::plan_with` of its twin, with the phase clock.
+    probed: Span,
+    /// Wall seconds and calls per [`Phase`] in the twin's step.
+    phase_wall: [f64; PHASES],
+    phase_calls: [u32; PHASES],
     /// The drone's own counts.
     drone_steps: u32,
     drone_cells: u32,
     tree_full: bool,
-    /// Component costs, a call each: cell-cache solve, objective of one imagined image,
-    /// `set_base`, absorbing one real image.
-    solve: f64,
-    se: f64,
-    set_base: f64,
+    /// CPU seconds to absorb one real image (between steps).
     absorb: f64,
 }
 
 impl StepSample {
-    /// CPU time in the generative steps: their share of the replica's wall time.
-    fn generative(&self) -> f64 {
-        if self.replica.wall > 0.0 {
-            self.generative_wall / self.replica.wall * self.replica.cpu
+    /// CPU seconds in `phase`: its share of the twin's wall time applied to its CPU time.
+    fn cpu(&self, phase: Phase) -> f64 {
+        if self.probed.wall > 0.0 {
+            self.phase_wall[phase.index()] / self.probed.wall * self.probed.cpu
         } else {
             0.0
         }
     }
+    /// CPU seconds a call of `phase`.
+    fn per_call(&self, phase: Phase) -> f64 {
+        self.cpu(phase) / self.phase_calls[phase.index()].max(1) as f64
+    }
     fn gp(&self) -> f64 {
-        self.cells as f64 * self.solve
+        self.cpu(Phase::CellSolve)
     }
     fn objective(&self) -> f64 {
-        self.steps as f64 * self.se + self.set_base
+        self.cpu(Phase::Objective) + self.cpu(Phase::SetBase)
     }
     fn conditioning(&self) -> f64 {
-        (self.generative() - self.gp() - self.steps as f64 * self.se).max(0.0)
+        (self.cpu(Phase::Imagine) - self.cpu(Phase::CellSolve) - self.cpu(Phase::Objective))
+            .max(0.0)
     }
     fn search(&self) -> f64 {
-        (self.replica.cpu - self.generative() - self.set_base).max(0.0)
+        (self.cpu(Phase::Search) - self.cpu(Phase::Imagine)).max(0.0)
     }
-    /// The rest: the replica's time less GP and objective.
+    /// The rest: the twin's step less GP and objective.
     fn tree(&self) -> f64 {
-        self.replica.cpu - self.gp() - self.objective()
+        self.probed.cpu - self.gp() - self.objective()
     }
 }
 
-/// The drone's problem with its generative step timed (everything else delegated).
-struct TimedView<'a> {
-    inner: IppView<'a>,
-    in_step: Duration,
+/// Phases of a planning step.
+const PHASES: usize = Phase::ALL.len();
+
+/// A [`Probe`] that sums the wall time of each phase (`Instant`, cheap enough to read
+/// some thousand times a step: about 2 % of it).
+#[derive(Debug, Default)]
+struct PhaseClock {
+    open: [Option<Instant>; PHASES],
+    wall: [f64; PHASES],
+    calls: [u32; PHASES],
 }
 
-impl Problem for TimedView<'_> {
-    type State = IppState;
-    type Action = Cell;
-    type Obs = f32;
-
-    fn discount(&self) -> f64 {
-        self.inner.discount()
+impl Probe for PhaseClock {
+    fn enter(&mut self, phase: Phase) {
+        self.open[phase.index()] = Some(Instant::now());
     }
-
-    fn is_terminal(&self, s: &IppState) -> bool {
-        self.inner.is_terminal(s)
-    }
-
-    fn actions(&self, s: &IppState, out: &mut [Cell]) -> usize {
-        self.inner.actions(s, out)
-    }
-
-    fn step(
-        &mut self,
-        s: &IppState,
-        a: Cell,
-        rng: &mut Xoshiro256PlusPlus,
-    ) -> (IppState, f32, f64) {
-        let t = Instant::now();
-        let out = self.inner.step(s, a, rng);
-        self.in_step += t.elapsed();
-        out
-    }
-
-    fn obs_weight(&self, s: &IppState, a: Cell, sp: &IppState, o: &f32) -> f64 {
-        self.inner.obs_weight(s, a, sp, o)
-    }
-
-    // The same leaf estimate as `IppView`'s, but through the timed step.
-    fn estimate_value(&mut self, s: &IppState, depth: usize, rng: &mut Xoshiro256PlusPlus) -> f64 {
-        random_rollout(self, s, depth, rng)
-    }
-
-    fn obs_equal(&self, a: &f32, b: &f32) -> bool {
-        self.inner.obs_equal(a, b)
-    }
-}
-
-/// The replica of a drone's planning state, rebuilt from its belief each step.
-struct Replica {
-    objective: Box<Objective>,
-    problem: Box<IppProblem>,
-    tree: Box<PlanTree>,
-}
-
-impl Replica {
-    fn new() -> Self {
-        Self {
-            objective: Box::new(<Objective>::EMPTY),
-            problem: Box::new(<IppProblem>::EMPTY),
-            tree: Box::new(<PlanTree>::new()),
+    fn exit(&mut self, phase: Phase) {
+        let k = phase.index();
+        if let Some(t) = self.open[k].take() {
+            self.wall[k] += t.elapsed().as_secs_f64();
+            self.calls[k] += 1;
         }
     }
 }
@@ -333,155 +284,18 @@ fn fail<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> CliError + '_ {
     move |e| CliError(format!("bench: {what}: {e:?}"))
 }
 
-/// CPU seconds a call of `f`, over `reps` calls.
-fn per_call(reps: usize, mut f: impl FnMut()) -> f64 {
-    let t = Stamp::now();
-    for _ in 0..reps {
-        f();
-    }
-    t.elapsed().cpu / reps.max(1) as f64
-}
-
-/// The footprint-mean feature vector of `cell` (data pixels only), its data-pixel count.
-fn footprint_features(
-    gp: &SparseGp,
-    ws: &Workspace,
-    mask: &Mask,
-    cell: Cell,
-) -> ([f64; MAX_FEATURES], usize) {
-    let mut a = [0.0; MAX_FEATURES];
-    let mut phi = [0.0; MAX_FEATURES];
-    let mut n = 0;
-    for (i, j) in ws.footprint(cell) {
-        if mask.is_no_data(ws.raster.index(i, j)) {
-            continue;
-        }
-        if gp
-            .feature_vector(ws.raster.x_m(i), ws.raster.y_m(j), &mut phi)
-            .is_ok()
-        {
-            a.iter_mut().zip(&phi).for_each(|(o, p)| *o += p);
-            n += 1;
-        }
-    }
-    a.iter_mut().for_each(|o| *o /= n.max(1) as f64);
-    (a, n)
-}
-
-/// Times the parts of a planning step on the drone's current state (see the module docs).
-#[allow(clippy::too_many_arguments)]
-fn measure_parts(
-    drone: &Drone,
-    settings: &DroneSettings,
-    ws: &Workspace,
-    mask: &Mask,
-    replica: &mut Replica,
-    reps: usize,
-    next_image: &[(f64, f64, f64)],
-    seed: u64,
-    sample: &mut StepSample,
-) -> CliResult {
-    let gp = drone.belief();
-    let r = replica;
-    r.objective
-        .reset(
-            &ws.raster,
-            mask,
-            settings.objective.stride,
-            gp,
-            &settings.quantiles,
-        )
-        .map_err(fail("objective"))?;
-    r.problem
-        .configure(
-            ws,
-            &CellSet::ALL,
-            settings.imagine,
-            settings.objective.variance_weight,
-            settings.discount,
-            gp,
-        )
-        .map_err(fail("problem"))?;
-    // The replica: set_base (as the drone's plan does after an image), then the search.
-    let t0 = Stamp::now();
-    r.objective.set_base(gp).map_err(fail("set_base"))?;
-    r.problem
-        .prepare(drone.cell(), settings.planner.max_depth)
-        .map_err(fail("prepare"))?;
-    let root = r
-        .problem
-        .root_state(drone.cell(), drone.budget_left(), &r.objective);
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let mut view = TimedView {
-        inner: IppView {
-            problem: &mut r.problem,
-            gp,
-            mask,
-            objective: &mut r.objective,
-        },
-        in_step: Duration::ZERO,
-    };
-    let mut planner = Pomcpow::new(settings.planner, &mut r.tree).map_err(fail("planner"))?;
-    planner
-        .plan(&mut view, &[root], &mut rng)
-        .map_err(fail("replica plan"))?;
-    sample.replica = t0.elapsed();
-    sample.generative_wall = view.in_step.as_secs_f64();
-    sample.steps = r.problem.steps;
-    sample.cells = r.problem.misses;
-
-    // The components alone, on the same belief, at the neighbour with the most data.
-    let cell = Move::ALL
-        .iter()
-        .filter_map(|&m| ws.step(drone.cell(), m))
-        .max_by_key(|&c| footprint_features(gp, ws, mask, c).1)
-        .unwrap_or(drone.cell());
-    let (a, n) = footprint_features(gp, ws, mask, cell);
-    let d = gp.features();
-    sample.solve = per_call(reps, || {
-        let mut g = black_box(a);
-        gp.solve(&mut g);
-        black_box(g[0]);
-    });
-    // The weight change of an imagined image one predictive sd above its prediction at
-    // depth 0, as `IppProblem` forms it: sqrt(s2) g / sqrt(a^T g + sigma^2 / n).
-    let mut g = a;
-    gp.solve(&mut g);
-    let var_mean: f64 = g[..d].iter().zip(&a[..d]).map(|(x, y)| x * y).sum();
-    let noise = gp.settings().noise_sd;
-    let s_pred = var_mean.max(0.0) + noise * noise / n.max(1) as f64;
-    let scale = gp.settings().signal_var.sqrt() / s_pred.sqrt();
-    let delta: Vec<f64> = g[..d].iter().map(|x| x * scale).collect();
-    let q = settings.quantiles.len();
-    let mut se = [0.0; qipp_core::config::MAX_QUANTILES];
-    let objective = &mut r.objective;
-    let mut err = None;
-    sample.se = per_call(reps, || {
-        if let Err(e) = objective.se_with_delta(gp, black_box(&delta), &mut se[..q]) {
-            err = Some(e);
-        }
-        black_box(se[0]);
-    });
-    sample.set_base = per_call(reps.div_ceil(4), || {
-        if let Err(e) = objective.set_base(gp) {
-            err = Some(e);
-        }
-    });
-    if let Some(e) = err {
-        return Err(fail("objective")(e));
-    }
+/// CPU seconds to absorb `image` into a copy of `gp`, a call, over `reps` calls.
+fn absorb_time(gp: &SparseGp, image: &[(f64, f64, f64)], reps: usize) -> CliResult<f64> {
     let mut copy = Box::new(gp.clone());
-    let absorb_reps = reps.div_ceil(4);
     let mut total = 0.0;
-    for _ in 0..absorb_reps {
+    for _ in 0..reps {
         copy.as_mut().clone_from(gp);
         let t = Stamp::now();
-        copy.absorb_points(black_box(next_image))
+        copy.absorb_points(black_box(image))
             .map_err(fail("absorb"))?;
         total += t.elapsed().cpu;
     }
-    sample.absorb = total / absorb_reps as f64;
-    Ok(())
+    Ok(total / reps.max(1) as f64)
 }
 
 /// numpy's median (`stats::median`), NaN when there is none.
@@ -549,25 +363,24 @@ pub fn run(a: &BenchArgs) -> CliResult<Summary> {
     }
     let started = Instant::now();
     let mut samples: Vec<StepSample> = Vec::new();
+    // The timed drone and its twin: the same settings, images and moves, so the same
+    // state each step; only the twin plans with the phase clock.
     let mut drone = Box::new(<Drone>::EMPTY);
-    let mut replica = Replica::new();
+    let mut twin = Box::new(<Drone>::EMPTY);
     for seed in a.seed..a.seed.saturating_add(a.seeds) {
         let mut rng = stream(seed, 1);
         let start = lake[(rng.next_u64() % lake.len() as u64) as usize];
-        drone
-            .reset(
-                &settings,
-                &ws,
-                &mask,
-                &CellSet::ALL,
-                start,
-                stream(seed, 100).next_u64(),
-            )
-            .map_err(fail("drone reset"))?;
+        let planner_seed = stream(seed, 100).next_u64();
+        for d in [&mut drone, &mut twin] {
+            d.reset(&settings, &ws, &mask, &CellSet::ALL, start, planner_seed)
+                .map_err(fail("drone reset"))?;
+        }
         let mut step: u16 = 0;
-        let image = |drone: &mut Drone, step: &mut u16| -> CliResult {
-            let pixels = camera_image(&field, &ws, drone.cell(), noise, seed, 0, *step);
-            drone.observe(&pixels).map_err(fail("observe"))?;
+        let image = |drones: [&mut Drone; 2], step: &mut u16| -> CliResult {
+            let pixels = camera_image(&field, &ws, drones[0].cell(), noise, seed, 0, *step);
+            for d in drones {
+                d.observe(&pixels).map_err(fail("observe"))?;
+            }
             *step += 1;
             Ok(())
         };
@@ -578,42 +391,47 @@ pub fn run(a: &BenchArgs) -> CliResult<Summary> {
                     .filter_map(|&m| ws.step(drone.cell(), m))
                     .collect();
                 let next = options[(rng.next_u64() % options.len() as u64) as usize];
-                drone.move_to(next).map_err(fail("move"))?;
+                for d in [&mut drone, &mut twin] {
+                    d.move_to(next).map_err(fail("move"))?;
+                }
             }
-            image(&mut drone, &mut step)?;
+            image([&mut drone, &mut twin], &mut step)?;
         }
-        // Step 0 warms the tree's memory and is not counted.
+        // Step 0 warms the trees' memory and is not counted.
         for k in 0..=a.steps {
             let t = Stamp::now();
             let out = drone.plan().map_err(fail("plan"))?;
             let plan = t.elapsed();
+            let mut clock = PhaseClock::default();
+            let t = Stamp::now();
+            let twin_out = twin.plan_with(&mut clock).map_err(fail("plan"))?;
+            let probed = t.elapsed();
+            if (twin_out.next, twin_out.q.to_bits()) != (out.next, out.q.to_bits()) {
+                return Err(CliError(format!(
+                    "bench: the probed twin planned otherwise at seed {seed} step {k}: {:?} vs {:?}",
+                    twin_out.next, out.next
+                )));
+            }
             if k > 0 {
-                let mut s = StepSample {
+                let next_pixels = camera_image(&field, &ws, out.next, noise, seed, 0, step);
+                let next_image: Vec<_> = ws
+                    .image_points(out.next, next_pixels.iter().copied())
+                    .collect();
+                samples.push(StepSample {
                     plan,
+                    probed,
+                    phase_wall: clock.wall,
+                    phase_calls: clock.calls,
                     drone_steps: out.steps,
                     drone_cells: out.cells,
                     tree_full: out.tree_full,
-                    ..StepSample::default()
-                };
-                let next_pixels = camera_image(&field, &ws, out.next, noise, seed, 0, step);
-                let next_image = ws
-                    .image_points(out.next, next_pixels.iter().copied())
-                    .collect::<Vec<_>>();
-                measure_parts(
-                    &drone,
-                    &settings,
-                    &ws,
-                    &mask,
-                    &mut replica,
-                    a.reps,
-                    &next_image,
-                    stream(seed, 200 + k as u64).next_u64(),
-                    &mut s,
-                )?;
-                samples.push(s);
+                    absorb: absorb_time(drone.belief(), &next_image, a.reps)?,
+                });
             }
-            drone.move_to(out.next).map_err(fail("move"))?;
-            image(&mut drone, &mut step)?;
+            for d in [&mut drone, &mut twin] {
+                d.move_to(out.next).map_err(fail("move"))?;
+            }
+            image([&mut drone, &mut twin], &mut step)?;
         }
     }
     let wall = started.elapsed().as_secs_f64();
@@ -629,7 +447,7 @@ pub struct Part {
     pub name: &'static str,
     /// Median CPU milliseconds a planning step.
     pub median_ms: f64,
-    /// Share of the replica search's CPU time, over all steps.
+    /// Share of the probed planning step's CPU time, over all steps.
     pub share: f64,
 }
 
@@ -673,8 +491,8 @@ pub struct Summary {
     pub plan_wall_ms_median: f64,
     /// See `plan_wall_ms_median`.
     pub plan_wall_ms_max: f64,
-    /// The replica search, CPU ms, median.
-    pub replica_cpu_ms_median: f64,
+    /// The probed twin's planning step, CPU ms, median (the phase clock's cost in).
+    pub probed_cpu_ms_median: f64,
     /// Generative steps (imagined images) a planning step, median.
     pub generative_steps_median: f64,
     /// Cells cached a planning step, median.
@@ -701,7 +519,7 @@ impl Summary {
         samples: &[StepSample],
         wall: f64,
     ) -> Self {
-        let total: f64 = samples.iter().map(|s| s.replica.cpu).sum();
+        let total: f64 = samples.iter().map(|s| s.probed.cpu).sum();
         let share = |f: fn(&StepSample) -> f64| {
             samples.iter().map(f).sum::<f64>() / total.max(f64::MIN_POSITIVE)
         };
@@ -730,7 +548,7 @@ impl Summary {
             plan_cpu_ms_max: max(samples, |s| s.plan.cpu) * 1e3,
             plan_wall_ms_median: med(samples, |s| s.plan.wall) * 1e3,
             plan_wall_ms_max: max(samples, |s| s.plan.wall) * 1e3,
-            replica_cpu_ms_median: med(samples, |s| s.replica.cpu) * 1e3,
+            probed_cpu_ms_median: med(samples, |s| s.probed.cpu) * 1e3,
             generative_steps_median: med(samples, |s| s.drone_steps as f64),
             cells_cached_median: med(samples, |s| s.drone_cells as f64),
             tree_full_steps: samples.iter().filter(|s| s.tree_full).count(),
@@ -754,19 +572,19 @@ impl Summary {
                 ),
             ],
             components: vec![
-                component("cell_solve", "cell-cache solve g = A^-1 a", |s| s.solve),
+                component("cell_solve", "cell-cache fill g = A^-1 a (mean)", |s| {
+                    s.per_call(Phase::CellSolve)
+                }),
                 component(
                     "se_with_delta",
-                    "objective of one imagined image (se_with_delta)",
-                    |s| s.se,
+                    "objective of one imagined image (mean)",
+                    |s| s.per_call(Phase::Objective),
                 ),
-                component(
-                    "generative_step",
-                    "generative step, mean over a search",
-                    |s| s.generative() / s.steps.max(1) as f64,
-                ),
+                component("generative_step", "generative step (mean)", |s| {
+                    s.per_call(Phase::Imagine)
+                }),
                 component("set_base", "set_base (once a planning step)", |s| {
-                    s.set_base
+                    s.per_call(Phase::SetBase)
                 }),
                 component(
                     "absorb_image",
@@ -817,7 +635,7 @@ impl Summary {
         let _ = writeln!(
             t,
             "{:<42} {:>14} {:>7}",
-            "part (replica on the same state)",
+            "part (the probed twin, same state)",
             format!("{clock} ms/step"),
             "share"
         );
@@ -833,13 +651,13 @@ impl Summary {
         let _ = writeln!(
             t,
             "{:<42} {:>14.3} {:>6.1}%",
-            "replica search in all", self.replica_cpu_ms_median, 100.0
+            "probed planning step in all", self.probed_cpu_ms_median, 100.0
         );
         let _ = writeln!(t);
         let _ = writeln!(
             t,
             "{:<50} {:>14}",
-            "component, alone (median)",
+            "component, a call (median over steps)",
             format!("{clock} us/call")
         );
         for c in &self.components {
@@ -882,7 +700,7 @@ mod tests {
         assert_eq!(s.drone_bytes, core::mem::size_of::<Drone>());
         let keys: Vec<_> = s.parts.iter().map(|p| p.key).collect();
         assert_eq!(keys, ["gp", "objective", "tree", "conditioning", "search"]);
-        // GP, objective and tree split the replica's time (by construction).
+        // GP, objective and tree split the probed step's time (by construction).
         let split: f64 = s.parts[..3].iter().map(|p| p.share).sum();
         assert!((split - 1.0).abs() < 1e-9, "{split}");
         assert!(s
