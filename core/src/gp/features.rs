@@ -2,6 +2,10 @@
 //! factor of their 1-D kernel matrix.
 
 use super::GpError;
+use nalgebra::{ArrayStorage, DVectorViewMut, SMatrix};
+
+/// A `MAX_AXIS x MAX_AXIS` matrix (column-major, nalgebra's fixed-size storage).
+type AxisMatrix = SMatrix<f64, MAX_AXIS, MAX_AXIS>;
 
 /// Most inducing coordinates on either axis, in every profile: 14, the paper's x axis
 /// (80 m at about l / 2). It sizes the axis factors and the rows of the axis tables.
@@ -10,12 +14,15 @@ pub const MAX_AXIS: usize = 14;
 /// Inducing coordinates `u_0..u_{d-1}` evenly over `[0, extent]` and the lower Cholesky
 /// factor `L` of `K_ab = exp(-(u_a - u_b)^2 / (2 l^2)) + jitter`. The axis feature of a
 /// coordinate `t` is `L^-1 k(u, t)`; 2-D features are outer products of two axes.
+///
+/// `L` is the leading `d x d` block of a fixed `MAX_AXIS x MAX_AXIS` nalgebra matrix
+/// (zero elsewhere).
 #[derive(Debug, Clone, PartialEq)]
 pub struct AxisFactor {
     d: usize,
     inv_two_l2: f64,
     u: [f64; MAX_AXIS],
-    l: [[f64; MAX_AXIS]; MAX_AXIS],
+    l: AxisMatrix,
 }
 
 impl AxisFactor {
@@ -24,7 +31,7 @@ impl AxisFactor {
         d: 0,
         inv_two_l2: 0.0,
         u: [0.0; MAX_AXIS],
-        l: [[0.0; MAX_AXIS]; MAX_AXIS],
+        l: AxisMatrix::from_array_storage(ArrayStorage([[0.0; MAX_AXIS]; MAX_AXIS])),
     };
 
     /// Checks the arguments of [`AxisFactor::set`] without touching any factor.
@@ -54,7 +61,6 @@ impl AxisFactor {
         for (a, u) in self.u.iter_mut().enumerate() {
             *u = if a < d { a as f64 * spacing } else { 0.0 };
         }
-        self.l.iter_mut().for_each(|row| row.fill(0.0));
         let mut jitter = 1e-10;
         while jitter <= 1e-4 {
             if self.factor(jitter) {
@@ -71,25 +77,35 @@ impl AxisFactor {
         self.d = 0;
     }
 
+    /// Factors `K + jitter I` into the leading `d x d` block of `self.l`, in place
+    /// (nalgebra's left-looking column Cholesky on views of the fixed matrix: no copy of
+    /// the 1.5 KiB matrix on a drone's stack); false if a pivot is not positive.
     fn factor(&mut self, jitter: f64) -> bool {
-        let d = self.d;
-        for i in 0..d {
-            for j in 0..=i {
-                let du = self.u[i] - self.u[j];
-                let mut s =
-                    libm::exp(-du * du * self.inv_two_l2) + if i == j { jitter } else { 0.0 };
-                for k in 0..j {
-                    s -= self.l[i][k] * self.l[j][k];
-                }
-                if i == j {
-                    if s.is_nan() || s <= 0.0 {
-                        return false;
-                    }
-                    self.l[i][i] = libm::sqrt(s);
-                } else {
-                    self.l[i][j] = s / self.l[j][j];
-                }
+        let (d, u, inv) = (self.d, self.u, self.inv_two_l2);
+        let l = &mut self.l;
+        l.fill(0.0);
+        for j in 0..d {
+            for i in j..d {
+                let du = u[i] - u[j];
+                l[(i, j)] = libm::exp(-du * du * inv) + if i == j { jitter } else { 0.0 };
             }
+        }
+        for j in 0..d {
+            for k in 0..j {
+                let f = -l[(j, k)];
+                let (mut col_j, col_k) = l.columns_range_pair_mut(j, k);
+                col_j
+                    .rows_range_mut(j..d)
+                    .axpy(f, &col_k.rows_range(j..d), 1.0);
+            }
+            let pivot = l[(j, j)];
+            if pivot.is_nan() || pivot <= 0.0 {
+                return false;
+            }
+            let denom = libm::sqrt(pivot);
+            l[(j, j)] = denom;
+            let mut below = l.view_range_mut(j + 1..d, j);
+            below /= denom;
         }
         true
     }
@@ -112,17 +128,18 @@ impl AxisFactor {
     /// Writes the axis feature `L^-1 k(u, t)` of coordinate `t` (metres) into `out[..d]`.
     pub fn eval(&self, t: f64, out: &mut [f64]) {
         let d = self.d;
-        let out = match out.get_mut(..d) {
-            Some(o) => o,
-            None => return,
+        let Some(out) = out.get_mut(..d) else {
+            return;
         };
-        for a in 0..d {
-            let du = t - self.u[a];
-            let mut s = libm::exp(-du * du * self.inv_two_l2);
-            for (k, ok) in out.iter().enumerate().take(a) {
-                s -= self.l[a][k] * ok;
-            }
-            out[a] = s / self.l[a][a];
+        for (o, u) in out.iter_mut().zip(&self.u) {
+            let du = t - u;
+            *o = libm::exp(-du * du * self.inv_two_l2);
         }
+        let mut v = DVectorViewMut::from_slice(out, d);
+        // Every pivot is positive (checked when factored), so the solve succeeds.
+        let _ = self
+            .l
+            .view((0, 0), (d, d))
+            .solve_lower_triangular_mut(&mut v);
     }
 }
