@@ -5,7 +5,7 @@
 use crate::cli::{CliError, CliResult, PlannerArgs};
 use crate::dataset::Field;
 use crate::figures::{box_plot, path_plot, BoxPlotSpec, PathPlotSpec, RegionGrid};
-use crate::stats::{box_stats, lower_error_test, median, stars, BoxStats};
+use crate::stats::{box_stats, lower_error_test, stars, BoxStats};
 use crate::study::{mission_config, Key, Row};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -456,8 +456,38 @@ fn sig(c: Option<&Comparison>) -> bool {
     c.is_some_and(|c| c.p_value <= 0.05)
 }
 
-/// report.md text.
+/// report.md text: the settings, the paper's findings one by one, the figures and the
+/// medians by setting.
 pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &PlannerArgs) -> String {
+    let mut s = settings_section(rows, planner);
+    let _ = writeln!(s, "## Findings of the paper, one by one\n");
+    let _ = writeln!(
+        s,
+        "| # | paper's finding | our statistics | reproduced? |\n| --- | --- | --- | --- |"
+    );
+    for row in [
+        finding_1(rows, cs),
+        finding_2(rows),
+        finding_3(rows, cs),
+        finding_4(rows, cs),
+        finding_5(rows, cs),
+    ] {
+        s.push_str(&row);
+    }
+    let _ = writeln!(s, "\n'yes' = every part of the finding holds here, 'partly' = some, 'no' = none. Stars: *** p <= 1e-3, ** p <= 1e-2, * p <= 5e-2, ns otherwise.\n");
+    let _ = writeln!(s, "## Figures\n");
+    for (stem, caption) in figs {
+        let _ = writeln!(
+            s,
+            "### {caption}\n\n![{caption}]({stem}.png)\n\n([SVG]({stem}.svg))\n"
+        );
+    }
+    s.push_str(&medians_section(rows));
+    s
+}
+
+/// The settings table (and the report's title).
+fn settings_section(rows: &[Row], planner: &PlannerArgs) -> String {
     let mut s = String::new();
     let datasets: Vec<String> = rows
         .iter()
@@ -496,24 +526,33 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
     let _ = writeln!(s, "| sensor noise | {} |", planner.sensor_noise);
     let _ = writeln!(s, "| tests | one-sided Wilcoxon signed-rank, H1: error under b < error under a, pairs share every other column |\n");
 
-    let _ = writeln!(s, "## Findings of the paper, one by one\n");
-    let _ = writeln!(
-        s,
-        "| # | paper's finding | our statistics | reproduced? |\n| --- | --- | --- | --- |"
-    );
-    // F1
-    let med = |exp: &str, comm: &str, spread: &str, n: Option<usize>| {
-        stat_of(rows, |r| {
-            r.experiment == exp
-                && r.key.comm == comm
-                && r.key.spread == spread
-                && n.is_none_or(|n| r.key.robots == n)
-        })
-        .map(|b| b.median)
-    };
+    s
+}
+
+/// Median RMSE of the `exp` rows with communication `comm`, spread `spread` and (if
+/// given) `n` robots.
+fn spread_median(
+    rows: &[Row],
+    exp: &str,
+    comm: &str,
+    spread: &str,
+    n: Option<usize>,
+) -> Option<f64> {
+    stat_of(rows, |r| {
+        r.experiment == exp
+            && r.key.comm == comm
+            && r.key.spread == spread
+            && n.is_none_or(|n| r.key.robots == n)
+    })
+    .map(|b| b.median)
+}
+
+/// Finding 1: error falls as alpha grows, with diminishing returns.
+fn finding_1(rows: &[Row], cs: &[Comparison]) -> String {
+    let mut s = String::new();
     let meds: Vec<Option<f64>> = ["0", "0.33", "0.66", "1"]
         .iter()
-        .map(|a| med("spread", "none", a, None))
+        .map(|a| spread_median(rows, "spread", "none", a, None))
         .collect();
     let f1_all = find(cs, "spread/none", "all", "0.33", "0.66");
     let f1_2 = find(cs, "spread/none", "2", "0.33", "0.66");
@@ -538,10 +577,20 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
         fmt_p(f1_4),
         verdict(hits, 5)
     );
-    // F2
+    s
+}
+
+/// Finding 2: the larger the team, the more alpha matters without communication.
+fn finding_2(rows: &[Row]) -> String {
+    let mut s = String::new();
     let effect: Vec<Option<f64>> = [2usize, 4, 8]
         .iter()
-        .map(|&n| Some(med("spread", "none", "0", Some(n))? - med("spread", "none", "1", Some(n))?))
+        .map(|&n| {
+            Some(
+                spread_median(rows, "spread", "none", "0", Some(n))?
+                    - spread_median(rows, "spread", "none", "1", Some(n))?,
+            )
+        })
         .collect();
     let growing = effect
         .windows(2)
@@ -552,7 +601,12 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
         fmt_meds(&effect),
         if growing { "yes" } else if effect.last().copied().flatten() > effect.first().copied().flatten() { "partly (N = 8 > N = 2)" } else { "no" }
     );
-    // F3
+    s
+}
+
+/// Finding 3: more robots lower error; a larger budget mostly lowers the maximum.
+fn finding_3(rows: &[Row], cs: &[Comparison]) -> String {
+    let mut s = String::new();
     let bmed = |n: usize, b: u16| {
         stat_of(rows, |r| {
             r.experiment == "budget" && r.key.robots == n && r.key.budget == b
@@ -583,7 +637,12 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
         fmt_p(find(cs, "budget", "all", "10", "30")),
         verdict(f3_hits, 3)
     );
-    // F4
+    s
+}
+
+/// Finding 4: shared and complete budgets give similar medians.
+fn finding_4(rows: &[Row], cs: &[Comparison]) -> String {
+    let mut s = String::new();
     let f4 = find(cs, "budget-type", "all", "shared", "complete");
     let similar = f4.is_some_and(|c| match (&c.box_a, &c.box_b) {
         (Some(a), Some(b)) => (a.median - b.median).abs() <= 0.25 * b.median.max(1e-12),
@@ -604,7 +663,12 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
         single.as_ref().map_or("-".into(), |b| format!("{:.4}", b.max)),
         verdict(usize::from(similar) + usize::from(max_lower), 2)
     );
-    // F5
+    s
+}
+
+/// Finding 5: communication lowers the upper quartile and maximum error.
+fn finding_5(rows: &[Row], cs: &[Comparison]) -> String {
+    let mut s = String::new();
     let cq = |comm: &str, n: usize| {
         stat_of(rows, |r| {
             r.experiment == "comm" && r.key.comm == comm && r.key.robots == n
@@ -641,14 +705,12 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
         fmt_p(find(cs, "comm", "all", "partitioned", "full")),
         verdict(usize::from(lower_q3 == gaps.len() && !gaps.is_empty()) + usize::from(most_for_8) + usize::from(part_ok), 3)
     );
-    let _ = writeln!(s, "\n'yes' = every part of the finding holds here, 'partly' = some, 'no' = none. Stars: *** p <= 1e-3, ** p <= 1e-2, * p <= 5e-2, ns otherwise.\n");
-    let _ = writeln!(s, "## Figures\n");
-    for (stem, caption) in figs {
-        let _ = writeln!(
-            s,
-            "### {caption}\n\n![{caption}]({stem}.png)\n\n([SVG]({stem}.svg))\n"
-        );
-    }
+    s
+}
+
+/// The median, Q3 and max RMSE by experiment, setting and team size.
+fn medians_section(rows: &[Row]) -> String {
+    let mut s = String::new();
     let _ = writeln!(s, "## Median RMSE by setting\n");
     let _ = writeln!(s, "| experiment | setting | N | runs | median | Q3 | max |\n| --- | --- | --- | --- | --- | --- | --- |");
     let mut table: BTreeMap<(String, String, usize), Vec<f64>> = BTreeMap::new();
@@ -677,7 +739,6 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
         s,
         "\nAll comparisons are in `stats.csv`; every run is in `runs.csv`."
     );
-    let _ = median(&[]);
     s
 }
 
