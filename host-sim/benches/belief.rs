@@ -39,7 +39,7 @@
 //!   images (default 100: the unblocked factorisation takes minutes at 400).
 //!
 //! Times are on-CPU time of the process by default (wall time less the waits for a core,
-//! see `qipp_sim::bench::CpuStamp`), so that other jobs on a shared machine do not
+//! see `qipp_sim::cpu_clock::CpuStamp`), so that other jobs on a shared machine do not
 //! inflate them; the exact GP's `predict_many` uses all cores, and its figure is the work
 //! summed over them. `QIPP_BENCH_CLOCK=wall` measures wall time instead.
 //!
@@ -63,7 +63,7 @@ use qipp_core::pomcpow::Problem;
 use qipp_core::probe::NoProbe;
 use qipp_core::quantile::{mj_se_sorted, QuantileSet};
 use qipp_core::rng::standard_normal;
-use qipp_sim::bench::CpuStamp;
+use qipp_sim::cpu_clock::CpuStamp;
 use qipp_sim::dataset::{load, Field, LoadOptions};
 use qipp_sim::mission::{camera_image, stream};
 use qipp_sim::reference::exact_gp::{ExactGp, ExactGpSettings};

@@ -7,6 +7,7 @@
 pub mod analysis;
 pub mod bench;
 pub mod cli;
+pub mod cpu_clock;
 pub mod dataset;
 pub mod figures;
 pub mod fixture;

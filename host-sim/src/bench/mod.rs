@@ -1,0 +1,346 @@
+//! `qipp bench`: the time of one planning step of a drone and where it goes.
+//!
+//! For each seed a drone is set up on the field at a random lake cell and takes
+//! `--images` real images along a random walk (the mission state), then `--steps`
+//! planning steps are timed, each [`Drone::plan`] followed by the planned move and its
+//! image (not timed). One extra step per seed is planned first and not counted (first
+//! touch of the tree's memory).
+//!
+//! The split of a step into parts is measured on the real [`Drone::plan`], side by side:
+//! a twin drone, given the same settings, images and moves (so the same state, checked
+//! by its plan being the same bit for bit), plans each step with
+//! [`Drone::plan_with`] and a [`PhaseClock`], the core's [`Probe`] hook, which sums the
+//! wall time of each [`Phase`]:
+//! * GP: the cell-cache fills (`A^-1 a` and its covariances, [`Phase::CellSolve`]);
+//! * objective: the objective of each imagined image ([`Phase::Objective`]) and the
+//!   step's one `set_base`;
+//! * tree, the rest: the imagined-step path conditioning (the generative steps less the
+//!   two parts above) and the search itself (UCB, widening, arena: the search less its
+//!   generative steps), and frames absorbed before the search.
+//!
+//! The parts are CPU times ([`CpuStamp`]: wall time less the waits for a core), so that
+//! other jobs on a shared machine do not inflate them: each phase's share of the twin's
+//! wall time applied to the twin's CPU time. The headline planning step is the timed
+//! drone's, without the probe, in both CPU and wall time. Still noisy: compare medians,
+//! and ratios taken in one run.
+
+use crate::cli::{parse_quantiles, CliError, CliResult, DatasetArgs, PlannerArgs};
+use crate::dataset;
+use crate::mission::{camera_image, stream};
+use qipp_core::drone::Drone;
+use qipp_core::geometry::{Cell, Move, Workspace};
+use qipp_core::gp::SparseGp;
+use qipp_core::ipp::CellSet;
+use qipp_core::probe::{Phase, Probe};
+use rand_core::RngCore;
+use std::hint::black_box;
+use std::time::Instant;
+
+mod summary;
+pub use crate::cpu_clock::CpuStamp;
+use crate::cpu_clock::{Span, Stamp};
+pub use summary::{Component, Part, Summary};
+
+/// `qipp bench` flags.
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// Planning steps timed per seed.
+    #[arg(long, default_value_t = 30)]
+    pub steps: usize,
+    /// First mission seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Missions (seeds seed, seed+1, ...).
+    #[arg(long, default_value_t = 3)]
+    pub seeds: u64,
+    /// Built-in dataset name (see `qipp datasets`) or a .npy/.tif/.png file.
+    #[arg(long, default_value = "st-clair")]
+    pub dataset: String,
+    #[command(flatten)]
+    pub data: DatasetArgs,
+    /// Real images the drone takes (random walk) before the first timed step.
+    #[arg(long, default_value_t = 20)]
+    pub images: usize,
+    /// Image absorptions timed per step (on a copy of the belief).
+    #[arg(long, default_value_t = 50)]
+    pub reps: usize,
+    /// quartiles | extrema | comma-separated probabilities.
+    #[arg(long, default_value = "quartiles")]
+    pub quantiles: String,
+    #[command(flatten)]
+    pub planner: PlannerArgs,
+    /// Print JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Timings of one planning step. Seconds of CPU time unless said otherwise.
+#[derive(Debug, Clone, Copy, Default)]
+struct StepSample {
+    /// `Drone::plan` of the timed drone.
+    plan: Span,
+    /// `Drone::plan_with` of its twin, with the phase clock.
+    probed: Span,
+    /// Wall seconds and calls per [`Phase`] in the twin's step.
+    phase_wall: [f64; PHASES],
+    phase_calls: [u32; PHASES],
+    /// The drone's own counts.
+    drone_steps: u32,
+    drone_cells: u32,
+    tree_full: bool,
+    /// CPU seconds to absorb one real image (between steps).
+    absorb: f64,
+}
+
+impl StepSample {
+    /// CPU seconds in `phase`: its share of the twin's wall time applied to its CPU time.
+    fn cpu(&self, phase: Phase) -> f64 {
+        if self.probed.wall > 0.0 {
+            self.phase_wall[phase.index()] / self.probed.wall * self.probed.cpu
+        } else {
+            0.0
+        }
+    }
+    /// CPU seconds a call of `phase`.
+    fn per_call(&self, phase: Phase) -> f64 {
+        self.cpu(phase) / self.phase_calls[phase.index()].max(1) as f64
+    }
+    fn gp(&self) -> f64 {
+        self.cpu(Phase::CellSolve)
+    }
+    fn objective(&self) -> f64 {
+        self.cpu(Phase::Objective) + self.cpu(Phase::SetBase)
+    }
+    fn conditioning(&self) -> f64 {
+        (self.cpu(Phase::Imagine) - self.cpu(Phase::CellSolve) - self.cpu(Phase::Objective))
+            .max(0.0)
+    }
+    fn search(&self) -> f64 {
+        (self.cpu(Phase::Search) - self.cpu(Phase::Imagine)).max(0.0)
+    }
+    /// The rest: the twin's step less GP and objective.
+    fn tree(&self) -> f64 {
+        self.probed.cpu - self.gp() - self.objective()
+    }
+}
+
+/// Phases of a planning step.
+const PHASES: usize = Phase::ALL.len();
+
+/// A [`Probe`] that sums the wall time of each phase (`Instant`, cheap enough to read
+/// some thousand times a step: about 2 % of it).
+#[derive(Debug, Default)]
+struct PhaseClock {
+    open: [Option<Instant>; PHASES],
+    wall: [f64; PHASES],
+    calls: [u32; PHASES],
+}
+
+impl Probe for PhaseClock {
+    fn enter(&mut self, phase: Phase) {
+        self.open[phase.index()] = Some(Instant::now());
+    }
+    fn exit(&mut self, phase: Phase) {
+        let k = phase.index();
+        if let Some(t) = self.open[k].take() {
+            self.wall[k] += t.elapsed().as_secs_f64();
+            self.calls[k] += 1;
+        }
+    }
+}
+
+/// `map_err` for the core's errors.
+fn fail<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> CliError + '_ {
+    move |e| CliError(format!("bench: {what}: {e:?}"))
+}
+
+/// CPU seconds to absorb `image` into a copy of `gp`, a call, over `reps` calls.
+fn absorb_time(gp: &SparseGp, image: &[(f64, f64, f64)], reps: usize) -> CliResult<f64> {
+    let mut copy = Box::new(gp.clone());
+    let mut total = 0.0;
+    for _ in 0..reps {
+        copy.as_mut().clone_from(gp);
+        let t = Stamp::now();
+        copy.absorb_points(black_box(image))
+            .map_err(fail("absorb"))?;
+        total += t.elapsed().cpu;
+    }
+    Ok(total / reps.max(1) as f64)
+}
+
+/// Runs the bench and prints its table (or JSON).
+pub fn bench_cmd(a: &BenchArgs) -> CliResult {
+    use std::io::Write;
+    let summary = run(a)?;
+    let text = if a.json {
+        let mut t = serde_json::to_string_pretty(&summary).map_err(|e| CliError(e.to_string()))?;
+        t.push('\n');
+        t
+    } else {
+        summary.table()
+    };
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        // A closed pipe (`qipp bench | head`) is not an error of the bench.
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(CliError(format!("bench: stdout: {e}")))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Runs the bench.
+pub fn run(a: &BenchArgs) -> CliResult<Summary> {
+    if a.steps == 0 || a.seeds == 0 || a.reps == 0 {
+        return Err(CliError(
+            "bench: --steps, --seeds and --reps must be >= 1".into(),
+        ));
+    }
+    let ws = Workspace::paper();
+    let field = dataset::load(&a.dataset, &a.data.options()?, ws.raster.nx, ws.raster.ny)
+        .map_err(|e| CliError(e.to_string()))?;
+    let mask = field.mask();
+    let mut settings = a.planner.drone(parse_quantiles(&a.quantiles)?)?;
+    // Enough budget that every timed step plans to the full depth.
+    let budget = a.images + a.steps + settings.planner.max_depth + 1;
+    settings.budget = u16::try_from(budget)
+        .map_err(|_| CliError("bench: --images + --steps too large".into()))?;
+    let noise = a.planner.sensor_noise;
+    let lake: Vec<Cell> = (0..ws.cells())
+        .filter_map(|k| ws.cell_of_index(k))
+        .filter(|&c| {
+            ws.footprint(c)
+                .all(|(i, j)| !mask.is_no_data(ws.raster.index(i, j)))
+        })
+        .collect();
+    if lake.is_empty() {
+        return Err(CliError(format!(
+            "bench: {} has no cell without no-data",
+            field.name
+        )));
+    }
+    let started = Instant::now();
+    let mut samples: Vec<StepSample> = Vec::new();
+    // The timed drone and its twin: the same settings, images and moves, so the same
+    // state each step; only the twin plans with the phase clock.
+    let mut drone = Box::new(<Drone>::EMPTY);
+    let mut twin = Box::new(<Drone>::EMPTY);
+    for seed in a.seed..a.seed.saturating_add(a.seeds) {
+        let mut rng = stream(seed, 1);
+        let start = lake[(rng.next_u64() % lake.len() as u64) as usize];
+        let planner_seed = stream(seed, 100).next_u64();
+        for d in [&mut drone, &mut twin] {
+            d.reset(&settings, &ws, &mask, &CellSet::ALL, start, planner_seed)
+                .map_err(fail("drone reset"))?;
+        }
+        let mut step: u16 = 0;
+        let image = |drones: [&mut Drone; 2], step: &mut u16| -> CliResult {
+            let pixels = camera_image(&field, &ws, drones[0].cell(), noise, seed, 0, *step);
+            for d in drones {
+                d.observe(&pixels).map_err(fail("observe"))?;
+            }
+            *step += 1;
+            Ok(())
+        };
+        for k in 0..a.images {
+            if k > 0 {
+                let options: Vec<Cell> = Move::ALL
+                    .iter()
+                    .filter_map(|&m| ws.step(drone.cell(), m))
+                    .collect();
+                let next = options[(rng.next_u64() % options.len() as u64) as usize];
+                for d in [&mut drone, &mut twin] {
+                    d.move_to(next).map_err(fail("move"))?;
+                }
+            }
+            image([&mut drone, &mut twin], &mut step)?;
+        }
+        // Step 0 warms the trees' memory and is not counted.
+        for k in 0..=a.steps {
+            let t = Stamp::now();
+            let out = drone.plan().map_err(fail("plan"))?;
+            let plan = t.elapsed();
+            let mut clock = PhaseClock::default();
+            let t = Stamp::now();
+            let twin_out = twin.plan_with(&mut clock).map_err(fail("plan"))?;
+            let probed = t.elapsed();
+            if (twin_out.next, twin_out.q.to_bits()) != (out.next, out.q.to_bits()) {
+                return Err(CliError(format!(
+                    "bench: the probed twin planned otherwise at seed {seed} step {k}: {:?} vs {:?}",
+                    twin_out.next, out.next
+                )));
+            }
+            if k > 0 {
+                let next_pixels = camera_image(&field, &ws, out.next, noise, seed, 0, step);
+                let next_image: Vec<_> = ws
+                    .image_points(out.next, next_pixels.iter().copied())
+                    .collect();
+                samples.push(StepSample {
+                    plan,
+                    probed,
+                    phase_wall: clock.wall,
+                    phase_calls: clock.calls,
+                    drone_steps: out.steps,
+                    drone_cells: out.cells,
+                    tree_full: out.tree_full,
+                    absorb: absorb_time(drone.belief(), &next_image, a.reps)?,
+                });
+            }
+            for d in [&mut drone, &mut twin] {
+                d.move_to(out.next).map_err(fail("move"))?;
+            }
+            image([&mut drone, &mut twin], &mut step)?;
+        }
+    }
+    let wall = started.elapsed().as_secs_f64();
+    Ok(Summary::new(a, &settings, &field.name, &samples, wall))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+    use qipp_core::drone::PlanTree;
+
+    #[derive(Parser)]
+    struct Cmd {
+        #[command(flatten)]
+        bench: BenchArgs,
+    }
+
+    fn args() -> BenchArgs {
+        let base = ["qipp", "--steps", "2", "--seeds", "2", "--images", "3"];
+        let more = ["--reps", "3", "--queries", "8", "--dataset", "synthetic-A"];
+        Cmd::parse_from(base.iter().chain(&more)).bench
+    }
+
+    #[test]
+    fn small_bench_reports_every_part() {
+        let s = run(&args()).unwrap();
+        assert_eq!(s.samples, 4);
+        assert_eq!((s.queries, s.depth), (8, 4));
+        assert_eq!(s.tree_bytes, core::mem::size_of::<PlanTree>());
+        assert_eq!(s.drone_bytes, core::mem::size_of::<Drone>());
+        let keys: Vec<_> = s.parts.iter().map(|p| p.key).collect();
+        assert_eq!(keys, ["gp", "objective", "tree", "conditioning", "search"]);
+        // GP, objective and tree split the probed step's time (by construction).
+        let split: f64 = s.parts[..3].iter().map(|p| p.share).sum();
+        assert!((split - 1.0).abs() < 1e-9, "{split}");
+        assert!(s
+            .parts
+            .iter()
+            .all(|p| p.share.is_finite() && p.median_ms.is_finite()));
+        assert!(s.generative_steps_median >= 8.0);
+        assert!(s.cells_cached_median >= 1.0);
+        let json: serde_json::Value = serde_json::to_value(&s).unwrap();
+        assert_eq!(json["parts"][1]["key"], "objective");
+        assert!(s.table().contains("objective (grid eval + sort + MJ)"));
+    }
+
+    #[test]
+    fn bad_counts_are_refused() {
+        let mut a = args();
+        a.steps = 0;
+        let e = run(&a).unwrap_err();
+        assert!(e.0.contains("--steps"), "{}", e.0);
+    }
+}
