@@ -2,7 +2,7 @@
 //! stderr naming the file, line or flag and the problem, and a non-zero exit.
 
 use crate::dataset::{self, LoadOptions};
-use crate::mission::{run_mission, Comm, MissionConfig, Planner};
+use crate::mission::{run_mission, Comm, ConfigError, MissionConfig, Planner};
 use crate::output::write_atomic;
 use crate::team::BudgetType;
 use clap::{Args, Parser, Subcommand};
@@ -418,34 +418,28 @@ pub fn parse_planner(s: &str) -> CliResult<Planner> {
     }
 }
 
+/// A mission setting's error, named by its flag.
+fn flag_error(e: &ConfigError) -> String {
+    match e {
+        ConfigError::Robots(n) => format!(
+            "--robots {n}: must be 1 to {}",
+            qipp_core::config::MAX_DRONES
+        ),
+        ConfigError::Budget => "--budget 0: the budget must be at least 1 step".into(),
+        ConfigError::Spread(s) => format!("--spread {s}: must be in [0, 1]"),
+        ConfigError::DropoutDrone {
+            drone,
+            round,
+            robots,
+        } => format!("--dropout {drone}@{round}: drone {drone} is not in a team of {robots}"),
+        ConfigError::Blackout(a, b) => format!("--blackout {a}-{b}: ends before it starts"),
+    }
+}
+
 fn run_cmd(a: &RunArgs) -> CliResult {
     let ws = paper_workspace();
     let q = parse_quantiles(&a.quantiles)?;
-    if a.robots == 0 || a.robots > qipp_core::config::MAX_DRONES {
-        return err(format!(
-            "--robots {}: must be 1 to {}",
-            a.robots,
-            qipp_core::config::MAX_DRONES
-        ));
-    }
-    if a.budget == 0 {
-        return err("--budget 0: the budget must be at least 1 step");
-    }
-    if !(0.0..=1.0).contains(&a.spread) {
-        return err(format!("--spread {}: must be in [0, 1]", a.spread));
-    }
     let comm = Comm::parse(&a.comm).map_err(|e| CliError(format!("--comm: {e}")))?;
-    for d in &a.dropout {
-        let (drone, _) = parse_dropout(d)?;
-        if drone as usize >= a.robots {
-            return err(format!(
-                "--dropout {d}: drone {drone} is not in a team of {}",
-                a.robots
-            ));
-        }
-    }
-    let field = dataset::load(&a.dataset, &a.data.options()?, ws.raster.nx, ws.raster.ny)
-        .map_err(|e| CliError(e.to_string()))?;
     let cfg = MissionConfig {
         robots: a.robots,
         budget: a.budget,
@@ -463,6 +457,9 @@ fn run_cmd(a: &RunArgs) -> CliResult {
             .collect::<CliResult<_>>()?,
         blackout: a.blackout.as_deref().map(parse_blackout).transpose()?,
     };
+    cfg.validate().map_err(|e| CliError(flag_error(&e)))?;
+    let field = dataset::load(&a.dataset, &a.data.options()?, ws.raster.nx, ws.raster.ny)
+        .map_err(|e| CliError(e.to_string()))?;
     if let Some(out) = &a.out {
         crate::output::check_writable(out)?;
     }

@@ -110,6 +110,79 @@ pub struct MissionConfig {
     pub blackout: Option<(u16, u16)>,
 }
 
+/// A mission setting out of range: what [`MissionConfig::validate`] finds.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ConfigError {
+    /// Team size outside `1..=MAX_DRONES`.
+    Robots(usize),
+    /// A budget of zero steps.
+    Budget,
+    /// Start spread outside `[0, 1]`.
+    Spread(f64),
+    /// A dropout names a drone outside the team.
+    DropoutDrone {
+        /// The drone lost.
+        drone: u8,
+        /// From this round.
+        round: u16,
+        /// Team size.
+        robots: usize,
+    },
+    /// A blackout ends before it starts.
+    Blackout(u16, u16),
+}
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let max = qipp_core::config::MAX_DRONES;
+        match self {
+            Self::Robots(n) => write!(f, "robots must be 1 to {max}, got {n}"),
+            Self::Budget => f.write_str("the budget must be at least 1 step"),
+            Self::Spread(s) => write!(f, "spread must be in [0, 1], got {s}"),
+            Self::DropoutDrone {
+                drone,
+                round,
+                robots,
+            } => write!(
+                f,
+                "dropout {drone}@{round}: drone {drone} is not in a team of {robots}"
+            ),
+            Self::Blackout(a, b) => write!(f, "blackout {a}-{b} ends before it starts"),
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+impl MissionConfig {
+    /// Checks the team's settings (the drones' own are checked by `Drone::reset`). The
+    /// one check every caller uses: the CLI before it loads anything, the team loops
+    /// before they fly.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let n = self.robots;
+        if n == 0 || n > qipp_core::config::MAX_DRONES {
+            return Err(ConfigError::Robots(n));
+        }
+        if self.budget == 0 {
+            return Err(ConfigError::Budget);
+        }
+        if !(0.0..=1.0).contains(&self.spread) {
+            return Err(ConfigError::Spread(self.spread));
+        }
+        if let Some(&(drone, round)) = self.dropouts.iter().find(|(d, _)| *d as usize >= n) {
+            return Err(ConfigError::DropoutDrone {
+                drone,
+                round,
+                robots: n,
+            });
+        }
+        if let Some((a, b)) = self.blackout.filter(|(a, b)| a > b) {
+            return Err(ConfigError::Blackout(a, b));
+        }
+        Ok(())
+    }
+}
+
 /// One drone's log.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RobotLog {
@@ -157,7 +230,9 @@ pub struct MissionResult {
 /// Why a mission failed.
 #[derive(Debug)]
 pub enum MissionError {
-    /// A setting is out of range.
+    /// A team setting is out of range.
+    Setting(ConfigError),
+    /// The mission cannot be set up (e.g. the field does not match the workspace).
     Config(String),
     /// A drone call failed.
     Drone(u8, DroneError),
@@ -166,6 +241,7 @@ pub enum MissionError {
 impl std::fmt::Display for MissionError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
+            MissionError::Setting(e) => write!(f, "{e}"),
             MissionError::Config(s) => f.write_str(s),
             MissionError::Drone(id, DroneError::Capacity(c)) => write!(
                 f,
@@ -227,19 +303,8 @@ pub fn team_layout(
     ws: &Workspace,
     cfg: &MissionConfig,
 ) -> Result<TeamLayout, MissionError> {
+    cfg.validate().map_err(MissionError::Setting)?;
     let n = cfg.robots;
-    if n == 0 || n > qipp_core::config::MAX_DRONES {
-        return Err(MissionError::Config(format!(
-            "robots must be 1 to {}, got {n}",
-            qipp_core::config::MAX_DRONES
-        )));
-    }
-    if !(0.0..=1.0).contains(&cfg.spread) {
-        return Err(MissionError::Config(format!(
-            "spread must be in [0, 1], got {}",
-            cfg.spread
-        )));
-    }
     if field.nx != ws.raster.nx || field.ny != ws.raster.ny {
         return Err(MissionError::Config(
             "field and workspace rasters differ".into(),
@@ -627,6 +692,54 @@ mod tests {
             dropouts: vec![],
             blackout: None,
         }
+    }
+
+    #[test]
+    fn validate_takes_the_edges_and_refuses_one_past() {
+        let max = qipp_core::config::MAX_DRONES;
+        let ok = |c: &MissionConfig| assert_eq!(c.validate(), Ok(()));
+        let bad = |c: &MissionConfig, e: ConfigError| assert_eq!(c.validate(), Err(e));
+        ok(&cfg(1));
+        ok(&cfg(max));
+        bad(&cfg(0), ConfigError::Robots(0));
+        bad(&cfg(max + 1), ConfigError::Robots(max + 1));
+        let mut c = cfg(2);
+        c.budget = 0;
+        bad(&c, ConfigError::Budget);
+        for (spread, valid) in [(0.0, true), (1.0, true), (1.0001, false), (f64::NAN, false)] {
+            let c = MissionConfig { spread, ..cfg(2) };
+            if valid {
+                ok(&c);
+            } else {
+                assert!(
+                    matches!(c.validate(), Err(ConfigError::Spread(_))),
+                    "{spread}"
+                );
+            }
+        }
+        let c = MissionConfig {
+            dropouts: vec![(1, 3), (2, 4)],
+            ..cfg(2)
+        };
+        bad(
+            &c,
+            ConfigError::DropoutDrone {
+                drone: 2,
+                round: 4,
+                robots: 2,
+            },
+        );
+        ok(&MissionConfig {
+            blackout: Some((3, 3)),
+            ..cfg(2)
+        });
+        bad(
+            &MissionConfig {
+                blackout: Some((4, 3)),
+                ..cfg(2)
+            },
+            ConfigError::Blackout(4, 3),
+        );
     }
 
     #[test]

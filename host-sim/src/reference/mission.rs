@@ -566,7 +566,8 @@ mod tests {
             seed,
             drone,
             noise_sd: 0.05,
-            dropouts: vec![(1, 3)],
+            // Drone 1 is lost at round 3 (a team of one has no drone 1).
+            dropouts: if robots > 1 { vec![(1, 3)] } else { vec![] },
             blackout: Some((2, 2)),
         }
     }
