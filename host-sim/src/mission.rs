@@ -17,7 +17,7 @@ use qipp_core::geometry::{Cell, Move, Workspace};
 use qipp_core::ipp::CellSet;
 use qipp_core::quantile::{quantile_sorted, QuantileSet};
 use qipp_core::rng::{standard_normal, uniform_f64, uniform_index};
-use qipp_core::wire::MAX_FRAME_LEN;
+use qipp_core::wire::{ObservationFrame, MAX_FRAME_LEN};
 use rand_core::RngCore;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::time::Instant;
@@ -348,6 +348,131 @@ pub fn run_mission_with<C: Capacity>(
     ws: &Workspace,
     cfg: &MissionConfig,
 ) -> Result<MissionResult, MissionError> {
+    let mask = field.mask();
+    run_team(field, ws, cfg, core_drone::<C>(&mask, ws, cfg, 0))
+}
+
+/// What the team loop needs of a drone: the core [`Drone`] (frames travel as its signed
+/// bytes) or a host-side reference agent.
+pub trait Agent {
+    /// What a sent frame travels as.
+    type Message;
+    /// Why a call failed.
+    type Error;
+    /// Where it is.
+    fn cell(&self) -> Cell;
+    /// Steps it may still take.
+    fn budget_left(&self) -> u16;
+    /// Moves made so far (the image stream's step).
+    fn step(&self) -> u16;
+    /// Plans the next cell: `(cell, tree_full)`, `None` when there is no move.
+    fn plan(&mut self) -> Result<Option<(Cell, bool)>, Self::Error>;
+    /// Moves to an allowed neighbour.
+    fn move_to(&mut self, next: Cell) -> Result<(), Self::Error>;
+    /// Takes its own image (footprint order, NaN = no-data): the frame and what it is
+    /// sent as.
+    fn observe(&mut self, pixels: &[f64])
+        -> Result<(ObservationFrame, Self::Message), Self::Error>;
+    /// Takes in a teammate's message; returns what its log records of it (the core
+    /// drone: its own images so far and the bytes, as the firmware fixture replays them).
+    fn receive(&mut self, msg: &Self::Message) -> Result<Option<(u16, Vec<u8>)>, Self::Error>;
+    /// Its own quantile estimate (quantiles of its GP mean over the objective raster).
+    fn estimate(&mut self) -> Result<Vec<f64>, Self::Error>;
+    /// The mission's error for drone `k`'s `e`.
+    fn fail(k: usize, e: Self::Error) -> MissionError;
+}
+
+impl<C: Capacity> Agent for Box<Drone<C>> {
+    type Message = Vec<u8>;
+    type Error = DroneError;
+    fn cell(&self) -> Cell {
+        Drone::cell(self)
+    }
+    fn budget_left(&self) -> u16 {
+        Drone::budget_left(self)
+    }
+    fn step(&self) -> u16 {
+        Drone::step(self)
+    }
+    fn plan(&mut self) -> Result<Option<(Cell, bool)>, DroneError> {
+        match Drone::plan(self) {
+            Ok(p) => Ok(Some((p.next, p.tree_full))),
+            Err(DroneError::Search(qipp_core::pomcpow::SearchError::NoActions)) => Ok(None),
+            Err(e) => Err(e),
+        }
+    }
+    fn move_to(&mut self, next: Cell) -> Result<(), DroneError> {
+        Drone::move_to(self, next)
+    }
+    fn observe(&mut self, pixels: &[f64]) -> Result<(ObservationFrame, Vec<u8>), DroneError> {
+        let frame = Drone::observe(self, pixels)?;
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let len = self.encode(&frame, &mut buf)?;
+        Ok((frame, buf[..len].to_vec()))
+    }
+    fn receive(&mut self, bytes: &Vec<u8>) -> Result<Option<(u16, Vec<u8>)>, DroneError> {
+        // What a drone learns from another it learns by decoding and authenticating the
+        // frame's bytes.
+        self.receive_bytes(bytes)?;
+        let tag = u16::try_from(self.images_own()).unwrap_or(u16::MAX);
+        Ok(Some((tag, bytes.clone())))
+    }
+    fn estimate(&mut self) -> Result<Vec<f64>, DroneError> {
+        let mut est = [0.0; qipp_core::config::MAX_QUANTILES];
+        let q = Drone::estimate(self, &mut est)?;
+        Ok(est[..q].to_vec())
+    }
+    fn fail(k: usize, e: DroneError) -> MissionError {
+        MissionError::Drone(k as u8, e)
+    }
+}
+
+/// The seed of drone `k`'s planner: stream `100 + k` of the mission seed at salt 0 (what
+/// every mission uses), an independent one per other salt (to measure how much paths
+/// vary from planner randomness alone).
+pub fn planner_seed(seed: u64, k: usize, salt: u64) -> u64 {
+    let purpose = 100 + k as u64 + salt * (1 << 20);
+    stream(seed, purpose).next_u64()
+}
+
+/// Builds core drone `k` for a mission: the team's key and membership, the planner seed
+/// of `salt`.
+pub fn core_drone<'a, C: Capacity>(
+    field_mask: &'a qipp_core::geometry::Mask,
+    ws: &'a Workspace,
+    cfg: &'a MissionConfig,
+    salt: u64,
+) -> impl Fn(usize, &DroneSettings, &CellSet, Cell) -> Result<Box<Drone<C>>, MissionError> + 'a {
+    move |k, s, allowed, start| {
+        let mut s = s.clone();
+        s.team = (1u32 << cfg.robots) - 1;
+        if s.key.is_none() {
+            s.key = Some(mission_key(cfg.seed));
+        }
+        let mut d: Box<Drone<C>> = Box::new(Drone::EMPTY);
+        d.reset(
+            &s,
+            ws,
+            field_mask,
+            allowed,
+            start,
+            planner_seed(cfg.seed, k, salt),
+        )
+        .map_err(|e| MissionError::Drone(k as u8, e))?;
+        Ok(d)
+    }
+}
+
+/// The team loop, over any [`Agent`]; `make(k, settings, allowed, start)` builds drone
+/// `k` (its id and budget are set in `settings`). Round 0 images the start cells; each
+/// round every drone still alive and with budget plans (by `cfg.planner`), moves,
+/// images and broadcasts; the loop ends when no drone moves.
+pub fn run_team<A: Agent>(
+    field: &Field,
+    ws: &Workspace,
+    cfg: &MissionConfig,
+    mut make: impl FnMut(usize, &DroneSettings, &CellSet, Cell) -> Result<A, MissionError>,
+) -> Result<MissionResult, MissionError> {
     let TeamLayout {
         starts,
         budget,
@@ -355,7 +480,6 @@ pub fn run_mission_with<C: Capacity>(
         regions,
     } = team_layout(field, ws, cfg)?;
     let n = cfg.robots;
-    let mask = field.mask();
     let mut flight = Flight {
         field,
         ws,
@@ -365,20 +489,12 @@ pub fn run_mission_with<C: Capacity>(
         stats: (0, 0, 0),
     };
     let mut walk = stream(cfg.seed, 4);
-    let mut drones: Vec<Box<Drone<C>>> = Vec::with_capacity(n);
+    let mut drones: Vec<A> = Vec::with_capacity(n);
     for k in 0..n {
-        let mut d: Box<Drone<C>> = Box::new(Drone::EMPTY);
         let mut s = cfg.drone.clone();
         s.id = k as u8;
         s.budget = budget[k];
-        s.team = (1u32 << n) - 1;
-        if s.key.is_none() {
-            s.key = Some(mission_key(cfg.seed));
-        }
-        let planner_seed = stream(cfg.seed, 100 + k as u64).next_u64();
-        d.reset(&s, ws, &mask, &allowed[k], starts[k], planner_seed)
-            .map_err(|e| MissionError::Drone(k as u8, e))?;
-        drones.push(d);
+        drones.push(make(k, &s, &allowed[k], starts[k])?);
     }
     let mut logs: Vec<RobotLog> = (0..n)
         .map(|k| RobotLog {
@@ -403,12 +519,7 @@ pub fn run_mission_with<C: Capacity>(
     for k in 0..n {
         alive[k] = !lost(k, 0);
         if alive[k] {
-            let mut team = Team {
-                drones: &mut drones,
-                logs: &mut logs,
-                alive: &alive,
-            };
-            flight.image_and_broadcast(&mut team, round, k)?;
+            flight.image_and_broadcast(&mut drones, &mut logs, &alive, round, k)?;
         }
     }
     loop {
@@ -421,15 +532,14 @@ pub fn run_mission_with<C: Capacity>(
             }
             let t0 = Instant::now();
             let next = match cfg.planner {
-                Planner::Pomcpow => match drones[k].plan() {
-                    Ok(p) => {
-                        if p.tree_full {
+                Planner::Pomcpow => match drones[k].plan().map_err(|e| A::fail(k, e))? {
+                    Some((next, full)) => {
+                        if full {
                             logs[k].tree_full_steps += 1;
                         }
-                        Some(p.next)
+                        Some(next)
                     }
-                    Err(DroneError::Search(qipp_core::pomcpow::SearchError::NoActions)) => None,
-                    Err(e) => return Err(MissionError::Drone(k as u8, e)),
+                    None => None,
                 },
                 Planner::Random => random_neighbour(ws, &allowed[k], drones[k].cell(), &mut walk),
                 Planner::Lawnmower => {
@@ -440,28 +550,17 @@ pub fn run_mission_with<C: Capacity>(
             let Some(next) = next else {
                 continue;
             };
-            drones[k]
-                .move_to(next)
-                .map_err(|e| MissionError::Drone(k as u8, e))?;
+            drones[k].move_to(next).map_err(|e| A::fail(k, e))?;
             logs[k].path.push([next.col, next.row]);
             moved = true;
-            let mut team = Team {
-                drones: &mut drones,
-                logs: &mut logs,
-                alive: &alive,
-            };
-            flight.image_and_broadcast(&mut team, round, k)?;
+            flight.image_and_broadcast(&mut drones, &mut logs, &alive, round, k)?;
         }
         if !moved {
             break;
         }
     }
-    for (d, log) in drones.iter_mut().zip(logs.iter_mut()) {
-        let mut est = [0.0; qipp_core::config::MAX_QUANTILES];
-        let q = d
-            .estimate(&mut est)
-            .map_err(|e| MissionError::Drone(d.id(), e))?;
-        log.own_estimate = est[..q].to_vec();
+    for (k, (d, log)) in drones.iter_mut().zip(logs.iter_mut()).enumerate() {
+        log.own_estimate = d.estimate().map_err(|e| A::fail(k, e))?;
     }
     let Flight {
         mut measured,
@@ -495,13 +594,6 @@ pub fn run_mission_with<C: Capacity>(
         robots: logs,
         regions,
     })
-}
-
-/// The team as the channel sees it.
-struct Team<'a, C: Capacity> {
-    drones: &'a mut [Box<Drone<C>>],
-    logs: &'a mut [RobotLog],
-    alive: &'a [bool],
 }
 
 /// Whether the channel carries a frame sent from `from` to a drone at `to`: never without
@@ -544,9 +636,11 @@ impl Flight<'_> {
     /// Drone `k` images its cell, absorbs it, and the channel carries the frame to others.
     // The receivers are indexed: the sender `k` is borrowed from the same slice.
     #[allow(clippy::needless_range_loop)]
-    fn image_and_broadcast<C: Capacity>(
+    fn image_and_broadcast<A: Agent>(
         &mut self,
-        team: &mut Team<'_, C>,
+        drones: &mut [A],
+        logs: &mut [RobotLog],
+        alive: &[bool],
         round: u16,
         k: usize,
     ) -> Result<(), MissionError> {
@@ -559,7 +653,6 @@ impl Flight<'_> {
             stats,
         } = self;
         let (field, ws, cfg) = (*field, *ws, *cfg);
-        let drones = &mut *team.drones;
         let cell = drones[k].cell();
         let pixels = camera_image(
             field,
@@ -570,19 +663,12 @@ impl Flight<'_> {
             k as u8,
             drones[k].step(),
         );
-        let frame = drones[k]
-            .observe(&pixels)
-            .map_err(|e| MissionError::Drone(k as u8, e))?;
+        let (frame, msg) = drones[k].observe(&pixels).map_err(|e| A::fail(k, e))?;
         measured.extend(frame.values().flatten());
         stats.0 += 1;
-        let mut buf = [0u8; MAX_FRAME_LEN];
-        let len = drones[k]
-            .encode(&frame, &mut buf)
-            .map_err(|e| MissionError::Drone(k as u8, e))?;
-        let bytes = &buf[..len];
         let blackout = cfg.blackout.is_some_and(|(a, b)| (a..=b).contains(&round));
         for m in 0..drones.len() {
-            if m == k || !team.alive[m] {
+            if m == k || !alive[m] {
                 continue;
             }
             let deliver = channel_delivers(&cfg.comm, ws, cell, drones[m].cell(), channel);
@@ -590,13 +676,9 @@ impl Flight<'_> {
                 stats.1 += 1;
             }
             if deliver && !blackout {
-                // What a drone learns from another it learns by decoding and authenticating
-                // the frame's bytes.
-                drones[m]
-                    .receive_bytes(bytes)
-                    .map_err(|e| MissionError::Drone(m as u8, e))?;
-                let tag = u16::try_from(drones[m].images_own()).unwrap_or(u16::MAX);
-                team.logs[m].received.push((tag, bytes.to_vec()));
+                if let Some(record) = drones[m].receive(&msg).map_err(|e| A::fail(m, e))? {
+                    logs[m].received.push(record);
+                }
                 stats.2 += 1;
             }
         }

@@ -9,7 +9,7 @@
 //! The split of a step into parts is measured on the real [`Drone::plan`], side by side:
 //! a twin drone, given the same settings, images and moves (so the same state, checked
 //! by its plan being the same bit for bit), plans each step with
-//! [`Drone::plan_with`] and a [`PhaseClock`], the core's [`Probe`] hook, which sums the
+//! [`Drone::plan_with`] and a `PhaseClock`, the core's [`Probe`] hook, which sums the
 //! wall time of each [`Phase`]:
 //! * GP: the cell-cache fills (`A^-1 a` and its covariances, [`Phase::CellSolve`]);
 //! * objective: the objective of each imagined image ([`Phase::Objective`]) and the

@@ -441,7 +441,7 @@ impl RefIppProblem {
 }
 
 /// The objective raster's points: the data pixels at `stride / 2 + k stride` in x and y,
-/// as the core's [`qipp_core::objective::ObjectiveRaster::reset`] chooses them.
+/// as the core's [`qipp_core::objective::Objective::reset`] chooses them.
 pub fn objective_points(ws: &Workspace, mask: &Mask, stride: usize) -> Vec<(f64, f64)> {
     if stride == 0 {
         return Vec::new();
