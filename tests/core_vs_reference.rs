@@ -1,9 +1,8 @@
 //! The bounded core against the exact reference configuration (exact GP, full imagined
-//! images, unbounded tree; `qipp_sim::reference`).
+//! images, a search tree that never fills; `qipp_sim::reference`).
 //!
-//! * `unbounded_solver_replays_the_bounded_one_on_the_core_problem`: on the core's own
-//!   lake problem the reference POMCPOW returns the bounded solver's plan bit for bit, so
-//!   what differs between the two configurations is the model, not the search.
+//! Both configurations search with the core's POMCPOW (the reference in an arena its
+//! settings never fill), so what differs is the model, not the search.
 //! * `small_comparison_agrees_loosely_on_*` (CI): 3 seeds, budget 5, one drone, on the
 //!   shipped `st-clair` field and, when it is beside the checkout, the first Baltic day.
 //! * `full_comparison` (ignored; `cargo test --release -p qipp-tests --test
@@ -18,20 +17,13 @@
 //!   `QIPP_COMPARE_REFERENCE_BASELINE` (set) also flies the reference with other
 //!   planner seeds.
 
-use qipp_core::drone::{DroneSettings, PlanTree};
-use qipp_core::geometry::{Cell, Mask, Workspace};
-use qipp_core::gp::{GpSettings, SparseGp};
-use qipp_core::ipp::{CellSet, Imagine, IppProblem, IppView};
-use qipp_core::objective::Objective;
-use qipp_core::pomcpow::{Pomcpow, PomcpowSettings};
-use qipp_core::probe::NoProbe;
+use qipp_core::drone::DroneSettings;
 use qipp_core::quantile::QuantileSet;
-use qipp_sim::dataset::{load, LoadOptions};
-use qipp_sim::mission::{camera_image, stream, Comm};
+use qipp_sim::dataset::LoadOptions;
+use qipp_sim::mission::Comm;
 use qipp_sim::reference::compare::{
     markdown, run_pairs, summarise, verdict, verdict_markdown, CompareSpec,
 };
-use qipp_sim::reference::pomcpow::RefPomcpow;
 use std::path::PathBuf;
 
 /// The four Baltic days, relative to the repository root: our data beside the
@@ -72,70 +64,6 @@ fn spec(
         drone: DroneSettings::default(),
         noise_sd: 0.05,
         reference_baseline: false,
-    }
-}
-
-#[test]
-fn unbounded_solver_replays_the_bounded_one_on_the_core_problem() {
-    let ws = Workspace::paper();
-    let field = load("synthetic-A", &LoadOptions::default(), 125, 125).unwrap();
-    let mask: Mask = field.mask();
-    let mut gp = Box::new(<SparseGp>::EMPTY);
-    gp.reset(GpSettings::default(), 80.0, 60.0).unwrap();
-    for (t, cell) in [Cell::new(12, 12), Cell::new(13, 12), Cell::new(13, 13)]
-        .into_iter()
-        .enumerate()
-    {
-        let img = camera_image(&field, &ws, cell, 0.05, 7, 0, t as u16);
-        let pts: Vec<(f64, f64, f64)> = ws.image_points(cell, img).collect();
-        gp.absorb_points(&pts).unwrap();
-    }
-    let mut objective = Box::new(<Objective>::EMPTY);
-    objective
-        .reset(&ws.raster, &mask, 5, &gp, &QuantileSet::quartiles())
-        .unwrap();
-    let mut problem = Box::new(<IppProblem>::EMPTY);
-    problem
-        .configure(&ws, &CellSet::ALL, Imagine::Sample, 1e-4, 0.8, &gp)
-        .unwrap();
-    let settings = PomcpowSettings::DEFAULT;
-    for seed in 0..4 {
-        let root_cell = Cell::new(13, 13);
-        problem.prepare(root_cell, settings.max_depth).unwrap();
-        let root = problem.root_state(root_cell, 12, &objective);
-        let mut tree = Box::new(<PlanTree>::new());
-        let bounded = {
-            let mut view = IppView {
-                problem: &mut problem,
-                gp: &gp,
-                mask: &mask,
-                objective: &mut objective,
-                probe: NoProbe,
-            };
-            Pomcpow::new(settings, &mut tree)
-                .unwrap()
-                .plan(&mut view, &[root], &mut stream(seed, 99))
-                .unwrap()
-        };
-        assert!(!bounded.tree_full);
-        problem.prepare(root_cell, settings.max_depth).unwrap();
-        let mut view = IppView {
-            problem: &mut problem,
-            gp: &gp,
-            mask: &mask,
-            objective: &mut objective,
-            probe: NoProbe,
-        };
-        let unbounded = RefPomcpow::new(settings)
-            .unwrap()
-            .plan(&mut view, &[root], &mut stream(seed, 99))
-            .unwrap();
-        assert_eq!(bounded.action, unbounded.action, "seed {seed}");
-        assert_eq!(bounded.q.to_bits(), unbounded.q.to_bits(), "seed {seed}");
-        assert_eq!(
-            (bounded.visits, bounded.obs_nodes),
-            (unbounded.visits, unbounded.obs_nodes)
-        );
     }
 }
 

@@ -340,7 +340,7 @@ pub struct RunArgs {
     /// pomcpow | random | lawnmower.
     #[arg(long, default_value = "pomcpow", value_parser = ["pomcpow", "random", "lawnmower"])]
     planner: String,
-    /// sparse (the bounded core) | exact (reference: dense GP, unbounded tree).
+    /// sparse (the bounded core) | exact (reference: dense GP, a search tree that never fills).
     #[arg(long, default_value = "sparse", value_parser = ["sparse", "exact"])]
     model: String,
     /// The core drones' capacity profile: host (roomy, f64) | paper (the firmware's, sized

@@ -1,7 +1,7 @@
 //! The bounded core against the exact reference: the same missions (field, seed and
 //! settings) flown once with [`run_mission`] (sparse GP, rank-one imagined images,
 //! bounded tree) and once with [`run_reference_mission`] (exact GP, full 25-pixel
-//! imagined images, unbounded tree), paired by seed.
+//! imagined images, a search tree that never fills), paired by seed.
 //!
 //! Reported per field and quantile set: the median RMSE of each, the one-sided
 //! Wilcoxon signed-rank p-values for "bounded is worse" ([`lower_error_test`]`(bounded,

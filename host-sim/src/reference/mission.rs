@@ -1,7 +1,7 @@
 //! Reference missions: the one team loop, [`crate::mission::run_team`], flown by
 //! host-side reference agents ([`RefDrone`]), each holding an exact GP ([`ExactGp`]) and
-//! the unbounded planner ([`RefPomcpow`]) over the exact lake problem
-//! ([`RefIppProblem`]).
+//! the core's planner in an arena its settings never fill ([`RefTree`]) over the exact
+//! lake problem ([`RefIppProblem`]).
 //!
 //! So a reference mission differs from [`crate::mission::run_mission`] only in the
 //! models: the checks, start cells, budgets and partitions, the RNG streams derived from
@@ -19,7 +19,6 @@
 
 use super::exact_gp::{ExactGp, ExactGpSettings};
 use super::ipp::{RefIppProblem, RefState};
-use super::pomcpow::RefPomcpow;
 use crate::dataset::Field;
 use crate::mission::{
     core_drone, planner_seed, run_team, Agent, MissionConfig, MissionError, MissionResult, Planner,
@@ -28,14 +27,27 @@ use qipp_core::capacity::Host;
 use qipp_core::drone::DroneSettings;
 use qipp_core::geometry::{Cell, Mask, Workspace};
 use qipp_core::ipp::CellSet;
-use qipp_core::pomcpow::{Plan, SearchError};
+use qipp_core::pomcpow::{Plan, SearchError, SearchTree};
 use qipp_core::quantile::quantile_sorted;
 use qipp_core::wire::ObservationFrame;
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
+/// The reference drones' search tree: the core's solver, in an arena that the
+/// settings a reference mission accepts never fill (a query adds at most one action
+/// node and one particle per level and one observation node), so the search is the
+/// unbounded one (POMCPOW's: the core's solver is checked against it on Tiger's exact
+/// values in `qipp-core`).
+pub type RefTree =
+    qipp_core::pomcpow::Tree<RefState, Cell, u32, REF_NODES, REF_OBS_NODES, REF_NODES>;
+
+/// Action nodes and particles of [`RefTree`]: `queries x depth` at most 4,096.
+pub const REF_NODES: usize = 4096;
+/// Observation nodes of [`RefTree`]: `queries + 1` at most 2,049.
+pub const REF_OBS_NODES: usize = 2049;
+
 /// One reference drone: the exact belief (the GP and the data it holds), the exact
-/// problem and the unbounded planner, and where it is.
+/// problem and the core planner in a tree that never fills, and where it is.
 pub struct RefDrone {
     id: u8,
     settings: DroneSettings,
@@ -48,7 +60,7 @@ pub struct RefDrone {
     gp: ExactGp,
     data: Vec<(f64, f64, f64)>,
     problem: RefIppProblem,
-    planner: RefPomcpow<RefState, Cell, u32>,
+    tree: Box<RefTree>,
     rng: Xoshiro256PlusPlus,
 }
 
@@ -76,6 +88,18 @@ impl RefDrone {
         if !ws.contains(start) || !allowed.contains(start) {
             return Err("start cell outside the grid or its region".into());
         }
+        let planner = settings.planner;
+        planner
+            .validate()
+            .map_err(|b| format!("planner setting out of range: {b:?}"))?;
+        let nodes = (planner.tree_queries as usize).saturating_mul(planner.max_depth);
+        if nodes > REF_NODES || planner.tree_queries as usize + 1 > REF_OBS_NODES {
+            return Err(format!(
+                "the reference planner holds queries x depth <= {REF_NODES} (and queries < \
+                 {REF_OBS_NODES}): {} x {} is too many",
+                planner.tree_queries, planner.max_depth
+            ));
+        }
         let gs = exact_settings(settings);
         let problem = RefIppProblem::new(
             ws,
@@ -101,7 +125,7 @@ impl RefDrone {
             gp: ExactGp::new(gs).map_err(|e| e.to_string())?,
             data: Vec::new(),
             problem,
-            planner: RefPomcpow::new(settings.planner).map_err(|e| e.to_string())?,
+            tree: Box::new(RefTree::new()),
             rng: Xoshiro256PlusPlus::seed_from_u64(seed),
         })
     }
@@ -159,7 +183,11 @@ impl RefDrone {
             .prepare(&self.data, self.cell, depth, &self.mask)
             .map_err(|e| e.to_string())?;
         let root = self.problem.root_state(self.cell, self.budget_left);
-        match self.planner.plan(&mut self.problem, &[root], &mut self.rng) {
+        let planner = self.settings.planner;
+        match self
+            .tree
+            .plan(planner, &mut self.problem, &[root], &mut self.rng)
+        {
             Ok(p) => Ok(Some(p)),
             Err(SearchError::NoActions) => Ok(None),
             Err(e) => Err(e.to_string()),
