@@ -355,4 +355,21 @@ mod tests {
         let salted = run_reference_mission_salted(&field, &ws, &cfg, 1).unwrap();
         assert_eq!(salted.robots[0].path[0], r.robots[0].path[0]);
     }
+
+    /// The arena holds `queries x depth` up to `REF_NODES`: at the bound a reference
+    /// drone is built, one query past it refused by name.
+    #[test]
+    fn reference_tree_takes_its_bound_and_refuses_one_more() {
+        let ws = Workspace::paper();
+        let mask = Mask::all_data(ws.raster.len());
+        let with = |queries: u32| {
+            let mut s = DroneSettings::default();
+            s.planner.tree_queries = queries;
+            s.planner.max_depth = 4;
+            RefDrone::new(&s, &ws, &mask, &CellSet::ALL, Cell::new(3, 3), 1)
+        };
+        assert!(with((REF_NODES / 4) as u32).is_ok());
+        let e = with((REF_NODES / 4) as u32 + 1).err().unwrap();
+        assert!(e.contains("queries x depth <= 4096"), "{e}");
+    }
 }
