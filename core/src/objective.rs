@@ -20,11 +20,14 @@
 //! Maritz-Jarrett sums over each quantile's precomputed weight window.
 //!
 //! The imagined mean is sorted as order-preserving integer keys by a radix sort on the
-//! keys' top 24 bits and an insertion pass for the few keys those leave tied: exactly a
-//! full sort's result, with no O(n log n) 64-bit compares (on the Cortex-M7 it took the
+//! top 16 bits of their span (key minus the smallest key) and an insertion pass for the
+//! few keys those leave tied: exactly a full sort's result, with no O(n log n) wide
+//! compares. On the Cortex-M7 the first radix sort (top 24 bits of the raw key) took the
 //! planning step from 66.3 M to 53.1 M instructions against selecting the ranks the
-//! Maritz-Jarrett windows read, n = 625: about ranks 77..546 for the quartiles, 482..625
-//! for the extrema, and sorting only those). An imagined image moves the mean by up to
+//! Maritz-Jarrett windows read (n = 625: about ranks 77..546 for the quartiles, 482..625
+//! for the extrema) and sorting only those; digits taken over the span, and an insertion
+//! pass that costs one compare per key in order, cut the sort from 34 K to 27 K
+//! instructions per image. An imagined image moves the mean by up to
 //! the prior standard deviation over a lengthscale, so it reorders much of the raster:
 //! sorting from the base order (insertion sort) was tried and lost.
 
@@ -335,26 +338,43 @@ impl<C: Capacity> Objective<C> {
 }
 
 /// Sorts `keys` ascending, exactly as a comparison sort would: a least-significant-digit
-/// radix sort on the top 24 bits (sign, exponent and 12 bits of mantissa for `f64`, 15
-/// for `f32`: about 2e-4 relative at worst; three passes of 8 bits through `spare`, the
-/// same length, a pass skipped when every key shares its digit), which leaves only keys
-/// alike in those bits out of order, then an insertion pass that orders those (they are
-/// adjacent and few). No comparison sort's O(n log n) wide compares: on a 32-bit core
-/// the step's largest cost.
+/// radix sort on the top 16 bits of `key - min` (two passes of 8 bits through `spare`,
+/// the same length; a pass skipped when every key shares its digit), which leaves only
+/// keys alike in those bits out of order, then an insertion pass that orders those
+/// (they are adjacent and few). Taking the digits relative to the smallest key, below
+/// the highest bit the keys differ in, spends both passes on the bits that tell the
+/// imagined means apart (a lake's means share their sign, exponent and leading
+/// mantissa bits). No comparison sort's O(n log n) wide compares: on a 32-bit core the
+/// step's largest cost.
 fn radix_sort<R: Real>(keys: &mut [R::Key], spare: &mut [R::Key]) {
-    /// Digits of 8 bits the radix sort orders by (from the top of the key).
-    const RADIX_PASSES: usize = 3;
-    let shifts: [u32; RADIX_PASSES] = [R::BITS - 24, R::BITS - 16, R::BITS - 8];
+    /// Digits of 8 bits the radix sort orders by (from the highest bit keys differ in).
+    const RADIX_PASSES: usize = 2;
     let n = keys.len().min(spare.len());
+    let keys = &mut keys[..n];
+    let (Some(&first), true) = (keys.first(), n <= u16::MAX as usize) else {
+        // Counts are u16: more keys than that (never on an objective raster) take the
+        // comparison sort.
+        keys.sort_unstable();
+        return;
+    };
+    let (lo, hi) = keys
+        .iter()
+        .fold((first, first), |(lo, hi), &k| (lo.min(k), hi.max(k)));
+    let bits = R::key_span_bits(lo, hi);
+    if bits == 0 {
+        return;
+    }
+    let low = bits.saturating_sub(8 * RADIX_PASSES as u32);
+    let shifts: [u32; RADIX_PASSES] = [low, low + 8];
     // One pass counts every digit; then one scatter per digit that is not the same for
     // all keys.
-    let mut count = [[0u32; 257]; RADIX_PASSES];
-    for &k in keys[..n].iter() {
+    let mut count = [[0u16; 257]; RADIX_PASSES];
+    for &k in keys.iter() {
         for (c, shift) in count.iter_mut().zip(shifts) {
-            c[R::digit(k, shift) + 1] += 1;
+            c[R::digit(k, lo, shift) + 1] += 1;
         }
     }
-    let (mut src, mut dst) = (&mut keys[..n], &mut spare[..n]);
+    let (mut src, mut dst) = (&mut keys[..], &mut spare[..n]);
     let mut in_spare = false;
     for (count, shift) in count.iter_mut().zip(shifts) {
         if count.iter().any(|&c| c as usize == n) {
@@ -364,7 +384,7 @@ fn radix_sort<R: Real>(keys: &mut [R::Key], spare: &mut [R::Key]) {
             count[d] += count[d - 1];
         }
         for &k in src.iter() {
-            let d = R::digit(k, shift);
+            let d = R::digit(k, lo, shift);
             if let Some(slot) = dst.get_mut(count[d] as usize) {
                 *slot = k;
             }
@@ -376,12 +396,29 @@ fn radix_sort<R: Real>(keys: &mut [R::Key], spare: &mut [R::Key]) {
     if in_spare {
         dst.copy_from_slice(src);
     }
-    let keys = &mut keys[..n];
-    // Many keys alike in their top 24 bits would make the insertion pass quadratic:
-    // past 4 n moves, finish with a comparison sort instead (the same result).
+    insertion_pass(keys);
+}
+
+/// Sorts keys that are in order but for runs of a few (what the radix passes leave:
+/// keys alike in the bits they sorted by; none when those were all the bits the keys
+/// differ in, and the pass then only checks). O(n) then; many keys out of order would
+/// make it quadratic, so past `4 n` moves it finishes with a comparison sort (the same
+/// result).
+fn insertion_pass<K: Copy + Ord>(keys: &mut [K]) {
+    let n = keys.len();
+    let Some(&first) = keys.first() else {
+        return;
+    };
+    // The largest key so far is held in a register: a key in order (nearly all) costs
+    // one load and one compare.
     let mut moves = 0;
+    let mut top = first;
     for i in 1..n {
         let k = keys[i];
+        if k >= top {
+            top = k;
+            continue;
+        }
         let mut j = i;
         while j > 0 && keys[j - 1] > k {
             keys[j] = keys[j - 1];
@@ -481,6 +518,16 @@ mod tests {
         }
         check_sorted(&[]);
         check_sorted(&[2.0]);
+        check_sorted(&[0.375; 40]);
+        // Keys that differ only below the top 16 bits of their span, and more keys than
+        // the u16 counts hold (the comparison sort).
+        let close: Vec<f64> = (0..500)
+            .map(|k| 0.5 + ((k * 37) % 500) as f64 * 1e-9)
+            .chain([0.25, 0.75])
+            .collect();
+        check_sorted(&close);
+        let many: Vec<f64> = (0..70_000).map(|k| ((k * 7919) % 70_001) as f64).collect();
+        check_sorted(&many);
     }
 
     #[test]

@@ -64,8 +64,12 @@ pub trait Real:
     fn order_key(self) -> Self::Key;
     /// Inverse of [`Real::order_key`].
     fn from_order_key(k: Self::Key) -> Self;
-    /// The 8-bit digit of `k` at bit `shift`.
-    fn digit(k: Self::Key, shift: u32) -> usize;
+    /// The 8-bit digit at bit `shift` of `k - lo` (`k >= lo`; the radix sort's digit,
+    /// taken relative to the smallest key so that only the bits the keys differ in
+    /// count).
+    fn digit(k: Self::Key, lo: Self::Key, shift: u32) -> usize;
+    /// Bits needed to write `hi - lo` (`hi >= lo`): 0 when the keys are equal.
+    fn key_span_bits(lo: Self::Key, hi: Self::Key) -> u32;
 }
 
 /// `impl Real` for a float `$t` with key `$key` of `$bits` bits and libm's `$sqrt`. The
@@ -127,8 +131,12 @@ macro_rules! impl_real {
                 })
             }
             #[inline]
-            fn digit(k: $key, shift: u32) -> usize {
-                ((k >> shift) & 0xff) as usize
+            fn digit(k: $key, lo: $key, shift: u32) -> usize {
+                ((k.wrapping_sub(lo) >> shift) & 0xff) as usize
+            }
+            #[inline]
+            fn key_span_bits(lo: $key, hi: $key) -> u32 {
+                $bits - hi.wrapping_sub(lo).leading_zeros()
             }
         }
     };

@@ -180,6 +180,47 @@ impl Counter {
     }
 }
 
+/// A [`Probe`](qipp_core::probe::Probe) that adds up the counts spent in each
+/// [`Phase`](qipp_core::probe::Phase) of a planning step (feature `phases`; nested
+/// phases count in their parents too). Each enter / exit reads the counter (about 30
+/// instructions), so a probed step costs a little more than the plain one it measures.
+#[cfg(feature = "phases")]
+pub struct PhaseClock<'c> {
+    counter: &'c mut Counter,
+    started: [u64; 6],
+    /// Counts per phase, in [`Phase::ALL`](qipp_core::probe::Phase::ALL) order.
+    pub spent: [u64; 6],
+    /// Times each phase was entered.
+    pub calls: [u32; 6],
+}
+
+#[cfg(feature = "phases")]
+impl<'c> PhaseClock<'c> {
+    /// A clock with nothing counted yet.
+    pub fn new(counter: &'c mut Counter) -> Self {
+        Self {
+            counter,
+            started: [0; 6],
+            spent: [0; 6],
+            calls: [0; 6],
+        }
+    }
+}
+
+#[cfg(feature = "phases")]
+impl qipp_core::probe::Probe for PhaseClock<'_> {
+    fn enter(&mut self, phase: qipp_core::probe::Phase) {
+        let i = phase.index();
+        self.started[i] = self.counter.read();
+        self.calls[i] += 1;
+    }
+
+    fn exit(&mut self, phase: qipp_core::probe::Phase) {
+        let i = phase.index();
+        self.spent[i] += self.counter.read() - self.started[i];
+    }
+}
+
 /// `turns` turns of a two-instruction loop.
 #[allow(unsafe_code)]
 fn spin(turns: u32) {

@@ -377,52 +377,185 @@ impl<C: Capacity> SparseGp<C> {
         let (nx, ny) = (tx.len(), ty.len());
         let weights = weights.get(..dx * dy).ok_or(GpError::BufferTooSmall)?;
         let out = out.get_mut(..nx * ny).ok_or(GpError::BufferTooSmall)?;
-        let mut t = [C::Real::ZERO; MAX_AXIS];
         let cols: [&[C::Real]; MAX_AXIS] = core::array::from_fn(|a| tx.column(a));
         let cols = &cols[..dx];
+        let ycols: [&[C::Real]; MAX_AXIS] = core::array::from_fn(|b| ty.column(b));
+        let ycols = &ycols[..dy];
         const BLOCK: usize = GRID_BLOCK;
-        for (j, out_row) in out.chunks_exact_mut(nx).enumerate() {
-            let mask = blocks(j);
-            if mask == 0 {
+        // Rows in blocks of BLOCK: first the block's contractions with the weights,
+        // t_a(j) = sum_b W_ab fy_b(j) (`contract_rows`), then its rows two at a time
+        // where both have outputs to compute: each feature column value read once
+        // serves both rows (16 accumulators), the step's hottest loop.
+        let mut j0 = 0;
+        while j0 < ny {
+            let nb = (ny - j0).min(BLOCK);
+            if (j0..j0 + nb).all(|j| blocks(j) == 0) {
+                j0 += nb;
                 continue;
             }
-            let fy_row = ty.row(j);
-            let fy = &fy_row[..dy];
-            for (ta, wrow) in t.iter_mut().zip(weights.chunks_exact(dy)) {
-                *ta = wrow.iter().zip(fy).map(|(w, f)| *w * *f).sum();
-            }
-            // Blocks of BLOCK outputs held in registers across the feature loop; each
-            // output still sums base + t_0 f_0 + t_1 f_1 + ... in that order.
-            let mut row_blocks = out_row.chunks_exact_mut(BLOCK);
-            let mut i0 = 0;
-            for (b, block) in (&mut row_blocks).enumerate() {
-                if mask & (1 << b.min(31)) == 0 {
-                    i0 += BLOCK;
+            let mut t = [[C::Real::ZERO; BLOCK]; MAX_AXIS];
+            contract_rows(weights, dy, ycols, j0, nb, &mut t[..dx]);
+            let t_of = |k: usize| -> [C::Real; MAX_AXIS] {
+                core::array::from_fn(|a| t.get(a).map_or(C::Real::ZERO, |r| r[k % BLOCK]))
+            };
+            let mut k = 0;
+            while k < nb {
+                let j = j0 + k;
+                let m0 = blocks(j);
+                let m1 = if k + 1 < nb { blocks(j + 1) } else { 0 };
+                if m0 == 0 {
+                    k += 1;
                     continue;
                 }
-                let mut acc = [base; BLOCK];
-                for (ta, col) in t[..dx].iter().zip(cols) {
-                    if let Some(f) = col.get(i0..i0 + BLOCK) {
-                        for (a, f) in acc.iter_mut().zip(f) {
-                            *a += *ta * *f;
-                        }
-                    }
+                let t0 = t_of(k);
+                let rows = out.get_mut(j * nx..).unwrap_or(&mut []);
+                if m1 == 0 {
+                    let row0 = rows.get_mut(..nx).unwrap_or(&mut []);
+                    grid_row_pair(&t0[..dx], None, cols, base, (m0, 0), row0, &mut []);
+                    k += 1;
+                    continue;
                 }
-                block.copy_from_slice(&acc);
-                i0 += BLOCK;
+                let t1 = t_of(k + 1);
+                let (row0, row1) = rows.split_at_mut(nx.min(rows.len()));
+                let row1 = row1.get_mut(..nx).unwrap_or(&mut []);
+                grid_row_pair(&t0[..dx], Some(&t1[..dx]), cols, base, (m0, m1), row0, row1);
+                k += 2;
             }
-            let rest = row_blocks.into_remainder();
-            if rest.is_empty() || mask & (1 << (nx / BLOCK).min(31)) == 0 {
-                continue;
+            j0 += nb;
+        }
+        Ok(())
+    }
+}
+
+/// The contractions of rows `j0 .. j0 + nb` (`nb <= GRID_BLOCK`) with the weights `w`
+/// (row-major `Dx x Dy`): `t[a][k] = sum_b w[a Dy + b] fy_b(j0 + k)`, from the y axis
+/// table's columns `ycols`, summed in the order of `b` from the float sum's neutral
+/// element (exactly `Iterator::sum` over `b`). Two features at a time in a full block:
+/// each column value read once serves both.
+fn contract_rows<R: Real>(
+    w: &[R],
+    dy: usize,
+    ycols: &[&[R]],
+    j0: usize,
+    nb: usize,
+    t: &mut [[R; GRID_BLOCK]],
+) {
+    const BLOCK: usize = GRID_BLOCK;
+    let zero: R = core::iter::empty::<R>().sum();
+    let wrows = w.chunks_exact(dy.max(1));
+    if nb < BLOCK {
+        for (ta, wrow) in t.iter_mut().zip(wrows) {
+            for (k, tk) in ta.iter_mut().enumerate().take(nb) {
+                *tk = wrow
+                    .iter()
+                    .zip(ycols)
+                    .map(|(w, col)| *w * col.get(j0 + k).copied().unwrap_or(R::ZERO))
+                    .sum();
             }
-            rest.iter_mut().for_each(|o| *o = base);
-            for (ta, col) in t[..dx].iter().zip(cols) {
-                for (o, f) in rest.iter_mut().zip(col.get(i0..).unwrap_or(&[])) {
-                    *o += *ta * *f;
+        }
+        return;
+    }
+    let mut pairs = t.chunks_exact_mut(2);
+    let mut wpairs = w.chunks_exact(2 * dy.max(1));
+    for (tp, wp) in (&mut pairs).zip(&mut wpairs) {
+        let (w0, w1) = wp.split_at(dy);
+        let (mut a0, mut a1) = ([zero; BLOCK], [zero; BLOCK]);
+        for ((x0, x1), col) in w0.iter().zip(w1).zip(ycols) {
+            if let Some(f) = col.get(j0..j0 + BLOCK) {
+                for ((a0, a1), f) in a0.iter_mut().zip(a1.iter_mut()).zip(f) {
+                    *a0 += *x0 * *f;
+                    *a1 += *x1 * *f;
                 }
             }
         }
-        Ok(())
+        tp[0] = a0;
+        tp[1] = a1;
+    }
+    for (ta, wrow) in pairs
+        .into_remainder()
+        .iter_mut()
+        .zip(wpairs.remainder().chunks_exact(dy.max(1)))
+    {
+        let mut a0 = [zero; BLOCK];
+        for (x0, col) in wrow.iter().zip(ycols) {
+            if let Some(f) = col.get(j0..j0 + BLOCK) {
+                for (a0, f) in a0.iter_mut().zip(f) {
+                    *a0 += *x0 * *f;
+                }
+            }
+        }
+        *ta = a0;
+    }
+}
+
+/// One or two grid rows from their contractions `t0` (and `t1`) and the feature columns
+/// `cols`: `row[i] = base + t_0 cols_0[i] + t_1 cols_1[i] + ...`, summed in that order,
+/// for the blocks of [`GRID_BLOCK`] outputs set in the row's mask (bit `b` for outputs
+/// `b GRID_BLOCK ..`, the partial last block bit `nx / GRID_BLOCK`); the other outputs
+/// are left as they were. A block set in either row is computed for both (the column
+/// values read once), and stored only where set.
+fn grid_row_pair<R: Real>(
+    t0: &[R],
+    t1: Option<&[R]>,
+    cols: &[&[R]],
+    base: R,
+    (m0, m1): (u32, u32),
+    row0: &mut [R],
+    row1: &mut [R],
+) {
+    const BLOCK: usize = GRID_BLOCK;
+    let nx = row0.len();
+    let bit = |m: u32, b: usize| m & (1 << b.min(31)) != 0;
+    let mut i0 = 0;
+    for b in 0..nx / BLOCK {
+        let (s0, s1) = (bit(m0, b), bit(m1, b));
+        if s0 || s1 {
+            let (mut a0, mut a1) = ([base; BLOCK], [base; BLOCK]);
+            match t1 {
+                Some(t1) if s1 => {
+                    for ((x0, x1), col) in t0.iter().zip(t1).zip(cols) {
+                        if let Some(f) = col.get(i0..i0 + BLOCK) {
+                            for ((a0, a1), f) in a0.iter_mut().zip(a1.iter_mut()).zip(f) {
+                                *a0 += *x0 * *f;
+                                *a1 += *x1 * *f;
+                            }
+                        }
+                    }
+                }
+                _ => {
+                    for (x0, col) in t0.iter().zip(cols) {
+                        if let Some(f) = col.get(i0..i0 + BLOCK) {
+                            for (a0, f) in a0.iter_mut().zip(f) {
+                                *a0 += *x0 * *f;
+                            }
+                        }
+                    }
+                }
+            }
+            if let (true, Some(o)) = (s0, row0.get_mut(i0..i0 + BLOCK)) {
+                o.copy_from_slice(&a0);
+            }
+            if let (true, Some(o)) = (s1, row1.get_mut(i0..i0 + BLOCK)) {
+                o.copy_from_slice(&a1);
+            }
+        }
+        i0 += BLOCK;
+    }
+    if i0 == nx {
+        return;
+    }
+    let last = nx / BLOCK;
+    for (t, m, row) in [(Some(t0), m0, row0), (t1, m1, row1)] {
+        let (Some(t), true) = (t, bit(m, last)) else {
+            continue;
+        };
+        let rest = row.get_mut(i0..).unwrap_or(&mut []);
+        rest.iter_mut().for_each(|o| *o = base);
+        for (ta, col) in t.iter().zip(cols) {
+            for (o, f) in rest.iter_mut().zip(col.get(i0..).unwrap_or(&[])) {
+                *o += *ta * *f;
+            }
+        }
     }
 }
 
@@ -444,4 +577,71 @@ pub(crate) fn bilinear<R: Real>(w: &[R], fx: &[R], fy: &[R]) -> R {
         .zip(fx)
         .map(|(row, &xa)| xa * row.iter().zip(fy).map(|(a, b)| *a * *b).sum::<R>())
         .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::capacity::{Host, Paper};
+    extern crate std;
+    use std::boxed::Box;
+    use std::vec::Vec;
+
+    /// `eval_grid_blocks` equals the grid written out plainly, bit for bit: each
+    /// output `base + t_0 fx_0(i) + t_1 fx_1(i) + ...` with `t_a = sum_b W_ab fy_b(j)`
+    /// (an iterator sum), only in the blocks a row's mask sets; the rest untouched.
+    fn eval_matches_plain<C: Capacity>() {
+        let mut gp: Box<SparseGp<C>> = Box::new(SparseGp::EMPTY);
+        gp.reset(GpSettings::default(), 80.0, 60.0).unwrap();
+        let (dx, dy) = (gp.axis_x().len(), gp.axis_y().len());
+        let (nx, ny) = (25, 23);
+        let mut tx: Box<AxisTable<C::ObjectiveAxis, C::Real>> = Box::new(AxisTable::EMPTY);
+        let mut ty: Box<AxisTable<C::ObjectiveAxis, C::Real>> = Box::new(AxisTable::EMPTY);
+        tx.fill(gp.axis_x(), (0..nx).map(|i| 1.6 + 3.2 * i as f64))
+            .unwrap();
+        ty.fill(gp.axis_y(), (0..ny).map(|j| 1.3 + 2.6 * j as f64))
+            .unwrap();
+        let w: Vec<C::Real> = (0..dx * dy)
+            .map(|k| C::Real::from_f64(libm::sin(k as f64 * 0.7) * 0.3))
+            .collect();
+        let base = C::Real::from_f64(0.4);
+        // Rows all off, all on, and mixed blocks (the last bit is the partial block).
+        let mask = |j: usize| match j % 5 {
+            0 => 0,
+            1 => u32::MAX,
+            2 => 0b1010,
+            3 => 0b0101,
+            _ => 0b0011,
+        };
+        let sentinel = C::Real::from_f64(-7.0);
+        let mut out = std::vec![sentinel; nx * ny];
+        gp.eval_grid_blocks(&w, base, &tx, &ty, mask, &mut out)
+            .unwrap();
+        for j in 0..ny {
+            let fy = ty.row(j);
+            let t: Vec<C::Real> = w
+                .chunks_exact(dy)
+                .map(|row| row.iter().zip(&fy[..dy]).map(|(a, b)| *a * *b).sum())
+                .collect();
+            for i in 0..nx {
+                let fx = tx.row(i);
+                let set = mask(j) & (1 << (i / GRID_BLOCK)) != 0;
+                let want = if set {
+                    t.iter()
+                        .zip(&fx[..dx])
+                        .fold(base, |acc, (ta, f)| acc + *ta * *f)
+                } else {
+                    sentinel
+                };
+                let got = out[j * nx + i];
+                assert!(got == want, "({i}, {j}): {got:?} != {want:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn grid_evaluation_is_the_plain_sum() {
+        eval_matches_plain::<Paper>();
+        eval_matches_plain::<Host>();
+    }
 }

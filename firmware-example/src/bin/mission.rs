@@ -120,8 +120,17 @@ fn main() -> ! {
             );
         }
         let t0 = counter.read();
+        #[cfg(not(feature = "phases"))]
         let outcome = plan(drone);
+        #[cfg(feature = "phases")]
+        let (outcome, phases) = {
+            let mut clock = fw::PhaseClock::new(&mut counter);
+            let outcome = plan_probed(drone, &mut clock);
+            (outcome, (clock.spent, clock.calls))
+        };
         let spent = counter.read() - t0;
+        #[cfg(feature = "phases")]
+        log_phases(drone.step(), phases);
         let plan = match outcome {
             Ok(p) => p,
             Err(e) => defmt::panic!("plan: {}", e),
@@ -290,9 +299,33 @@ fn setup(drone: &mut Drone, ws: &Workspace) {
 
 /// One planning step. Out of line (as are [`image`] and [`estimate`]), so that the
 /// planner's stack frames do not merge with `main`'s: each phase's stack is its own.
+#[cfg(not(feature = "phases"))]
 #[inline(never)]
 fn plan(drone: &mut Drone) -> Result<PlanOutcome, DroneError> {
     drone.plan()
+}
+
+/// [`plan`] with its phases counted by `clock` (feature `phases`).
+#[cfg(feature = "phases")]
+#[inline(never)]
+fn plan_probed(drone: &mut Drone, clock: &mut fw::PhaseClock) -> Result<PlanOutcome, DroneError> {
+    drone.plan_with(clock)
+}
+
+/// One `@phases` line: the counts and calls of each phase of a planning step.
+#[cfg(feature = "phases")]
+fn log_phases(step: u16, (spent, calls): ([u64; 6], [u32; 6])) {
+    use qipp_core::probe::Phase;
+    for (phase, (s, c)) in Phase::ALL.iter().zip(spent.iter().zip(calls)) {
+        defmt::info!(
+            "@phases {=u16}: {} {=u64} {=str} in {=u32} calls",
+            step,
+            phase,
+            s,
+            Counter::UNIT,
+            c
+        );
+    }
 }
 
 /// The drone's quantile estimate into `out`; returns how many.
