@@ -375,18 +375,28 @@ impl<C: Capacity> IppProblem<C> {
             .map(|g| g.to_f64())
     }
 
-    /// Imagines an image at `cell` after the images `path` and returns
-    /// `(reward, z, se_after)`. `z` is drawn from `rng` unless `Imagine::Mean`.
+    /// The standard-normal draw of one imagined image (0 for `Imagine::Mean`), rounded
+    /// to the `f32` a state keeps of it: the image's own reward and every later image on
+    /// its path see the same value.
+    fn draw(&self, rng: &mut Xoshiro256PlusPlus) -> f32 {
+        match self.imagine {
+            Imagine::Mean => 0.0,
+            Imagine::Sample => standard_normal(rng) as f32,
+        }
+    }
+
+    /// Imagines an image at `cell`, of standard-normal draw `z`, after the images of
+    /// `s`'s path and returns `(reward, z, se_after)`.
     // Index loops over the small path matrices read as the formulas do.
     #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
     fn imagine_at(
         &mut self,
         s: &IppState<C>,
         cell: Cell,
+        z: f32,
         gp: &SparseGp<C>,
         mask: &Mask,
         objective: &mut Objective<C>,
-        rng: &mut Xoshiro256PlusPlus,
         se_after: &mut [f64; MAX_QUANTILES],
         probe: &mut impl Probe,
     ) -> Option<(f64, Imagined)> {
@@ -453,10 +463,7 @@ impl<C: Capacity> IppProblem<C> {
                 last = (var_i, n);
             }
         }
-        let z = match self.imagine {
-            Imagine::Mean => 0.0,
-            Imagine::Sample => standard_normal(rng),
-        };
+        let z = z as f64;
         for j in 0..k {
             beta[j] += z * r[depth][j];
         }
@@ -496,6 +503,56 @@ impl<C: Capacity> IppProblem<C> {
                 z: z as f32,
             },
         ))
+    }
+}
+
+impl<C: Capacity, P: Probe> IppView<'_, C, P> {
+    /// `s --a-->` before its image is imagined: the new cell, one step less budget, and
+    /// the image's draw appended to the path (its slot unset, the standard errors still
+    /// those before it), with the draw, the observation.
+    fn next_state(
+        &mut self,
+        s: &IppState<C>,
+        a: Cell,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> (IppState<C>, f32) {
+        let z = self.problem.draw(rng);
+        let mut next = *s;
+        next.cell = a;
+        next.budget = s.budget.saturating_sub(1);
+        let k = s.depth as usize;
+        if let (Some(slot), Some(draw)) = (
+            next.slots.as_mut_slice().get_mut(k),
+            next.draws.as_mut_slice().get_mut(k),
+        ) {
+            (*slot, *draw) = (NO_SLOT, z);
+        }
+        next.depth = s.depth.saturating_add(1).min(C::DEPTH as u8);
+        (next, z)
+    }
+
+    /// The imagined image of `s --a-->` with draw `z`, as `probe`'s [`Phase::Imagine`]:
+    /// its reward and the standard errors after it.
+    fn imagine(
+        &mut self,
+        s: &IppState<C>,
+        a: Cell,
+        z: f32,
+        se: &mut [f64; MAX_QUANTILES],
+    ) -> Option<(f64, Imagined)> {
+        self.probe.enter(Phase::Imagine);
+        let imagined = self.problem.imagine_at(
+            s,
+            a,
+            z,
+            self.gp,
+            self.mask,
+            self.objective,
+            se,
+            &mut self.probe,
+        );
+        self.probe.exit(Phase::Imagine);
+        imagined
     }
 }
 
@@ -599,44 +656,48 @@ impl<C: Capacity, P: Probe> Problem for IppView<'_, C, P> {
         a: Cell,
         rng: &mut Xoshiro256PlusPlus,
     ) -> (IppState<C>, f32, f64) {
+        let (mut next, z) = self.next_state(s, a, rng);
+        let r = self.complete(&mut next);
+        (next, z, r)
+    }
+
+    fn step_deferred(
+        &mut self,
+        s: &IppState<C>,
+        a: Cell,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Option<(IppState<C>, f32)> {
+        Some(self.next_state(s, a, rng))
+    }
+
+    /// Imagines the image `next_state` drew: its cell's slot and the standard errors
+    /// after it go into `sp`, and its reward is returned. An image outside the cache
+    /// (cannot happen within the planning depth) or an objective error gives no reward,
+    /// and the image's slot stays unset (the path's later images get none either).
+    fn complete(&mut self, sp: &mut IppState<C>) -> f64 {
+        let Some(k) = (sp.depth as usize).checked_sub(1) else {
+            return 0.0;
+        };
+        let Some(&z) = sp.draws.as_slice().get(k) else {
+            return 0.0;
+        };
+        // The state before the image: the same path arrays, one image shorter, with the
+        // standard errors before it (`next_state` kept them).
+        let before = IppState {
+            depth: k as u8,
+            ..*sp
+        };
         let mut se = [0.0; MAX_QUANTILES];
-        let mut next = *s;
-        next.cell = a;
-        next.budget = s.budget.saturating_sub(1);
-        self.probe.enter(Phase::Imagine);
-        let imagined = self.problem.imagine_at(
-            s,
-            a,
-            self.gp,
-            self.mask,
-            self.objective,
-            rng,
-            &mut se,
-            &mut self.probe,
-        );
-        self.probe.exit(Phase::Imagine);
-        match imagined {
-            Some((reward, im)) => {
-                let k = s.depth as usize;
-                if let (Some(slot), Some(z)) = (
-                    next.slots.as_mut_slice().get_mut(k),
-                    next.draws.as_mut_slice().get_mut(k),
-                ) {
-                    (*slot, *z) = (im.slot, im.z);
-                }
-                next.depth = s.depth.saturating_add(1);
-                for (n, v) in next.se.as_mut_slice().iter_mut().zip(&se) {
-                    *n = *v as f32;
-                }
-                (next, im.z, reward)
-            }
-            // Outside the cache (cannot happen within the planning depth) or an objective
-            // error: no reward, and the path does not grow.
-            None => {
-                next.depth = s.depth.saturating_add(1).min(C::DEPTH as u8);
-                (next, 0.0, 0.0)
-            }
+        let Some((reward, im)) = self.imagine(&before, sp.cell, z, &mut se) else {
+            return 0.0;
+        };
+        if let Some(slot) = sp.slots.as_mut_slice().get_mut(k) {
+            *slot = im.slot;
         }
+        for (n, v) in sp.se.as_mut_slice().iter_mut().zip(&se) {
+            *n = *v as f32;
+        }
+        reward
     }
 
     fn obs_weight(&self, _s: &IppState<C>, _a: Cell, _sp: &IppState<C>, _o: &f32) -> f64 {

@@ -622,3 +622,61 @@ proptest! {
         check_tree(&tiger_tree, &settings);
     }
 }
+
+/// Deferred rewards: an unfinished state is never stepped from, estimated or completed
+/// twice; every particle holds a reward exactly when its state is finished; fewer
+/// rewards are computed than steps generated; and without deferral (the setting off, or
+/// a problem that does not split its step) the search is the same as eager. Also with
+/// arenas that fill (fresh particles drawn without being stored).
+#[test]
+fn deferred_rewards_are_computed_once_and_only_when_used() {
+    fn check<const NA: usize, const NO: usize, const NP: usize>(seed: u64, roomy: bool) {
+        let root = [DeferredState {
+            t: 0,
+            draw: 0,
+            action: 0,
+            done: true,
+        }];
+        let deferred = PomcpowSettings {
+            tree_queries: 300,
+            max_depth: 4,
+            ..PomcpowSettings::DEFAULT
+        };
+        let eager = PomcpowSettings {
+            defer_rewards: false,
+            ..deferred
+        };
+        let mut lazy = Deferred::new(3, 50, true);
+        let mut tree: Box<Tree<DeferredState, u8, u64, NA, NO, NP>> = Box::new(Tree::new());
+        let plan = run(&mut lazy, &mut tree, deferred, &root, seed).unwrap();
+        check_tree(&tree, &deferred);
+        assert_eq!(lazy.misuse, 0, "{plan:?}");
+        // Rollout steps are eager; tree steps generate one state each.
+        let generated = lazy.steps + lazy.completes;
+        let mut pending = 0;
+        for h in 0..tree.obs_nodes_used() {
+            for (s, r, _) in tree.particles(h) {
+                assert_eq!(r.is_nan(), !s.done, "node {h}: {s:?} {r}");
+                pending += u32::from(r.is_nan());
+            }
+        }
+        // With room, some particles are never drawn (a full arena stores few).
+        assert!(!roomy || pending > 0, "{plan:?}");
+        assert!(lazy.completes < generated);
+
+        let mut split_off = Deferred::new(3, 50, true);
+        let mut no_split = Deferred::new(3, 50, false);
+        let mut t1: Box<Tree<DeferredState, u8, u64, NA, NO, NP>> = Box::new(Tree::new());
+        let mut t2: Box<Tree<DeferredState, u8, u64, NA, NO, NP>> = Box::new(Tree::new());
+        let p1 = run(&mut split_off, &mut t1, eager, &root, seed).unwrap();
+        let p2 = run(&mut no_split, &mut t2, deferred, &root, seed).unwrap();
+        assert_eq!(p1, p2);
+        assert_eq!((split_off.completes, no_split.completes), (0, 0));
+        assert_eq!(split_off.steps, no_split.steps);
+        assert_eq!(split_off.misuse + no_split.misuse, 0);
+    }
+    for seed in 0..5 {
+        check::<1024, 512, 1024>(seed, true);
+        check::<40, 24, 30>(seed, false);
+    }
+}

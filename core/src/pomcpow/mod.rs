@@ -32,6 +32,15 @@
 //!   instead of a random tie-break; actions are tried in the problem's order.
 //! - UCB can normalise Q by the range of rewards seen ([`PomcpowSettings::normalise_ucb`],
 //!   as the authors' Python did).
+//! - Rewards can be deferred ([`PomcpowSettings::defer_rewards`], the default, for a
+//!   problem that splits its step: [`Problem::step_deferred`] and
+//!   [`Problem::complete`]): a particle joining a belief gets its reward only when a
+//!   simulation draws it. Half of such particles are never drawn (after `n` joins a
+//!   belief of one node holds `n + 1`, and the `k`-th joiner is drawn, at its own join
+//!   or a later one, with probability `1 - k / (n + 1)`); on the lake problem at the
+//!   paper's settings
+//!   it skips about 10 % of the imagined images. The normalisation above then sees only
+//!   the rewards computed.
 //!
 //! Cost per simulation: at each of at most `max_depth` levels, a walk over one node's
 //! action children (UCB: at most `k_a N^alpha_a` of them, and no more than the problem

@@ -49,6 +49,35 @@ pub trait Problem {
         rng: &mut Xoshiro256PlusPlus,
     ) -> (Self::State, Self::Obs, f64);
 
+    /// The observation half of [`step`](Problem::step), for deferred rewards
+    /// ([`PomcpowSettings::defer_rewards`](super::PomcpowSettings::defer_rewards)):
+    /// `(s', o)` as `step` gives them, drawing from `rng` exactly what `step` draws, with
+    /// the reward (and whatever of `s'` only the reward needs) left to
+    /// [`complete`](Problem::complete). The solver then computes rewards only where a
+    /// simulation uses them: about half the particles POMCPOW adds to a closed
+    /// observation node are never drawn. `None` (the default): no such half; the solver
+    /// calls `step`.
+    fn step_deferred(
+        &mut self,
+        s: &Self::State,
+        a: Self::Action,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Option<(Self::State, Self::Obs)> {
+        let _ = (s, a, rng);
+        None
+    }
+
+    /// The reward of `sp`, a state from [`step_deferred`](Problem::step_deferred),
+    /// finishing `sp` as `step` would have left it: then `(sp, r)` is exactly `step`'s
+    /// `(s', r)`. The solver calls it at most once per state, before it steps from `sp`
+    /// or reads its reward; it sees `sp` alone, so `step_deferred` must leave in `sp`
+    /// all the reward needs. [`obs_weight`](Problem::obs_weight) may see an
+    /// unfinished `sp`. The default (for problems without `step_deferred`) is 0.
+    fn complete(&mut self, sp: &mut Self::State) -> f64 {
+        let _ = sp;
+        0.0
+    }
+
     /// Observation density (or probability) `Z(o | s, a, s')`, the weight a particle
     /// `s'` gets in the belief of the observation node labelled `o`. Return 1.0 when the
     /// observation is deterministic given `s'` (a belief MDP) or to use unweighted

@@ -345,8 +345,19 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
         last
     }
 
+    /// The reward of a generated `sp` (`r`, or `None` if deferred): a deferred one is
+    /// computed now, finishing `sp`.
+    fn reward_now(&mut self, sp: &mut P::State, r: Option<f64>) -> f64 {
+        r.unwrap_or_else(|| {
+            let r = self.problem.complete(sp);
+            self.see_reward(r);
+            r
+        })
+    }
+
     /// Adds the fresh particle `(sp, r)` of `s --a-->` to the belief of `hao` with
-    /// weight `Z(o_hao | s, a, sp)`, then draws a particle of that belief by weight.
+    /// weight `Z(o_hao | s, a, sp)`, then draws a particle of that belief by weight and
+    /// returns it with its reward (computed now if it was deferred, and kept).
     ///
     /// If the particle arena is full the fresh particle still takes part in the draw,
     /// with its weight against the stored total, so a belief frozen at capacity keeps
@@ -356,8 +367,8 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
         hao: u32,
         s: &P::State,
         a: P::Action,
-        sp: P::State,
-        r: f64,
+        mut sp: P::State,
+        r: Option<f64>,
     ) -> (P::State, f64) {
         let w = match self.tree.onode(hao).and_then(|n| n.obs) {
             Some(label) => clean_weight(self.problem.obs_weight(s, a, &sp, &label)),
@@ -365,16 +376,30 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
         };
         let stored = w > 0.0 && self.tree.push_particle(hao, sp, r, w);
         let u = uniform_f64(self.rng);
-        if !stored && w > 0.0 {
+        let drawn = if !stored && w > 0.0 {
             let total = self.tree.onode(hao).map_or(0.0, |n| n.weight_sum);
             let x = u * (total + w);
             if x >= total || x.is_nan() {
-                return (sp, r);
+                None
+            } else {
+                // `x / total` is uniform in [0, 1) given `x < total`.
+                self.tree.sample_particle(hao, x / total)
             }
-            // `x / total` is uniform in [0, 1) given `x < total`.
-            return self.tree.sample_particle(hao, x / total).unwrap_or((sp, r));
+        } else {
+            self.tree.sample_particle(hao, u)
+        };
+        match drawn {
+            Some((_, sd, Some(rd))) => (sd, rd),
+            Some((id, mut sd, None)) => {
+                let rd = self.reward_now(&mut sd, None);
+                self.tree.complete_particle(id, sd, rd);
+                (sd, rd)
+            }
+            None => {
+                let r = self.reward_now(&mut sp, r);
+                (sp, r)
+            }
         }
-        self.tree.sample_particle(hao, u).unwrap_or((sp, r))
     }
 
     /// The existing observation child of `ha` equal to `o`, if any.
@@ -409,8 +434,19 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
             return self.leaf_value(&s, d);
         };
 
-        let (sp, o, r) = self.problem.step(&s, a, self.rng);
-        self.see_reward(r);
+        let deferred = if self.settings.defer_rewards {
+            self.problem.step_deferred(&s, a, self.rng)
+        } else {
+            None
+        };
+        let (mut sp, o, mut r) = match deferred {
+            Some((sp, o)) => (sp, o, None),
+            None => {
+                let (sp, o, r) = self.problem.step(&s, a, self.rng);
+                self.see_reward(r);
+                (sp, o, Some(r))
+            }
+        };
 
         // Observation progressive widening.
         let mut new_child = None;
@@ -436,19 +472,23 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
                     }
                 }
                 None => {
+                    // A new child's particle is simulated from at once: its reward now.
+                    let rv = self.reward_now(&mut sp, r);
+                    r = Some(rv);
                     let w = clean_weight(self.problem.obs_weight(&s, a, &sp, &o));
                     // `None` when full: fall back to an existing child below.
-                    new_child = self.tree.add_obs(ha, o, sp, r, w);
+                    new_child = self.tree.add_obs(ha, o, sp, rv, w).map(|_| rv);
                 }
             }
         }
 
-        let ret = if new_child.is_some() {
+        let ret = if let Some(r) = new_child {
             r + self.gamma * self.leaf_value(&sp, d - 1)
         } else {
             match self.sample_obs_child(ha) {
                 None => {
                     // First visit of `ha` with a full tree: a frontier.
+                    let r = self.reward_now(&mut sp, r);
                     r + self.gamma * self.leaf_value(&sp, d - 1)
                 }
                 Some(hao) => {

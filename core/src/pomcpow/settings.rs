@@ -40,6 +40,14 @@ pub struct PomcpowSettings {
     /// (POMCPOW.jl's `check_repeat_obs`). Default `true`; it has no effect while the
     /// problem keeps the default `obs_equal` (never equal).
     pub check_repeat_obs: bool,
+    /// Compute a generated particle's reward only when a simulation uses it, for
+    /// problems that split their step ([`Problem::step_deferred`](super::Problem::step_deferred)).
+    /// POMCPOW.jl computes every reward when it generates the particle; about half of
+    /// the particles added to a node whose observations are no longer widened are never
+    /// drawn, and their rewards are never used. The rewards used are the same; the UCB
+    /// normalisation ([`normalise_ucb`](Self::normalise_ucb)) then sees only those, so
+    /// searches differ from eager ones. Default `true`; `false` is POMCPOW.jl's order.
+    pub defer_rewards: bool,
 }
 
 impl PomcpowSettings {
@@ -55,6 +63,7 @@ impl PomcpowSettings {
         alpha_observation: 1.0 / 15.0,
         final_criterion: FinalCriterion::MaxQ,
         check_repeat_obs: true,
+        defer_rewards: true,
     };
 
     /// Checks every field against its documented range.
@@ -96,6 +105,7 @@ impl PomcpowSettings {
         alpha_observation: 0.0,
         final_criterion: FinalCriterion::MaxQ,
         check_repeat_obs: false,
+        defer_rewards: false,
     };
 }
 

@@ -121,6 +121,8 @@ impl<O> ObsNode<O> {
 /// found in O(log n) steps instead of a walk over the whole list.
 #[derive(Clone, Copy)]
 pub(crate) struct Particle<S> {
+    /// `r`, or [`PENDING`]'s bits while the problem has not computed it (deferred
+    /// rewards: [`super::PomcpowSettings::defer_rewards`]).
     pub(crate) reward: f64,
     /// Weight of this particle plus every older one of the same node.
     pub(crate) cum: f64,
@@ -149,6 +151,25 @@ impl<S> Particle<S> {
         depth: 0,
         state: None,
     };
+}
+
+/// The reward of a particle whose reward is deferred: a NaN of its own bits, never a
+/// reward (a NaN reward from the problem is stored as [`f64::NAN`]). Not a field of
+/// its own, so that a particle costs the same with deferred rewards as without.
+const PENDING: u64 = 0x7ff4_0000_0000_0001;
+
+/// `r` as a particle stores it (`None`: deferred).
+fn stored_reward(r: Option<f64>) -> f64 {
+    match r {
+        None => f64::from_bits(PENDING),
+        Some(r) if r.is_nan() => f64::NAN,
+        Some(r) => r,
+    }
+}
+
+/// A particle's stored reward as `Some(r)`, or `None` while deferred.
+fn reward_of(stored: f64) -> Option<f64> {
+    (stored.to_bits() != PENDING).then_some(stored)
 }
 
 /// The POMCPOW tree over states `S`, actions `A` and observations `O`, with room for
@@ -280,6 +301,7 @@ where
     /// particle. `None` (and the full flag) when either arena is full; then nothing is
     /// added.
     pub(crate) fn add_obs(&mut self, ha: u32, o: O, s: S, r: f64, w: f64) -> Option<u32> {
+        let r = Some(r);
         let id = self.obs_used;
         let pid = self.particles_used;
         let old_first = self.anode(ha)?.first_obs;
@@ -304,9 +326,10 @@ where
         Some(id)
     }
 
-    /// Appends particle `(s, r)` with weight `w` to observation node `h`. False (and the
-    /// full flag) when the particle arena is full. O(1).
-    pub(crate) fn push_particle(&mut self, h: u32, s: S, r: f64, w: f64) -> bool {
+    /// Appends particle `(s, r)` with weight `w` to observation node `h` (`r` `None`:
+    /// deferred, see [`Tree::complete_particle`]). False (and the full flag) when the
+    /// particle arena is full. O(1).
+    pub(crate) fn push_particle(&mut self, h: u32, s: S, r: Option<f64>, w: f64) -> bool {
         let id = self.particles_used;
         if id as usize >= NP {
             self.full = true;
@@ -340,7 +363,7 @@ where
             return false;
         };
         *slot = Particle {
-            reward: r,
+            reward: stored_reward(r),
             cum,
             next: prev,
             jump,
@@ -359,8 +382,9 @@ where
     /// Draws a particle of `h` with probability proportional to its weight, given `u`
     /// uniform in `[0, 1)`: the particle `p` with `cum(next(p)) <= u * total < cum(p)`,
     /// found along the jump pointers in O(log particles of `h`). `None` when `h` has no
-    /// particle or its weights do not sum to a positive finite number.
-    pub(crate) fn sample_particle(&self, h: u32, u: f64) -> Option<(S, f64)> {
+    /// particle or its weights do not sum to a positive finite number. Gives the
+    /// particle's id, state and reward (`None` while deferred).
+    pub(crate) fn sample_particle(&self, h: u32, u: f64) -> Option<(u32, S, Option<f64>)> {
         let node = self.onode(h)?;
         let total = node.weight_sum;
         if !(total.is_finite() && total > 0.0) {
@@ -389,7 +413,21 @@ where
             }
         }
         let p = self.particles.get(id as usize)?;
-        Some((p.state?, p.reward))
+        Some((id, p.state?, reward_of(p.reward)))
+    }
+
+    /// Sets the state and reward of particle `id` whose reward was deferred (the
+    /// problem has now computed both). False if `id` is not a used particle.
+    pub(crate) fn complete_particle(&mut self, id: u32, s: S, r: f64) -> bool {
+        if id >= self.particles_used {
+            return false;
+        }
+        let Some(p) = self.particles.get_mut(id as usize) else {
+            return false;
+        };
+        p.state = Some(s);
+        p.reward = stored_reward(Some(r));
+        true
     }
 
     fn particle_list(&self, first: u32) -> ParticleLinks<'_, S> {
@@ -483,8 +521,10 @@ where
         }
     }
 
-    /// The particles `(state, reward, weight)` of observation node `id`, newest first.
-    /// The weight is recovered as the difference of cumulative sums, so it may differ
+    /// The particles `(state, reward, weight)` of observation node `id`, newest first;
+    /// the reward is NaN for a particle whose reward was deferred and never needed
+    /// (its state is then as the problem's `step_deferred` left it). The weight is
+    /// recovered as the difference of cumulative sums, so it may differ
     /// from the stored weight in the last bits.
     pub fn particles(&self, id: usize) -> Particles<'_, S> {
         let first = match self.obs_node(id) {
@@ -602,7 +642,11 @@ impl<S: Copy> Iterator for Particles<'_, S> {
             .particles
             .get(p.next as usize)
             .map_or(0.0, |q| q.cum);
-        Some((p.state?, p.reward, p.cum - older))
+        Some((
+            p.state?,
+            reward_of(p.reward).unwrap_or(f64::NAN),
+            p.cum - older,
+        ))
     }
 }
 
@@ -657,12 +701,12 @@ mod tests {
                 0 => 0.0,
                 k => k as f64 * 0.25,
             };
-            assert!(tree.push_particle(h, i, 0.0, w));
+            assert!(tree.push_particle(h, i, Some(0.0), w));
             for node in 0..2u32 {
                 let total = tree.onode(node).map_or(0.0, |n| n.weight_sum);
                 for _ in 0..20 {
                     let u = (next() >> 11) as f64 / (1u64 << 53) as f64;
-                    let got = tree.sample_particle(node, u).map(|p| p.0);
+                    let got = tree.sample_particle(node, u).map(|p| p.1);
                     // Linear reference: oldest first, the first whose running sum
                     // exceeds the target.
                     let mut list: Vec<_> = tree
@@ -682,7 +726,7 @@ mod tests {
             }
         }
         // A full arena refuses the next particle and says so.
-        assert!(!tree.push_particle(0, 0, 0.0, 1.0));
+        assert!(!tree.push_particle(0, 0, Some(0.0), 1.0));
         assert!(tree.is_full());
     }
 
@@ -692,7 +736,7 @@ mod tests {
         let mut tree: Tree<u32, u8, u8, 1, 1, 4000> = Tree::new();
         assert!(tree.reset());
         for i in 0..4000 {
-            assert!(tree.push_particle(0, i, 0.0, 1.0));
+            assert!(tree.push_particle(0, i, Some(0.0), 1.0));
         }
         // Count steps of the search for the oldest particle (the longest path).
         let target = 0.5;
@@ -716,7 +760,7 @@ mod tests {
         }
         assert_eq!(tree.particles[id as usize].state, Some(0));
         assert!(steps <= 3 * 12, "{steps} steps for 4,000 particles");
-        assert_eq!(tree.sample_particle(0, 0.0).map(|p| p.0), Some(0));
-        assert_eq!(tree.sample_particle(0, 0.99999).map(|p| p.0), Some(3999));
+        assert_eq!(tree.sample_particle(0, 0.0).map(|p| p.1), Some(0));
+        assert_eq!(tree.sample_particle(0, 0.99999).map(|p| p.1), Some(3999));
     }
 }

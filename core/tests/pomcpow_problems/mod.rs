@@ -384,3 +384,129 @@ impl Problem for Wide {
         a == b
     }
 }
+
+// ---- Deferred: a problem that splits its step -----------------------------------------
+
+/// A state of [`Deferred`]: a step counter, the step's draw and action, and whether
+/// [`Problem::complete`] has run on it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DeferredState {
+    /// Steps taken.
+    pub t: u32,
+    /// The draw of the step that made the state (its observation).
+    pub draw: u64,
+    /// The action of that step.
+    pub action: u8,
+    /// `complete` has run (or the state came from `step`, or is a root).
+    pub done: bool,
+}
+
+/// [`Wide`]-like, with a step split in two: the reward is a function of the draw and the
+/// action, computed by `complete`. Counts the calls and every misuse the solver could
+/// make of an unfinished state.
+pub struct Deferred {
+    /// Actions offered in every state.
+    pub n_actions: usize,
+    /// Episode length.
+    pub horizon: u32,
+    /// Whether to offer `step_deferred` at all.
+    pub split: bool,
+    /// Calls of `step` and `complete`.
+    pub steps: u32,
+    /// See [`Deferred::steps`].
+    pub completes: u32,
+    /// Unfinished states stepped from or estimated, and finished ones completed again.
+    pub misuse: u32,
+}
+
+impl Deferred {
+    /// The problem with nothing counted.
+    pub fn new(n_actions: usize, horizon: u32, split: bool) -> Self {
+        Self {
+            n_actions,
+            horizon,
+            split,
+            steps: 0,
+            completes: 0,
+            misuse: 0,
+        }
+    }
+
+    fn draw(s: &DeferredState, a: u8, rng: &mut Xoshiro256PlusPlus) -> DeferredState {
+        DeferredState {
+            t: s.t + 1,
+            draw: rand_core::RngCore::next_u64(rng),
+            action: a,
+            done: false,
+        }
+    }
+
+    fn reward(sp: &DeferredState) -> f64 {
+        (sp.draw % 1000) as f64 / 1000.0 + sp.action as f64 * 0.01
+    }
+}
+
+impl Problem for Deferred {
+    type State = DeferredState;
+    type Action = u8;
+    type Obs = u64;
+
+    fn discount(&self) -> f64 {
+        0.9
+    }
+    fn is_terminal(&self, s: &DeferredState) -> bool {
+        s.t >= self.horizon
+    }
+    fn actions(&self, s: &DeferredState, out: &mut [u8]) -> usize {
+        let wide = Wide {
+            n_actions: self.n_actions,
+            horizon: self.horizon,
+        };
+        wide.actions(&s.t, out)
+    }
+    fn step(
+        &mut self,
+        s: &DeferredState,
+        a: u8,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> (DeferredState, u64, f64) {
+        self.steps += 1;
+        self.misuse += u32::from(!s.done);
+        let sp = DeferredState {
+            done: true,
+            ..Self::draw(s, a, rng)
+        };
+        (sp, sp.draw, Self::reward(&sp))
+    }
+    fn step_deferred(
+        &mut self,
+        s: &DeferredState,
+        a: u8,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Option<(DeferredState, u64)> {
+        if !self.split {
+            return None;
+        }
+        self.misuse += u32::from(!s.done);
+        let sp = Self::draw(s, a, rng);
+        Some((sp, sp.draw))
+    }
+    fn complete(&mut self, sp: &mut DeferredState) -> f64 {
+        self.completes += 1;
+        self.misuse += u32::from(sp.done);
+        sp.done = true;
+        Self::reward(sp)
+    }
+    fn obs_weight(&self, _: &DeferredState, _: u8, _: &DeferredState, _: &u64) -> f64 {
+        1.0
+    }
+    fn estimate_value(
+        &mut self,
+        s: &DeferredState,
+        depth: usize,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> f64 {
+        self.misuse += u32::from(!s.done);
+        random_rollout(self, s, depth, rng)
+    }
+}

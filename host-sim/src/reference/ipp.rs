@@ -353,58 +353,67 @@ impl RefIppProblem {
         }
     }
 
-    /// Imagines an image at `cell` after the path ending in `s.image`: returns the new
-    /// image's id, the reward and the standard errors after it. `None` when `cell` is
-    /// outside the step's diamond.
-    fn imagine_at(
+    /// Draws an image at `cell` after the path ending in `s.image`: its whitened pixel
+    /// draws go into the arena with a new image node, whose id is returned. `None` when
+    /// `cell` is outside the step's diamond.
+    fn draw_image(
         &mut self,
         s: &RefState,
         cell: Cell,
         rng: &mut Xoshiro256PlusPlus,
-    ) -> Option<(u32, f64, [f64; MAX_QUANTILES])> {
-        self.steps += 1;
+    ) -> Option<u32> {
         let slot = *self.slot_of.get(self.ws.cell_index(cell))?;
         let new = *self.blocks.get(slot as usize)?;
-        // The path, oldest first.
-        let mut path = Vec::with_capacity(s.depth as usize + 1);
-        let mut id = s.image;
-        while let Some(node) = self.images.get(id as usize) {
-            path.push(*node);
-            id = node.parent;
-        }
-        path.reverse();
-        let z0 = self.zs.len();
-        let q = self.quantiles.len();
-        let mut se_after = s.se;
-        let node = ImageNode {
+        self.images.push(ImageNode {
             parent: s.image,
             slot,
-            z: z0,
-        };
-        if new.len == 0 {
-            // No data pixel in view: the image tells nothing.
-            self.images.push(node);
-            let reward = objective_value(&s.se[..q], &s.se[..q], 0.0, self.variance_weight);
-            return Some((self.images.len() as u32 - 1, reward, se_after));
-        }
-        // Pixel indices (into `px`) and whitened draws of the path, then the new image.
-        let mut idx: Vec<usize> = Vec::with_capacity(25 * (path.len() + 1));
-        let mut w: Vec<f64> = Vec::with_capacity(idx.capacity());
-        for im in &path {
-            let b = self.blocks[im.slot as usize];
-            idx.extend(b.start..b.start + b.len);
-            w.extend_from_slice(&self.zs[im.z..im.z + b.len]);
-        }
-        let p = idx.len();
-        idx.extend(new.start..new.start + new.len);
+            z: self.zs.len(),
+        });
         for _ in 0..new.len {
             let z = match self.imagine {
                 Imagine::Sample => standard_normal(rng),
                 Imagine::Mean => 0.0,
             };
             self.zs.push(z);
-            w.push(z);
         }
+        Some(self.images.len() as u32 - 1)
+    }
+
+    /// The reward of image `id` (from [`RefIppProblem::draw_image`]) after its path,
+    /// whose standard errors were `se_before`, and the standard errors after it.
+    fn score_image(
+        &mut self,
+        id: u32,
+        se_before: &[f64; MAX_QUANTILES],
+    ) -> Option<(f64, [f64; MAX_QUANTILES])> {
+        self.steps += 1;
+        let node = *self.images.get(id as usize)?;
+        let new = *self.blocks.get(node.slot as usize)?;
+        // The path before the image, oldest first.
+        let mut path = Vec::new();
+        let mut up = node.parent;
+        while let Some(im) = self.images.get(up as usize) {
+            path.push(*im);
+            up = im.parent;
+        }
+        path.reverse();
+        let q = self.quantiles.len();
+        let mut se_after = *se_before;
+        if new.len == 0 {
+            // No data pixel in view: the image tells nothing.
+            let reward =
+                objective_value(&se_before[..q], &se_before[..q], 0.0, self.variance_weight);
+            return Some((reward, se_after));
+        }
+        // Pixel indices (into `px`) and whitened draws of the path, then the new image.
+        let mut idx: Vec<usize> = Vec::with_capacity(25 * (path.len() + 1));
+        let mut w: Vec<f64> = Vec::with_capacity(idx.capacity());
+        for im in path.iter().chain([&node]) {
+            let b = self.blocks[im.slot as usize];
+            idx.extend(b.start..b.start + b.len);
+            w.extend_from_slice(&self.zs[im.z..im.z + b.len]);
+        }
+        let p = idx.len() - new.len;
         let m = idx.len();
         let s2 = self.gp.noise_sd * self.gp.noise_sd;
         let mm = DMatrix::from_fn(m, m, |i, j| {
@@ -434,9 +443,25 @@ impl RefIppProblem {
         for (out, wt) in se_after.iter_mut().zip(&self.weights) {
             *out = wt.se(sorted).ok()?;
         }
-        self.images.push(node);
-        let reward = objective_value(&s.se[..q], &se_after[..q], var_sum, self.variance_weight);
-        Some((self.images.len() as u32 - 1, reward, se_after))
+        let reward = objective_value(
+            &se_before[..q],
+            &se_after[..q],
+            var_sum,
+            self.variance_weight,
+        );
+        Some((reward, se_after))
+    }
+
+    /// `s --a-->` before its image is scored: the new cell, one step less budget, one
+    /// image more, with the image drawn (`NO_IMAGE` outside the diamond, which cannot
+    /// happen within the planning depth) and the standard errors still those before it.
+    fn next_state(&mut self, s: &RefState, a: Cell, rng: &mut Xoshiro256PlusPlus) -> RefState {
+        let mut next = *s;
+        next.cell = a;
+        next.budget = s.budget.saturating_sub(1);
+        next.depth = s.depth.saturating_add(1);
+        next.image = self.draw_image(s, a, rng).unwrap_or(NO_IMAGE);
+        next
     }
 }
 
@@ -519,19 +544,30 @@ impl Problem for RefIppProblem {
         a: Cell,
         rng: &mut Xoshiro256PlusPlus,
     ) -> (RefState, u32, f64) {
-        let mut next = *s;
-        next.cell = a;
-        next.budget = s.budget.saturating_sub(1);
-        next.depth = s.depth.saturating_add(1);
-        match self.imagine_at(s, a, rng) {
-            Some((id, reward, se)) => {
-                next.image = id;
-                next.se = se;
-                (next, id, reward)
+        let mut next = self.next_state(s, a, rng);
+        let r = self.complete(&mut next);
+        (next, next.image, r)
+    }
+
+    fn step_deferred(
+        &mut self,
+        s: &RefState,
+        a: Cell,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Option<(RefState, u32)> {
+        let next = self.next_state(s, a, rng);
+        Some((next, next.image))
+    }
+
+    /// Scores the image `next_state` drew (no reward, and the standard errors kept,
+    /// for none).
+    fn complete(&mut self, sp: &mut RefState) -> f64 {
+        match self.score_image(sp.image, &sp.se) {
+            Some((reward, se)) => {
+                sp.se = se;
+                reward
             }
-            // Outside the diamond (cannot happen within the planning depth): no reward,
-            // and the path does not grow.
-            None => (next, NO_IMAGE, 0.0),
+            None => 0.0,
         }
     }
 
