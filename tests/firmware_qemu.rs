@@ -1,6 +1,6 @@
 //! The firmware example under QEMU against host-sim: builds `firmware-example/`, runs
 //! its mission on QEMU's mps2-an500 (Cortex-M7) and, built for a Cortex-M4F, on
-//! mps2-an386 (through `run-qemu.sh`, which decodes the defmt log with `defmt-print`), and checks that the firmware's path, per-step Q values and
+//! mps2-an386, and on an STM32F405 (QEMU netduinoplus2, the part's memory map) (through `run-qemu.sh`, which decodes the defmt log with `defmt-print`), and checks that the firmware's path, per-step Q values and
 //! quantile estimate equal, bit for bit, what host-sim computes when it replays the
 //! same fixture (field, seed, start, frames). It also checks that the committed
 //! `expected.json` is what this host-sim computes (else the fixture is stale).
@@ -73,6 +73,8 @@ struct FirmwareLog {
     median: u64,
     max: u64,
     flash: u64,
+    /// Of `static_ram`, the bytes in the STM32F405's core-coupled RAM (0 elsewhere).
+    ccm: u64,
     static_ram: u64,
     stack_peak: u64,
     done: bool,
@@ -82,7 +84,7 @@ struct FirmwareLog {
 fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
     let at = line.find(&format!("{key} "))? + key.len() + 1;
     let rest = &line[at..];
-    Some(rest.split([' ', ',']).next().unwrap_or(rest))
+    Some(rest.split([' ', ',', ')']).next().unwrap_or(rest))
 }
 
 fn hex(s: &str) -> Option<u64> {
@@ -127,6 +129,7 @@ fn parse_log(log: &str) -> Result<FirmwareLog, String> {
             f.flash = num(l, "flash").ok_or_else(bad)?;
             f.static_ram = num(l, "static-ram").ok_or_else(bad)?;
             f.stack_peak = num(l, "stack-peak").ok_or_else(bad)?;
+            f.ccm = num(l, "ccm").unwrap_or(0);
         } else if l.starts_with("@done") {
             f.done = true;
         }
@@ -145,8 +148,14 @@ struct Board {
     /// target directory below `firmware-example/target`.
     rustflags: Option<&'static str>,
     target_subdir: &'static str,
+    /// Cargo features and the linker layout (`QIPP_MEMORY_X`; None: memory-qemu.x).
+    features: &'static str,
+    memory_x: Option<&'static str>,
     /// Most instructions a planning step may take (the test fails above it).
     max_instructions: u64,
+    /// The part's SRAM and core-coupled RAM, when the layout splits the statics between
+    /// them (the linker enforces both; the test reports them).
+    sram_ccm: Option<(u64, u64)>,
 }
 
 /// QEMU's mps2-an500: a Cortex-M7 with a double-precision FPU (the crate's default).
@@ -156,7 +165,10 @@ const CORTEX_M7: Board = Board {
     cpu: "cortex-m7",
     rustflags: None,
     target_subdir: "",
+    features: "",
+    memory_x: None,
     max_instructions: 60_000_000,
+    sram_ccm: None,
 };
 
 /// QEMU's mps2-an386: a Cortex-M4F, single-precision FPU only (`run-cortex-m4f.sh`).
@@ -168,7 +180,25 @@ const CORTEX_M4F: Board = Board {
         "-C target-cpu=cortex-m4 -C link-arg=-Tlink.x -C link-arg=-Tdefmt.x -C link-arg=--nmagic",
     ),
     target_subdir: "cortex-m4f",
+    features: "",
+    memory_x: None,
     max_instructions: 100_000_000,
+    sram_ccm: None,
+};
+
+/// QEMU's netduinoplus2: an STM32F405 (Cortex-M4F) with the part's 128 KiB SRAM and
+/// 64 KiB core-coupled RAM (`run-netduinoplus2.sh`, memory-netduinoplus2.x): the tree
+/// in CCM, the drone and the stack in SRAM.
+const STM32F405: Board = Board {
+    name: "netduinoplus2 (STM32F405)",
+    machine: "netduinoplus2",
+    cpu: "cortex-m4",
+    rustflags: CORTEX_M4F.rustflags,
+    target_subdir: "netduinoplus2",
+    features: "ccm",
+    memory_x: Some("memory-netduinoplus2.x"),
+    max_instructions: 100_000_000,
+    sram_ccm: Some((128 * 1024, 64 * 1024)),
 };
 
 /// Builds the firmware for `board` and runs it under QEMU; returns the decoded log.
@@ -185,9 +215,16 @@ fn run_firmware(board: &Board) -> String {
         .env("CARGO_TARGET_DIR", &target_dir)
         .env_remove("RUSTFLAGS")
         .env_remove("CARGO_ENCODED_RUSTFLAGS")
-        .env_remove("CARGO_BUILD_TARGET");
+        .env_remove("CARGO_BUILD_TARGET")
+        .env_remove("QIPP_MEMORY_X");
     if let Some(flags) = board.rustflags {
         build.env("RUSTFLAGS", flags);
+    }
+    if !board.features.is_empty() {
+        build.args(["--features", board.features]);
+    }
+    if let Some(layout) = board.memory_x {
+        build.env("QIPP_MEMORY_X", layout);
     }
     let status = build
         .status()
@@ -226,6 +263,13 @@ fn firmware_mission_under_qemu_equals_host_sim() {
 #[test]
 fn firmware_on_a_cortex_m4f_equals_host_sim() {
     fly_and_check(&CORTEX_M4F);
+}
+
+/// The same firmware on an STM32F405 with its memory map (the planner's tree in the
+/// core-coupled RAM): the same path and estimate bit for bit.
+#[test]
+fn firmware_on_an_stm32f405_equals_host_sim() {
+    fly_and_check(&STM32F405);
 }
 
 fn fly_and_check(board: &Board) {
@@ -338,6 +382,18 @@ fn fly_and_check(board: &Board) {
         fw.median,
         fw.max
     ));
+    let mut checks = checks.to_vec();
+    if let Some((sram, ccm)) = board.sram_ccm {
+        let in_sram = fw.static_ram - fw.ccm + fw.stack_peak;
+        checks.push((
+            "SRAM (statics there + peak stack)",
+            in_sram,
+            sram,
+            "bytes",
+            true,
+        ));
+        checks.push(("core-coupled RAM (the tree)", fw.ccm, ccm, "bytes", true));
+    }
     let mut missed = vec![];
     for (what, value, target, unit, enforced) in checks {
         let verdict = if value <= target { "within" } else { "OVER" };

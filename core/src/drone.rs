@@ -44,7 +44,9 @@ use crate::wire::{
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-/// The search tree of a drone of profile `C`.
+/// The search tree of a drone of profile `C`: scratch for one [`Drone::plan`], owned by
+/// the caller (it may live in another memory region than the drone, be shared by drones
+/// that plan in turn, or be read after the plan to see the search).
 pub type PlanTree<C = Host> = <C as Capacity>::Tree;
 
 /// What a drone is told before a mission.
@@ -188,7 +190,6 @@ pub struct Drone<C: Capacity = Host> {
     gp: SparseGp<C>,
     objective: Objective<C>,
     problem: IppProblem<C>,
-    tree: C::Tree,
     cell: Cell,
     budget_left: u16,
     seq: u32,
@@ -246,7 +247,6 @@ impl<C: Capacity> Drone<C> {
         gp: SparseGp::EMPTY,
         objective: Objective::EMPTY,
         problem: IppProblem::EMPTY,
-        tree: C::Tree::EMPTY,
         cell: Cell::new(0, 0),
         budget_left: 0,
         seq: 0,
@@ -529,14 +529,19 @@ impl<C: Capacity> Drone<C> {
         Ok(n)
     }
 
-    /// Plans the next cell with POMCPOW from the current belief (does not move).
-    pub fn plan(&mut self) -> Result<PlanOutcome, DroneError> {
-        self.plan_with(NoProbe)
+    /// Plans the next cell with POMCPOW from the current belief, searching in `tree`
+    /// (reset first; it keeps the search until the next plan). Does not move.
+    pub fn plan(&mut self, tree: &mut PlanTree<C>) -> Result<PlanOutcome, DroneError> {
+        self.plan_with(tree, NoProbe)
     }
 
     /// [`Drone::plan`], telling `probe` when each [`Phase`] starts and ends (for a
     /// profiler; the plan is the same, bit for bit).
-    pub fn plan_with<P: Probe>(&mut self, mut probe: P) -> Result<PlanOutcome, DroneError> {
+    pub fn plan_with<P: Probe>(
+        &mut self,
+        tree: &mut PlanTree<C>,
+        mut probe: P,
+    ) -> Result<PlanOutcome, DroneError> {
         if self.budget_left == 0 {
             return Err(DroneError::BudgetSpent);
         }
@@ -555,9 +560,7 @@ impl<C: Capacity> Drone<C> {
         };
         let rng = self.rng.as_mut().ok_or(DroneError::NotReset)?;
         view.probe.enter(Phase::Search);
-        let plan = self
-            .tree
-            .plan(self.settings.planner, &mut view, &[root], rng);
+        let plan = tree.plan(self.settings.planner, &mut view, &[root], rng);
         view.probe.exit(Phase::Search);
         let plan = plan?;
         Ok(PlanOutcome {

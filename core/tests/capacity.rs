@@ -4,11 +4,11 @@
 //! profile plans as its f64 twin to rounding.
 
 use qipp_core::capacity::{Capacity, CapacityError, Host, Paper};
-use qipp_core::drone::{Drone, DroneError, DroneSettings};
+use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanTree};
 use qipp_core::geometry::{Cell, Mask, Workspace};
 use qipp_core::ipp::CellSet;
 use qipp_core::objective::ObjectiveSettings;
-use qipp_core::pomcpow::PomcpowSettings;
+use qipp_core::pomcpow::{PomcpowSettings, SearchTree};
 use qipp_core::quantile::QuantileSet;
 
 qipp_core::profile! {
@@ -190,9 +190,10 @@ fn fly<C: Capacity>(settings: &DroneSettings, steps: usize) -> Vec<u64> {
         .unwrap();
     let image = |c: Cell| -> Vec<f64> { ws.footprint(c).map(|(i, j)| field(i, j)).collect() };
     let mut out = Vec::new();
+    let mut tree: Box<PlanTree<C>> = Box::new(SearchTree::EMPTY);
     d.observe(&image(d.cell())).unwrap();
     for _ in 0..steps {
-        let p = d.plan().unwrap();
+        let p = d.plan(&mut tree).unwrap();
         out.extend([p.next.col as u64, p.next.row as u64, p.q.to_bits()]);
         assert!(!p.tree_full);
         d.move_to(p.next).unwrap();

@@ -3,7 +3,8 @@
 
 use proptest::prelude::*;
 use qipp_core::capacity::{Capacity, Host};
-use qipp_core::drone::{Drone, DroneError, DroneSettings};
+use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanTree};
+use qipp_core::pomcpow::SearchTree;
 
 const MAX_PENDING: usize = Host::PENDING;
 use qipp_core::geometry::{Cell, Mask, Workspace};
@@ -206,10 +207,11 @@ fn planning_is_deterministic_and_moves_to_a_neighbour() {
     let ws = Workspace::paper();
     let run = || {
         let mut d = drone(0);
+        let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
         let mut path = vec![d.cell()];
         d.observe(&image(&ws, d.cell())).unwrap();
         while d.budget_left() > 10 {
-            let p = d.plan().unwrap();
+            let p = d.plan(&mut tree).unwrap();
             assert_eq!(p.next.manhattan(d.cell()), 1);
             d.move_to(p.next).unwrap();
             d.observe(&image(&ws, d.cell())).unwrap();
@@ -241,7 +243,8 @@ fn moves_and_budget_are_checked() {
     )
     .unwrap();
     one.move_to(Cell::new(1, 0)).unwrap();
-    assert_eq!(one.plan(), Err(DroneError::BudgetSpent));
+    let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
+    assert_eq!(one.plan(&mut tree), Err(DroneError::BudgetSpent));
     assert_eq!(one.move_to(Cell::new(2, 0)), Err(DroneError::BudgetSpent));
     let mut bad = Box::new(<Drone>::EMPTY);
     assert_eq!(

@@ -1,9 +1,10 @@
 //! `Drone::plan_with` tells its probe of every phase, properly nested, as often as the
 //! plan's own counts say, and plans exactly as `Drone::plan`.
 
-use qipp_core::drone::{Drone, DroneSettings};
+use qipp_core::drone::{Drone, DroneSettings, PlanTree};
 use qipp_core::geometry::{Cell, Mask, Workspace};
 use qipp_core::ipp::CellSet;
+use qipp_core::pomcpow::SearchTree;
 use qipp_core::probe::{Phase, Probe};
 
 /// Records the open phases and counts every completed one.
@@ -63,9 +64,10 @@ fn drone() -> Box<Drone> {
 #[test]
 fn phases_nest_and_count_what_the_plan_did() {
     let (mut plain, mut probed) = (drone(), drone());
-    let want = plain.plan().unwrap();
+    let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
+    let want = plain.plan(&mut tree).unwrap();
     let mut rec = Recorder::default();
-    let got = probed.plan_with(&mut rec).unwrap();
+    let got = probed.plan_with(&mut tree, &mut rec).unwrap();
     assert_eq!((got.next, got.q.to_bits()), (want.next, want.q.to_bits()));
     assert!(rec.bad_nesting.is_empty(), "{:?}", rec.bad_nesting);
     assert!(rec.open.is_empty());

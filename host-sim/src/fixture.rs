@@ -31,9 +31,10 @@ use crate::mission::{
 use crate::team::BudgetType;
 use qipp_core::capacity::Paper;
 use qipp_core::config::MAX_QUANTILES;
-use qipp_core::drone::{Drone, DroneSettings};
+use qipp_core::drone::{Drone, DroneSettings, PlanTree};
 use qipp_core::geometry::{Cell, Workspace};
 use qipp_core::ipp::CellSet;
+use qipp_core::pomcpow::SearchTree;
 use qipp_core::wire::{MissionKey, KEY_LEN};
 use rand_core::RngCore;
 use std::fmt::Write as _;
@@ -265,6 +266,7 @@ pub fn replay(
     frames: &[(u16, Vec<u8>)],
 ) -> Result<DroneRun, String> {
     let mut d = Box::new(Drone::<Paper>::EMPTY);
+    let mut tree: Box<PlanTree<Paper>> = Box::new(SearchTree::EMPTY);
     let err = |what: &str, e: qipp_core::drone::DroneError| format!("replay: {what}: {e:?}");
     d.reset(
         &drone_settings(cfg.drone, cfg.budget, cfg.robots, key),
@@ -310,7 +312,7 @@ pub fn replay(
         if d.budget_left() == 0 {
             break;
         }
-        let plan = d.plan().map_err(|e| err("plan", e))?;
+        let plan = d.plan(&mut tree).map_err(|e| err("plan", e))?;
         run.plan_q.push(plan.q);
         run.tree_full.push(plan.tree_full);
         d.move_to(plan.next).map_err(|e| err("move", e))?;

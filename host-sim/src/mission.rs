@@ -12,9 +12,10 @@
 use crate::dataset::Field;
 use crate::team::{budgets, partitions, start_cells, BudgetType};
 use qipp_core::capacity::{Capacity, Host};
-use qipp_core::drone::{Drone, DroneError, DroneSettings};
+use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanTree};
 use qipp_core::geometry::{Cell, Move, Workspace};
 use qipp_core::ipp::CellSet;
+use qipp_core::pomcpow::SearchTree;
 use qipp_core::quantile::{quantile_sorted, QuantileSet};
 use qipp_core::rng::{standard_normal, uniform_f64, uniform_index};
 use qipp_core::wire::{ObservationFrame, MAX_FRAME_LEN};
@@ -382,44 +383,52 @@ pub trait Agent {
     fn fail(k: usize, e: Self::Error) -> MissionError;
 }
 
-impl<C: Capacity> Agent for Box<Drone<C>> {
+/// A core drone as a team member: the drone and the tree it plans in.
+pub struct CoreDrone<C: Capacity> {
+    /// The drone.
+    pub drone: Box<Drone<C>>,
+    /// Its search tree (scratch for each plan).
+    pub tree: Box<PlanTree<C>>,
+}
+
+impl<C: Capacity> Agent for CoreDrone<C> {
     type Message = Vec<u8>;
     type Error = DroneError;
     fn cell(&self) -> Cell {
-        Drone::cell(self)
+        self.drone.cell()
     }
     fn budget_left(&self) -> u16 {
-        Drone::budget_left(self)
+        self.drone.budget_left()
     }
     fn step(&self) -> u16 {
-        Drone::step(self)
+        self.drone.step()
     }
     fn plan(&mut self) -> Result<Option<(Cell, bool)>, DroneError> {
-        match Drone::plan(self) {
+        match self.drone.plan(&mut self.tree) {
             Ok(p) => Ok(Some((p.next, p.tree_full))),
             Err(DroneError::Search(qipp_core::pomcpow::SearchError::NoActions)) => Ok(None),
             Err(e) => Err(e),
         }
     }
     fn move_to(&mut self, next: Cell) -> Result<(), DroneError> {
-        Drone::move_to(self, next)
+        self.drone.move_to(next)
     }
     fn observe(&mut self, pixels: &[f64]) -> Result<(ObservationFrame, Vec<u8>), DroneError> {
-        let frame = Drone::observe(self, pixels)?;
+        let frame = self.drone.observe(pixels)?;
         let mut buf = [0u8; MAX_FRAME_LEN];
-        let len = self.encode(&frame, &mut buf)?;
+        let len = self.drone.encode(&frame, &mut buf)?;
         Ok((frame, buf[..len].to_vec()))
     }
     fn receive(&mut self, bytes: &Vec<u8>) -> Result<Option<(u16, Vec<u8>)>, DroneError> {
         // What a drone learns from another it learns by decoding and authenticating the
         // frame's bytes.
-        self.receive_bytes(bytes)?;
-        let tag = u16::try_from(self.images_own()).unwrap_or(u16::MAX);
+        self.drone.receive_bytes(bytes)?;
+        let tag = u16::try_from(self.drone.images_own()).unwrap_or(u16::MAX);
         Ok(Some((tag, bytes.clone())))
     }
     fn estimate(&mut self) -> Result<Vec<f64>, DroneError> {
         let mut est = [0.0; qipp_core::config::MAX_QUANTILES];
-        let q = Drone::estimate(self, &mut est)?;
+        let q = self.drone.estimate(&mut est)?;
         Ok(est[..q].to_vec())
     }
     fn fail(k: usize, e: DroneError) -> MissionError {
@@ -442,7 +451,7 @@ pub fn core_drone<'a, C: Capacity>(
     ws: &'a Workspace,
     cfg: &'a MissionConfig,
     salt: u64,
-) -> impl Fn(usize, &DroneSettings, &CellSet, Cell) -> Result<Box<Drone<C>>, MissionError> + 'a {
+) -> impl Fn(usize, &DroneSettings, &CellSet, Cell) -> Result<CoreDrone<C>, MissionError> + 'a {
     move |k, s, allowed, start| {
         let mut s = s.clone();
         s.team = (1u32 << cfg.robots) - 1;
@@ -459,7 +468,10 @@ pub fn core_drone<'a, C: Capacity>(
             planner_seed(cfg.seed, k, salt),
         )
         .map_err(|e| MissionError::Drone(k as u8, e))?;
-        Ok(d)
+        Ok(CoreDrone {
+            drone: d,
+            tree: Box::new(SearchTree::EMPTY),
+        })
     }
 }
 

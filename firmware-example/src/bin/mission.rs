@@ -68,6 +68,11 @@ fn main() -> ! {
     let Some(drone) = cortex_m::singleton!(: Drone = Drone::EMPTY) else {
         defmt::panic!("drone taken twice")
     };
+    // The search tree the drone plans in: scratch for each plan, a static of its own
+    // (all zero bytes too), so that a board may place it in another memory region.
+    let Some(tree) = fw::plan_tree() else {
+        defmt::panic!("tree taken twice")
+    };
 
     let ws = Workspace::paper();
     defmt::info!(
@@ -121,11 +126,11 @@ fn main() -> ! {
         }
         let t0 = counter.read();
         #[cfg(not(feature = "phases"))]
-        let outcome = plan(drone);
+        let outcome = plan(drone, tree);
         #[cfg(feature = "phases")]
         let (outcome, phases) = {
             let mut clock = fw::PhaseClock::new(&mut counter);
-            let outcome = plan_probed(drone, &mut clock);
+            let outcome = plan_probed(drone, tree, &mut clock);
             (outcome, (clock.spent, clock.calls))
         };
         let spent = counter.read() - t0;
@@ -220,7 +225,7 @@ fn main() -> ! {
     let s = memory::sections();
     let stack = memory::stack_use();
     defmt::info!(
-        "@memory flash {=u32} (vectors {=u32} text {=u32} rodata {=u32} data-image {=u32}), static-ram {=u32} (data {=u32} bss {=u32} uninit {=u32}), stack-peak {=u32} of {=u32} reserved, drone {=usize}",
+        "@memory flash {=u32} (vectors {=u32} text {=u32} rodata {=u32} data-image {=u32}), static-ram {=u32} (data {=u32} bss {=u32} uninit {=u32} ccm {=u32}), stack-peak {=u32} of {=u32} reserved, drone {=usize}",
         s.flash(),
         s.vectors,
         s.text,
@@ -230,6 +235,7 @@ fn main() -> ! {
         s.data,
         s.bss,
         s.uninit,
+        s.ccm,
         stack.peak,
         stack.reserved,
         core::mem::size_of::<Drone>()
@@ -301,15 +307,19 @@ fn setup(drone: &mut Drone, ws: &Workspace) {
 /// planner's stack frames do not merge with `main`'s: each phase's stack is its own.
 #[cfg(not(feature = "phases"))]
 #[inline(never)]
-fn plan(drone: &mut Drone) -> Result<PlanOutcome, DroneError> {
-    drone.plan()
+fn plan(drone: &mut Drone, tree: &mut PlanTree<Paper>) -> Result<PlanOutcome, DroneError> {
+    drone.plan(tree)
 }
 
 /// [`plan`] with its phases counted by `clock` (feature `phases`).
 #[cfg(feature = "phases")]
 #[inline(never)]
-fn plan_probed(drone: &mut Drone, clock: &mut fw::PhaseClock) -> Result<PlanOutcome, DroneError> {
-    drone.plan_with(clock)
+fn plan_probed(
+    drone: &mut Drone,
+    tree: &mut PlanTree<Paper>,
+    clock: &mut fw::PhaseClock,
+) -> Result<PlanOutcome, DroneError> {
+    drone.plan_with(tree, clock)
 }
 
 /// One `@phases` line: the counts and calls of each phase of a planning step.

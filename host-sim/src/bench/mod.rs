@@ -27,10 +27,11 @@
 use crate::cli::{parse_quantiles, CliError, CliResult, DatasetArgs, PlannerArgs};
 use crate::dataset;
 use crate::mission::{camera_image, stream};
-use qipp_core::drone::Drone;
+use qipp_core::drone::{Drone, PlanTree};
 use qipp_core::geometry::{Cell, Move, Workspace};
 use qipp_core::gp::SparseGp;
 use qipp_core::ipp::CellSet;
+use qipp_core::pomcpow::SearchTree;
 use qipp_core::probe::{Phase, Probe};
 use rand_core::RngCore;
 use std::hint::black_box;
@@ -255,13 +256,17 @@ pub fn run(a: &BenchArgs) -> CliResult<Summary> {
             image([&mut drone, &mut twin], &mut step)?;
         }
         // Step 0 warms the trees' memory and is not counted.
+        let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
+        let mut twin_tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
         for k in 0..=a.steps {
             let t = Stamp::now();
-            let out = drone.plan().map_err(fail("plan"))?;
+            let out = drone.plan(&mut tree).map_err(fail("plan"))?;
             let plan = t.elapsed();
             let mut clock = PhaseClock::default();
             let t = Stamp::now();
-            let twin_out = twin.plan_with(&mut clock).map_err(fail("plan"))?;
+            let twin_out = twin
+                .plan_with(&mut twin_tree, &mut clock)
+                .map_err(fail("plan"))?;
             let probed = t.elapsed();
             if (twin_out.next, twin_out.q.to_bits()) != (out.next, out.q.to_bits()) {
                 return Err(CliError(format!(
