@@ -3,7 +3,8 @@
 
 use crate::dataset::{self, LoadOptions};
 use crate::mission::{run_mission, Comm, ConfigError, MissionConfig, Planner};
-use crate::output::write_atomic;
+use crate::output::{write_atomic, OutputError};
+use crate::quantile_set::{parse_quantiles, QuantilesError};
 use crate::team::BudgetType;
 use clap::{Args, Parser, Subcommand};
 use qipp_core::drone::DroneSettings;
@@ -30,6 +31,26 @@ impl std::error::Error for CliError {}
 impl From<String> for CliError {
     fn from(s: String) -> Self {
         CliError(s)
+    }
+}
+
+impl From<OutputError> for CliError {
+    fn from(e: OutputError) -> Self {
+        CliError(e.to_string())
+    }
+}
+
+/// A quantile set's error, named by its flags (`--quantiles` of run, study and bench,
+/// `--q` of quantiles, the sets of compare-reference).
+impl From<QuantilesError> for CliError {
+    fn from(e: QuantilesError) -> Self {
+        CliError(match &e {
+            QuantilesError::Set { spec, reason } => format!(
+                "--quantiles/--q '{spec}': {reason} (1 to {} values in (0, 1))",
+                qipp_core::config::MAX_QUANTILES
+            ),
+            _ => format!("--quantiles/--q: {e}"),
+        })
     }
 }
 
@@ -266,48 +287,6 @@ impl PlannerArgs {
             quantiles: q,
             ..DroneSettings::default()
         })
-    }
-}
-
-/// `quartiles | extrema | 0.1,0.5,...`
-pub fn parse_quantiles(s: &str) -> CliResult<QuantileSet> {
-    match s {
-        "quartiles" => Ok(QuantileSet::quartiles()),
-        "extrema" | "extremes" => Ok(QuantileSet::extrema()),
-        _ => {
-            let mut ps = Vec::new();
-            for part in s.split(',') {
-                let p: f64 = part
-                    .trim()
-                    .parse()
-                    .map_err(|_| CliError(format!("--quantiles/--q: '{part}' is not a number")))?;
-                if !(p > 0.0 && p < 1.0) {
-                    return err(format!("--quantiles/--q: {p} is outside (0, 1)"));
-                }
-                ps.push(p);
-            }
-            QuantileSet::from_slice(&ps).map_err(|e| {
-                CliError(format!(
-                    "--quantiles/--q '{s}': {e:?} (1 to {} values in (0, 1))",
-                    qipp_core::config::MAX_QUANTILES
-                ))
-            })
-        }
-    }
-}
-
-/// Name of a quantile set for CSV: `quartiles`, `extrema` or the list.
-pub fn quantiles_name(q: &QuantileSet) -> String {
-    if *q == QuantileSet::quartiles() {
-        "quartiles".into()
-    } else if *q == QuantileSet::extrema() {
-        "extrema".into()
-    } else {
-        q.as_slice()
-            .iter()
-            .map(|p| p.to_string())
-            .collect::<Vec<_>>()
-            .join(",")
     }
 }
 
@@ -613,7 +592,7 @@ fn map_cmd(a: &MapArgs) -> CliResult {
     for (&(x, y), &(m, v)) in pixels.iter().zip(&mv) {
         text.push_str(&format!("{x},{y},{m},{v}\n"));
     }
-    write_atomic(&a.out, text.as_bytes())
+    Ok(write_atomic(&a.out, text.as_bytes())?)
 }
 
 /// Reads one number a line (`nan` = no-data); errors name the file and line.

@@ -13,6 +13,7 @@ pub mod figures;
 pub mod fixture;
 pub mod mission;
 pub mod output;
+pub mod quantile_set;
 pub mod reference;
 pub mod stats;
 pub mod study;

@@ -12,10 +12,11 @@
 //! `--shard I/N` runs only the missions whose index in the enumeration is `I - 1`
 //! modulo `N`; `qipp merge` joins shards' journals.
 
-use crate::cli::{parse_quantiles, quantiles_name, CliError, CliResult, PlannerArgs};
+use crate::cli::{CliError, CliResult, PlannerArgs};
 use crate::dataset::{self, Field, LoadOptions};
 use crate::mission::{run_mission, Comm, MissionConfig, Planner};
-use crate::output::{check_dir_writable, write_atomic};
+use crate::output::{create_dir_writable, write_atomic};
+use crate::quantile_set::{parse_quantiles, quantiles_name};
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -405,9 +406,7 @@ pub fn study_cmd(a: &StudyArgs) -> CliResult {
     a.planner.drone(parse_quantiles("quartiles")?)?;
     let opts = a.data.options()?;
     let fields = load_fields(&datasets, &opts)?;
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| CliError(format!("{}: cannot create: {e}", a.out.display())))?;
-    check_dir_writable(&a.out).map_err(CliError)?;
+    create_dir_writable(&a.out)?;
 
     let manifest = serde_json::json!({
         "experiments": experiments, "datasets": datasets, "quantiles": qsets, "seeds": a.seeds,
@@ -636,9 +635,7 @@ pub fn merge_cmd(a: &MergeArgs) -> CliResult {
         }
         done.extend(read_journal(&j));
     }
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| CliError(format!("{}: cannot create: {e}", a.out.display())))?;
-    check_dir_writable(&a.out).map_err(CliError)?;
+    create_dir_writable(&a.out)?;
     // The enumeration is the union of the shards' manifests (study.json).
     let mut experiments: Vec<String> = Vec::new();
     let mut datasets: Vec<String> = Vec::new();

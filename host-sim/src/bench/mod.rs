@@ -24,9 +24,10 @@
 //! drone's, without the probe, in both CPU and wall time. Still noisy: compare medians,
 //! and ratios taken in one run.
 
-use crate::cli::{parse_quantiles, CliError, CliResult, DatasetArgs, PlannerArgs};
+use crate::cli::{CliError, CliResult, DatasetArgs, PlannerArgs};
 use crate::dataset;
 use crate::mission::{camera_image, stream};
+use crate::quantile_set::parse_quantiles;
 use qipp_core::drone::Drone;
 use qipp_core::geometry::{Cell, Move, Workspace};
 use qipp_core::gp::SparseGp;

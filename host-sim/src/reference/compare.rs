@@ -28,9 +28,10 @@
 use super::mission::{
     run_core_mission_salted, run_reference_mission, run_reference_mission_salted,
 };
-use crate::cli::{parse_quantiles, quantiles_name, DatasetArgs, PlannerArgs};
+use crate::cli::{DatasetArgs, PlannerArgs};
 use crate::dataset::{self, Field, LoadOptions};
 use crate::mission::{run_mission, Comm, MissionConfig, MissionError, MissionResult, Planner};
+use crate::quantile_set::{parse_quantiles, quantiles_name};
 use crate::stats::{lower_error_test, median};
 use crate::team::BudgetType;
 use clap::Args;
