@@ -5,8 +5,10 @@
 use crate::cli::{CliError, CliResult, PlannerArgs};
 use crate::dataset::Field;
 use crate::figures::{box_plot, path_plot, BoxPlotSpec, PathPlotSpec, RegionGrid};
+use crate::mission::CommKind;
 use crate::stats::{box_stats, lower_error_test, stars, BoxStats};
-use crate::study::{mission_config, Key, Row};
+use crate::study::{mission_config, Key, Row, Spread};
+use crate::team::BudgetType;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -43,7 +45,7 @@ pub struct Comparison {
 struct Group {
     name: &'static str,
     experiment: &'static str,
-    comm_filter: Option<&'static str>,
+    comm_filter: Option<CommKind>,
     setting: fn(&Key) -> String,
     pairs: &'static [(&'static str, &'static str)],
     sizes: &'static [usize],
@@ -55,8 +57,8 @@ fn groups() -> Vec<Group> {
         Group {
             name: "spread/none",
             experiment: "spread",
-            comm_filter: Some("none"),
-            setting: |k| k.spread.clone(),
+            comm_filter: Some(CommKind::None),
+            setting: |k| k.spread.to_string(),
             pairs: &[("0", "0.33"), ("0.33", "0.66"), ("0.66", "1"), ("0", "1")],
             sizes: &[2, 4, 8],
             aggregate: &[2, 4, 8],
@@ -64,8 +66,8 @@ fn groups() -> Vec<Group> {
         Group {
             name: "spread/stochastic",
             experiment: "spread",
-            comm_filter: Some("stochastic"),
-            setting: |k| k.spread.clone(),
+            comm_filter: Some(CommKind::Stochastic),
+            setting: |k| k.spread.to_string(),
             pairs: &[("0", "0.33"), ("0.33", "0.66"), ("0.66", "1"), ("0", "1")],
             sizes: &[2, 4, 8],
             aggregate: &[2, 4, 8],
@@ -83,7 +85,7 @@ fn groups() -> Vec<Group> {
             name: "budget-type",
             experiment: "budget-type",
             comm_filter: None,
-            setting: |k| k.budget_type.clone(),
+            setting: |k| k.budget_type.name().to_string(),
             pairs: &[("shared", "complete")],
             sizes: &[2, 4, 8],
             aggregate: &[2, 4, 8],
@@ -92,7 +94,7 @@ fn groups() -> Vec<Group> {
             name: "comm",
             experiment: "comm",
             comm_filter: None,
-            setting: |k| k.comm.clone(),
+            setting: |k| k.comm.name().to_string(),
             pairs: &[
                 ("none", "stochastic"),
                 ("none", "full"),
@@ -109,19 +111,20 @@ fn groups() -> Vec<Group> {
     ]
 }
 
-/// The columns a pair must share: everything but the group's setting.
-fn pair_key(k: &Key, group: &Group) -> String {
+/// The columns a pair must share: everything but the group's setting (set to one value
+/// for every row of the group).
+fn pair_key(k: &Key, group: &Group) -> Key {
     let mut k = k.clone();
     match group.experiment {
-        "spread" => k.spread.clear(),
+        "spread" => k.spread = Spread(0.0),
         "budget" => k.budget = 0,
-        "budget-type" => k.budget_type.clear(),
+        "budget-type" => k.budget_type = BudgetType::Complete,
         _ => {
-            k.comm.clear();
-            k.spread.clear();
+            k.comm = CommKind::None;
+            k.spread = Spread(0.0);
         }
     }
-    format!("{k:?}")
+    k
 }
 
 fn rows_of<'a>(rows: &'a [Row], g: &Group) -> Vec<&'a Row> {
@@ -139,7 +142,7 @@ pub fn compare(rows: &[Row]) -> Vec<Comparison> {
         scopes.extend(g.sizes.iter().map(|&n| (n.to_string(), vec![n])));
         for (scope, sizes) in scopes {
             for &(a, b) in g.pairs {
-                let mut by_pair: BTreeMap<String, (Option<f64>, Option<f64>)> = BTreeMap::new();
+                let mut by_pair: BTreeMap<Key, (Option<f64>, Option<f64>)> = BTreeMap::new();
                 for r in rs.iter().filter(|r| sizes.contains(&r.key.robots)) {
                     let s = (g.setting)(&r.key);
                     let e = by_pair.entry(pair_key(&r.key, &g)).or_default();
@@ -345,32 +348,32 @@ pub fn figures(
                 "paths-budget-10",
                 4,
                 10,
-                "stochastic",
-                "0.66",
+                CommKind::Stochastic,
+                0.66,
                 "4 robots, B_T = 10, stochastic",
             ),
             (
                 "paths-budget-30",
                 4,
                 30,
-                "stochastic",
-                "0.66",
+                CommKind::Stochastic,
+                0.66,
                 "4 robots, B_T = 30, stochastic",
             ),
             (
                 "paths-partitioned",
                 8,
                 15,
-                "partitioned",
-                "1",
+                CommKind::Partitioned,
+                1.0,
                 "8 robots, partitioned",
             ),
             (
                 "paths-none",
                 8,
                 15,
-                "none",
-                "0.66",
+                CommKind::None,
+                0.66,
                 "8 robots, no communication",
             ),
         ];
@@ -378,9 +381,9 @@ pub fn figures(
             let key = Key {
                 robots: n,
                 budget: b,
-                comm: comm.into(),
-                spread: spread.into(),
-                budget_type: "complete".into(),
+                comm,
+                spread: Spread(spread),
+                budget_type: BudgetType::Complete,
                 seed: 0,
                 ..base.clone()
             };
@@ -516,7 +519,7 @@ fn settings_section(rows: &[Row], planner: &PlannerArgs) -> String {
     let _ = writeln!(
         s,
         "| planner | POMCPOW, {} queries, depth {}, discount {}, objective stride {}, c = {}, imagine {} |",
-        planner.queries, planner.depth, planner.discount, planner.stride, planner.variance_weight, planner.imagine
+        planner.queries, planner.depth, planner.discount, planner.stride, planner.variance_weight, planner.imagine.name()
     );
     let _ = writeln!(
         s,
@@ -534,14 +537,14 @@ fn settings_section(rows: &[Row], planner: &PlannerArgs) -> String {
 fn spread_median(
     rows: &[Row],
     exp: &str,
-    comm: &str,
-    spread: &str,
+    comm: CommKind,
+    spread: f64,
     n: Option<usize>,
 ) -> Option<f64> {
     stat_of(rows, |r| {
         r.experiment == exp
             && r.key.comm == comm
-            && r.key.spread == spread
+            && r.key.spread == Spread(spread)
             && n.is_none_or(|n| r.key.robots == n)
     })
     .map(|b| b.median)
@@ -550,9 +553,9 @@ fn spread_median(
 /// Finding 1: error falls as alpha grows, with diminishing returns.
 fn finding_1(rows: &[Row], cs: &[Comparison]) -> String {
     let mut s = String::new();
-    let meds: Vec<Option<f64>> = ["0", "0.33", "0.66", "1"]
-        .iter()
-        .map(|a| spread_median(rows, "spread", "none", a, None))
+    let meds: Vec<Option<f64>> = [0.0, 0.33, 0.66, 1.0]
+        .into_iter()
+        .map(|a| spread_median(rows, "spread", CommKind::None, a, None))
         .collect();
     let f1_all = find(cs, "spread/none", "all", "0.33", "0.66");
     let f1_2 = find(cs, "spread/none", "2", "0.33", "0.66");
@@ -587,8 +590,8 @@ fn finding_2(rows: &[Row]) -> String {
         .iter()
         .map(|&n| {
             Some(
-                spread_median(rows, "spread", "none", "0", Some(n))?
-                    - spread_median(rows, "spread", "none", "1", Some(n))?,
+                spread_median(rows, "spread", CommKind::None, 0.0, Some(n))?
+                    - spread_median(rows, "spread", CommKind::None, 1.0, Some(n))?,
             )
         })
         .collect();
@@ -649,7 +652,9 @@ fn finding_4(rows: &[Row], cs: &[Comparison]) -> String {
         _ => false,
     });
     let shared8 = stat_of(rows, |r| {
-        r.experiment == "budget-type" && r.key.budget_type == "shared" && r.key.robots == 8
+        r.experiment == "budget-type"
+            && r.key.budget_type == BudgetType::Shared
+            && r.key.robots == 8
     });
     let single = stat_of(rows, |r| r.experiment == "budget-type" && r.key.robots == 1);
     let max_lower = matches!((&shared8, &single), (Some(a), Some(b)) if a.max < b.max);
@@ -669,7 +674,7 @@ fn finding_4(rows: &[Row], cs: &[Comparison]) -> String {
 /// Finding 5: communication lowers the upper quartile and maximum error.
 fn finding_5(rows: &[Row], cs: &[Comparison]) -> String {
     let mut s = String::new();
-    let cq = |comm: &str, n: usize| {
+    let cq = |comm: CommKind, n: usize| {
         stat_of(rows, |r| {
             r.experiment == "comm" && r.key.comm == comm && r.key.robots == n
         })
@@ -677,9 +682,11 @@ fn finding_5(rows: &[Row], cs: &[Comparison]) -> String {
     let mut gaps = Vec::new();
     let mut lower_q3 = 0;
     for n in [2usize, 4, 8] {
-        if let (Some(none), Some(st), Some(full)) =
-            (cq("none", n), cq("stochastic", n), cq("full", n))
-        {
+        if let (Some(none), Some(st), Some(full)) = (
+            cq(CommKind::None, n),
+            cq(CommKind::Stochastic, n),
+            cq(CommKind::Full, n),
+        ) {
             gaps.push((
                 n,
                 none.q3 - st.q3.min(full.q3),
@@ -716,10 +723,10 @@ fn medians_section(rows: &[Row]) -> String {
     let mut table: BTreeMap<(String, String, usize), Vec<f64>> = BTreeMap::new();
     for r in rows {
         let setting = match r.experiment.as_str() {
-            "spread" => format!("{} alpha={}", r.key.comm, r.key.spread),
+            "spread" => format!("{} alpha={}", r.key.comm.name(), r.key.spread),
             "budget" => format!("B_T={}", r.key.budget),
-            "budget-type" => r.key.budget_type.clone(),
-            _ => r.key.comm.clone(),
+            "budget-type" => r.key.budget_type.name().to_string(),
+            _ => r.key.comm.name().to_string(),
         };
         table
             .entry((r.experiment.clone(), setting, r.key.robots))

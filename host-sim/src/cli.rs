@@ -2,7 +2,7 @@
 //! stderr naming the file, line or flag and the problem, and a non-zero exit.
 
 use crate::dataset::{self, LoadOptions};
-use crate::mission::{run_mission, Comm, ConfigError, MissionConfig, Planner};
+use crate::mission::{run_mission, CommKind, ConfigError, ImagineMode, MissionConfig, Planner};
 use crate::output::{write_atomic, OutputError};
 use crate::quantile_set::{parse_quantiles, QuantilesError};
 use crate::team::BudgetType;
@@ -10,7 +10,6 @@ use clap::{Args, Parser, Subcommand};
 use qipp_core::drone::DroneSettings;
 use qipp_core::geometry::{Raster, Workspace};
 use qipp_core::gp::{GpSettings, SparseGp};
-use qipp_core::ipp::Imagine;
 use qipp_core::objective::ObjectiveSettings;
 use qipp_core::pomcpow::PomcpowSettings;
 use qipp_core::quantile::{mj_se_sorted, quantile_sorted, QuantileSet};
@@ -145,8 +144,8 @@ struct MapArgs {
     #[arg(long, default_value = "125x125")]
     raster: String,
     /// sparse (the onboard GP) or exact (dense f64 reference).
-    #[arg(long, default_value = "sparse", value_parser = ["sparse", "exact"])]
-    model: String,
+    #[arg(long, default_value = "sparse")]
+    model: Model,
     #[command(flatten)]
     gp: GpArgs,
     /// Output CSV: x,y,mean,variance, one row per pixel centre.
@@ -228,8 +227,8 @@ pub struct PlannerArgs {
     #[arg(long, default_value_t = 5)]
     pub stride: usize,
     /// sample (draw imagined images) | mean.
-    #[arg(long, default_value = "sample", value_parser = ["sample", "mean"])]
-    pub imagine: String,
+    #[arg(long, default_value = "sample")]
+    pub imagine: ImagineMode,
     /// Measurement noise added to each pixel (normalised units).
     #[arg(long = "sensor-noise", default_value_t = 0.05)]
     pub sensor_noise: f64,
@@ -278,16 +277,36 @@ impl PlannerArgs {
             },
             planner,
             discount: self.discount,
-            imagine: if self.imagine == "mean" {
-                Imagine::Mean
-            } else {
-                Imagine::Sample
-            },
+            imagine: self.imagine.imagine(),
             budget: 0,
             quantiles: q,
             ..DroneSettings::default()
         })
     }
+}
+
+/// Which model the drones carry (`--model` of run and map).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Model {
+    /// The bounded core: sparse GP, rank-one imagined images, bounded tree.
+    #[value(help = None)]
+    Sparse,
+    /// The reference: dense f64 GP, a search tree that never fills.
+    #[value(help = None)]
+    Exact,
+}
+
+/// The core drones' capacity profile (`--profile`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Profile {
+    /// Roomy, f64.
+    #[value(help = None)]
+    Host,
+    /// The firmware's: sized for the paper's settings, hot loops in f32.
+    #[value(help = None)]
+    Paper,
 }
 
 /// `qipp run`.
@@ -305,11 +324,11 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 15)]
     budget: u16,
     /// complete | shared.
-    #[arg(long = "budget-type", default_value = "complete", value_parser = ["complete", "shared"])]
-    budget_type: String,
+    #[arg(long = "budget-type", default_value = "complete")]
+    budget_type: BudgetType,
     /// none | stochastic | full | partitioned.
     #[arg(long, default_value = "stochastic")]
-    comm: String,
+    comm: CommKind,
     /// Start spread alpha in [0, 1].
     #[arg(long, default_value_t = 0.66)]
     spread: f64,
@@ -317,16 +336,16 @@ pub struct RunArgs {
     #[arg(long, default_value = "quartiles")]
     quantiles: String,
     /// pomcpow | random | lawnmower.
-    #[arg(long, default_value = "pomcpow", value_parser = ["pomcpow", "random", "lawnmower"])]
-    planner: String,
+    #[arg(long, default_value = "pomcpow")]
+    planner: Planner,
     /// sparse (the bounded core) | exact (reference: dense GP, a search tree that never fills).
-    #[arg(long, default_value = "sparse", value_parser = ["sparse", "exact"])]
-    model: String,
+    #[arg(long, default_value = "sparse")]
+    model: Model,
     /// The core drones' capacity profile: host (roomy, f64) | paper (the firmware's, sized
     /// exactly for the paper's settings, its hot loops in f32: the same mission to
     /// rounding, not bit for bit).
-    #[arg(long, default_value = "host", value_parser = ["host", "paper"])]
-    profile: String,
+    #[arg(long, default_value = "host")]
+    profile: Profile,
     /// Mission seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -376,27 +395,6 @@ pub fn parse_blackout(s: &str) -> CliResult<(u16, u16)> {
     Ok((a, b))
 }
 
-/// Parses `budget-type`.
-pub fn parse_budget_type(s: &str) -> CliResult<BudgetType> {
-    match s {
-        "complete" => Ok(BudgetType::Complete),
-        "shared" => Ok(BudgetType::Shared),
-        _ => err(format!("--budget-type '{s}': want complete or shared")),
-    }
-}
-
-/// Parses `planner`.
-pub fn parse_planner(s: &str) -> CliResult<Planner> {
-    match s {
-        "pomcpow" => Ok(Planner::Pomcpow),
-        "random" => Ok(Planner::Random),
-        "lawnmower" => Ok(Planner::Lawnmower),
-        _ => err(format!(
-            "--planner '{s}': want pomcpow, random or lawnmower"
-        )),
-    }
-}
-
 /// A mission setting's error, named by its flag.
 fn flag_error(e: &ConfigError) -> String {
     match e {
@@ -418,14 +416,13 @@ fn flag_error(e: &ConfigError) -> String {
 fn run_cmd(a: &RunArgs) -> CliResult {
     let ws = paper_workspace();
     let q = parse_quantiles(&a.quantiles)?;
-    let comm = Comm::parse(&a.comm).map_err(|e| CliError(format!("--comm: {e}")))?;
     let cfg = MissionConfig {
         robots: a.robots,
         budget: a.budget,
-        budget_type: parse_budget_type(&a.budget_type)?,
-        comm,
+        budget_type: a.budget_type,
+        comm: a.comm.channel(),
         spread: a.spread,
-        planner: parse_planner(&a.planner)?,
+        planner: a.planner,
         seed: a.seed,
         drone: a.planner_args.drone(q.clone())?,
         noise_sd: a.planner_args.sensor_noise,
@@ -442,12 +439,12 @@ fn run_cmd(a: &RunArgs) -> CliResult {
     if let Some(out) = &a.out {
         crate::output::check_writable(out)?;
     }
-    let res = match (a.model.as_str(), a.profile.as_str()) {
-        ("exact", _) => crate::reference::mission::run_reference_mission(&field, &ws, &cfg),
-        (_, "paper") => {
+    let res = match (a.model, a.profile) {
+        (Model::Exact, _) => crate::reference::mission::run_reference_mission(&field, &ws, &cfg),
+        (Model::Sparse, Profile::Paper) => {
             crate::mission::run_mission_with::<qipp_core::capacity::Paper>(&field, &ws, &cfg)
         }
-        _ => run_mission(&field, &ws, &cfg),
+        (Model::Sparse, Profile::Host) => run_mission(&field, &ws, &cfg),
     }
     .map_err(|e| CliError(format!("mission failed: {e}")))?;
     println!("rmse,{}", res.rmse);
@@ -561,7 +558,7 @@ fn map_cmd(a: &MapArgs) -> CliResult {
         .flat_map(|j| (0..nx).map(move |i| (i, j)))
         .map(|(i, j)| (raster.x_m(i), raster.y_m(j)))
         .collect();
-    let mv: Vec<(f64, f64)> = if a.model == "exact" {
+    let mv: Vec<(f64, f64)> = if a.model == Model::Exact {
         use crate::reference::exact_gp::{ExactGp, ExactGpSettings};
         let mut gp = ExactGp::new(ExactGpSettings {
             lengthscale_m: gs.lengthscale_m,
@@ -651,6 +648,22 @@ fn datasets_cmd() -> CliResult {
     Ok(())
 }
 
+/// A clap error as one line: its first, and the values a flag takes when clap lists
+/// them on a line of their own.
+fn one_line(e: &clap::Error) -> String {
+    let text = e.to_string();
+    let first = text.lines().next().unwrap_or("bad arguments");
+    let first = first.trim_start_matches("error: ");
+    match text
+        .lines()
+        .map(str::trim)
+        .find(|l| l.starts_with("[possible values:"))
+    {
+        Some(values) => format!("{first} {values}"),
+        None => first.to_string(),
+    }
+}
+
 /// Parses and runs; returns the process exit code.
 pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32 {
     let cli = match Cli::try_parse_from(args) {
@@ -665,9 +678,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
                 eprint!("{e}");
                 return 2;
             }
-            let text = e.to_string();
-            let first = text.lines().next().unwrap_or("bad arguments");
-            eprintln!("qipp: {}", first.trim_start_matches("error: "));
+            eprintln!("qipp: {}", one_line(&e));
             return 2;
         }
     };

@@ -14,7 +14,7 @@ use crate::team::{budgets, partitions, start_cells, BudgetType};
 use qipp_core::capacity::{Capacity, Host};
 use qipp_core::drone::{Drone, DroneError, DroneSettings};
 use qipp_core::geometry::{Cell, Move, Workspace};
-use qipp_core::ipp::CellSet;
+use qipp_core::ipp::{CellSet, Imagine};
 use qipp_core::quantile::{quantile_sorted, QuantileSet};
 use qipp_core::rng::{standard_normal, uniform_f64, uniform_index};
 use qipp_core::wire::{ObservationFrame, MAX_FRAME_LEN};
@@ -22,15 +22,20 @@ use rand_core::RngCore;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::time::Instant;
 
-/// How drones plan.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+/// How drones plan (`--planner`; the same spelling in RUN.json).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Planner {
     /// POMCPOW on the quantile standard-error objective (the paper's).
+    #[value(help = None)]
     Pomcpow,
     /// A random walk (uniform over allowed neighbours).
+    #[value(help = None)]
     Random,
     /// A boustrophedon sweep: along x to the edge, one row in y, back.
+    #[value(help = None)]
     Lawnmower,
 }
 
@@ -58,26 +63,114 @@ impl Comm {
     /// The paper's stochastic channel.
     pub const PAPER_STOCHASTIC: Comm = Comm::Stochastic { eta: 0.5, r: 10.0 };
 
-    /// Name as in flags and CSV.
-    pub fn name(&self) -> &'static str {
+    /// Its kind, without the channel's parameters.
+    pub fn kind(&self) -> CommKind {
         match self {
-            Comm::None => "none",
-            Comm::Stochastic { .. } => "stochastic",
-            Comm::Full => "full",
-            Comm::Partitioned => "partitioned",
+            Comm::None => CommKind::None,
+            Comm::Stochastic { .. } => CommKind::Stochastic,
+            Comm::Full => CommKind::Full,
+            Comm::Partitioned => CommKind::Partitioned,
         }
     }
 
-    /// Parses `none|stochastic|full|partitioned`.
-    pub fn parse(s: &str) -> Result<Comm, String> {
-        match s {
-            "none" => Ok(Comm::None),
-            "stochastic" => Ok(Comm::PAPER_STOCHASTIC),
-            "full" => Ok(Comm::Full),
-            "partitioned" => Ok(Comm::Partitioned),
-            _ => Err(format!(
-                "unknown communication '{s}' (want none, stochastic, full or partitioned)"
-            )),
+    /// Name as in flags and CSV.
+    pub fn name(&self) -> &'static str {
+        self.kind().name()
+    }
+}
+
+/// The kind of communication, as a setting: `--comm`, the study's `comm` column and
+/// RUN.json spell it `none | stochastic | full | partitioned`. [`Comm`] is the channel
+/// itself, with its parameters.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum CommKind {
+    /// No frames; each drone has its own model.
+    #[value(help = None)]
+    None,
+    /// The paper's stochastic channel (success 1/2 at 10 m, steepness 0.5/m).
+    #[value(help = None)]
+    Stochastic,
+    /// Every frame reaches every drone: one shared model.
+    #[value(help = None)]
+    Full,
+    /// Each drone confined to its Voronoi region; no frames.
+    #[value(help = None)]
+    Partitioned,
+}
+
+impl CommKind {
+    /// The channel of this kind (stochastic: [`Comm::PAPER_STOCHASTIC`]).
+    pub fn channel(self) -> Comm {
+        match self {
+            CommKind::None => Comm::None,
+            CommKind::Stochastic => Comm::PAPER_STOCHASTIC,
+            CommKind::Full => Comm::Full,
+            CommKind::Partitioned => Comm::Partitioned,
+        }
+    }
+
+    /// Name as in flags and CSV.
+    pub fn name(self) -> &'static str {
+        match self {
+            CommKind::None => "none",
+            CommKind::Stochastic => "stochastic",
+            CommKind::Full => "full",
+            CommKind::Partitioned => "partitioned",
+        }
+    }
+
+    /// Every kind.
+    pub const ALL: [CommKind; 4] = [
+        CommKind::None,
+        CommKind::Stochastic,
+        CommKind::Full,
+        CommKind::Partitioned,
+    ];
+
+    /// The kind of `name` (as [`CommKind::name`] writes it).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.name() == name)
+    }
+}
+
+/// How the planner imagines the images of a simulated path (`--imagine`): the core's
+/// [`Imagine`] as flags, RUN.json and the study report spell it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ImagineMode {
+    /// Draw imagined images from the GP's predictive distribution.
+    #[value(help = None)]
+    Sample,
+    /// Imagine the predicted mean.
+    #[value(help = None)]
+    Mean,
+}
+
+impl ImagineMode {
+    /// The core's setting.
+    pub fn imagine(self) -> Imagine {
+        match self {
+            ImagineMode::Sample => Imagine::Sample,
+            ImagineMode::Mean => Imagine::Mean,
+        }
+    }
+
+    /// The mode of the core's setting.
+    pub fn of(imagine: Imagine) -> Self {
+        match imagine {
+            Imagine::Sample => ImagineMode::Sample,
+            Imagine::Mean => ImagineMode::Mean,
+        }
+    }
+
+    /// Name as in flags and the report.
+    pub fn name(self) -> &'static str {
+        match self {
+            ImagineMode::Sample => "sample",
+            ImagineMode::Mean => "mean",
         }
     }
 }
@@ -773,6 +866,32 @@ mod tests {
             noise_sd: 0.05,
             dropouts: vec![],
             blackout: None,
+        }
+    }
+
+    #[test]
+    fn names_are_the_flags_and_the_files() {
+        use clap::ValueEnum;
+        let flag = |v: clap::builder::PossibleValue| v.get_name().to_string();
+        assert_eq!(CommKind::value_variants(), CommKind::ALL);
+        for c in CommKind::value_variants() {
+            assert_eq!(flag(c.to_possible_value().unwrap()), c.name());
+            assert_eq!(serde_json::to_value(c).unwrap(), c.name());
+            assert_eq!(CommKind::from_name(c.name()), Some(*c));
+            assert_eq!(c.channel().kind(), *c);
+        }
+        for m in ImagineMode::value_variants() {
+            assert_eq!(flag(m.to_possible_value().unwrap()), m.name());
+            assert_eq!(serde_json::to_value(m).unwrap(), m.name());
+            assert_eq!(ImagineMode::of(m.imagine()), *m);
+        }
+        for (p, name) in [
+            (Planner::Pomcpow, "pomcpow"),
+            (Planner::Random, "random"),
+            (Planner::Lawnmower, "lawnmower"),
+        ] {
+            assert_eq!(flag(p.to_possible_value().unwrap()), name);
+            assert_eq!(serde_json::to_value(p).unwrap(), name);
         }
     }
 

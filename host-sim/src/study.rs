@@ -14,9 +14,10 @@
 
 use crate::cli::{CliError, CliResult, PlannerArgs};
 use crate::dataset::{self, Field, LoadOptions};
-use crate::mission::{run_mission, Comm, MissionConfig, Planner};
+use crate::mission::{run_mission, CommKind, MissionConfig, Planner};
 use crate::output::{create_dir_writable, write_atomic};
 use crate::quantile_set::{parse_quantiles, quantiles_name};
+use crate::team::BudgetType;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -76,23 +77,61 @@ pub struct MergeArgs {
 /// The experiments of Table I.
 pub const EXPERIMENTS: [&str; 4] = ["spread", "budget", "budget-type", "comm"];
 
+/// A start spread alpha in [0, 1] as a study writes it: compared and hashed by its
+/// bits, written as Rust prints the f64 (`0`, `0.33`, `0.66`, `1`), which reads back to
+/// the same bits.
+#[derive(Debug, Clone, Copy)]
+pub struct Spread(pub f64);
+
+impl PartialEq for Spread {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.to_bits() == other.0.to_bits()
+    }
+}
+
+impl Eq for Spread {}
+
+impl std::hash::Hash for Spread {
+    fn hash<H: std::hash::Hasher>(&self, state: &mut H) {
+        self.0.to_bits().hash(state);
+    }
+}
+
+impl PartialOrd for Spread {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Spread {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
+
+impl std::fmt::Display for Spread {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.0)
+    }
+}
+
 /// One mission's settings: everything but the experiment it serves.
-#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct Key {
     /// Dataset spec.
     pub dataset: String,
-    /// Quantile set name.
+    /// Quantile set name ([`crate::quantile_set::quantiles_name`]).
     pub quantiles: String,
     /// Team size.
     pub robots: usize,
     /// Total budget.
     pub budget: u16,
-    /// complete | shared.
-    pub budget_type: String,
-    /// Comm name.
-    pub comm: String,
-    /// Spread as written (0, 0.33, 0.66, 1).
-    pub spread: String,
+    /// How the budget is split.
+    pub budget_type: BudgetType,
+    /// Communication.
+    pub comm: CommKind,
+    /// Start spread.
+    pub spread: Spread,
     /// Seed.
     pub seed: u64,
 }
@@ -100,10 +139,40 @@ pub struct Key {
 impl Key {
     /// Planning steps the mission takes, summed over the team (its cost, roughly).
     pub fn planning_steps(&self) -> usize {
-        match self.budget_type.as_str() {
-            "shared" => self.budget as usize,
-            _ => self.robots * self.budget as usize,
+        match self.budget_type {
+            BudgetType::Shared => self.budget as usize,
+            BudgetType::Complete => self.robots * self.budget as usize,
         }
+    }
+}
+
+/// Keys sort as their runs.csv columns read (the settings by name), so that a merged
+/// journal lists its missions in that order.
+impl Ord for Key {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.columns().cmp(&other.columns())
+    }
+}
+
+impl Key {
+    /// The key as runs.csv's columns write it (dataset and quantiles unquoted).
+    fn columns(&self) -> (&str, &str, usize, u16, &str, &str, Spread, u64) {
+        (
+            &self.dataset,
+            &self.quantiles,
+            self.robots,
+            self.budget,
+            self.budget_type.name(),
+            self.comm.name(),
+            self.spread,
+            self.seed,
+        )
+    }
+}
+
+impl PartialOrd for Key {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
     }
 }
 
@@ -126,9 +195,8 @@ pub struct Row {
 pub const RUNS_HEADER: &str =
     "experiment,dataset,quantiles,robots,budget,budget_type,comm,spread,seed,rmse,measurements,plan_ms_median";
 
-fn spreads() -> [&'static str; 4] {
-    ["0", "0.33", "0.66", "1"]
-}
+/// The spread experiment's settings of alpha.
+const SPREADS: [f64; 4] = [0.0, 0.33, 0.66, 1.0];
 
 /// The study's rows in canonical order (results not yet filled).
 pub fn enumerate(
@@ -137,33 +205,38 @@ pub fn enumerate(
     qsets: &[String],
     seeds: u64,
 ) -> Vec<(String, Key)> {
+    use BudgetType::{Complete, Shared};
+    use CommKind::{Full, None, Partitioned, Stochastic};
     let mut out = Vec::new();
     for exp in experiments {
         for ds in datasets {
             for q in qsets {
                 for seed in 0..seeds {
-                    let mut push =
-                        |robots: usize, budget: u16, bt: &str, comm: &str, spread: &str| {
-                            out.push((
-                                exp.to_string(),
-                                Key {
-                                    dataset: ds.clone(),
-                                    quantiles: q.clone(),
-                                    robots,
-                                    budget,
-                                    budget_type: bt.into(),
-                                    comm: comm.into(),
-                                    spread: spread.into(),
-                                    seed,
-                                },
-                            ))
-                        };
+                    let mut push = |robots: usize,
+                                    budget: u16,
+                                    bt: BudgetType,
+                                    comm: CommKind,
+                                    spread: f64| {
+                        out.push((
+                            exp.to_string(),
+                            Key {
+                                dataset: ds.clone(),
+                                quantiles: q.clone(),
+                                robots,
+                                budget,
+                                budget_type: bt,
+                                comm,
+                                spread: Spread(spread),
+                                seed,
+                            },
+                        ))
+                    };
                     match *exp {
                         "spread" => {
-                            for comm in ["none", "stochastic"] {
+                            for comm in [None, Stochastic] {
                                 for n in [2, 4, 8] {
-                                    for a in spreads() {
-                                        push(n, 15, "complete", comm, a);
+                                    for a in SPREADS {
+                                        push(n, 15, Complete, comm, a);
                                     }
                                 }
                             }
@@ -171,22 +244,22 @@ pub fn enumerate(
                         "budget" => {
                             for n in [1, 2, 4, 8] {
                                 for b in [10, 15, 30] {
-                                    push(n, b, "complete", "stochastic", "0.66");
+                                    push(n, b, Complete, Stochastic, 0.66);
                                 }
                             }
                         }
                         "budget-type" => {
                             for n in [1, 2, 4, 8] {
-                                for bt in ["complete", "shared"] {
-                                    push(n, 15, bt, "stochastic", "0.66");
+                                for bt in [Complete, Shared] {
+                                    push(n, 15, bt, Stochastic, 0.66);
                                 }
                             }
                         }
                         "comm" => {
                             for n in [1, 2, 4, 8] {
-                                for comm in ["none", "stochastic", "full", "partitioned"] {
-                                    let a = if comm == "partitioned" { "1" } else { "0.66" };
-                                    push(n, 15, "complete", comm, a);
+                                for comm in [None, Stochastic, Full, Partitioned] {
+                                    let a = if comm == Partitioned { 1.0 } else { 0.66 };
+                                    push(n, 15, Complete, comm, a);
                                 }
                             }
                         }
@@ -229,18 +302,19 @@ fn split_csv(line: &str) -> Vec<String> {
 
 impl Row {
     fn to_csv(&self) -> String {
-        let k = &self.key;
+        let (dataset, quantiles, robots, budget, budget_type, comm, spread, seed) =
+            self.key.columns();
         format!(
             "{},{},{},{},{},{},{},{},{},{:.17e},{},{:.3}",
             self.experiment,
-            csv_field(&k.dataset),
-            csv_field(&k.quantiles),
-            k.robots,
-            k.budget,
-            k.budget_type,
-            k.comm,
-            k.spread,
-            k.seed,
+            csv_field(dataset),
+            csv_field(quantiles),
+            robots,
+            budget,
+            budget_type,
+            comm,
+            spread,
+            seed,
             self.rmse,
             self.measurements,
             self.plan_ms_median
@@ -259,9 +333,9 @@ impl Row {
                 quantiles: f[2].clone(),
                 robots: f[3].parse().ok()?,
                 budget: f[4].parse().ok()?,
-                budget_type: f[5].clone(),
-                comm: f[6].clone(),
-                spread: f[7].clone(),
+                budget_type: BudgetType::from_name(&f[5])?,
+                comm: CommKind::from_name(&f[6])?,
+                spread: Spread(f[7].parse().ok()?),
                 seed: f[8].parse().ok()?,
             },
             rmse: f[9].parse().ok()?,
@@ -371,12 +445,9 @@ pub fn mission_config(key: &Key, planner: &PlannerArgs) -> CliResult<MissionConf
     Ok(MissionConfig {
         robots: key.robots,
         budget: key.budget,
-        budget_type: crate::cli::parse_budget_type(&key.budget_type)?,
-        comm: Comm::parse(&key.comm).map_err(CliError)?,
-        spread: key
-            .spread
-            .parse()
-            .map_err(|_| CliError(format!("bad spread {}", key.spread)))?,
+        budget_type: key.budget_type,
+        comm: key.comm.channel(),
+        spread: key.spread.0,
         planner: Planner::Pomcpow,
         seed: key.seed,
         drone: planner.drone(q)?,

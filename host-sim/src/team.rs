@@ -66,14 +66,20 @@ fn nearest(sites: &[(f64, f64)], x: f64, y: f64) -> usize {
     best.1
 }
 
-/// How a total budget is split.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+/// How a total budget is split (`--budget-type`; the study's `budget_type` column and
+/// RUN.json spell it the same). The values have no help of their own in `--help` (the
+/// flag's lists them), here and in the other settings enums.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum BudgetType {
     /// Each robot gets the whole budget `B_T`.
+    #[value(help = None)]
     Complete,
     /// The robots share `B_T`: `B_T / N` each, the remainder one step each to the first
     /// `B_T mod N` robots.
+    #[value(help = None)]
     Shared,
 }
 
@@ -84,6 +90,14 @@ impl BudgetType {
             BudgetType::Complete => "complete",
             BudgetType::Shared => "shared",
         }
+    }
+
+    /// Every budget type.
+    pub const ALL: [BudgetType; 2] = [BudgetType::Complete, BudgetType::Shared];
+
+    /// The budget type of `name` (as [`BudgetType::name`] writes it).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|b| b.name() == name)
     }
 }
 
@@ -127,6 +141,18 @@ pub fn partitions(ws: &Workspace, starts: &[Cell]) -> (Vec<CellSet>, Vec<u8>) {
 mod tests {
     use super::*;
     use rand_core::SeedableRng;
+
+    #[test]
+    fn names_are_the_flags_and_the_files() {
+        use clap::ValueEnum;
+        assert_eq!(BudgetType::value_variants(), BudgetType::ALL);
+        for b in BudgetType::value_variants() {
+            let flag = b.to_possible_value().unwrap();
+            assert_eq!(flag.get_name(), b.name());
+            assert_eq!(serde_json::to_value(b).unwrap(), b.name());
+            assert_eq!(BudgetType::from_name(b.name()), Some(*b));
+        }
+    }
 
     #[test]
     fn shared_budget_remainder() {

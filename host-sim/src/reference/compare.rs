@@ -30,7 +30,9 @@ use super::mission::{
 };
 use crate::cli::{DatasetArgs, PlannerArgs};
 use crate::dataset::{self, Field, LoadOptions};
-use crate::mission::{run_mission, Comm, MissionConfig, MissionError, MissionResult, Planner};
+use crate::mission::{
+    run_mission, Comm, CommKind, MissionConfig, MissionError, MissionResult, Planner,
+};
 use crate::quantile_set::{parse_quantiles, quantiles_name};
 use crate::stats::{lower_error_test, median};
 use crate::team::BudgetType;
@@ -526,7 +528,7 @@ pub struct CompareArgs {
     pub spread: f64,
     /// none | stochastic | full | partitioned.
     #[arg(long, default_value = "stochastic")]
-    pub comm: String,
+    pub comm: CommKind,
     #[command(flatten)]
     pub planner: PlannerArgs,
     /// Missions flown at once (timings are per planning step, so 1 is the default).
@@ -568,7 +570,7 @@ pub fn compare_cmd(a: &CompareArgs) -> crate::cli::CliResult {
         robots: a.robots,
         budget: a.budget,
         spread: a.spread,
-        comm: Comm::parse(&a.comm).map_err(|e| CliError(format!("--comm: {e}")))?,
+        comm: a.comm.channel(),
         drone: a.planner.drone(QuantileSet::quartiles())?,
         noise_sd: a.planner.sensor_noise,
         reference_baseline: a.reference_baseline,
