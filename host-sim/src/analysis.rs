@@ -2,16 +2,43 @@
 //! paired runs), figures (box plots, example paths) and report (the paper's findings,
 //! one by one, with our statistics).
 
-use crate::cli::{CliError, CliResult, PlannerArgs};
 use crate::dataset::Field;
-use crate::figures::{box_plot, path_plot, BoxPlotSpec, PathPlotSpec, RegionGrid};
-use crate::mission::CommKind;
+use crate::figures::{box_plot, path_plot, BoxPlotSpec, FigureError, PathPlotSpec, RegionGrid};
+use crate::mission::{CommKind, ImagineMode, MissionError};
+use crate::quantile_set::QuantilesError;
 use crate::stats::{box_stats, lower_error_test, stars, BoxStats};
-use crate::study::{mission_config, Key, Row, Spread};
+use crate::study::{mission_config, FlightSettings, Key, Row, Spread};
 use crate::team::BudgetType;
+use qipp_core::geometry::Workspace;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Why the figures could not be made.
+#[derive(Debug)]
+pub enum FiguresError {
+    /// The figures folder could not be created.
+    Folder(PathBuf, std::io::Error),
+    /// A figure could not be drawn or written.
+    Figure(FigureError),
+    /// An example mission's quantile set names no set.
+    Quantiles(QuantilesError),
+    /// An example mission failed.
+    Mission(MissionError),
+}
+
+impl std::fmt::Display for FiguresError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Folder(dir, e) => write!(f, "{}: {e}", dir.display()),
+            Self::Figure(e) => write!(f, "figure: {e:?}"),
+            Self::Quantiles(e) => write!(f, "quantile set {e}"),
+            Self::Mission(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for FiguresError {}
 
 /// One comparison of the study.
 #[derive(Debug, Clone)]
@@ -241,12 +268,12 @@ pub fn figures(
     rows: &[Row],
     cs: &[Comparison],
     fields: &BTreeMap<String, Field>,
-    planner: &PlannerArgs,
-) -> CliResult<Figures> {
+    flight: &FlightSettings,
+) -> Result<Figures, FiguresError> {
     let dir = out.join("figures");
-    std::fs::create_dir_all(&dir).map_err(|e| CliError(format!("{}: {e}", dir.display())))?;
+    std::fs::create_dir_all(&dir).map_err(|e| FiguresError::Folder(dir.clone(), e))?;
     let mut figs = Vec::new();
-    let fig_err = |e: crate::figures::FigureError| CliError(format!("figure: {e:?}"));
+    let fig_err = FiguresError::Figure;
     for g in groups() {
         let rs = rows_of(rows, &g);
         if rs.is_empty() {
@@ -390,10 +417,10 @@ pub fn figures(
             let Some(field) = fields.get(&key.dataset) else {
                 continue;
             };
-            let ws = crate::cli::paper_workspace();
-            let cfg = mission_config(&key, planner)?;
-            let res = crate::mission::run_mission(field, &ws, &cfg)
-                .map_err(|e| CliError(e.to_string()))?;
+            let ws = Workspace::paper();
+            let cfg = mission_config(&key, flight).map_err(FiguresError::Quantiles)?;
+            let res =
+                crate::mission::run_mission(field, &ws, &cfg).map_err(FiguresError::Mission)?;
             let mut spec = PathPlotSpec::new(
                 format!(
                     "{title} ({}, {}, seed 0, RMSE {:.4})",
@@ -461,8 +488,8 @@ fn sig(c: Option<&Comparison>) -> bool {
 
 /// report.md text: the settings, the paper's findings one by one, the figures and the
 /// medians by setting.
-pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &PlannerArgs) -> String {
-    let mut s = settings_section(rows, planner);
+pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, flight: &FlightSettings) -> String {
+    let mut s = settings_section(rows, flight);
     let _ = writeln!(s, "## Findings of the paper, one by one\n");
     let _ = writeln!(
         s,
@@ -490,7 +517,8 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
 }
 
 /// The settings table (and the report's title).
-fn settings_section(rows: &[Row], planner: &PlannerArgs) -> String {
+fn settings_section(rows: &[Row], flight: &FlightSettings) -> String {
+    let d = &flight.drone;
     let mut s = String::new();
     let datasets: Vec<String> = rows
         .iter()
@@ -519,14 +547,19 @@ fn settings_section(rows: &[Row], planner: &PlannerArgs) -> String {
     let _ = writeln!(
         s,
         "| planner | POMCPOW, {} queries, depth {}, discount {}, objective stride {}, c = {}, imagine {} |",
-        planner.queries, planner.depth, planner.discount, planner.stride, planner.variance_weight, planner.imagine.name()
+        d.planner.tree_queries,
+        d.planner.max_depth,
+        d.discount,
+        d.objective.stride,
+        d.objective.variance_weight,
+        ImagineMode::of(d.imagine).name()
     );
     let _ = writeln!(
         s,
         "| GP | lengthscale {} m, signal variance {}, noise {}, prior mean {} |",
-        planner.gp.lengthscale, planner.gp.signal_var, planner.gp.noise, planner.gp.prior_mean
+        d.gp.lengthscale_m, d.gp.signal_var, d.gp.noise_sd, d.gp.prior_mean
     );
-    let _ = writeln!(s, "| sensor noise | {} |", planner.sensor_noise);
+    let _ = writeln!(s, "| sensor noise | {} |", flight.noise_sd);
     let _ = writeln!(s, "| tests | one-sided Wilcoxon signed-rank, H1: error under b < error under a, pairs share every other column |\n");
 
     s

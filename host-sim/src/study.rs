@@ -12,66 +12,138 @@
 //! `--shard I/N` runs only the missions whose index in the enumeration is `I - 1`
 //! modulo `N`; `qipp merge` joins shards' journals.
 
-use crate::cli::{CliError, CliResult, PlannerArgs};
-use crate::dataset::{self, Field, LoadOptions};
-use crate::mission::{run_mission, CommKind, MissionConfig, Planner};
-use crate::output::{create_dir_writable, write_atomic};
-use crate::quantile_set::{parse_quantiles, quantiles_name};
+use crate::analysis::FiguresError;
+use crate::dataset::{self, DatasetError, Field, LoadOptions};
+use crate::mission::{run_mission, CommKind, MissionConfig, MissionError, Planner};
+use crate::output::{create_dir_writable, write_atomic, OutputError};
+use crate::quantile_set::{parse_quantiles, QuantilesError};
 use crate::team::BudgetType;
+use qipp_core::drone::DroneSettings;
+use qipp_core::geometry::Workspace;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-/// `qipp study` flags.
-#[derive(clap::Args, Debug, Clone)]
-pub struct StudyArgs {
-    /// spread | budget | budget-type | comm | all.
-    #[arg(long, default_value = "all")]
-    pub experiment: String,
-    /// Comma-separated datasets (built-in names or files); default: every built-in.
-    #[arg(long)]
-    pub datasets: Option<String>,
-    /// Comma-separated quantile sets: quartiles, extrema.
-    #[arg(long, default_value = "quartiles,extrema")]
-    pub quantiles: String,
-    /// Seeds per setting.
-    #[arg(long, default_value_t = 10)]
-    pub seeds: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    pub jobs: Option<usize>,
-    /// Output folder (created if missing).
-    #[arg(long, default_value = "study-out")]
-    pub out: PathBuf,
-    /// Run only slice I of N (1-based), e.g. 3/8, for cluster job arrays.
-    #[arg(long)]
-    pub shard: Option<String>,
-    /// Skip figures and report (runs and stats only).
-    #[arg(long)]
-    pub no_figures: bool,
-    #[command(flatten)]
-    pub planner: PlannerArgs,
-    #[command(flatten)]
-    pub data: crate::cli::DatasetArgs,
+/// What every mission of a study shares besides its [`Key`].
+#[derive(Debug, Clone)]
+pub struct FlightSettings {
+    /// The drones' settings (the quantiles are set per key, id and budget per drone).
+    pub drone: DroneSettings,
+    /// Camera noise added to each pixel, sd in normalised units.
+    pub noise_sd: f64,
 }
 
-/// `qipp merge` flags.
-#[derive(clap::Args, Debug)]
-pub struct MergeArgs {
-    /// Output folder for the merged runs, stats, figures and report.
-    #[arg(long)]
+/// A study to run (`qipp study`).
+#[derive(Debug, Clone)]
+pub struct StudyConfig {
+    /// Experiments, a subset of [`EXPERIMENTS`].
+    pub experiments: Vec<&'static str>,
+    /// Dataset specs (built-in names or files).
+    pub datasets: Vec<String>,
+    /// How to read them.
+    pub load: LoadOptions,
+    /// Quantile set names ([`crate::quantile_set::quantiles_name`]).
+    pub quantile_sets: Vec<String>,
+    /// Seeds per setting.
+    pub seeds: u64,
+    /// Worker threads (`None`: all cores).
+    pub jobs: Option<usize>,
+    /// Output folder (created if missing).
     pub out: PathBuf,
-    /// Shard folders written by `qipp study --shard`.
-    #[arg(required = true)]
+    /// Run only slice `(i, n)`: missions whose index is `i - 1` modulo `n` (1-based `i`).
+    pub shard: Option<(usize, usize)>,
+    /// Write figures and report (never for a shard).
+    pub figures: bool,
+    /// The missions' shared settings.
+    pub flight: FlightSettings,
+}
+
+/// Shard folders to join (`qipp merge`).
+#[derive(Debug, Clone)]
+pub struct MergeConfig {
+    /// Output folder for the merged runs, stats, figures and report.
+    pub out: PathBuf,
+    /// Folders written by shards of a study.
     pub dirs: Vec<PathBuf>,
-    /// Skip figures and report.
-    #[arg(long)]
-    pub no_figures: bool,
-    #[command(flatten)]
-    pub planner: PlannerArgs,
-    #[command(flatten)]
-    pub data: crate::cli::DatasetArgs,
+    /// Write figures and report.
+    pub figures: bool,
+    /// How to read the datasets (for the figures).
+    pub load: LoadOptions,
+    /// The missions' shared settings (the report and example paths).
+    pub flight: FlightSettings,
+}
+
+/// Why a study or merge failed.
+#[derive(Debug)]
+pub enum StudyError {
+    /// A dataset did not load.
+    Dataset(DatasetError),
+    /// An output could not be written.
+    Output(OutputError),
+    /// A quantile set name (from a manifest) names no set.
+    Quantiles(QuantilesError),
+    /// The journal could not be opened or appended to.
+    Journal {
+        /// The journal.
+        path: PathBuf,
+        /// `open` or `append`.
+        action: &'static str,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The worker pool could not be built.
+    ThreadPool(String),
+    /// A key names a dataset that was not loaded.
+    NoDataset(String),
+    /// A mission failed.
+    Mission(Box<Key>, MissionError),
+    /// A folder to merge has no journal.
+    NotAStudyFolder(PathBuf),
+    /// A manifest (study.json) could not be read.
+    ManifestRead(PathBuf, std::io::Error),
+    /// A manifest is not one.
+    Manifest(PathBuf, serde_json::Error),
+    /// Figures could not be made.
+    Figures(FiguresError),
+}
+
+impl std::fmt::Display for StudyError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Dataset(e) => write!(f, "{e}"),
+            Self::Output(e) => write!(f, "{e}"),
+            Self::Quantiles(e) => write!(f, "quantile set {e}"),
+            Self::Journal {
+                path,
+                action,
+                source,
+            } => write!(f, "{}: cannot {action}: {source}", path.display()),
+            Self::ThreadPool(e) => write!(f, "thread pool: {e}"),
+            Self::NoDataset(d) => write!(f, "no dataset {d}"),
+            Self::Mission(key, e) => write!(f, "{key:?}: {e}"),
+            Self::NotAStudyFolder(d) => {
+                write!(f, "{}: no journal.csv (not a study folder)", d.display())
+            }
+            Self::ManifestRead(p, e) => write!(f, "{}: {e}", p.display()),
+            Self::Manifest(p, e) => write!(f, "{}: not a study manifest: {e}", p.display()),
+            Self::Figures(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for StudyError {}
+
+impl From<OutputError> for StudyError {
+    fn from(e: OutputError) -> Self {
+        Self::Output(e)
+    }
+}
+
+impl From<FiguresError> for StudyError {
+    fn from(e: FiguresError) -> Self {
+        Self::Figures(e)
+    }
 }
 
 /// The experiments of Table I.
@@ -363,85 +435,24 @@ pub fn read_journal(path: &Path) -> HashMap<Key, Row> {
     out
 }
 
-fn parse_shard(s: &str) -> CliResult<(usize, usize)> {
-    let bad = || {
-        CliError(format!(
-            "--shard '{s}': want I/N with 1 <= I <= N, e.g. 2/8"
-        ))
-    };
-    let (i, n) = s.split_once('/').ok_or_else(bad)?;
-    let (i, n): (usize, usize) = (
-        i.trim().parse().map_err(|_| bad())?,
-        n.trim().parse().map_err(|_| bad())?,
-    );
-    if n == 0 || i == 0 || i > n {
-        return Err(bad());
-    }
-    Ok((i, n))
-}
-
-fn experiments_of(s: &str) -> CliResult<Vec<&'static str>> {
-    if s == "all" {
-        return Ok(EXPERIMENTS.to_vec());
-    }
-    let mut out = Vec::new();
-    for part in s.split(',') {
-        match EXPERIMENTS.iter().find(|e| **e == part.trim()) {
-            Some(e) => out.push(*e),
-            None => {
-                return Err(CliError(format!(
-                    "--experiment '{part}': want spread, budget, budget-type, comm or all"
-                )))
-            }
-        }
-    }
-    Ok(out)
-}
-
-fn datasets_of(s: &Option<String>) -> Vec<String> {
-    match s {
-        Some(s) => s
-            .split(',')
-            .map(|x| x.trim().to_string())
-            .filter(|x| !x.is_empty())
-            .collect(),
-        None => dataset::builtin_names()
-            .iter()
-            .map(|(n, _)| n.to_string())
-            .collect(),
-    }
-}
-
-fn qsets_of(s: &str) -> CliResult<Vec<String>> {
-    let mut out = Vec::new();
-    for part in s.split(';').flat_map(|p| {
-        if p.contains("quartiles") || p.contains("extrema") {
-            p.split(',').map(str::to_string).collect::<Vec<_>>()
-        } else {
-            vec![p.to_string()]
-        }
-    }) {
-        let q = parse_quantiles(part.trim())?;
-        out.push(quantiles_name(&q));
-    }
-    Ok(out)
-}
-
 /// Loads each dataset once.
-fn load_fields(datasets: &[String], opts: &LoadOptions) -> CliResult<BTreeMap<String, Field>> {
-    let ws = crate::cli::paper_workspace();
+fn load_fields(
+    datasets: &[String],
+    opts: &LoadOptions,
+) -> Result<BTreeMap<String, Field>, StudyError> {
+    let ws = Workspace::paper();
     let mut out = BTreeMap::new();
     for d in datasets {
-        let f = dataset::load(d, opts, ws.raster.nx, ws.raster.ny)
-            .map_err(|e| CliError(e.to_string()))?;
+        let f = dataset::load(d, opts, ws.raster.nx, ws.raster.ny).map_err(StudyError::Dataset)?;
         out.insert(d.clone(), f);
     }
     Ok(out)
 }
 
 /// The mission of a key.
-pub fn mission_config(key: &Key, planner: &PlannerArgs) -> CliResult<MissionConfig> {
-    let q = parse_quantiles(&key.quantiles)?;
+pub fn mission_config(key: &Key, flight: &FlightSettings) -> Result<MissionConfig, QuantilesError> {
+    let mut drone = flight.drone.clone();
+    drone.quantiles = parse_quantiles(&key.quantiles)?;
     Ok(MissionConfig {
         robots: key.robots,
         budget: key.budget,
@@ -450,40 +461,24 @@ pub fn mission_config(key: &Key, planner: &PlannerArgs) -> CliResult<MissionConf
         spread: key.spread.0,
         planner: Planner::Pomcpow,
         seed: key.seed,
-        drone: planner.drone(q)?,
-        noise_sd: planner.sensor_noise,
+        drone,
+        noise_sd: flight.noise_sd,
         dropouts: vec![],
         blackout: None,
     })
 }
 
-/// `qipp study`.
-pub fn study_cmd(a: &StudyArgs) -> CliResult {
-    let experiments = experiments_of(&a.experiment)?;
-    let datasets = datasets_of(&a.datasets);
-    if datasets.is_empty() {
-        return Err(CliError("--datasets is empty".into()));
-    }
-    let qsets = qsets_of(&a.quantiles)?;
-    if a.seeds == 0 {
-        return Err(CliError("--seeds 0: at least one seed".into()));
-    }
-    if let Some(j) = a.jobs {
-        if j == 0 {
-            return Err(CliError("--jobs 0: at least one worker".into()));
-        }
-    }
-    let shard = a.shard.as_deref().map(parse_shard).transpose()?;
-    a.planner.drone(parse_quantiles("quartiles")?)?;
-    let opts = a.data.options()?;
-    let fields = load_fields(&datasets, &opts)?;
+/// Runs a study: the missions not yet in its journal, then runs.csv, stats.csv and
+/// (unless a shard or asked not to) the figures and report.
+pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
+    let fields = load_fields(&a.datasets, &a.load)?;
     create_dir_writable(&a.out)?;
-
+    let (experiments, datasets, qsets) = (&a.experiments, &a.datasets, &a.quantile_sets);
     let manifest = serde_json::json!({
         "experiments": experiments, "datasets": datasets, "quantiles": qsets, "seeds": a.seeds,
     });
     write_atomic(&a.out.join("study.json"), manifest.to_string().as_bytes())?;
-    let rows = enumerate(&experiments, &datasets, &qsets, a.seeds);
+    let rows = enumerate(experiments, datasets, qsets, a.seeds);
     let mut unique: Vec<Key> = Vec::new();
     let mut seen = HashSet::new();
     for (_, k) in &rows {
@@ -491,7 +486,7 @@ pub fn study_cmd(a: &StudyArgs) -> CliResult {
             unique.push(k.clone());
         }
     }
-    let mine: Vec<Key> = match shard {
+    let mine: Vec<Key> = match a.shard {
         Some((i, n)) => unique
             .iter()
             .enumerate()
@@ -518,7 +513,7 @@ pub fn study_cmd(a: &StudyArgs) -> CliResult {
         mine.len() - todo.len(),
         todo.len()
     );
-    run_missions(&todo, &fields, &a.planner, &journal_path, a.jobs)?;
+    run_missions(&todo, &fields, &a.flight, &journal_path, a.jobs)?;
     let done = read_journal(&journal_path);
     let mine: HashSet<&Key> = mine.iter().collect();
     let my_rows: Vec<(String, Key)> = rows.into_iter().filter(|(_, k)| mine.contains(k)).collect();
@@ -527,18 +522,18 @@ pub fn study_cmd(a: &StudyArgs) -> CliResult {
         &my_rows,
         &done,
         &fields,
-        &a.planner,
-        !a.no_figures && shard.is_none(),
+        &a.flight,
+        a.figures && a.shard.is_none(),
     )
 }
 
 fn run_missions(
     todo: &[Key],
     fields: &BTreeMap<String, Field>,
-    planner: &PlannerArgs,
+    flight: &FlightSettings,
     journal: &Path,
     jobs: Option<usize>,
-) -> CliResult {
+) -> Result<(), StudyError> {
     if todo.is_empty() {
         return Ok(());
     }
@@ -546,7 +541,11 @@ fn run_missions(
         .create(true)
         .append(true)
         .open(journal)
-        .map_err(|e| CliError(format!("{}: cannot open: {e}", journal.display())))?;
+        .map_err(|source| StudyError::Journal {
+            path: journal.to_path_buf(),
+            action: "open",
+            source,
+        })?;
     // Start on a fresh line after a torn one.
     let needs_newline = std::fs::read(journal)
         .map(|b| !b.is_empty() && !b.ends_with(b"\n"))
@@ -555,7 +554,7 @@ fn run_missions(
     if needs_newline {
         let _ = file.lock().map(|mut f| f.write_all(b"\n"));
     }
-    let ws = crate::cli::paper_workspace();
+    let ws = Workspace::paper();
     let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         let b = indicatif::ProgressBar::new(todo.len() as u64);
         b.set_style(
@@ -572,8 +571,8 @@ fn run_missions(
         .num_threads(jobs.unwrap_or(0))
         .stack_size(16 << 20)
         .build()
-        .map_err(|e| CliError(format!("thread pool: {e}")))?;
-    let failure: Mutex<Option<String>> = Mutex::new(None);
+        .map_err(|e| StudyError::ThreadPool(e.to_string()))?;
+    let failure: Mutex<Option<StudyError>> = Mutex::new(None);
     // Workers take the next mission in `todo` order (a shared counter rather than rayon's
     // splitting, so that the longest-first order holds).
     let next = std::sync::atomic::AtomicUsize::new(0);
@@ -586,13 +585,13 @@ fn run_missions(
                 if failure.lock().map(|f| f.is_some()).unwrap_or(true) {
                     break;
                 }
-                let res = (|| -> CliResult<Row> {
+                let res = (|| -> Result<Row, StudyError> {
                     let field = fields
                         .get(&key.dataset)
-                        .ok_or_else(|| CliError(format!("no dataset {}", key.dataset)))?;
-                    let cfg = mission_config(key, planner)?;
+                        .ok_or_else(|| StudyError::NoDataset(key.dataset.clone()))?;
+                    let cfg = mission_config(key, flight).map_err(StudyError::Quantiles)?;
                     let r = run_mission(field, &ws, &cfg)
-                        .map_err(|e| CliError(format!("{key:?}: {e}")))?;
+                        .map_err(|e| StudyError::Mission(Box::new(key.clone()), e))?;
                     let ms: Vec<f64> = r
                         .robots
                         .iter()
@@ -621,8 +620,11 @@ fn run_missions(
                             let ok = f.write_all(line.as_bytes()).and_then(|_| f.sync_data());
                             if let Err(e) = ok {
                                 if let Ok(mut fl) = failure.lock() {
-                                    *fl =
-                                        Some(format!("{}: cannot append: {e}", journal.display()));
+                                    *fl = Some(StudyError::Journal {
+                                        path: journal.to_path_buf(),
+                                        action: "append",
+                                        source: e,
+                                    });
                                 }
                             }
                         }
@@ -632,7 +634,7 @@ fn run_missions(
                     }
                     Err(e) => {
                         if let Ok(mut fl) = failure.lock() {
-                            fl.get_or_insert(e.0);
+                            fl.get_or_insert(e);
                         }
                     }
                 }
@@ -643,7 +645,7 @@ fn run_missions(
         b.finish_and_clear();
     }
     match failure.into_inner().ok().flatten() {
-        Some(e) => Err(CliError(e)),
+        Some(e) => Err(e),
         None => Ok(()),
     }
 }
@@ -654,9 +656,9 @@ fn finish(
     rows: &[(String, Key)],
     done: &HashMap<Key, Row>,
     fields: &BTreeMap<String, Field>,
-    planner: &PlannerArgs,
+    flight: &FlightSettings,
     figures: bool,
-) -> CliResult {
+) -> Result<(), StudyError> {
     let mut text = String::from(RUNS_HEADER);
     text.push('\n');
     let mut full: Vec<Row> = Vec::new();
@@ -685,24 +687,22 @@ fn finish(
         crate::analysis::stats_csv(&comparisons).as_bytes(),
     )?;
     if figures {
-        let figs = crate::analysis::figures(out, &full, &comparisons, fields, planner)?;
-        let report = crate::analysis::report(&full, &comparisons, &figs, planner);
+        let figs = crate::analysis::figures(out, &full, &comparisons, fields, flight)?;
+        let report = crate::analysis::report(&full, &comparisons, &figs, flight);
         write_atomic(&out.join("report.md"), report.as_bytes())?;
     }
     eprintln!("qipp study: wrote {}", out.display());
     Ok(())
 }
 
-/// `qipp merge`.
-pub fn merge_cmd(a: &MergeArgs) -> CliResult {
+/// Joins the journals of shard folders and writes the merged runs, stats and (if asked)
+/// figures and report.
+pub fn merge(a: &MergeConfig) -> Result<(), StudyError> {
     let mut done: HashMap<Key, Row> = HashMap::new();
     for d in &a.dirs {
         let j = d.join("journal.csv");
         if !j.exists() {
-            return Err(CliError(format!(
-                "{}: no journal.csv (not a study folder)",
-                d.display()
-            )));
+            return Err(StudyError::NotAStudyFolder(d.clone()));
         }
         done.extend(read_journal(&j));
     }
@@ -715,9 +715,9 @@ pub fn merge_cmd(a: &MergeArgs) -> CliResult {
     for d in &a.dirs {
         let path = d.join("study.json");
         let text = std::fs::read_to_string(&path)
-            .map_err(|e| CliError(format!("{}: {e}", path.display())))?;
-        let m: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| CliError(format!("{}: not a study manifest: {e}", path.display())))?;
+            .map_err(|e| StudyError::ManifestRead(path.clone(), e))?;
+        let m: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| StudyError::Manifest(path.clone(), e))?;
         let list = |k: &str| -> Vec<String> {
             m[k].as_array()
                 .map(|v| {
@@ -762,11 +762,10 @@ pub fn merge_cmd(a: &MergeArgs) -> CliResult {
         j.push('\n');
     }
     write_atomic(&a.out.join("journal.csv"), j.as_bytes())?;
-    let opts = a.data.options()?;
-    let fields = if a.no_figures {
-        BTreeMap::new()
+    let fields = if a.figures {
+        load_fields(&datasets, &a.load)?
     } else {
-        load_fields(&datasets, &opts)?
+        BTreeMap::new()
     };
-    finish(&a.out, &rows, &done, &fields, &a.planner, !a.no_figures)
+    finish(&a.out, &rows, &done, &fields, &a.flight, a.figures)
 }

@@ -24,11 +24,9 @@
 //! drone's, without the probe, in both CPU and wall time. Still noisy: compare medians,
 //! and ratios taken in one run.
 
-use crate::cli::{CliError, CliResult, DatasetArgs, PlannerArgs};
-use crate::dataset;
+use crate::dataset::{self, DatasetError, LoadOptions};
 use crate::mission::{camera_image, stream};
-use crate::quantile_set::parse_quantiles;
-use qipp_core::drone::Drone;
+use qipp_core::drone::{Drone, DroneSettings};
 use qipp_core::geometry::{Cell, Move, Workspace};
 use qipp_core::gp::SparseGp;
 use qipp_core::ipp::CellSet;
@@ -42,38 +40,74 @@ pub use crate::cpu_clock::CpuStamp;
 use crate::cpu_clock::{Span, Stamp};
 pub use summary::{Component, Part, Summary};
 
-/// `qipp bench` flags.
-#[derive(clap::Args, Debug)]
-pub struct BenchArgs {
+/// What to time (`qipp bench`).
+#[derive(Debug, Clone)]
+pub struct BenchConfig {
     /// Planning steps timed per seed.
-    #[arg(long, default_value_t = 30)]
     pub steps: usize,
     /// First mission seed.
-    #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Missions (seeds seed, seed+1, ...).
-    #[arg(long, default_value_t = 3)]
+    /// Missions (seeds `seed`, `seed + 1`, ...).
     pub seeds: u64,
-    /// Built-in dataset name (see `qipp datasets`) or a .npy/.tif/.png file.
-    #[arg(long, default_value = "st-clair")]
+    /// Dataset spec (built-in name or file).
     pub dataset: String,
-    #[command(flatten)]
-    pub data: DatasetArgs,
+    /// How to read it.
+    pub load: LoadOptions,
     /// Real images the drone takes (random walk) before the first timed step.
-    #[arg(long, default_value_t = 20)]
     pub images: usize,
     /// Image absorptions timed per step (on a copy of the belief).
-    #[arg(long, default_value_t = 50)]
     pub reps: usize,
-    /// quartiles | extrema | comma-separated probabilities.
-    #[arg(long, default_value = "quartiles")]
-    pub quantiles: String,
-    #[command(flatten)]
-    pub planner: PlannerArgs,
-    /// Print JSON instead of the table.
-    #[arg(long)]
-    pub json: bool,
+    /// The drone's settings, quantiles included (its budget is set here).
+    pub drone: DroneSettings,
+    /// Camera noise added to each pixel, sd in normalised units.
+    pub noise_sd: f64,
 }
+
+/// Why the bench could not run.
+#[derive(Debug)]
+pub enum BenchError {
+    /// `steps`, `seeds` or `reps` is zero.
+    ZeroCount,
+    /// `images + steps` (plus the planning depth) does not fit a drone's budget.
+    TooManySteps,
+    /// The dataset did not load.
+    Dataset(DatasetError),
+    /// The field has no cell whose image is all data.
+    NoLakeCell(String),
+    /// A core call failed: what was called and the core's error.
+    Core(&'static str, String),
+    /// The probed twin planned another step than the timed drone.
+    TwinDiffers {
+        /// Mission seed.
+        seed: u64,
+        /// Step.
+        step: usize,
+        /// The twin's next cell and the drone's.
+        cells: (Cell, Cell),
+    },
+}
+
+impl std::fmt::Display for BenchError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::ZeroCount => f.write_str("bench: steps, seeds and reps must be >= 1"),
+            Self::TooManySteps => f.write_str("bench: images + steps too large"),
+            Self::Dataset(e) => write!(f, "{e}"),
+            Self::NoLakeCell(name) => write!(f, "bench: {name} has no cell without no-data"),
+            Self::Core(what, e) => write!(f, "bench: {what}: {e}"),
+            Self::TwinDiffers {
+                seed,
+                step,
+                cells: (twin, drone),
+            } => write!(
+                f,
+                "bench: the probed twin planned otherwise at seed {seed} step {step}: {twin:?} vs {drone:?}"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for BenchError {}
 
 /// Timings of one planning step. Seconds of CPU time unless said otherwise.
 #[derive(Debug, Clone, Copy, Default)]
@@ -151,12 +185,12 @@ impl Probe for PhaseClock {
 }
 
 /// `map_err` for the core's errors.
-fn fail<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> CliError + '_ {
-    move |e| CliError(format!("bench: {what}: {e:?}"))
+fn fail<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> BenchError {
+    move |e| BenchError::Core(what, format!("{e:?}"))
 }
 
 /// CPU seconds to absorb `image` into a copy of `gp`, a call, over `reps` calls.
-fn absorb_time(gp: &SparseGp, image: &[(f64, f64, f64)], reps: usize) -> CliResult<f64> {
+fn absorb_time(gp: &SparseGp, image: &[(f64, f64, f64)], reps: usize) -> Result<f64, BenchError> {
     let mut copy = Box::new(gp.clone());
     let mut total = 0.0;
     for _ in 0..reps {
@@ -169,43 +203,20 @@ fn absorb_time(gp: &SparseGp, image: &[(f64, f64, f64)], reps: usize) -> CliResu
     Ok(total / reps.max(1) as f64)
 }
 
-/// Runs the bench and prints its table (or JSON).
-pub fn bench_cmd(a: &BenchArgs) -> CliResult {
-    use std::io::Write;
-    let summary = run(a)?;
-    let text = if a.json {
-        let mut t = serde_json::to_string_pretty(&summary).map_err(|e| CliError(e.to_string()))?;
-        t.push('\n');
-        t
-    } else {
-        summary.table()
-    };
-    match std::io::stdout().lock().write_all(text.as_bytes()) {
-        // A closed pipe (`qipp bench | head`) is not an error of the bench.
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
-            Err(CliError(format!("bench: stdout: {e}")))
-        }
-        _ => Ok(()),
-    }
-}
-
 /// Runs the bench.
-pub fn run(a: &BenchArgs) -> CliResult<Summary> {
+pub fn run(a: &BenchConfig) -> Result<Summary, BenchError> {
     if a.steps == 0 || a.seeds == 0 || a.reps == 0 {
-        return Err(CliError(
-            "bench: --steps, --seeds and --reps must be >= 1".into(),
-        ));
+        return Err(BenchError::ZeroCount);
     }
     let ws = Workspace::paper();
-    let field = dataset::load(&a.dataset, &a.data.options()?, ws.raster.nx, ws.raster.ny)
-        .map_err(|e| CliError(e.to_string()))?;
+    let field = dataset::load(&a.dataset, &a.load, ws.raster.nx, ws.raster.ny)
+        .map_err(BenchError::Dataset)?;
     let mask = field.mask();
-    let mut settings = a.planner.drone(parse_quantiles(&a.quantiles)?)?;
+    let mut settings = a.drone.clone();
     // Enough budget that every timed step plans to the full depth.
     let budget = a.images + a.steps + settings.planner.max_depth + 1;
-    settings.budget = u16::try_from(budget)
-        .map_err(|_| CliError("bench: --images + --steps too large".into()))?;
-    let noise = a.planner.sensor_noise;
+    settings.budget = u16::try_from(budget).map_err(|_| BenchError::TooManySteps)?;
+    let noise = a.noise_sd;
     let lake: Vec<Cell> = (0..ws.cells())
         .filter_map(|k| ws.cell_of_index(k))
         .filter(|&c| {
@@ -214,10 +225,7 @@ pub fn run(a: &BenchArgs) -> CliResult<Summary> {
         })
         .collect();
     if lake.is_empty() {
-        return Err(CliError(format!(
-            "bench: {} has no cell without no-data",
-            field.name
-        )));
+        return Err(BenchError::NoLakeCell(field.name.clone()));
     }
     let started = Instant::now();
     let mut samples: Vec<StepSample> = Vec::new();
@@ -234,7 +242,7 @@ pub fn run(a: &BenchArgs) -> CliResult<Summary> {
                 .map_err(fail("drone reset"))?;
         }
         let mut step: u16 = 0;
-        let image = |drones: [&mut Drone; 2], step: &mut u16| -> CliResult {
+        let image = |drones: [&mut Drone; 2], step: &mut u16| -> Result<(), BenchError> {
             let pixels = camera_image(&field, &ws, drones[0].cell(), noise, seed, 0, *step);
             for d in drones {
                 d.observe(&pixels).map_err(fail("observe"))?;
@@ -265,10 +273,11 @@ pub fn run(a: &BenchArgs) -> CliResult<Summary> {
             let twin_out = twin.plan_with(&mut clock).map_err(fail("plan"))?;
             let probed = t.elapsed();
             if (twin_out.next, twin_out.q.to_bits()) != (out.next, out.q.to_bits()) {
-                return Err(CliError(format!(
-                    "bench: the probed twin planned otherwise at seed {seed} step {k}: {:?} vs {:?}",
-                    twin_out.next, out.next
-                )));
+                return Err(BenchError::TwinDiffers {
+                    seed,
+                    step: k,
+                    cells: (twin_out.next, out.next),
+                });
             }
             if k > 0 {
                 let next_pixels = camera_image(&field, &ws, out.next, noise, seed, 0, step);
@@ -299,24 +308,27 @@ pub fn run(a: &BenchArgs) -> CliResult<Summary> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clap::Parser;
     use qipp_core::drone::PlanTree;
 
-    #[derive(Parser)]
-    struct Cmd {
-        #[command(flatten)]
-        bench: BenchArgs,
-    }
-
-    fn args() -> BenchArgs {
-        let base = ["qipp", "--steps", "2", "--seeds", "2", "--images", "3"];
-        let more = ["--reps", "3", "--queries", "8", "--dataset", "synthetic-A"];
-        Cmd::parse_from(base.iter().chain(&more)).bench
+    fn config() -> BenchConfig {
+        let mut drone = DroneSettings::default();
+        drone.planner.tree_queries = 8;
+        BenchConfig {
+            steps: 2,
+            seed: 1,
+            seeds: 2,
+            dataset: "synthetic-A".into(),
+            load: LoadOptions::default(),
+            images: 3,
+            reps: 3,
+            drone,
+            noise_sd: 0.05,
+        }
     }
 
     #[test]
     fn small_bench_reports_every_part() {
-        let s = run(&args()).unwrap();
+        let s = run(&config()).unwrap();
         assert_eq!(s.samples, 4);
         assert_eq!((s.queries, s.depth), (8, 4));
         assert_eq!(s.tree_bytes, core::mem::size_of::<PlanTree>());
@@ -339,9 +351,10 @@ mod tests {
 
     #[test]
     fn bad_counts_are_refused() {
-        let mut a = args();
-        a.steps = 0;
-        let e = run(&a).unwrap_err();
-        assert!(e.0.contains("--steps"), "{}", e.0);
+        let a = BenchConfig {
+            steps: 0,
+            ..config()
+        };
+        assert!(matches!(run(&a), Err(BenchError::ZeroCount)));
     }
 }

@@ -1,7 +1,7 @@
 //! What `qipp bench` reports: the parts of a planning step, the components a call, and
 //! the table.
 
-use super::{BenchArgs, StepSample};
+use super::{BenchConfig, StepSample};
 use crate::cpu_clock::CpuStamp;
 use qipp_core::drone::{Drone, DroneSettings, PlanTree};
 use qipp_core::probe::Phase;
@@ -94,7 +94,7 @@ pub struct Summary {
 
 impl Summary {
     pub(super) fn new(
-        a: &BenchArgs,
+        a: &BenchConfig,
         settings: &DroneSettings,
         dataset: &str,
         samples: &[StepSample],

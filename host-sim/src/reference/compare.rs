@@ -22,26 +22,21 @@
 //! likewise ([`CompareSpec::reference_baseline`]; doubles the cost): the agreement of
 //! those pairs is the floor that "paths mostly agree" can be read against.
 //!
-//! `qipp compare-reference` ([`compare_cmd`]) and the ignored test
+//! `qipp compare-reference` and the ignored test
 //! `tests/core_vs_reference.rs` run it.
 
 use super::mission::{
     run_core_mission_salted, run_reference_mission, run_reference_mission_salted,
 };
-use crate::cli::{DatasetArgs, PlannerArgs};
-use crate::dataset::{self, Field, LoadOptions};
-use crate::mission::{
-    run_mission, Comm, CommKind, MissionConfig, MissionError, MissionResult, Planner,
-};
-use crate::quantile_set::{parse_quantiles, quantiles_name};
+use crate::dataset::{self, DatasetError, Field, LoadOptions};
+use crate::mission::{run_mission, Comm, MissionConfig, MissionError, MissionResult, Planner};
+use crate::quantile_set::quantiles_name;
 use crate::stats::{lower_error_test, median};
 use crate::team::BudgetType;
-use clap::Args;
 use qipp_core::drone::DroneSettings;
 use qipp_core::geometry::Workspace;
 use qipp_core::quantile::QuantileSet;
 use std::collections::BTreeSet;
-use std::path::PathBuf;
 use std::time::Instant;
 
 /// What to compare.
@@ -291,18 +286,53 @@ pub fn fly_pair(
     })
 }
 
+/// Why a comparison could not be flown.
+#[derive(Debug)]
+pub enum CompareError {
+    /// A dataset did not load.
+    Dataset(DatasetError),
+    /// A mission failed.
+    Mission {
+        /// Field name.
+        field: String,
+        /// Mission seed.
+        seed: u64,
+        /// Why.
+        source: MissionError,
+    },
+    /// The worker pool could not be built.
+    ThreadPool(String),
+}
+
+impl std::fmt::Display for CompareError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Dataset(e) => write!(f, "{e}"),
+            Self::Mission {
+                field,
+                seed,
+                source,
+            } => write!(f, "{field} seed {seed}: {source}"),
+            Self::ThreadPool(e) => f.write_str(e),
+        }
+    }
+}
+
+impl std::error::Error for CompareError {}
+
 /// Flies every pair of `spec` (fields x quantile sets x seeds) on `jobs` threads,
 /// calling `progress` after each.
 pub fn run_pairs(
     spec: &CompareSpec,
     jobs: usize,
     progress: &(dyn Fn(&PairRun) + Sync),
-) -> Result<Vec<PairRun>, String> {
+) -> Result<Vec<PairRun>, CompareError> {
     let ws = Workspace::paper();
     let mut fields = Vec::new();
     for d in &spec.datasets {
         fields.push(
-            dataset::load(d, &spec.load, ws.raster.nx, ws.raster.ny).map_err(|e| e.to_string())?,
+            dataset::load(d, &spec.load, ws.raster.nx, ws.raster.ny)
+                .map_err(CompareError::Dataset)?,
         );
     }
     let mut work = Vec::new();
@@ -313,11 +343,16 @@ pub fn run_pairs(
             }
         }
     }
-    let fly = |(f, q, s): &(usize, QuantileSet, u64)| -> Result<PairRun, String> {
+    let fly = |(f, q, s): &(usize, QuantileSet, u64)| -> Result<PairRun, CompareError> {
         let field: &Field = &fields[*f];
         let cfg = mission_config(spec, q, *s);
-        let run = fly_pair(field, &ws, &cfg, spec.reference_baseline)
-            .map_err(|e| format!("{} seed {s}: {e}", field.name))?;
+        let run = fly_pair(field, &ws, &cfg, spec.reference_baseline).map_err(|source| {
+            CompareError::Mission {
+                field: field.name.clone(),
+                seed: *s,
+                source,
+            }
+        })?;
         progress(&run);
         Ok(run)
     };
@@ -328,7 +363,7 @@ pub fn run_pairs(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
-        .map_err(|e| e.to_string())?;
+        .map_err(|e| CompareError::ThreadPool(e.to_string()))?;
     pool.install(|| work.par_iter().map(fly).collect())
 }
 
@@ -497,113 +532,6 @@ pub fn markdown(groups: &[GroupReport]) -> String {
 /// What `qipp compare-reference` flies without `--datasets`: the real field the
 /// repository ships, so the default works on any clone.
 pub const DEFAULT_COMPARE_DATASETS: [&str; 1] = ["st-clair"];
-
-/// `qipp compare-reference`: fly the same missions with the bounded core and the exact
-/// reference and report how they compare.
-#[derive(Args, Debug)]
-pub struct CompareArgs {
-    /// Datasets, comma-separated (default: the shipped `st-clair`; the committed
-    /// 80-seed comparison used the four Baltic days, see docs/results).
-    #[arg(long, value_delimiter = ',')]
-    pub datasets: Vec<String>,
-    #[command(flatten)]
-    pub data: DatasetArgs,
-    /// Seeds per field and quantile set.
-    #[arg(long, default_value_t = 20)]
-    pub seeds: u64,
-    /// First seed.
-    #[arg(long = "first-seed", default_value_t = 0)]
-    pub first_seed: u64,
-    /// Quantile sets, '+'-separated: quartiles, extrema or a list.
-    #[arg(long = "quantile-sets", default_value = "quartiles+extrema")]
-    pub quantile_sets: String,
-    /// Team size.
-    #[arg(long, default_value_t = 1)]
-    pub robots: usize,
-    /// Total budget B_T.
-    #[arg(long, default_value_t = 15)]
-    pub budget: u16,
-    /// Start spread alpha.
-    #[arg(long, default_value_t = 0.66)]
-    pub spread: f64,
-    /// none | stochastic | full | partitioned.
-    #[arg(long, default_value = "stochastic")]
-    pub comm: CommKind,
-    #[command(flatten)]
-    pub planner: PlannerArgs,
-    /// Missions flown at once (timings are per planning step, so 1 is the default).
-    #[arg(long, default_value_t = 1)]
-    pub jobs: usize,
-    /// Also fly the reference with other planner seeds (its own noise floor; doubles
-    /// the cost).
-    #[arg(long = "reference-baseline")]
-    pub reference_baseline: bool,
-    /// Write every pair and the summary as JSON here.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-}
-
-/// Runs `qipp compare-reference`.
-pub fn compare_cmd(a: &CompareArgs) -> crate::cli::CliResult {
-    use crate::cli::CliError;
-    let datasets = if a.datasets.is_empty() {
-        DEFAULT_COMPARE_DATASETS
-            .iter()
-            .map(|s| s.to_string())
-            .collect()
-    } else {
-        a.datasets.clone()
-    };
-    let quantile_sets = a
-        .quantile_sets
-        .split('+')
-        .map(parse_quantiles)
-        .collect::<Result<Vec<_>, _>>()?;
-    if a.seeds == 0 || a.budget == 0 {
-        return Err(CliError("--seeds and --budget must be at least 1".into()));
-    }
-    let spec = CompareSpec {
-        datasets,
-        load: a.data.options()?,
-        seeds: (a.first_seed..a.first_seed + a.seeds).collect(),
-        quantile_sets,
-        robots: a.robots,
-        budget: a.budget,
-        spread: a.spread,
-        comm: a.comm.channel(),
-        drone: a.planner.drone(QuantileSet::quartiles())?,
-        noise_sd: a.planner.sensor_noise,
-        reference_baseline: a.reference_baseline,
-    };
-    if let Some(out) = &a.out {
-        crate::output::check_writable(out)?;
-    }
-    let t0 = Instant::now();
-    let runs = run_pairs(&spec, a.jobs, &|r: &PairRun| {
-        eprintln!(
-            "{} {} seed {}: rmse bounded {:.4} reference {:.4}, ms/step {:.1} vs {:.1}",
-            r.field,
-            r.quantiles,
-            r.seed,
-            r.bounded.rmse,
-            r.reference.rmse,
-            r.bounded.plan_ms,
-            r.reference.plan_ms
-        );
-    })
-    .map_err(CliError)?;
-    let groups = summarise(&runs);
-    let v = verdict(&runs, &groups);
-    print!("{}", markdown(&groups));
-    print!("{}", verdict_markdown(&v, &groups));
-    println!("total {:.0} s", t0.elapsed().as_secs_f64());
-    if let Some(out) = &a.out {
-        let json = serde_json::json!({ "groups": groups, "verdict": v, "runs": runs });
-        let text = serde_json::to_string_pretty(&json).map_err(|e| CliError(e.to_string()))?;
-        crate::output::write_atomic(out, text.as_bytes())?;
-    }
-    Ok(())
-}
 
 #[cfg(test)]
 mod tests {

@@ -1,0 +1,318 @@
+//! The `qipp` command line: argument types and dispatch, one module a command. Every
+//! failure is one line on stderr naming the file, line or flag and the problem, and a
+//! non-zero exit. The only part of the library that knows clap (beyond the settings
+//! enums' `ValueEnum`): the commands turn flags into the library's typed settings and
+//! the library's typed errors into these lines.
+
+use crate::dataset::{self, DatasetError, LoadOptions};
+use crate::mission::ImagineMode;
+use crate::output::OutputError;
+use crate::quantile_set::QuantilesError;
+use clap::{Args, Parser, Subcommand};
+use qipp_core::drone::DroneSettings;
+use qipp_core::gp::GpSettings;
+use qipp_core::objective::ObjectiveSettings;
+use qipp_core::pomcpow::PomcpowSettings;
+use qipp_core::quantile::QuantileSet;
+
+mod bench;
+mod compare;
+mod map;
+mod quantiles;
+mod run;
+mod study;
+
+/// A one-line error for the user.
+#[derive(Debug)]
+pub struct CliError(pub String);
+
+impl std::fmt::Display for CliError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for CliError {}
+
+impl From<String> for CliError {
+    fn from(s: String) -> Self {
+        CliError(s)
+    }
+}
+
+impl From<OutputError> for CliError {
+    fn from(e: OutputError) -> Self {
+        CliError(e.to_string())
+    }
+}
+
+impl From<DatasetError> for CliError {
+    fn from(e: DatasetError) -> Self {
+        CliError(e.to_string())
+    }
+}
+
+/// A quantile set's error, named by its flags (`--quantiles` of run, study and bench,
+/// `--q` of quantiles, the sets of compare-reference).
+impl From<QuantilesError> for CliError {
+    fn from(e: QuantilesError) -> Self {
+        CliError(match &e {
+            QuantilesError::Set { spec, reason } => format!(
+                "--quantiles/--q '{spec}': {reason} (1 to {} values in (0, 1))",
+                qipp_core::config::MAX_QUANTILES
+            ),
+            _ => format!("--quantiles/--q: {e}"),
+        })
+    }
+}
+
+/// Result of a command.
+pub type CliResult<T = ()> = Result<T, CliError>;
+
+fn err<T>(msg: impl Into<String>) -> CliResult<T> {
+    Err(CliError(msg.into()))
+}
+
+/// Splits `s` at the first `sep` and parses both sides (trimmed): the flags' `WxH`,
+/// `D@S`, `A-B` and `I/N`. `None` when either side does not parse.
+fn split_pair<A: std::str::FromStr, B: std::str::FromStr>(s: &str, sep: char) -> Option<(A, B)> {
+    let (a, b) = s.split_once(sep)?;
+    Some((a.trim().parse().ok()?, b.trim().parse().ok()?))
+}
+
+/// qipp: multi-drone quantile estimation over lakes.
+#[derive(Parser, Debug)]
+#[command(name = "qipp", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Turn a logged flight (x,y,value CSV) into a GP map (x,y,mean,variance CSV).
+    Map(map::MapArgs),
+    /// Quantiles and Maritz-Jarrett standard errors of the numbers in a file.
+    Quantiles(quantiles::QuantilesArgs),
+    /// Fly one mission and print its RMSE.
+    Run(Box<run::RunArgs>),
+    /// List the built-in datasets.
+    Datasets,
+    /// Run the paper's study (or part of it) and write runs, stats, figures, report.
+    Study(Box<study::StudyArgs>),
+    /// Join the outputs of study shards and write the stats, figures and report.
+    Merge(study::MergeArgs),
+    /// Time one planning step and its parts.
+    Bench(bench::BenchArgs),
+    /// Fly the same missions with the bounded core and the exact reference and compare.
+    CompareReference(Box<compare::CompareArgs>),
+}
+
+/// The GP's settings as flags.
+#[derive(Args, Debug, Clone)]
+pub struct GpArgs {
+    /// SE lengthscale, metres.
+    #[arg(long, default_value_t = 12.0)]
+    pub lengthscale: f64,
+    /// Signal variance of the latent field.
+    #[arg(long = "signal-var", default_value_t = 1.0)]
+    pub signal_var: f64,
+    /// Measurement noise standard deviation.
+    #[arg(long, default_value_t = 0.05)]
+    pub noise: f64,
+    /// Constant prior mean.
+    #[arg(long = "prior-mean", default_value_t = 0.0)]
+    pub prior_mean: f64,
+}
+
+impl GpArgs {
+    /// As core settings, validated.
+    pub fn settings(&self) -> CliResult<GpSettings> {
+        let s = GpSettings {
+            lengthscale_m: self.lengthscale,
+            signal_var: self.signal_var,
+            noise_sd: self.noise,
+            prior_mean: self.prior_mean,
+            ..GpSettings::default()
+        };
+        s.validate().map_err(|_| {
+            CliError("--lengthscale, --signal-var and --noise must be finite and > 0, --prior-mean finite".into())
+        })?;
+        Ok(s)
+    }
+}
+
+/// Dataset flags shared by `run` and `study`.
+#[derive(Args, Debug, Clone)]
+pub struct DatasetArgs {
+    /// TIFF: 1-based band (sample or page).
+    #[arg(long)]
+    pub band: Option<u32>,
+    /// PNG: channel r|g|b|a|gray|K.
+    #[arg(long)]
+    pub channel: Option<String>,
+    /// A file value that also means no-data.
+    #[arg(long)]
+    pub nodata: Option<f64>,
+    /// stretch | crop:ROW0,COL0,ROWS,COLS.
+    #[arg(long, default_value = "stretch")]
+    pub fit: String,
+    /// minmax | divide:K | none.
+    #[arg(long, default_value = "minmax")]
+    pub normalise: String,
+}
+
+impl DatasetArgs {
+    /// As load options.
+    pub fn options(&self) -> CliResult<LoadOptions> {
+        Ok(LoadOptions {
+            band: self.band,
+            channel: match &self.channel {
+                Some(c) => Some(c.parse::<dataset::Channel>()?),
+                None => None,
+            },
+            nodata: self.nodata,
+            fit: self.fit.parse()?,
+            normalise: self.normalise.parse()?,
+        })
+    }
+}
+
+/// Planner flags shared by `run`, `study` and `bench`.
+#[derive(Args, Debug, Clone)]
+pub struct PlannerArgs {
+    /// POMCPOW tree queries per step.
+    #[arg(long, default_value_t = 100)]
+    pub queries: u32,
+    /// Planning depth.
+    #[arg(long, default_value_t = 4)]
+    pub depth: usize,
+    /// Discount.
+    #[arg(long, default_value_t = 0.8)]
+    pub discount: f64,
+    /// Weight c of the variance term of the objective.
+    #[arg(long = "variance-weight", default_value_t = qipp_core::objective::DEFAULT_VARIANCE_WEIGHT)]
+    pub variance_weight: f64,
+    /// Objective raster stride in pixels.
+    #[arg(long, default_value_t = 5)]
+    pub stride: usize,
+    /// sample (draw imagined images) | mean.
+    #[arg(long, default_value = "sample")]
+    pub imagine: ImagineMode,
+    /// Measurement noise added to each pixel (normalised units).
+    #[arg(long = "sensor-noise", default_value_t = 0.05)]
+    pub sensor_noise: f64,
+    #[command(flatten)]
+    pub gp: GpArgs,
+}
+
+impl PlannerArgs {
+    /// Drone settings for quantile set `q`, validated.
+    pub fn drone(&self, q: QuantileSet) -> CliResult<DroneSettings> {
+        let planner = PomcpowSettings {
+            tree_queries: self.queries,
+            max_depth: self.depth,
+            ..PomcpowSettings::DEFAULT
+        };
+        planner.validate().map_err(|b| {
+            CliError(format!(
+                "planner setting out of range ({b:?}): --queries must be >= 1, --depth 1..={}",
+                qipp_core::config::MAX_DEPTH
+            ))
+        })?;
+        if !(self.discount.is_finite() && (0.0..=1.0).contains(&self.discount)) {
+            return err(format!("--discount {} must be in [0, 1]", self.discount));
+        }
+        if !(self.variance_weight.is_finite() && self.variance_weight >= 0.0) {
+            return err(format!(
+                "--variance-weight {} must be finite and >= 0",
+                self.variance_weight
+            ));
+        }
+        if self.stride == 0 {
+            return err("--stride must be >= 1");
+        }
+        if !(self.sensor_noise.is_finite() && self.sensor_noise >= 0.0) {
+            return err(format!(
+                "--sensor-noise {} must be finite and >= 0",
+                self.sensor_noise
+            ));
+        }
+        Ok(DroneSettings {
+            id: 0,
+            gp: self.gp.settings()?,
+            objective: ObjectiveSettings {
+                variance_weight: self.variance_weight,
+                stride: self.stride,
+            },
+            planner,
+            discount: self.discount,
+            imagine: self.imagine.imagine(),
+            budget: 0,
+            quantiles: q,
+            ..DroneSettings::default()
+        })
+    }
+}
+
+fn datasets_cmd() -> CliResult {
+    println!("name,description");
+    for (name, desc) in dataset::builtin_names() {
+        println!("{name},\"{desc}\"");
+    }
+    println!("synthetic:SEED,\"a seeded synthetic lake for any u64 SEED\"");
+    Ok(())
+}
+
+/// A clap error as one line: its first, and the values a flag takes when clap lists
+/// them on a line of their own.
+fn one_line(e: &clap::Error) -> String {
+    let text = e.to_string();
+    let first = text.lines().next().unwrap_or("bad arguments");
+    let first = first.trim_start_matches("error: ");
+    match text
+        .lines()
+        .map(str::trim)
+        .find(|l| l.starts_with("[possible values:"))
+    {
+        Some(values) => format!("{first} {values}"),
+        None => first.to_string(),
+    }
+}
+
+/// Parses and runs; returns the process exit code.
+pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32 {
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+                print!("{e}");
+                return 0;
+            }
+            if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+                eprint!("{e}");
+                return 2;
+            }
+            eprintln!("qipp: {}", one_line(&e));
+            return 2;
+        }
+    };
+    let res = match &cli.command {
+        Command::Map(a) => map::map_cmd(a),
+        Command::Quantiles(a) => quantiles::quantiles_cmd(a),
+        Command::Run(a) => run::run_cmd(a),
+        Command::Datasets => datasets_cmd(),
+        Command::Study(a) => study::study_cmd(a),
+        Command::Merge(a) => study::merge_cmd(a),
+        Command::Bench(a) => bench::bench_cmd(a),
+        Command::CompareReference(a) => compare::compare_cmd(a),
+    };
+    match res {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("qipp: error: {e}");
+            1
+        }
+    }
+}

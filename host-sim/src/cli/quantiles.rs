@@ -1,0 +1,64 @@
+//! `qipp quantiles`: quantiles and Maritz-Jarrett standard errors of a file's numbers.
+
+use super::{err, CliError, CliResult};
+use crate::quantile_set::parse_quantiles;
+use clap::Args;
+use qipp_core::quantile::{mj_se_sorted, quantile_sorted};
+use std::path::{Path, PathBuf};
+
+#[derive(Args, Debug)]
+pub(super) struct QuantilesArgs {
+    /// One number a line; nan = no-data (skipped).
+    #[arg(long)]
+    values: PathBuf,
+    /// Probabilities, comma-separated, each in (0, 1).
+    #[arg(long, default_value = "0.25,0.5,0.75")]
+    q: String,
+}
+
+/// Reads one number a line (`nan` = no-data); errors name the file and line.
+fn read_values(path: &Path) -> CliResult<Vec<f64>> {
+    let name = path.display();
+    let text =
+        std::fs::read_to_string(path).map_err(|e| CliError(format!("{name}: cannot read: {e}")))?;
+    let mut out = Vec::new();
+    let mut lines = 0;
+    for (k, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if t.is_empty() {
+            continue;
+        }
+        lines += 1;
+        let v: f64 = t
+            .parse()
+            .map_err(|_| CliError(format!("{name}:{}: '{t}' is not a number", k + 1)))?;
+        if v.is_infinite() {
+            return err(format!("{name}:{}: value is infinite", k + 1));
+        }
+        if !v.is_nan() {
+            out.push(v);
+        }
+    }
+    if lines == 0 {
+        return err(format!("{name}: empty file (want one number a line)"));
+    }
+    if out.is_empty() {
+        return err(format!("{name}: every value is nan (no data)"));
+    }
+    Ok(out)
+}
+
+pub(super) fn quantiles_cmd(a: &QuantilesArgs) -> CliResult {
+    let q = parse_quantiles(&a.q)?;
+    let mut v = read_values(&a.values)?;
+    v.sort_by(f64::total_cmp);
+    println!("q,value,se");
+    for &p in q.as_slice() {
+        let val = quantile_sorted(&v, p)
+            .map_err(|e| CliError(format!("{}: {e:?}", a.values.display())))?;
+        let se =
+            mj_se_sorted(&v, p).map_err(|e| CliError(format!("{}: {e:?}", a.values.display())))?;
+        println!("{p},{val},{se}");
+    }
+    Ok(())
+}
