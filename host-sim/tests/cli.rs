@@ -2,20 +2,10 @@
 //! README's table gets a non-zero exit and one line that names the problem, never a
 //! panic, and no half-written output.
 
-use std::path::Path;
-use std::process::Command;
+mod support;
 
-fn qipp(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_qipp"))
-        .args(args)
-        .output()
-        .expect("run qipp");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use std::path::Path;
+use support::{fixture, qipp};
 
 /// Runs a bad command: non-zero exit, exactly one line on stderr containing `needle`.
 fn rejects(args: &[&str], needle: &str) {
@@ -164,10 +154,8 @@ fn bad_input_is_one_line_and_never_a_panic() {
         p.to_string_lossy().into_owned()
     };
     // An IFD whose sizes overflow inside the tiff crate (found by mutating a fixture).
-    let overflow_tif = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/fixtures/overflow-ifd.tif"
-    );
+    let overflow_tif = fixture("overflow-ifd.tif");
+    let overflow_tif = overflow_tif.to_str().unwrap();
     let unwritable = "/nonexistent-dir/out.json";
     let out = d.join("m.csv");
     let out = out.to_str().unwrap();

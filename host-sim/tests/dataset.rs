@@ -2,8 +2,11 @@
 //! written by numpy / tifffile (`tests/fixtures/make_fixtures.py`); TIFF and PNG round trips
 //! are written here with the `tiff` and `image` encoders. Nothing beyond cargo is needed.
 
+mod support;
+
 use std::io::Cursor;
-use std::path::{Path, PathBuf};
+use std::path::Path;
+use support::fixture;
 
 use qipp_sim::dataset::{
     builtin, builtin_names, fit, load, load_raw, read_npy, read_png, read_tiff, synthetic, Channel,
@@ -13,12 +16,6 @@ use rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use tiff::encoder::{colortype, compression, TiffEncoder};
 use tiff::tags::Tag;
-
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures")
-        .join(name)
-}
 
 fn read_fixture(name: &str) -> Vec<u8> {
     std::fs::read(fixture(name)).unwrap()

@@ -2,13 +2,10 @@
 //! `C(s2) * RBF(l)`, `alpha = noise^2`, constant prior mean subtracted):
 //! `tests/vectors/gp_sklearn.json`, written by `python3 tests/vectors/make_vectors.py`.
 
+mod support;
+
 use qipp_sim::reference::exact_gp::{ExactGp, ExactGpSettings};
 use serde_json::Value;
-
-const VECTORS: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../tests/vectors/gp_sklearn.json"
-);
 
 fn f64s(v: &Value) -> Vec<f64> {
     v.as_array()
@@ -31,8 +28,7 @@ fn points(v: &Value) -> Vec<(f64, f64)> {
 
 #[test]
 fn exact_gp_matches_sklearn() {
-    let text = std::fs::read_to_string(VECTORS).expect("run python3 tests/vectors/make_vectors.py");
-    let v: Value = serde_json::from_str(&text).expect("valid JSON");
+    let v = support::vectors("gp_sklearn.json", "python3 tests/vectors/make_vectors.py");
     let cases = v["cases"].as_array().expect("cases");
     assert!(cases.len() >= 5);
     let (mut worst_mean, mut worst_var) = (0.0f64, 0.0f64);

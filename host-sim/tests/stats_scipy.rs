@@ -2,6 +2,8 @@
 //! `tests/vectors/make_wilcoxon.py` (scipy 1.17). Inputs and expected values are stored
 //! as IEEE-754 bit patterns so nothing is lost in decimal parsing.
 
+mod support;
+
 use qipp_sim::stats::{
     box_stats, median, min_max, quartiles, wilcoxon_signed_rank, Alternative, StatsError,
     WilcoxonMethod,
@@ -9,12 +11,7 @@ use qipp_sim::stats::{
 use serde_json::Value;
 
 fn vectors() -> Value {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../tests/vectors/wilcoxon.json"
-    );
-    let text = std::fs::read_to_string(path).expect("run tests/vectors/make_wilcoxon.py");
-    serde_json::from_str(&text).unwrap()
+    support::vectors("wilcoxon.json", "tests/vectors/make_wilcoxon.py")
 }
 
 fn f(v: &Value) -> f64 {
@@ -119,9 +116,7 @@ fn box_stats_match_numpy_and_matplotlib() {
 /// floating-point products and maxima, so equal to the last bit or within 1e-15.
 #[test]
 fn holm_adjust_matches_statsmodels() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/vectors/holm.json");
-    let text = std::fs::read_to_string(path).expect("run tests/vectors/make_holm.py");
-    let v: Value = serde_json::from_str(&text).unwrap();
+    let v = support::vectors("holm.json", "tests/vectors/make_holm.py");
     let cases = v["cases"].as_array().unwrap();
     assert!(cases.len() >= 10);
     for c in cases {

@@ -10,12 +10,14 @@
 //! numbers themselves are elsewhere: scipy, scikit-learn and numpy vectors, the exact
 //! reference.
 
+mod support;
+
 use std::path::Path;
-use std::process::Command;
+use support::{fixture, qipp_command, runs_without_wall_time};
 
 /// `runs.csv` of `qipp study ARGS` in `dir`, without the last (wall-time) column.
 fn runs(dir: &Path, args: &[&str]) -> String {
-    let ok = Command::new(env!("CARGO_BIN_EXE_qipp"))
+    let ok = qipp_command()
         .args(["study", "--seeds", "1", "--no-figures", "--jobs", "2"])
         .args(args)
         .args(["--out", dir.to_str().unwrap()])
@@ -26,9 +28,8 @@ fn runs(dir: &Path, args: &[&str]) -> String {
         "{}",
         String::from_utf8_lossy(&ok.stderr)
     );
-    let text = std::fs::read_to_string(dir.join("runs.csv")).expect("runs.csv");
-    text.lines()
-        .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a))
+    runs_without_wall_time(dir)
+        .iter()
         .map(|l| format!("{l}\n"))
         .collect()
 }
@@ -36,9 +37,7 @@ fn runs(dir: &Path, args: &[&str]) -> String {
 fn check(name: &str, args: &[&str]) {
     let dir = tempfile::tempdir().unwrap();
     let got = runs(dir.path(), args);
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures/study-digest")
-        .join(format!("{name}.csv"));
+    let path = fixture("study-digest").join(format!("{name}.csv"));
     let want = std::fs::read_to_string(&path).expect("fixture");
     if got != want {
         let diff: Vec<String> = got

@@ -2,9 +2,12 @@
 //! duplicates none; the result is byte-identical (wall-time column aside) to an
 //! uninterrupted run, whatever `--jobs`; shards merge to the same runs.
 
+mod support;
+
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
+use support::{qipp_command, runs_without_wall_time as runs};
 
 const SMALL: &[&str] = &[
     "study",
@@ -22,7 +25,7 @@ const SMALL: &[&str] = &[
 ];
 
 fn study(out: &Path, extra: &[&str]) -> std::process::Child {
-    Command::new(env!("CARGO_BIN_EXE_qipp"))
+    qipp_command()
         .args(SMALL)
         .args(["--out", out.to_str().unwrap()])
         .args(extra)
@@ -30,18 +33,6 @@ fn study(out: &Path, extra: &[&str]) -> std::process::Child {
         .stderr(Stdio::null())
         .spawn()
         .expect("start qipp study")
-}
-
-/// runs.csv without the wall-time column.
-fn runs(dir: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("runs.csv")).expect("runs.csv");
-    text.lines()
-        .map(|l| {
-            l.rsplit_once(',')
-                .map(|(a, _)| a.to_string())
-                .unwrap_or_default()
-        })
-        .collect()
 }
 
 fn journal_rows(dir: &Path) -> usize {
@@ -121,7 +112,7 @@ fn sigkill_and_resume_loses_and_duplicates_nothing() {
         .wait()
         .unwrap()
         .success());
-    let status = Command::new(env!("CARGO_BIN_EXE_qipp"))
+    let status = qipp_command()
         .args([
             "merge",
             "--no-figures",
