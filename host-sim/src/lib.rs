@@ -2,6 +2,10 @@
 //!
 //! The host side of qipp: datasets, the exact reference models, the multi-drone team
 //! simulation, the study runner, its statistics, figures and report, and the `qipp` CLI.
+//!
+//! The CLI ([`cli`]) is on top: it turns flags into the other modules' typed settings
+//! and their typed errors into one-line messages; no other module depends on it, and
+//! it alone knows clap (beyond the `ValueEnum` of the settings enums).
 #![forbid(unsafe_code)]
 
 pub mod analysis;
