@@ -7,7 +7,7 @@ use crate::figures::{box_plot, path_plot, BoxPlotSpec, FigureError, PathPlotSpec
 use crate::mission::{CommKind, ImagineMode, MissionError};
 use crate::quantile_set::QuantilesError;
 use crate::stats::{box_stats, lower_error_test, stars, BoxStats};
-use crate::study::{mission_config, FlightSettings, Key, Row, Spread};
+use crate::study::{mission_config, Experiment, FlightSettings, Key, Row, Spread};
 use crate::team::BudgetType;
 use qipp_core::geometry::Workspace;
 use std::collections::BTreeMap;
@@ -71,7 +71,7 @@ pub struct Comparison {
 /// which team sizes the aggregate covers.
 struct Group {
     name: &'static str,
-    experiment: &'static str,
+    experiment: Experiment,
     comm_filter: Option<CommKind>,
     setting: fn(&Key) -> String,
     pairs: &'static [(&'static str, &'static str)],
@@ -83,7 +83,7 @@ fn groups() -> Vec<Group> {
     vec![
         Group {
             name: "spread/none",
-            experiment: "spread",
+            experiment: Experiment::Spread,
             comm_filter: Some(CommKind::None),
             setting: |k| k.spread.to_string(),
             pairs: &[("0", "0.33"), ("0.33", "0.66"), ("0.66", "1"), ("0", "1")],
@@ -92,7 +92,7 @@ fn groups() -> Vec<Group> {
         },
         Group {
             name: "spread/stochastic",
-            experiment: "spread",
+            experiment: Experiment::Spread,
             comm_filter: Some(CommKind::Stochastic),
             setting: |k| k.spread.to_string(),
             pairs: &[("0", "0.33"), ("0.33", "0.66"), ("0.66", "1"), ("0", "1")],
@@ -101,7 +101,7 @@ fn groups() -> Vec<Group> {
         },
         Group {
             name: "budget",
-            experiment: "budget",
+            experiment: Experiment::Budget,
             comm_filter: None,
             setting: |k| k.budget.to_string(),
             pairs: &[("10", "15"), ("15", "30"), ("10", "30")],
@@ -110,7 +110,7 @@ fn groups() -> Vec<Group> {
         },
         Group {
             name: "budget-type",
-            experiment: "budget-type",
+            experiment: Experiment::BudgetType,
             comm_filter: None,
             setting: |k| k.budget_type.name().to_string(),
             pairs: &[("shared", "complete")],
@@ -119,7 +119,7 @@ fn groups() -> Vec<Group> {
         },
         Group {
             name: "comm",
-            experiment: "comm",
+            experiment: Experiment::Comm,
             comm_filter: None,
             setting: |k| k.comm.name().to_string(),
             pairs: &[
@@ -143,10 +143,10 @@ fn groups() -> Vec<Group> {
 fn pair_key(k: &Key, group: &Group) -> Key {
     let mut k = k.clone();
     match group.experiment {
-        "spread" => k.spread = Spread(0.0),
-        "budget" => k.budget = 0,
-        "budget-type" => k.budget_type = BudgetType::Complete,
-        _ => {
+        Experiment::Spread => k.spread = Spread(0.0),
+        Experiment::Budget => k.budget = 0,
+        Experiment::BudgetType => k.budget_type = BudgetType::Complete,
+        Experiment::Comm => {
             k.comm = CommKind::None;
             k.spread = Spread(0.0);
         }
@@ -174,9 +174,9 @@ pub fn compare(rows: &[Row]) -> Vec<Comparison> {
                     let s = (g.setting)(&r.key);
                     let e = by_pair.entry(pair_key(&r.key, &g)).or_default();
                     if s == a {
-                        e.0 = Some(r.rmse);
+                        e.0 = Some(r.outcome.rmse);
                     } else if s == b {
-                        e.1 = Some(r.rmse);
+                        e.1 = Some(r.outcome.rmse);
                     }
                 }
                 let (xa, xb): (Vec<f64>, Vec<f64>) = by_pair
@@ -287,7 +287,7 @@ pub fn figures(
                 }
             }
         }
-        if g.experiment == "spread" || g.experiment == "budget" {
+        if matches!(g.experiment, Experiment::Spread | Experiment::Budget) {
             cats.sort_by(|x, y| {
                 x.parse::<f64>()
                     .unwrap_or(0.0)
@@ -295,10 +295,10 @@ pub fn figures(
             });
         }
         let label = match g.experiment {
-            "spread" => "initial location spread (alpha)",
-            "budget" => "total budget B_T (steps)",
-            "budget-type" => "budget type",
-            _ => "communication",
+            Experiment::Spread => "initial location spread (alpha)",
+            Experiment::Budget => "total budget B_T (steps)",
+            Experiment::BudgetType => "budget type",
+            Experiment::Comm => "communication",
         };
         let stem = g.name.replace('/', "-");
         // Aggregated.
@@ -310,7 +310,7 @@ pub fn figures(
         spec.data = rs
             .iter()
             .filter(|r| g.aggregate.contains(&r.key.robots))
-            .map(|r| ((g.setting)(&r.key), None, r.rmse))
+            .map(|r| ((g.setting)(&r.key), None, r.outcome.rmse))
             .collect();
         spec.brackets = cs
             .iter()
@@ -327,7 +327,7 @@ pub fn figures(
             BoxPlotSpec::new(format!("RMSE vs {label} by team size ({})", g.name), label);
         spec.categories = cats.clone();
         let mut sizes: Vec<usize> = g.sizes.to_vec();
-        if g.experiment == "comm" || g.experiment == "budget-type" {
+        if matches!(g.experiment, Experiment::Comm | Experiment::BudgetType) {
             sizes.insert(0, 1);
         }
         spec.hues = sizes.iter().map(|n| format!("N={n}")).collect();
@@ -339,7 +339,7 @@ pub fn figures(
                 (
                     (g.setting)(&r.key),
                     Some(format!("N={}", r.key.robots)),
-                    r.rmse,
+                    r.outcome.rmse,
                 )
             })
             .collect();
@@ -456,13 +456,13 @@ pub fn figures(
 /// Which pairs get a bracket in the figures: adjacent settings (as the paper's bars).
 fn bracket_pair(g: &Group, a: &str, b: &str) -> bool {
     match g.experiment {
-        "spread" => !(a == "0" && b == "1"),
-        "budget" => !(a == "10" && b == "30"),
-        "comm" => matches!(
+        Experiment::Spread => !(a == "0" && b == "1"),
+        Experiment::Budget => !(a == "10" && b == "30"),
+        Experiment::Comm => matches!(
             (a, b),
             ("none", "stochastic") | ("stochastic", "full") | ("none", "partitioned")
         ),
-        _ => true,
+        Experiment::BudgetType => true,
     }
 }
 
@@ -478,7 +478,11 @@ fn fmt_p(c: Option<&Comparison>) -> String {
 }
 
 fn stat_of(rows: &[Row], f: impl Fn(&Row) -> bool) -> Option<BoxStats> {
-    let v: Vec<f64> = rows.iter().filter(|r| f(r)).map(|r| r.rmse).collect();
+    let v: Vec<f64> = rows
+        .iter()
+        .filter(|r| f(r))
+        .map(|r| r.outcome.rmse)
+        .collect();
     box_stats(&v)
 }
 
@@ -565,17 +569,11 @@ fn settings_section(rows: &[Row], flight: &FlightSettings) -> String {
     s
 }
 
-/// Median RMSE of the `exp` rows with communication `comm`, spread `spread` and (if
-/// given) `n` robots.
-fn spread_median(
-    rows: &[Row],
-    exp: &str,
-    comm: CommKind,
-    spread: f64,
-    n: Option<usize>,
-) -> Option<f64> {
+/// Median RMSE of the spread experiment's rows with communication `comm`, spread
+/// `spread` and (if given) `n` robots.
+fn spread_median(rows: &[Row], comm: CommKind, spread: f64, n: Option<usize>) -> Option<f64> {
     stat_of(rows, |r| {
-        r.experiment == exp
+        r.experiment == Experiment::Spread
             && r.key.comm == comm
             && r.key.spread == Spread(spread)
             && n.is_none_or(|n| r.key.robots == n)
@@ -588,7 +586,7 @@ fn finding_1(rows: &[Row], cs: &[Comparison]) -> String {
     let mut s = String::new();
     let meds: Vec<Option<f64>> = [0.0, 0.33, 0.66, 1.0]
         .into_iter()
-        .map(|a| spread_median(rows, "spread", CommKind::None, a, None))
+        .map(|a| spread_median(rows, CommKind::None, a, None))
         .collect();
     let f1_all = find(cs, "spread/none", "all", "0.33", "0.66");
     let f1_2 = find(cs, "spread/none", "2", "0.33", "0.66");
@@ -623,8 +621,8 @@ fn finding_2(rows: &[Row]) -> String {
         .iter()
         .map(|&n| {
             Some(
-                spread_median(rows, "spread", CommKind::None, 0.0, Some(n))?
-                    - spread_median(rows, "spread", CommKind::None, 1.0, Some(n))?,
+                spread_median(rows, CommKind::None, 0.0, Some(n))?
+                    - spread_median(rows, CommKind::None, 1.0, Some(n))?,
             )
         })
         .collect();
@@ -645,7 +643,7 @@ fn finding_3(rows: &[Row], cs: &[Comparison]) -> String {
     let mut s = String::new();
     let bmed = |n: usize, b: u16| {
         stat_of(rows, |r| {
-            r.experiment == "budget" && r.key.robots == n && r.key.budget == b
+            r.experiment == Experiment::Budget && r.key.robots == n && r.key.budget == b
         })
     };
     let by_n: Vec<Option<f64>> = [1usize, 2, 4, 8]
@@ -655,7 +653,11 @@ fn finding_3(rows: &[Row], cs: &[Comparison]) -> String {
     let more_robots = by_n
         .windows(2)
         .all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b <= a));
-    let bmax = |b: u16| stat_of(rows, |r| r.experiment == "budget" && r.key.budget == b);
+    let bmax = |b: u16| {
+        stat_of(rows, |r| {
+            r.experiment == Experiment::Budget && r.key.budget == b
+        })
+    };
     let (b10, b30) = (bmax(10), bmax(30));
     let max_drop = match (&b10, &b30) {
         (Some(a), Some(b)) => (a.max - b.max, a.median - b.median),
@@ -685,11 +687,13 @@ fn finding_4(rows: &[Row], cs: &[Comparison]) -> String {
         _ => false,
     });
     let shared8 = stat_of(rows, |r| {
-        r.experiment == "budget-type"
+        r.experiment == Experiment::BudgetType
             && r.key.budget_type == BudgetType::Shared
             && r.key.robots == 8
     });
-    let single = stat_of(rows, |r| r.experiment == "budget-type" && r.key.robots == 1);
+    let single = stat_of(rows, |r| {
+        r.experiment == Experiment::BudgetType && r.key.robots == 1
+    });
     let max_lower = matches!((&shared8, &single), (Some(a), Some(b)) if a.max < b.max);
     let _ = writeln!(
         s,
@@ -709,7 +713,7 @@ fn finding_5(rows: &[Row], cs: &[Comparison]) -> String {
     let mut s = String::new();
     let cq = |comm: CommKind, n: usize| {
         stat_of(rows, |r| {
-            r.experiment == "comm" && r.key.comm == comm && r.key.robots == n
+            r.experiment == Experiment::Comm && r.key.comm == comm && r.key.robots == n
         })
     };
     let mut gaps = Vec::new();
@@ -753,18 +757,19 @@ fn medians_section(rows: &[Row]) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "## Median RMSE by setting\n");
     let _ = writeln!(s, "| experiment | setting | N | runs | median | Q3 | max |\n| --- | --- | --- | --- | --- | --- | --- |");
-    let mut table: BTreeMap<(String, String, usize), Vec<f64>> = BTreeMap::new();
+    // By the experiment's name, so the table lists them alphabetically.
+    let mut table: BTreeMap<(&str, String, usize), Vec<f64>> = BTreeMap::new();
     for r in rows {
-        let setting = match r.experiment.as_str() {
-            "spread" => format!("{} alpha={}", r.key.comm.name(), r.key.spread),
-            "budget" => format!("B_T={}", r.key.budget),
-            "budget-type" => r.key.budget_type.name().to_string(),
-            _ => r.key.comm.name().to_string(),
+        let setting = match r.experiment {
+            Experiment::Spread => format!("{} alpha={}", r.key.comm.name(), r.key.spread),
+            Experiment::Budget => format!("B_T={}", r.key.budget),
+            Experiment::BudgetType => r.key.budget_type.name().to_string(),
+            Experiment::Comm => r.key.comm.name().to_string(),
         };
         table
-            .entry((r.experiment.clone(), setting, r.key.robots))
+            .entry((r.experiment.name(), setting, r.key.robots))
             .or_default()
-            .push(r.rmse);
+            .push(r.outcome.rmse);
     }
     for ((e, setting, n), v) in &table {
         if let Some(b) = box_stats(v) {

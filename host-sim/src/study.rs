@@ -37,8 +37,8 @@ pub struct FlightSettings {
 /// A study to run (`qipp study`).
 #[derive(Debug, Clone)]
 pub struct StudyConfig {
-    /// Experiments, a subset of [`EXPERIMENTS`].
-    pub experiments: Vec<&'static str>,
+    /// Experiments, in [`Experiment::ALL`]'s order or any other.
+    pub experiments: Vec<Experiment>,
     /// Dataset specs (built-in names or files).
     pub datasets: Vec<String>,
     /// How to read them.
@@ -146,8 +146,43 @@ impl From<FiguresError> for StudyError {
     }
 }
 
-/// The experiments of Table I.
-pub const EXPERIMENTS: [&str; 4] = ["spread", "budget", "budget-type", "comm"];
+/// The experiments of Table I: what varies across a group of missions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Experiment {
+    /// Start spread alpha, with and without communication.
+    Spread,
+    /// Total budget.
+    Budget,
+    /// Complete against shared budgets.
+    BudgetType,
+    /// Communication.
+    Comm,
+}
+
+impl Experiment {
+    /// Every experiment, in the study's order.
+    pub const ALL: [Experiment; 4] = [
+        Experiment::Spread,
+        Experiment::Budget,
+        Experiment::BudgetType,
+        Experiment::Comm,
+    ];
+
+    /// Name as in `--experiment`, runs.csv and study.json.
+    pub fn name(self) -> &'static str {
+        match self {
+            Experiment::Spread => "spread",
+            Experiment::Budget => "budget",
+            Experiment::BudgetType => "budget-type",
+            Experiment::Comm => "comm",
+        }
+    }
+
+    /// The experiment of `name` (as [`Experiment::name`] writes it).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|e| e.name() == name)
+    }
+}
 
 /// A start spread alpha in [0, 1] as a study writes it: compared and hashed by its
 /// bits, written as Rust prints the f64 (`0`, `0.33`, `0.66`, `1`), which reads back to
@@ -248,19 +283,27 @@ impl PartialOrd for Key {
     }
 }
 
-/// One row of runs.csv.
-#[derive(Debug, Clone)]
-pub struct Row {
-    /// Experiment.
-    pub experiment: String,
-    /// Settings.
-    pub key: Key,
+/// What a finished mission gave: what the journal keeps of it, by its key.
+#[derive(Debug, Clone, Copy)]
+pub struct Outcome {
     /// Score.
     pub rmse: f64,
     /// Pixels measured.
     pub measurements: usize,
     /// Median planning wall time, ms (not deterministic).
     pub plan_ms_median: f64,
+}
+
+/// One row of runs.csv: a mission as an experiment counts it (a mission may serve
+/// several experiments).
+#[derive(Debug, Clone)]
+pub struct Row {
+    /// Experiment.
+    pub experiment: Experiment,
+    /// Settings.
+    pub key: Key,
+    /// Results.
+    pub outcome: Outcome,
 }
 
 /// The runs.csv header.
@@ -272,11 +315,11 @@ const SPREADS: [f64; 4] = [0.0, 0.33, 0.66, 1.0];
 
 /// The study's rows in canonical order (results not yet filled).
 pub fn enumerate(
-    experiments: &[&str],
+    experiments: &[Experiment],
     datasets: &[String],
     qsets: &[String],
     seeds: u64,
-) -> Vec<(String, Key)> {
+) -> Vec<(Experiment, Key)> {
     use BudgetType::{Complete, Shared};
     use CommKind::{Full, None, Partitioned, Stochastic};
     let mut out = Vec::new();
@@ -290,7 +333,7 @@ pub fn enumerate(
                                     comm: CommKind,
                                     spread: f64| {
                         out.push((
-                            exp.to_string(),
+                            *exp,
                             Key {
                                 dataset: ds.clone(),
                                 quantiles: q.clone(),
@@ -303,8 +346,8 @@ pub fn enumerate(
                             },
                         ))
                     };
-                    match *exp {
-                        "spread" => {
+                    match exp {
+                        Experiment::Spread => {
                             for comm in [None, Stochastic] {
                                 for n in [2, 4, 8] {
                                     for a in SPREADS {
@@ -313,21 +356,21 @@ pub fn enumerate(
                                 }
                             }
                         }
-                        "budget" => {
+                        Experiment::Budget => {
                             for n in [1, 2, 4, 8] {
                                 for b in [10, 15, 30] {
                                     push(n, b, Complete, Stochastic, 0.66);
                                 }
                             }
                         }
-                        "budget-type" => {
+                        Experiment::BudgetType => {
                             for n in [1, 2, 4, 8] {
                                 for bt in [Complete, Shared] {
                                     push(n, 15, bt, Stochastic, 0.66);
                                 }
                             }
                         }
-                        "comm" => {
+                        Experiment::Comm => {
                             for n in [1, 2, 4, 8] {
                                 for comm in [None, Stochastic, Full, Partitioned] {
                                     let a = if comm == Partitioned { 1.0 } else { 0.66 };
@@ -335,7 +378,6 @@ pub fn enumerate(
                                 }
                             }
                         }
-                        _ => {}
                     }
                 }
             }
@@ -372,54 +414,67 @@ fn split_csv(line: &str) -> Vec<String> {
     out
 }
 
+/// The columns of a finished mission after the experiment's (runs.csv and journal.csv).
+fn mission_csv(key: &Key, o: &Outcome) -> String {
+    let (dataset, quantiles, robots, budget, budget_type, comm, spread, seed) = key.columns();
+    format!(
+        "{},{},{},{},{},{},{},{},{:.17e},{},{:.3}",
+        csv_field(dataset),
+        csv_field(quantiles),
+        robots,
+        budget,
+        budget_type,
+        comm,
+        spread,
+        seed,
+        o.rmse,
+        o.measurements,
+        o.plan_ms_median
+    )
+}
+
+/// A journal line: the mission, with `mission` in the experiment's column.
+fn journal_line(key: &Key, o: &Outcome) -> String {
+    format!("mission,{}", mission_csv(key, o))
+}
+
 impl Row {
     fn to_csv(&self) -> String {
-        let (dataset, quantiles, robots, budget, budget_type, comm, spread, seed) =
-            self.key.columns();
         format!(
-            "{},{},{},{},{},{},{},{},{},{:.17e},{},{:.3}",
-            self.experiment,
-            csv_field(dataset),
-            csv_field(quantiles),
-            robots,
-            budget,
-            budget_type,
-            comm,
-            spread,
-            seed,
-            self.rmse,
-            self.measurements,
-            self.plan_ms_median
+            "{},{}",
+            self.experiment.name(),
+            mission_csv(&self.key, &self.outcome)
         )
     }
+}
 
-    fn parse(line: &str) -> Option<Row> {
-        let f = split_csv(line);
-        if f.len() != 12 {
-            return None;
-        }
-        Some(Row {
-            experiment: f[0].clone(),
-            key: Key {
-                dataset: f[1].clone(),
-                quantiles: f[2].clone(),
-                robots: f[3].parse().ok()?,
-                budget: f[4].parse().ok()?,
-                budget_type: BudgetType::from_name(&f[5])?,
-                comm: CommKind::from_name(&f[6])?,
-                spread: Spread(f[7].parse().ok()?),
-                seed: f[8].parse().ok()?,
-            },
-            rmse: f[9].parse().ok()?,
-            measurements: f[10].parse().ok()?,
-            plan_ms_median: f[11].parse().ok()?,
-        })
+/// Parses a runs.csv or journal line's mission (its experiment column not read).
+fn parse_mission(line: &str) -> Option<(Key, Outcome)> {
+    let f = split_csv(line);
+    if f.len() != 12 {
+        return None;
     }
+    let key = Key {
+        dataset: f[1].clone(),
+        quantiles: f[2].clone(),
+        robots: f[3].parse().ok()?,
+        budget: f[4].parse().ok()?,
+        budget_type: BudgetType::from_name(&f[5])?,
+        comm: CommKind::from_name(&f[6])?,
+        spread: Spread(f[7].parse().ok()?),
+        seed: f[8].parse().ok()?,
+    };
+    let outcome = Outcome {
+        rmse: f[9].parse().ok()?,
+        measurements: f[10].parse().ok()?,
+        plan_ms_median: f[11].parse().ok()?,
+    };
+    Some((key, outcome))
 }
 
 /// Reads the journal (or runs.csv) of a study folder: finished missions by key. Lines
 /// that do not parse (a torn last line after a kill) are dropped.
-pub fn read_journal(path: &Path) -> HashMap<Key, Row> {
+pub fn read_journal(path: &Path) -> HashMap<Key, Outcome> {
     let mut out = HashMap::new();
     let Ok(text) = std::fs::read_to_string(path) else {
         return out;
@@ -428,8 +483,8 @@ pub fn read_journal(path: &Path) -> HashMap<Key, Row> {
         if line.starts_with("experiment,") || !line.ends_with(|c: char| c.is_ascii_digit()) {
             continue;
         }
-        if let Some(r) = Row::parse(line) {
-            out.insert(r.key.clone(), r);
+        if let Some((key, outcome)) = parse_mission(line) {
+            out.insert(key, outcome);
         }
     }
     out
@@ -475,7 +530,8 @@ pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
     create_dir_writable(&a.out)?;
     let (experiments, datasets, qsets) = (&a.experiments, &a.datasets, &a.quantile_sets);
     let manifest = serde_json::json!({
-        "experiments": experiments, "datasets": datasets, "quantiles": qsets, "seeds": a.seeds,
+        "experiments": experiments.iter().map(|e| e.name()).collect::<Vec<_>>(),
+        "datasets": datasets, "quantiles": qsets, "seeds": a.seeds,
     });
     write_atomic(&a.out.join("study.json"), manifest.to_string().as_bytes())?;
     let rows = enumerate(experiments, datasets, qsets, a.seeds);
@@ -516,7 +572,8 @@ pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
     run_missions(&todo, &fields, &a.flight, &journal_path, a.jobs)?;
     let done = read_journal(&journal_path);
     let mine: HashSet<&Key> = mine.iter().collect();
-    let my_rows: Vec<(String, Key)> = rows.into_iter().filter(|(_, k)| mine.contains(k)).collect();
+    let my_rows: Vec<(Experiment, Key)> =
+        rows.into_iter().filter(|(_, k)| mine.contains(k)).collect();
     finish(
         &a.out,
         &my_rows,
@@ -585,7 +642,7 @@ fn run_missions(
                 if failure.lock().map(|f| f.is_some()).unwrap_or(true) {
                     break;
                 }
-                let res = (|| -> Result<Row, StudyError> {
+                let res = (|| -> Result<Outcome, StudyError> {
                     let field = fields
                         .get(&key.dataset)
                         .ok_or_else(|| StudyError::NoDataset(key.dataset.clone()))?;
@@ -598,24 +655,15 @@ fn run_missions(
                         .flat_map(|l| l.plan_ms.iter().copied())
                         .collect();
                     let med = crate::stats::median(&ms).unwrap_or(0.0);
-                    Ok(Row {
-                        experiment: String::new(),
-                        key: key.clone(),
+                    Ok(Outcome {
                         rmse: r.rmse,
                         measurements: r.measurements,
                         plan_ms_median: med,
                     })
                 })();
                 match res {
-                    Ok(row) => {
-                        let line = format!(
-                            "{}\n",
-                            Row {
-                                experiment: "mission".into(),
-                                ..row
-                            }
-                            .to_csv()
-                        );
+                    Ok(outcome) => {
+                        let line = format!("{}\n", journal_line(key, &outcome));
                         if let Ok(mut f) = file.lock() {
                             let ok = f.write_all(line.as_bytes()).and_then(|_| f.sync_data());
                             if let Err(e) = ok {
@@ -653,8 +701,8 @@ fn run_missions(
 /// Writes runs.csv (canonical order), stats.csv, figures and the report.
 fn finish(
     out: &Path,
-    rows: &[(String, Key)],
-    done: &HashMap<Key, Row>,
+    rows: &[(Experiment, Key)],
+    done: &HashMap<Key, Outcome>,
     fields: &BTreeMap<String, Field>,
     flight: &FlightSettings,
     figures: bool,
@@ -665,10 +713,11 @@ fn finish(
     let mut missing = 0;
     for (exp, key) in rows {
         match done.get(key) {
-            Some(r) => {
+            Some(outcome) => {
                 let row = Row {
-                    experiment: exp.clone(),
-                    ..r.clone()
+                    experiment: *exp,
+                    key: key.clone(),
+                    outcome: *outcome,
                 };
                 text.push_str(&row.to_csv());
                 text.push('\n');
@@ -698,7 +747,7 @@ fn finish(
 /// Joins the journals of shard folders and writes the merged runs, stats and (if asked)
 /// figures and report.
 pub fn merge(a: &MergeConfig) -> Result<(), StudyError> {
-    let mut done: HashMap<Key, Row> = HashMap::new();
+    let mut done: HashMap<Key, Outcome> = HashMap::new();
     for d in &a.dirs {
         let j = d.join("journal.csv");
         if !j.exists() {
@@ -740,17 +789,17 @@ pub fn merge(a: &MergeConfig) -> Result<(), StudyError> {
         }
         seeds = seeds.max(m["seeds"].as_u64().unwrap_or(0));
     }
-    let exps: Vec<&str> = EXPERIMENTS
-        .iter()
-        .copied()
-        .filter(|e| experiments.iter().any(|x| x == e))
+    let exps: Vec<Experiment> = Experiment::ALL
+        .into_iter()
+        .filter(|e| experiments.iter().any(|x| x == e.name()))
         .collect();
-    let rows: Vec<(String, Key)> = enumerate(&exps, &datasets, &qsets, seeds)
+    let rows: Vec<(Experiment, Key)> = enumerate(&exps, &datasets, &qsets, seeds)
         .into_iter()
         .filter(|(_, k)| done.contains_key(k))
         .collect();
     let manifest = serde_json::json!({
-        "experiments": exps, "datasets": datasets, "quantiles": qsets, "seeds": seeds,
+        "experiments": exps.iter().map(|e| e.name()).collect::<Vec<_>>(),
+        "datasets": datasets, "quantiles": qsets, "seeds": seeds,
     });
     write_atomic(&a.out.join("study.json"), manifest.to_string().as_bytes())?;
     // A merged journal, so the merged folder can itself be resumed or merged again.
@@ -758,7 +807,7 @@ pub fn merge(a: &MergeConfig) -> Result<(), StudyError> {
     let mut keys: Vec<&Key> = done.keys().collect();
     keys.sort();
     for k in keys {
-        j.push_str(&done[k].to_csv());
+        j.push_str(&journal_line(k, &done[k]));
         j.push('\n');
     }
     write_atomic(&a.out.join("journal.csv"), j.as_bytes())?;

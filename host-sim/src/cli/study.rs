@@ -4,7 +4,7 @@
 use super::{split_pair, CliError, CliResult, DatasetArgs, PlannerArgs};
 use crate::dataset;
 use crate::quantile_set::{parse_quantiles, quantiles_name};
-use crate::study::{self, FlightSettings, MergeConfig, StudyConfig, StudyError, EXPERIMENTS};
+use crate::study::{self, Experiment, FlightSettings, MergeConfig, StudyConfig, StudyError};
 use qipp_core::quantile::QuantileSet;
 use std::path::PathBuf;
 
@@ -89,14 +89,14 @@ fn parse_shard(s: &str) -> CliResult<(usize, usize)> {
 }
 
 /// Parses `all` or a comma-separated list of experiments.
-fn experiments_of(s: &str) -> CliResult<Vec<&'static str>> {
+fn experiments_of(s: &str) -> CliResult<Vec<Experiment>> {
     if s == "all" {
-        return Ok(EXPERIMENTS.to_vec());
+        return Ok(Experiment::ALL.to_vec());
     }
     let mut out = Vec::new();
     for part in s.split(',') {
-        match EXPERIMENTS.iter().find(|e| **e == part.trim()) {
-            Some(e) => out.push(*e),
+        match Experiment::from_name(part.trim()) {
+            Some(e) => out.push(e),
             None => {
                 return Err(CliError(format!(
                     "--experiment '{part}': want spread, budget, budget-type, comm or all"
