@@ -2,14 +2,43 @@
 //! paired runs), figures (box plots, example paths) and report (the paper's findings,
 //! one by one, with our statistics).
 
-use crate::cli::{CliError, CliResult, PlannerArgs};
 use crate::dataset::Field;
-use crate::figures::{box_plot, path_plot, BoxPlotSpec, PathPlotSpec, RegionGrid};
+use crate::figures::{box_plot, path_plot, BoxPlotSpec, FigureError, PathPlotSpec, RegionGrid};
+use crate::mission::{CommKind, ImagineMode, MissionError};
+use crate::quantile_set::QuantilesError;
 use crate::stats::{box_stats, lower_error_test, stars, BoxStats};
-use crate::study::{mission_config, Key, Row};
+use crate::study::{mission_config, Experiment, FlightSettings, Key, Row, Spread};
+use crate::team::BudgetType;
+use qipp_core::geometry::Workspace;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Why the figures could not be made.
+#[derive(Debug)]
+pub enum FiguresError {
+    /// The figures folder could not be created.
+    Folder(PathBuf, std::io::Error),
+    /// A figure could not be drawn or written.
+    Figure(FigureError),
+    /// An example mission's quantile set names no set.
+    Quantiles(QuantilesError),
+    /// An example mission failed.
+    Mission(MissionError),
+}
+
+impl std::fmt::Display for FiguresError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Folder(dir, e) => write!(f, "{}: {e}", dir.display()),
+            Self::Figure(e) => write!(f, "figure: {e:?}"),
+            Self::Quantiles(e) => write!(f, "quantile set {e}"),
+            Self::Mission(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for FiguresError {}
 
 /// One comparison of the study.
 #[derive(Debug, Clone)]
@@ -42,8 +71,8 @@ pub struct Comparison {
 /// which team sizes the aggregate covers.
 struct Group {
     name: &'static str,
-    experiment: &'static str,
-    comm_filter: Option<&'static str>,
+    experiment: Experiment,
+    comm_filter: Option<CommKind>,
     setting: fn(&Key) -> String,
     pairs: &'static [(&'static str, &'static str)],
     sizes: &'static [usize],
@@ -54,25 +83,25 @@ fn groups() -> Vec<Group> {
     vec![
         Group {
             name: "spread/none",
-            experiment: "spread",
-            comm_filter: Some("none"),
-            setting: |k| k.spread.clone(),
+            experiment: Experiment::Spread,
+            comm_filter: Some(CommKind::None),
+            setting: |k| k.spread.to_string(),
             pairs: &[("0", "0.33"), ("0.33", "0.66"), ("0.66", "1"), ("0", "1")],
             sizes: &[2, 4, 8],
             aggregate: &[2, 4, 8],
         },
         Group {
             name: "spread/stochastic",
-            experiment: "spread",
-            comm_filter: Some("stochastic"),
-            setting: |k| k.spread.clone(),
+            experiment: Experiment::Spread,
+            comm_filter: Some(CommKind::Stochastic),
+            setting: |k| k.spread.to_string(),
             pairs: &[("0", "0.33"), ("0.33", "0.66"), ("0.66", "1"), ("0", "1")],
             sizes: &[2, 4, 8],
             aggregate: &[2, 4, 8],
         },
         Group {
             name: "budget",
-            experiment: "budget",
+            experiment: Experiment::Budget,
             comm_filter: None,
             setting: |k| k.budget.to_string(),
             pairs: &[("10", "15"), ("15", "30"), ("10", "30")],
@@ -81,18 +110,18 @@ fn groups() -> Vec<Group> {
         },
         Group {
             name: "budget-type",
-            experiment: "budget-type",
+            experiment: Experiment::BudgetType,
             comm_filter: None,
-            setting: |k| k.budget_type.clone(),
+            setting: |k| k.budget_type.name().to_string(),
             pairs: &[("shared", "complete")],
             sizes: &[2, 4, 8],
             aggregate: &[2, 4, 8],
         },
         Group {
             name: "comm",
-            experiment: "comm",
+            experiment: Experiment::Comm,
             comm_filter: None,
-            setting: |k| k.comm.clone(),
+            setting: |k| k.comm.name().to_string(),
             pairs: &[
                 ("none", "stochastic"),
                 ("none", "full"),
@@ -109,19 +138,20 @@ fn groups() -> Vec<Group> {
     ]
 }
 
-/// The columns a pair must share: everything but the group's setting.
-fn pair_key(k: &Key, group: &Group) -> String {
+/// The columns a pair must share: everything but the group's setting (set to one value
+/// for every row of the group).
+fn pair_key(k: &Key, group: &Group) -> Key {
     let mut k = k.clone();
     match group.experiment {
-        "spread" => k.spread.clear(),
-        "budget" => k.budget = 0,
-        "budget-type" => k.budget_type.clear(),
-        _ => {
-            k.comm.clear();
-            k.spread.clear();
+        Experiment::Spread => k.spread = Spread(0.0),
+        Experiment::Budget => k.budget = 0,
+        Experiment::BudgetType => k.budget_type = BudgetType::Complete,
+        Experiment::Comm => {
+            k.comm = CommKind::None;
+            k.spread = Spread(0.0);
         }
     }
-    format!("{k:?}")
+    k
 }
 
 fn rows_of<'a>(rows: &'a [Row], g: &Group) -> Vec<&'a Row> {
@@ -139,14 +169,14 @@ pub fn compare(rows: &[Row]) -> Vec<Comparison> {
         scopes.extend(g.sizes.iter().map(|&n| (n.to_string(), vec![n])));
         for (scope, sizes) in scopes {
             for &(a, b) in g.pairs {
-                let mut by_pair: BTreeMap<String, (Option<f64>, Option<f64>)> = BTreeMap::new();
+                let mut by_pair: BTreeMap<Key, (Option<f64>, Option<f64>)> = BTreeMap::new();
                 for r in rs.iter().filter(|r| sizes.contains(&r.key.robots)) {
                     let s = (g.setting)(&r.key);
                     let e = by_pair.entry(pair_key(&r.key, &g)).or_default();
                     if s == a {
-                        e.0 = Some(r.rmse);
+                        e.0 = Some(r.outcome.rmse);
                     } else if s == b {
-                        e.1 = Some(r.rmse);
+                        e.1 = Some(r.outcome.rmse);
                     }
                 }
                 let (xa, xb): (Vec<f64>, Vec<f64>) = by_pair
@@ -238,12 +268,12 @@ pub fn figures(
     rows: &[Row],
     cs: &[Comparison],
     fields: &BTreeMap<String, Field>,
-    planner: &PlannerArgs,
-) -> CliResult<Figures> {
+    flight: &FlightSettings,
+) -> Result<Figures, FiguresError> {
     let dir = out.join("figures");
-    std::fs::create_dir_all(&dir).map_err(|e| CliError(format!("{}: {e}", dir.display())))?;
+    std::fs::create_dir_all(&dir).map_err(|e| FiguresError::Folder(dir.clone(), e))?;
     let mut figs = Vec::new();
-    let fig_err = |e: crate::figures::FigureError| CliError(format!("figure: {e:?}"));
+    let fig_err = FiguresError::Figure;
     for g in groups() {
         let rs = rows_of(rows, &g);
         if rs.is_empty() {
@@ -257,7 +287,7 @@ pub fn figures(
                 }
             }
         }
-        if g.experiment == "spread" || g.experiment == "budget" {
+        if matches!(g.experiment, Experiment::Spread | Experiment::Budget) {
             cats.sort_by(|x, y| {
                 x.parse::<f64>()
                     .unwrap_or(0.0)
@@ -265,10 +295,10 @@ pub fn figures(
             });
         }
         let label = match g.experiment {
-            "spread" => "initial location spread (alpha)",
-            "budget" => "total budget B_T (steps)",
-            "budget-type" => "budget type",
-            _ => "communication",
+            Experiment::Spread => "initial location spread (alpha)",
+            Experiment::Budget => "total budget B_T (steps)",
+            Experiment::BudgetType => "budget type",
+            Experiment::Comm => "communication",
         };
         let stem = g.name.replace('/', "-");
         // Aggregated.
@@ -280,7 +310,7 @@ pub fn figures(
         spec.data = rs
             .iter()
             .filter(|r| g.aggregate.contains(&r.key.robots))
-            .map(|r| ((g.setting)(&r.key), None, r.rmse))
+            .map(|r| ((g.setting)(&r.key), None, r.outcome.rmse))
             .collect();
         spec.brackets = cs
             .iter()
@@ -297,7 +327,7 @@ pub fn figures(
             BoxPlotSpec::new(format!("RMSE vs {label} by team size ({})", g.name), label);
         spec.categories = cats.clone();
         let mut sizes: Vec<usize> = g.sizes.to_vec();
-        if g.experiment == "comm" || g.experiment == "budget-type" {
+        if matches!(g.experiment, Experiment::Comm | Experiment::BudgetType) {
             sizes.insert(0, 1);
         }
         spec.hues = sizes.iter().map(|n| format!("N={n}")).collect();
@@ -309,7 +339,7 @@ pub fn figures(
                 (
                     (g.setting)(&r.key),
                     Some(format!("N={}", r.key.robots)),
-                    r.rmse,
+                    r.outcome.rmse,
                 )
             })
             .collect();
@@ -345,32 +375,32 @@ pub fn figures(
                 "paths-budget-10",
                 4,
                 10,
-                "stochastic",
-                "0.66",
+                CommKind::Stochastic,
+                0.66,
                 "4 robots, B_T = 10, stochastic",
             ),
             (
                 "paths-budget-30",
                 4,
                 30,
-                "stochastic",
-                "0.66",
+                CommKind::Stochastic,
+                0.66,
                 "4 robots, B_T = 30, stochastic",
             ),
             (
                 "paths-partitioned",
                 8,
                 15,
-                "partitioned",
-                "1",
+                CommKind::Partitioned,
+                1.0,
                 "8 robots, partitioned",
             ),
             (
                 "paths-none",
                 8,
                 15,
-                "none",
-                "0.66",
+                CommKind::None,
+                0.66,
                 "8 robots, no communication",
             ),
         ];
@@ -378,19 +408,19 @@ pub fn figures(
             let key = Key {
                 robots: n,
                 budget: b,
-                comm: comm.into(),
-                spread: spread.into(),
-                budget_type: "complete".into(),
+                comm,
+                spread: Spread(spread),
+                budget_type: BudgetType::Complete,
                 seed: 0,
                 ..base.clone()
             };
             let Some(field) = fields.get(&key.dataset) else {
                 continue;
             };
-            let ws = crate::cli::paper_workspace();
-            let cfg = mission_config(&key, planner)?;
-            let res = crate::mission::run_mission(field, &ws, &cfg)
-                .map_err(|e| CliError(e.to_string()))?;
+            let ws = Workspace::paper();
+            let cfg = mission_config(&key, flight).map_err(FiguresError::Quantiles)?;
+            let res =
+                crate::mission::run_mission(field, &ws, &cfg).map_err(FiguresError::Mission)?;
             let mut spec = PathPlotSpec::new(
                 format!(
                     "{title} ({}, {}, seed 0, RMSE {:.4})",
@@ -426,13 +456,13 @@ pub fn figures(
 /// Which pairs get a bracket in the figures: adjacent settings (as the paper's bars).
 fn bracket_pair(g: &Group, a: &str, b: &str) -> bool {
     match g.experiment {
-        "spread" => !(a == "0" && b == "1"),
-        "budget" => !(a == "10" && b == "30"),
-        "comm" => matches!(
+        Experiment::Spread => !(a == "0" && b == "1"),
+        Experiment::Budget => !(a == "10" && b == "30"),
+        Experiment::Comm => matches!(
             (a, b),
             ("none", "stochastic") | ("stochastic", "full") | ("none", "partitioned")
         ),
-        _ => true,
+        Experiment::BudgetType => true,
     }
 }
 
@@ -448,7 +478,11 @@ fn fmt_p(c: Option<&Comparison>) -> String {
 }
 
 fn stat_of(rows: &[Row], f: impl Fn(&Row) -> bool) -> Option<BoxStats> {
-    let v: Vec<f64> = rows.iter().filter(|r| f(r)).map(|r| r.rmse).collect();
+    let v: Vec<f64> = rows
+        .iter()
+        .filter(|r| f(r))
+        .map(|r| r.outcome.rmse)
+        .collect();
     box_stats(&v)
 }
 
@@ -458,8 +492,8 @@ fn sig(c: Option<&Comparison>) -> bool {
 
 /// report.md text: the settings, the paper's findings one by one, the figures and the
 /// medians by setting.
-pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &PlannerArgs) -> String {
-    let mut s = settings_section(rows, planner);
+pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, flight: &FlightSettings) -> String {
+    let mut s = settings_section(rows, flight);
     let _ = writeln!(s, "## Findings of the paper, one by one\n");
     let _ = writeln!(
         s,
@@ -487,7 +521,8 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, planner: &Planner
 }
 
 /// The settings table (and the report's title).
-fn settings_section(rows: &[Row], planner: &PlannerArgs) -> String {
+fn settings_section(rows: &[Row], flight: &FlightSettings) -> String {
+    let d = &flight.drone;
     let mut s = String::new();
     let datasets: Vec<String> = rows
         .iter()
@@ -516,32 +551,31 @@ fn settings_section(rows: &[Row], planner: &PlannerArgs) -> String {
     let _ = writeln!(
         s,
         "| planner | POMCPOW, {} queries, depth {}, discount {}, objective stride {}, c = {}, imagine {} |",
-        planner.queries, planner.depth, planner.discount, planner.stride, planner.variance_weight, planner.imagine
+        d.planner.tree_queries,
+        d.planner.max_depth,
+        d.discount,
+        d.objective.stride,
+        d.objective.variance_weight,
+        ImagineMode::of(d.imagine).name()
     );
     let _ = writeln!(
         s,
         "| GP | lengthscale {} m, signal variance {}, noise {}, prior mean {} |",
-        planner.gp.lengthscale, planner.gp.signal_var, planner.gp.noise, planner.gp.prior_mean
+        d.gp.lengthscale_m, d.gp.signal_var, d.gp.noise_sd, d.gp.prior_mean
     );
-    let _ = writeln!(s, "| sensor noise | {} |", planner.sensor_noise);
+    let _ = writeln!(s, "| sensor noise | {} |", flight.noise_sd);
     let _ = writeln!(s, "| tests | one-sided Wilcoxon signed-rank, H1: error under b < error under a, pairs share every other column |\n");
 
     s
 }
 
-/// Median RMSE of the `exp` rows with communication `comm`, spread `spread` and (if
-/// given) `n` robots.
-fn spread_median(
-    rows: &[Row],
-    exp: &str,
-    comm: &str,
-    spread: &str,
-    n: Option<usize>,
-) -> Option<f64> {
+/// Median RMSE of the spread experiment's rows with communication `comm`, spread
+/// `spread` and (if given) `n` robots.
+fn spread_median(rows: &[Row], comm: CommKind, spread: f64, n: Option<usize>) -> Option<f64> {
     stat_of(rows, |r| {
-        r.experiment == exp
+        r.experiment == Experiment::Spread
             && r.key.comm == comm
-            && r.key.spread == spread
+            && r.key.spread == Spread(spread)
             && n.is_none_or(|n| r.key.robots == n)
     })
     .map(|b| b.median)
@@ -550,9 +584,9 @@ fn spread_median(
 /// Finding 1: error falls as alpha grows, with diminishing returns.
 fn finding_1(rows: &[Row], cs: &[Comparison]) -> String {
     let mut s = String::new();
-    let meds: Vec<Option<f64>> = ["0", "0.33", "0.66", "1"]
-        .iter()
-        .map(|a| spread_median(rows, "spread", "none", a, None))
+    let meds: Vec<Option<f64>> = [0.0, 0.33, 0.66, 1.0]
+        .into_iter()
+        .map(|a| spread_median(rows, CommKind::None, a, None))
         .collect();
     let f1_all = find(cs, "spread/none", "all", "0.33", "0.66");
     let f1_2 = find(cs, "spread/none", "2", "0.33", "0.66");
@@ -587,8 +621,8 @@ fn finding_2(rows: &[Row]) -> String {
         .iter()
         .map(|&n| {
             Some(
-                spread_median(rows, "spread", "none", "0", Some(n))?
-                    - spread_median(rows, "spread", "none", "1", Some(n))?,
+                spread_median(rows, CommKind::None, 0.0, Some(n))?
+                    - spread_median(rows, CommKind::None, 1.0, Some(n))?,
             )
         })
         .collect();
@@ -609,7 +643,7 @@ fn finding_3(rows: &[Row], cs: &[Comparison]) -> String {
     let mut s = String::new();
     let bmed = |n: usize, b: u16| {
         stat_of(rows, |r| {
-            r.experiment == "budget" && r.key.robots == n && r.key.budget == b
+            r.experiment == Experiment::Budget && r.key.robots == n && r.key.budget == b
         })
     };
     let by_n: Vec<Option<f64>> = [1usize, 2, 4, 8]
@@ -619,7 +653,11 @@ fn finding_3(rows: &[Row], cs: &[Comparison]) -> String {
     let more_robots = by_n
         .windows(2)
         .all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b <= a));
-    let bmax = |b: u16| stat_of(rows, |r| r.experiment == "budget" && r.key.budget == b);
+    let bmax = |b: u16| {
+        stat_of(rows, |r| {
+            r.experiment == Experiment::Budget && r.key.budget == b
+        })
+    };
     let (b10, b30) = (bmax(10), bmax(30));
     let max_drop = match (&b10, &b30) {
         (Some(a), Some(b)) => (a.max - b.max, a.median - b.median),
@@ -649,9 +687,13 @@ fn finding_4(rows: &[Row], cs: &[Comparison]) -> String {
         _ => false,
     });
     let shared8 = stat_of(rows, |r| {
-        r.experiment == "budget-type" && r.key.budget_type == "shared" && r.key.robots == 8
+        r.experiment == Experiment::BudgetType
+            && r.key.budget_type == BudgetType::Shared
+            && r.key.robots == 8
     });
-    let single = stat_of(rows, |r| r.experiment == "budget-type" && r.key.robots == 1);
+    let single = stat_of(rows, |r| {
+        r.experiment == Experiment::BudgetType && r.key.robots == 1
+    });
     let max_lower = matches!((&shared8, &single), (Some(a), Some(b)) if a.max < b.max);
     let _ = writeln!(
         s,
@@ -669,17 +711,19 @@ fn finding_4(rows: &[Row], cs: &[Comparison]) -> String {
 /// Finding 5: communication lowers the upper quartile and maximum error.
 fn finding_5(rows: &[Row], cs: &[Comparison]) -> String {
     let mut s = String::new();
-    let cq = |comm: &str, n: usize| {
+    let cq = |comm: CommKind, n: usize| {
         stat_of(rows, |r| {
-            r.experiment == "comm" && r.key.comm == comm && r.key.robots == n
+            r.experiment == Experiment::Comm && r.key.comm == comm && r.key.robots == n
         })
     };
     let mut gaps = Vec::new();
     let mut lower_q3 = 0;
     for n in [2usize, 4, 8] {
-        if let (Some(none), Some(st), Some(full)) =
-            (cq("none", n), cq("stochastic", n), cq("full", n))
-        {
+        if let (Some(none), Some(st), Some(full)) = (
+            cq(CommKind::None, n),
+            cq(CommKind::Stochastic, n),
+            cq(CommKind::Full, n),
+        ) {
             gaps.push((
                 n,
                 none.q3 - st.q3.min(full.q3),
@@ -713,18 +757,19 @@ fn medians_section(rows: &[Row]) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "## Median RMSE by setting\n");
     let _ = writeln!(s, "| experiment | setting | N | runs | median | Q3 | max |\n| --- | --- | --- | --- | --- | --- | --- |");
-    let mut table: BTreeMap<(String, String, usize), Vec<f64>> = BTreeMap::new();
+    // By the experiment's name, so the table lists them alphabetically.
+    let mut table: BTreeMap<(&str, String, usize), Vec<f64>> = BTreeMap::new();
     for r in rows {
-        let setting = match r.experiment.as_str() {
-            "spread" => format!("{} alpha={}", r.key.comm, r.key.spread),
-            "budget" => format!("B_T={}", r.key.budget),
-            "budget-type" => r.key.budget_type.clone(),
-            _ => r.key.comm.clone(),
+        let setting = match r.experiment {
+            Experiment::Spread => format!("{} alpha={}", r.key.comm.name(), r.key.spread),
+            Experiment::Budget => format!("B_T={}", r.key.budget),
+            Experiment::BudgetType => r.key.budget_type.name().to_string(),
+            Experiment::Comm => r.key.comm.name().to_string(),
         };
         table
-            .entry((r.experiment.clone(), setting, r.key.robots))
+            .entry((r.experiment.name(), setting, r.key.robots))
             .or_default()
-            .push(r.rmse);
+            .push(r.outcome.rmse);
     }
     for ((e, setting, n), v) in &table {
         if let Some(b) = box_stats(v) {

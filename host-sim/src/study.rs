@@ -12,86 +12,233 @@
 //! `--shard I/N` runs only the missions whose index in the enumeration is `I - 1`
 //! modulo `N`; `qipp merge` joins shards' journals.
 
-use crate::cli::{parse_quantiles, quantiles_name, CliError, CliResult, PlannerArgs};
-use crate::dataset::{self, Field, LoadOptions};
-use crate::mission::{run_mission, Comm, MissionConfig, Planner};
-use crate::output::{check_dir_writable, write_atomic};
+use crate::analysis::FiguresError;
+use crate::dataset::{self, DatasetError, Field, LoadOptions};
+use crate::mission::{run_mission, CommKind, MissionConfig, MissionError, Planner};
+use crate::output::{create_dir_writable, write_atomic, OutputError};
+use crate::quantile_set::{parse_quantiles, QuantilesError};
+use crate::team::BudgetType;
+use qipp_core::drone::DroneSettings;
+use qipp_core::geometry::Workspace;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-/// `qipp study` flags.
-#[derive(clap::Args, Debug, Clone)]
-pub struct StudyArgs {
-    /// spread | budget | budget-type | comm | all.
-    #[arg(long, default_value = "all")]
-    pub experiment: String,
-    /// Comma-separated datasets (built-in names or files); default: every built-in.
-    #[arg(long)]
-    pub datasets: Option<String>,
-    /// Comma-separated quantile sets: quartiles, extrema.
-    #[arg(long, default_value = "quartiles,extrema")]
-    pub quantiles: String,
+/// What every mission of a study shares besides its [`Key`].
+#[derive(Debug, Clone)]
+pub struct FlightSettings {
+    /// The drones' settings (the quantiles are set per key, id and budget per drone).
+    pub drone: DroneSettings,
+    /// Camera noise added to each pixel, sd in normalised units.
+    pub noise_sd: f64,
+}
+
+/// A study to run (`qipp study`).
+#[derive(Debug, Clone)]
+pub struct StudyConfig {
+    /// Experiments, in [`Experiment::ALL`]'s order or any other.
+    pub experiments: Vec<Experiment>,
+    /// Dataset specs (built-in names or files).
+    pub datasets: Vec<String>,
+    /// How to read them.
+    pub load: LoadOptions,
+    /// Quantile set names ([`crate::quantile_set::quantiles_name`]).
+    pub quantile_sets: Vec<String>,
     /// Seeds per setting.
-    #[arg(long, default_value_t = 10)]
     pub seeds: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
+    /// Worker threads (`None`: all cores).
     pub jobs: Option<usize>,
     /// Output folder (created if missing).
-    #[arg(long, default_value = "study-out")]
     pub out: PathBuf,
-    /// Run only slice I of N (1-based), e.g. 3/8, for cluster job arrays.
-    #[arg(long)]
-    pub shard: Option<String>,
-    /// Skip figures and report (runs and stats only).
-    #[arg(long)]
-    pub no_figures: bool,
-    #[command(flatten)]
-    pub planner: PlannerArgs,
-    #[command(flatten)]
-    pub data: crate::cli::DatasetArgs,
+    /// Run only slice `(i, n)`: missions whose index is `i - 1` modulo `n` (1-based `i`).
+    pub shard: Option<(usize, usize)>,
+    /// Write figures and report (never for a shard).
+    pub figures: bool,
+    /// The missions' shared settings.
+    pub flight: FlightSettings,
 }
 
-/// `qipp merge` flags.
-#[derive(clap::Args, Debug)]
-pub struct MergeArgs {
+/// Shard folders to join (`qipp merge`).
+#[derive(Debug, Clone)]
+pub struct MergeConfig {
     /// Output folder for the merged runs, stats, figures and report.
-    #[arg(long)]
     pub out: PathBuf,
-    /// Shard folders written by `qipp study --shard`.
-    #[arg(required = true)]
+    /// Folders written by shards of a study.
     pub dirs: Vec<PathBuf>,
-    /// Skip figures and report.
-    #[arg(long)]
-    pub no_figures: bool,
-    #[command(flatten)]
-    pub planner: PlannerArgs,
-    #[command(flatten)]
-    pub data: crate::cli::DatasetArgs,
+    /// Write figures and report.
+    pub figures: bool,
+    /// How to read the datasets (for the figures).
+    pub load: LoadOptions,
+    /// The missions' shared settings (the report and example paths).
+    pub flight: FlightSettings,
 }
 
-/// The experiments of Table I.
-pub const EXPERIMENTS: [&str; 4] = ["spread", "budget", "budget-type", "comm"];
+/// Why a study or merge failed.
+#[derive(Debug)]
+pub enum StudyError {
+    /// A dataset did not load.
+    Dataset(DatasetError),
+    /// An output could not be written.
+    Output(OutputError),
+    /// A quantile set name (from a manifest) names no set.
+    Quantiles(QuantilesError),
+    /// The journal could not be opened or appended to.
+    Journal {
+        /// The journal.
+        path: PathBuf,
+        /// `open` or `append`.
+        action: &'static str,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The worker pool could not be built.
+    ThreadPool(String),
+    /// A key names a dataset that was not loaded.
+    NoDataset(String),
+    /// A mission failed.
+    Mission(Box<Key>, MissionError),
+    /// A folder to merge has no journal.
+    NotAStudyFolder(PathBuf),
+    /// A manifest (study.json) could not be read.
+    ManifestRead(PathBuf, std::io::Error),
+    /// A manifest is not one.
+    Manifest(PathBuf, serde_json::Error),
+    /// Figures could not be made.
+    Figures(FiguresError),
+}
+
+impl std::fmt::Display for StudyError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Dataset(e) => write!(f, "{e}"),
+            Self::Output(e) => write!(f, "{e}"),
+            Self::Quantiles(e) => write!(f, "quantile set {e}"),
+            Self::Journal {
+                path,
+                action,
+                source,
+            } => write!(f, "{}: cannot {action}: {source}", path.display()),
+            Self::ThreadPool(e) => write!(f, "thread pool: {e}"),
+            Self::NoDataset(d) => write!(f, "no dataset {d}"),
+            Self::Mission(key, e) => write!(f, "{key:?}: {e}"),
+            Self::NotAStudyFolder(d) => {
+                write!(f, "{}: no journal.csv (not a study folder)", d.display())
+            }
+            Self::ManifestRead(p, e) => write!(f, "{}: {e}", p.display()),
+            Self::Manifest(p, e) => write!(f, "{}: not a study manifest: {e}", p.display()),
+            Self::Figures(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for StudyError {}
+
+impl From<OutputError> for StudyError {
+    fn from(e: OutputError) -> Self {
+        Self::Output(e)
+    }
+}
+
+impl From<FiguresError> for StudyError {
+    fn from(e: FiguresError) -> Self {
+        Self::Figures(e)
+    }
+}
+
+/// The experiments of Table I: what varies across a group of missions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Experiment {
+    /// Start spread alpha, with and without communication.
+    Spread,
+    /// Total budget.
+    Budget,
+    /// Complete against shared budgets.
+    BudgetType,
+    /// Communication.
+    Comm,
+}
+
+impl Experiment {
+    /// Every experiment, in the study's order.
+    pub const ALL: [Experiment; 4] = [
+        Experiment::Spread,
+        Experiment::Budget,
+        Experiment::BudgetType,
+        Experiment::Comm,
+    ];
+
+    /// Name as in `--experiment`, runs.csv and study.json.
+    pub fn name(self) -> &'static str {
+        match self {
+            Experiment::Spread => "spread",
+            Experiment::Budget => "budget",
+            Experiment::BudgetType => "budget-type",
+            Experiment::Comm => "comm",
+        }
+    }
+
+    /// The experiment of `name` (as [`Experiment::name`] writes it).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|e| e.name() == name)
+    }
+}
+
+/// A start spread alpha in [0, 1] as a study writes it: compared and hashed by its
+/// bits, written as Rust prints the f64 (`0`, `0.33`, `0.66`, `1`), which reads back to
+/// the same bits.
+#[derive(Debug, Clone, Copy)]
+pub struct Spread(pub f64);
+
+impl PartialEq for Spread {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.to_bits() == other.0.to_bits()
+    }
+}
+
+impl Eq for Spread {}
+
+impl std::hash::Hash for Spread {
+    fn hash<H: std::hash::Hasher>(&self, state: &mut H) {
+        self.0.to_bits().hash(state);
+    }
+}
+
+impl PartialOrd for Spread {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Spread {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
+
+impl std::fmt::Display for Spread {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.0)
+    }
+}
 
 /// One mission's settings: everything but the experiment it serves.
-#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct Key {
     /// Dataset spec.
     pub dataset: String,
-    /// Quantile set name.
+    /// Quantile set name ([`crate::quantile_set::quantiles_name`]).
     pub quantiles: String,
     /// Team size.
     pub robots: usize,
     /// Total budget.
     pub budget: u16,
-    /// complete | shared.
-    pub budget_type: String,
-    /// Comm name.
-    pub comm: String,
-    /// Spread as written (0, 0.33, 0.66, 1).
-    pub spread: String,
+    /// How the budget is split.
+    pub budget_type: BudgetType,
+    /// Communication.
+    pub comm: CommKind,
+    /// Start spread.
+    pub spread: Spread,
     /// Seed.
     pub seed: u64,
 }
@@ -99,20 +246,46 @@ pub struct Key {
 impl Key {
     /// Planning steps the mission takes, summed over the team (its cost, roughly).
     pub fn planning_steps(&self) -> usize {
-        match self.budget_type.as_str() {
-            "shared" => self.budget as usize,
-            _ => self.robots * self.budget as usize,
+        match self.budget_type {
+            BudgetType::Shared => self.budget as usize,
+            BudgetType::Complete => self.robots * self.budget as usize,
         }
     }
 }
 
-/// One row of runs.csv.
-#[derive(Debug, Clone)]
-pub struct Row {
-    /// Experiment.
-    pub experiment: String,
-    /// Settings.
-    pub key: Key,
+/// Keys sort as their runs.csv columns read (the settings by name), so that a merged
+/// journal lists its missions in that order.
+impl Ord for Key {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.columns().cmp(&other.columns())
+    }
+}
+
+impl Key {
+    /// The key as runs.csv's columns write it (dataset and quantiles unquoted).
+    fn columns(&self) -> (&str, &str, usize, u16, &str, &str, Spread, u64) {
+        (
+            &self.dataset,
+            &self.quantiles,
+            self.robots,
+            self.budget,
+            self.budget_type.name(),
+            self.comm.name(),
+            self.spread,
+            self.seed,
+        )
+    }
+}
+
+impl PartialOrd for Key {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+/// What a finished mission gave: what the journal keeps of it, by its key.
+#[derive(Debug, Clone, Copy)]
+pub struct Outcome {
     /// Score.
     pub rmse: f64,
     /// Pixels measured.
@@ -121,75 +294,90 @@ pub struct Row {
     pub plan_ms_median: f64,
 }
 
+/// One row of runs.csv: a mission as an experiment counts it (a mission may serve
+/// several experiments).
+#[derive(Debug, Clone)]
+pub struct Row {
+    /// Experiment.
+    pub experiment: Experiment,
+    /// Settings.
+    pub key: Key,
+    /// Results.
+    pub outcome: Outcome,
+}
+
 /// The runs.csv header.
 pub const RUNS_HEADER: &str =
     "experiment,dataset,quantiles,robots,budget,budget_type,comm,spread,seed,rmse,measurements,plan_ms_median";
 
-fn spreads() -> [&'static str; 4] {
-    ["0", "0.33", "0.66", "1"]
-}
+/// The spread experiment's settings of alpha.
+const SPREADS: [f64; 4] = [0.0, 0.33, 0.66, 1.0];
 
 /// The study's rows in canonical order (results not yet filled).
 pub fn enumerate(
-    experiments: &[&str],
+    experiments: &[Experiment],
     datasets: &[String],
     qsets: &[String],
     seeds: u64,
-) -> Vec<(String, Key)> {
+) -> Vec<(Experiment, Key)> {
+    use BudgetType::{Complete, Shared};
+    use CommKind::{Full, None, Partitioned, Stochastic};
     let mut out = Vec::new();
     for exp in experiments {
         for ds in datasets {
             for q in qsets {
                 for seed in 0..seeds {
-                    let mut push =
-                        |robots: usize, budget: u16, bt: &str, comm: &str, spread: &str| {
-                            out.push((
-                                exp.to_string(),
-                                Key {
-                                    dataset: ds.clone(),
-                                    quantiles: q.clone(),
-                                    robots,
-                                    budget,
-                                    budget_type: bt.into(),
-                                    comm: comm.into(),
-                                    spread: spread.into(),
-                                    seed,
-                                },
-                            ))
-                        };
-                    match *exp {
-                        "spread" => {
-                            for comm in ["none", "stochastic"] {
+                    let mut push = |robots: usize,
+                                    budget: u16,
+                                    bt: BudgetType,
+                                    comm: CommKind,
+                                    spread: f64| {
+                        out.push((
+                            *exp,
+                            Key {
+                                dataset: ds.clone(),
+                                quantiles: q.clone(),
+                                robots,
+                                budget,
+                                budget_type: bt,
+                                comm,
+                                spread: Spread(spread),
+                                seed,
+                            },
+                        ))
+                    };
+                    match exp {
+                        Experiment::Spread => {
+                            for comm in [None, Stochastic] {
                                 for n in [2, 4, 8] {
-                                    for a in spreads() {
-                                        push(n, 15, "complete", comm, a);
+                                    for a in SPREADS {
+                                        push(n, 15, Complete, comm, a);
                                     }
                                 }
                             }
                         }
-                        "budget" => {
+                        Experiment::Budget => {
                             for n in [1, 2, 4, 8] {
                                 for b in [10, 15, 30] {
-                                    push(n, b, "complete", "stochastic", "0.66");
+                                    push(n, b, Complete, Stochastic, 0.66);
                                 }
                             }
                         }
-                        "budget-type" => {
+                        Experiment::BudgetType => {
                             for n in [1, 2, 4, 8] {
-                                for bt in ["complete", "shared"] {
-                                    push(n, 15, bt, "stochastic", "0.66");
+                                for bt in [Complete, Shared] {
+                                    push(n, 15, bt, Stochastic, 0.66);
                                 }
                             }
                         }
-                        "comm" => {
+                        Experiment::Comm => {
                             for n in [1, 2, 4, 8] {
-                                for comm in ["none", "stochastic", "full", "partitioned"] {
-                                    let a = if comm == "partitioned" { "1" } else { "0.66" };
-                                    push(n, 15, "complete", comm, a);
+                                for comm in [None, Stochastic, Full, Partitioned] {
+                                    let a = if comm == Partitioned { 1.0 } else { 0.66 };
+                                    push(n, 15, Complete, comm, a);
                                 }
                             }
                         }
-                        _ => {}
                     }
                 }
             }
@@ -226,53 +414,67 @@ fn split_csv(line: &str) -> Vec<String> {
     out
 }
 
+/// The columns of a finished mission after the experiment's (runs.csv and journal.csv).
+fn mission_csv(key: &Key, o: &Outcome) -> String {
+    let (dataset, quantiles, robots, budget, budget_type, comm, spread, seed) = key.columns();
+    format!(
+        "{},{},{},{},{},{},{},{},{:.17e},{},{:.3}",
+        csv_field(dataset),
+        csv_field(quantiles),
+        robots,
+        budget,
+        budget_type,
+        comm,
+        spread,
+        seed,
+        o.rmse,
+        o.measurements,
+        o.plan_ms_median
+    )
+}
+
+/// A journal line: the mission, with `mission` in the experiment's column.
+fn journal_line(key: &Key, o: &Outcome) -> String {
+    format!("mission,{}", mission_csv(key, o))
+}
+
 impl Row {
     fn to_csv(&self) -> String {
-        let k = &self.key;
         format!(
-            "{},{},{},{},{},{},{},{},{},{:.17e},{},{:.3}",
-            self.experiment,
-            csv_field(&k.dataset),
-            csv_field(&k.quantiles),
-            k.robots,
-            k.budget,
-            k.budget_type,
-            k.comm,
-            k.spread,
-            k.seed,
-            self.rmse,
-            self.measurements,
-            self.plan_ms_median
+            "{},{}",
+            self.experiment.name(),
+            mission_csv(&self.key, &self.outcome)
         )
     }
+}
 
-    fn parse(line: &str) -> Option<Row> {
-        let f = split_csv(line);
-        if f.len() != 12 {
-            return None;
-        }
-        Some(Row {
-            experiment: f[0].clone(),
-            key: Key {
-                dataset: f[1].clone(),
-                quantiles: f[2].clone(),
-                robots: f[3].parse().ok()?,
-                budget: f[4].parse().ok()?,
-                budget_type: f[5].clone(),
-                comm: f[6].clone(),
-                spread: f[7].clone(),
-                seed: f[8].parse().ok()?,
-            },
-            rmse: f[9].parse().ok()?,
-            measurements: f[10].parse().ok()?,
-            plan_ms_median: f[11].parse().ok()?,
-        })
+/// Parses a runs.csv or journal line's mission (its experiment column not read).
+fn parse_mission(line: &str) -> Option<(Key, Outcome)> {
+    let f = split_csv(line);
+    if f.len() != 12 {
+        return None;
     }
+    let key = Key {
+        dataset: f[1].clone(),
+        quantiles: f[2].clone(),
+        robots: f[3].parse().ok()?,
+        budget: f[4].parse().ok()?,
+        budget_type: BudgetType::from_name(&f[5])?,
+        comm: CommKind::from_name(&f[6])?,
+        spread: Spread(f[7].parse().ok()?),
+        seed: f[8].parse().ok()?,
+    };
+    let outcome = Outcome {
+        rmse: f[9].parse().ok()?,
+        measurements: f[10].parse().ok()?,
+        plan_ms_median: f[11].parse().ok()?,
+    };
+    Some((key, outcome))
 }
 
 /// Reads the journal (or runs.csv) of a study folder: finished missions by key. Lines
 /// that do not parse (a torn last line after a kill) are dropped.
-pub fn read_journal(path: &Path) -> HashMap<Key, Row> {
+pub fn read_journal(path: &Path) -> HashMap<Key, Outcome> {
     let mut out = HashMap::new();
     let Ok(text) = std::fs::read_to_string(path) else {
         return out;
@@ -281,139 +483,58 @@ pub fn read_journal(path: &Path) -> HashMap<Key, Row> {
         if line.starts_with("experiment,") || !line.ends_with(|c: char| c.is_ascii_digit()) {
             continue;
         }
-        if let Some(r) = Row::parse(line) {
-            out.insert(r.key.clone(), r);
+        if let Some((key, outcome)) = parse_mission(line) {
+            out.insert(key, outcome);
         }
     }
     out
 }
 
-fn parse_shard(s: &str) -> CliResult<(usize, usize)> {
-    let bad = || {
-        CliError(format!(
-            "--shard '{s}': want I/N with 1 <= I <= N, e.g. 2/8"
-        ))
-    };
-    let (i, n) = s.split_once('/').ok_or_else(bad)?;
-    let (i, n): (usize, usize) = (
-        i.trim().parse().map_err(|_| bad())?,
-        n.trim().parse().map_err(|_| bad())?,
-    );
-    if n == 0 || i == 0 || i > n {
-        return Err(bad());
-    }
-    Ok((i, n))
-}
-
-fn experiments_of(s: &str) -> CliResult<Vec<&'static str>> {
-    if s == "all" {
-        return Ok(EXPERIMENTS.to_vec());
-    }
-    let mut out = Vec::new();
-    for part in s.split(',') {
-        match EXPERIMENTS.iter().find(|e| **e == part.trim()) {
-            Some(e) => out.push(*e),
-            None => {
-                return Err(CliError(format!(
-                    "--experiment '{part}': want spread, budget, budget-type, comm or all"
-                )))
-            }
-        }
-    }
-    Ok(out)
-}
-
-fn datasets_of(s: &Option<String>) -> Vec<String> {
-    match s {
-        Some(s) => s
-            .split(',')
-            .map(|x| x.trim().to_string())
-            .filter(|x| !x.is_empty())
-            .collect(),
-        None => dataset::builtin_names()
-            .iter()
-            .map(|(n, _)| n.to_string())
-            .collect(),
-    }
-}
-
-fn qsets_of(s: &str) -> CliResult<Vec<String>> {
-    let mut out = Vec::new();
-    for part in s.split(';').flat_map(|p| {
-        if p.contains("quartiles") || p.contains("extrema") {
-            p.split(',').map(str::to_string).collect::<Vec<_>>()
-        } else {
-            vec![p.to_string()]
-        }
-    }) {
-        let q = parse_quantiles(part.trim())?;
-        out.push(quantiles_name(&q));
-    }
-    Ok(out)
-}
-
 /// Loads each dataset once.
-fn load_fields(datasets: &[String], opts: &LoadOptions) -> CliResult<BTreeMap<String, Field>> {
-    let ws = crate::cli::paper_workspace();
+fn load_fields(
+    datasets: &[String],
+    opts: &LoadOptions,
+) -> Result<BTreeMap<String, Field>, StudyError> {
+    let ws = Workspace::paper();
     let mut out = BTreeMap::new();
     for d in datasets {
-        let f = dataset::load(d, opts, ws.raster.nx, ws.raster.ny)
-            .map_err(|e| CliError(e.to_string()))?;
+        let f = dataset::load(d, opts, ws.raster.nx, ws.raster.ny).map_err(StudyError::Dataset)?;
         out.insert(d.clone(), f);
     }
     Ok(out)
 }
 
 /// The mission of a key.
-pub fn mission_config(key: &Key, planner: &PlannerArgs) -> CliResult<MissionConfig> {
-    let q = parse_quantiles(&key.quantiles)?;
+pub fn mission_config(key: &Key, flight: &FlightSettings) -> Result<MissionConfig, QuantilesError> {
+    let mut drone = flight.drone.clone();
+    drone.quantiles = parse_quantiles(&key.quantiles)?;
     Ok(MissionConfig {
         robots: key.robots,
         budget: key.budget,
-        budget_type: crate::cli::parse_budget_type(&key.budget_type)?,
-        comm: Comm::parse(&key.comm).map_err(CliError)?,
-        spread: key
-            .spread
-            .parse()
-            .map_err(|_| CliError(format!("bad spread {}", key.spread)))?,
+        budget_type: key.budget_type,
+        comm: key.comm.channel(),
+        spread: key.spread.0,
         planner: Planner::Pomcpow,
         seed: key.seed,
-        drone: planner.drone(q)?,
-        noise_sd: planner.sensor_noise,
+        drone,
+        noise_sd: flight.noise_sd,
         dropouts: vec![],
         blackout: None,
     })
 }
 
-/// `qipp study`.
-pub fn study_cmd(a: &StudyArgs) -> CliResult {
-    let experiments = experiments_of(&a.experiment)?;
-    let datasets = datasets_of(&a.datasets);
-    if datasets.is_empty() {
-        return Err(CliError("--datasets is empty".into()));
-    }
-    let qsets = qsets_of(&a.quantiles)?;
-    if a.seeds == 0 {
-        return Err(CliError("--seeds 0: at least one seed".into()));
-    }
-    if let Some(j) = a.jobs {
-        if j == 0 {
-            return Err(CliError("--jobs 0: at least one worker".into()));
-        }
-    }
-    let shard = a.shard.as_deref().map(parse_shard).transpose()?;
-    a.planner.drone(parse_quantiles("quartiles")?)?;
-    let opts = a.data.options()?;
-    let fields = load_fields(&datasets, &opts)?;
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| CliError(format!("{}: cannot create: {e}", a.out.display())))?;
-    check_dir_writable(&a.out).map_err(CliError)?;
-
+/// Runs a study: the missions not yet in its journal, then runs.csv, stats.csv and
+/// (unless a shard or asked not to) the figures and report.
+pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
+    let fields = load_fields(&a.datasets, &a.load)?;
+    create_dir_writable(&a.out)?;
+    let (experiments, datasets, qsets) = (&a.experiments, &a.datasets, &a.quantile_sets);
     let manifest = serde_json::json!({
-        "experiments": experiments, "datasets": datasets, "quantiles": qsets, "seeds": a.seeds,
+        "experiments": experiments.iter().map(|e| e.name()).collect::<Vec<_>>(),
+        "datasets": datasets, "quantiles": qsets, "seeds": a.seeds,
     });
     write_atomic(&a.out.join("study.json"), manifest.to_string().as_bytes())?;
-    let rows = enumerate(&experiments, &datasets, &qsets, a.seeds);
+    let rows = enumerate(experiments, datasets, qsets, a.seeds);
     let mut unique: Vec<Key> = Vec::new();
     let mut seen = HashSet::new();
     for (_, k) in &rows {
@@ -421,7 +542,7 @@ pub fn study_cmd(a: &StudyArgs) -> CliResult {
             unique.push(k.clone());
         }
     }
-    let mine: Vec<Key> = match shard {
+    let mine: Vec<Key> = match a.shard {
         Some((i, n)) => unique
             .iter()
             .enumerate()
@@ -448,27 +569,28 @@ pub fn study_cmd(a: &StudyArgs) -> CliResult {
         mine.len() - todo.len(),
         todo.len()
     );
-    run_missions(&todo, &fields, &a.planner, &journal_path, a.jobs)?;
+    run_missions(&todo, &fields, &a.flight, &journal_path, a.jobs)?;
     let done = read_journal(&journal_path);
     let mine: HashSet<&Key> = mine.iter().collect();
-    let my_rows: Vec<(String, Key)> = rows.into_iter().filter(|(_, k)| mine.contains(k)).collect();
+    let my_rows: Vec<(Experiment, Key)> =
+        rows.into_iter().filter(|(_, k)| mine.contains(k)).collect();
     finish(
         &a.out,
         &my_rows,
         &done,
         &fields,
-        &a.planner,
-        !a.no_figures && shard.is_none(),
+        &a.flight,
+        a.figures && a.shard.is_none(),
     )
 }
 
 fn run_missions(
     todo: &[Key],
     fields: &BTreeMap<String, Field>,
-    planner: &PlannerArgs,
+    flight: &FlightSettings,
     journal: &Path,
     jobs: Option<usize>,
-) -> CliResult {
+) -> Result<(), StudyError> {
     if todo.is_empty() {
         return Ok(());
     }
@@ -476,7 +598,11 @@ fn run_missions(
         .create(true)
         .append(true)
         .open(journal)
-        .map_err(|e| CliError(format!("{}: cannot open: {e}", journal.display())))?;
+        .map_err(|source| StudyError::Journal {
+            path: journal.to_path_buf(),
+            action: "open",
+            source,
+        })?;
     // Start on a fresh line after a torn one.
     let needs_newline = std::fs::read(journal)
         .map(|b| !b.is_empty() && !b.ends_with(b"\n"))
@@ -485,7 +611,7 @@ fn run_missions(
     if needs_newline {
         let _ = file.lock().map(|mut f| f.write_all(b"\n"));
     }
-    let ws = crate::cli::paper_workspace();
+    let ws = Workspace::paper();
     let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         let b = indicatif::ProgressBar::new(todo.len() as u64);
         b.set_style(
@@ -502,8 +628,8 @@ fn run_missions(
         .num_threads(jobs.unwrap_or(0))
         .stack_size(16 << 20)
         .build()
-        .map_err(|e| CliError(format!("thread pool: {e}")))?;
-    let failure: Mutex<Option<String>> = Mutex::new(None);
+        .map_err(|e| StudyError::ThreadPool(e.to_string()))?;
+    let failure: Mutex<Option<StudyError>> = Mutex::new(None);
     // Workers take the next mission in `todo` order (a shared counter rather than rayon's
     // splitting, so that the longest-first order holds).
     let next = std::sync::atomic::AtomicUsize::new(0);
@@ -516,43 +642,37 @@ fn run_missions(
                 if failure.lock().map(|f| f.is_some()).unwrap_or(true) {
                     break;
                 }
-                let res = (|| -> CliResult<Row> {
+                let res = (|| -> Result<Outcome, StudyError> {
                     let field = fields
                         .get(&key.dataset)
-                        .ok_or_else(|| CliError(format!("no dataset {}", key.dataset)))?;
-                    let cfg = mission_config(key, planner)?;
+                        .ok_or_else(|| StudyError::NoDataset(key.dataset.clone()))?;
+                    let cfg = mission_config(key, flight).map_err(StudyError::Quantiles)?;
                     let r = run_mission(field, &ws, &cfg)
-                        .map_err(|e| CliError(format!("{key:?}: {e}")))?;
+                        .map_err(|e| StudyError::Mission(Box::new(key.clone()), e))?;
                     let ms: Vec<f64> = r
                         .robots
                         .iter()
                         .flat_map(|l| l.plan_ms.iter().copied())
                         .collect();
                     let med = crate::stats::median(&ms).unwrap_or(0.0);
-                    Ok(Row {
-                        experiment: String::new(),
-                        key: key.clone(),
+                    Ok(Outcome {
                         rmse: r.rmse,
                         measurements: r.measurements,
                         plan_ms_median: med,
                     })
                 })();
                 match res {
-                    Ok(row) => {
-                        let line = format!(
-                            "{}\n",
-                            Row {
-                                experiment: "mission".into(),
-                                ..row
-                            }
-                            .to_csv()
-                        );
+                    Ok(outcome) => {
+                        let line = format!("{}\n", journal_line(key, &outcome));
                         if let Ok(mut f) = file.lock() {
                             let ok = f.write_all(line.as_bytes()).and_then(|_| f.sync_data());
                             if let Err(e) = ok {
                                 if let Ok(mut fl) = failure.lock() {
-                                    *fl =
-                                        Some(format!("{}: cannot append: {e}", journal.display()));
+                                    *fl = Some(StudyError::Journal {
+                                        path: journal.to_path_buf(),
+                                        action: "append",
+                                        source: e,
+                                    });
                                 }
                             }
                         }
@@ -562,7 +682,7 @@ fn run_missions(
                     }
                     Err(e) => {
                         if let Ok(mut fl) = failure.lock() {
-                            fl.get_or_insert(e.0);
+                            fl.get_or_insert(e);
                         }
                     }
                 }
@@ -573,7 +693,7 @@ fn run_missions(
         b.finish_and_clear();
     }
     match failure.into_inner().ok().flatten() {
-        Some(e) => Err(CliError(e)),
+        Some(e) => Err(e),
         None => Ok(()),
     }
 }
@@ -581,22 +701,23 @@ fn run_missions(
 /// Writes runs.csv (canonical order), stats.csv, figures and the report.
 fn finish(
     out: &Path,
-    rows: &[(String, Key)],
-    done: &HashMap<Key, Row>,
+    rows: &[(Experiment, Key)],
+    done: &HashMap<Key, Outcome>,
     fields: &BTreeMap<String, Field>,
-    planner: &PlannerArgs,
+    flight: &FlightSettings,
     figures: bool,
-) -> CliResult {
+) -> Result<(), StudyError> {
     let mut text = String::from(RUNS_HEADER);
     text.push('\n');
     let mut full: Vec<Row> = Vec::new();
     let mut missing = 0;
     for (exp, key) in rows {
         match done.get(key) {
-            Some(r) => {
+            Some(outcome) => {
                 let row = Row {
-                    experiment: exp.clone(),
-                    ..r.clone()
+                    experiment: *exp,
+                    key: key.clone(),
+                    outcome: *outcome,
                 };
                 text.push_str(&row.to_csv());
                 text.push('\n');
@@ -615,30 +736,26 @@ fn finish(
         crate::analysis::stats_csv(&comparisons).as_bytes(),
     )?;
     if figures {
-        let figs = crate::analysis::figures(out, &full, &comparisons, fields, planner)?;
-        let report = crate::analysis::report(&full, &comparisons, &figs, planner);
+        let figs = crate::analysis::figures(out, &full, &comparisons, fields, flight)?;
+        let report = crate::analysis::report(&full, &comparisons, &figs, flight);
         write_atomic(&out.join("report.md"), report.as_bytes())?;
     }
     eprintln!("qipp study: wrote {}", out.display());
     Ok(())
 }
 
-/// `qipp merge`.
-pub fn merge_cmd(a: &MergeArgs) -> CliResult {
-    let mut done: HashMap<Key, Row> = HashMap::new();
+/// Joins the journals of shard folders and writes the merged runs, stats and (if asked)
+/// figures and report.
+pub fn merge(a: &MergeConfig) -> Result<(), StudyError> {
+    let mut done: HashMap<Key, Outcome> = HashMap::new();
     for d in &a.dirs {
         let j = d.join("journal.csv");
         if !j.exists() {
-            return Err(CliError(format!(
-                "{}: no journal.csv (not a study folder)",
-                d.display()
-            )));
+            return Err(StudyError::NotAStudyFolder(d.clone()));
         }
         done.extend(read_journal(&j));
     }
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| CliError(format!("{}: cannot create: {e}", a.out.display())))?;
-    check_dir_writable(&a.out).map_err(CliError)?;
+    create_dir_writable(&a.out)?;
     // The enumeration is the union of the shards' manifests (study.json).
     let mut experiments: Vec<String> = Vec::new();
     let mut datasets: Vec<String> = Vec::new();
@@ -647,9 +764,9 @@ pub fn merge_cmd(a: &MergeArgs) -> CliResult {
     for d in &a.dirs {
         let path = d.join("study.json");
         let text = std::fs::read_to_string(&path)
-            .map_err(|e| CliError(format!("{}: {e}", path.display())))?;
-        let m: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| CliError(format!("{}: not a study manifest: {e}", path.display())))?;
+            .map_err(|e| StudyError::ManifestRead(path.clone(), e))?;
+        let m: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| StudyError::Manifest(path.clone(), e))?;
         let list = |k: &str| -> Vec<String> {
             m[k].as_array()
                 .map(|v| {
@@ -672,17 +789,17 @@ pub fn merge_cmd(a: &MergeArgs) -> CliResult {
         }
         seeds = seeds.max(m["seeds"].as_u64().unwrap_or(0));
     }
-    let exps: Vec<&str> = EXPERIMENTS
-        .iter()
-        .copied()
-        .filter(|e| experiments.iter().any(|x| x == e))
+    let exps: Vec<Experiment> = Experiment::ALL
+        .into_iter()
+        .filter(|e| experiments.iter().any(|x| x == e.name()))
         .collect();
-    let rows: Vec<(String, Key)> = enumerate(&exps, &datasets, &qsets, seeds)
+    let rows: Vec<(Experiment, Key)> = enumerate(&exps, &datasets, &qsets, seeds)
         .into_iter()
         .filter(|(_, k)| done.contains_key(k))
         .collect();
     let manifest = serde_json::json!({
-        "experiments": exps, "datasets": datasets, "quantiles": qsets, "seeds": seeds,
+        "experiments": exps.iter().map(|e| e.name()).collect::<Vec<_>>(),
+        "datasets": datasets, "quantiles": qsets, "seeds": seeds,
     });
     write_atomic(&a.out.join("study.json"), manifest.to_string().as_bytes())?;
     // A merged journal, so the merged folder can itself be resumed or merged again.
@@ -690,15 +807,14 @@ pub fn merge_cmd(a: &MergeArgs) -> CliResult {
     let mut keys: Vec<&Key> = done.keys().collect();
     keys.sort();
     for k in keys {
-        j.push_str(&done[k].to_csv());
+        j.push_str(&journal_line(k, &done[k]));
         j.push('\n');
     }
     write_atomic(&a.out.join("journal.csv"), j.as_bytes())?;
-    let opts = a.data.options()?;
-    let fields = if a.no_figures {
-        BTreeMap::new()
+    let fields = if a.figures {
+        load_fields(&datasets, &a.load)?
     } else {
-        load_fields(&datasets, &opts)?
+        BTreeMap::new()
     };
-    finish(&a.out, &rows, &done, &fields, &a.planner, !a.no_figures)
+    finish(&a.out, &rows, &done, &fields, &a.flight, a.figures)
 }
