@@ -20,7 +20,8 @@
 //! Maritz-Jarrett sums over each quantile's precomputed weight window.
 //!
 //! The imagined mean is sorted as order-preserving integer keys by a radix sort on the
-//! top 16 bits of their span (key minus the smallest key) and an insertion pass for the
+//! top 16 (`f32`) or 24 (`f64`) bits of their span (key minus the smallest key) and an
+//! insertion pass for the
 //! few keys those leave tied: exactly a full sort's result, with no O(n log n) wide
 //! compares. On the Cortex-M7 the first radix sort (top 24 bits of the raw key) took the
 //! planning step from 66.3 M to 53.1 M instructions against selecting the ranks the
@@ -338,7 +339,8 @@ impl<C: Capacity> Objective<C> {
 }
 
 /// Sorts `keys` ascending, exactly as a comparison sort would: a least-significant-digit
-/// radix sort on the top 16 bits of `key - min` (two passes of 8 bits through `spare`,
+/// radix sort on the top 16 (32-bit keys) or 24 (64-bit) bits of `key - min` (passes of
+/// 8 bits through `spare`,
 /// the same length; a pass skipped when every key shares its digit), which leaves only
 /// keys alike in those bits out of order, then an insertion pass that orders those
 /// (they are adjacent and few). Taking the digits relative to the smallest key, below
@@ -347,8 +349,14 @@ impl<C: Capacity> Objective<C> {
 /// mantissa bits). No comparison sort's O(n log n) wide compares: on a 32-bit core the
 /// step's largest cost.
 fn radix_sort<R: Real>(keys: &mut [R::Key], spare: &mut [R::Key]) {
-    /// Digits of 8 bits the radix sort orders by (from the highest bit keys differ in).
-    const RADIX_PASSES: usize = 2;
+    /// Most digits of 8 bits the radix sort orders by (from the highest bit keys differ
+    /// in): 2 for 32-bit keys, 3 for 64-bit ones. A mean that dips below zero puts its
+    /// keys far below the positive ones (the sign flips the key's top bit), so the span
+    /// then runs over 2^63 for `f64`: its top 16 bits would leave 32 buckets per
+    /// octave of the positive values and a long insertion pass; 24 bits leave 8 K.
+    /// For `f32` 16 bits of a 2^31 span still give 256 per octave.
+    const RADIX_PASSES: usize = 3;
+    let passes = if R::BITS > 32 { 3 } else { 2 };
     let n = keys.len().min(spare.len());
     let keys = &mut keys[..n];
     let (Some(&first), true) = (keys.first(), n <= u16::MAX as usize) else {
@@ -364,19 +372,20 @@ fn radix_sort<R: Real>(keys: &mut [R::Key], spare: &mut [R::Key]) {
     if bits == 0 {
         return;
     }
-    let low = bits.saturating_sub(8 * RADIX_PASSES as u32);
-    let shifts: [u32; RADIX_PASSES] = [low, low + 8];
+    let low = bits.saturating_sub(8 * passes as u32);
+    let shifts: [u32; RADIX_PASSES] = [low, low + 8, low + 16];
     // One pass counts every digit; then one scatter per digit that is not the same for
     // all keys.
     let mut count = [[0u16; 257]; RADIX_PASSES];
+    let (count, shifts) = (&mut count[..passes], &shifts[..passes]);
     for &k in keys.iter() {
-        for (c, shift) in count.iter_mut().zip(shifts) {
+        for (c, &shift) in count.iter_mut().zip(shifts) {
             c[R::digit(k, lo, shift) + 1] += 1;
         }
     }
     let (mut src, mut dst) = (&mut keys[..], &mut spare[..n]);
     let mut in_spare = false;
-    for (count, shift) in count.iter_mut().zip(shifts) {
+    for (count, &shift) in count.iter_mut().zip(shifts) {
         if count.iter().any(|&c| c as usize == n) {
             continue;
         }

@@ -300,3 +300,39 @@ fn paper_profile_flies_and_refuses_what_does_not_fit() {
         "QUANTILES",
     );
 }
+
+/// `--eager-rewards` (POMCPOW.jl's order) is recorded in RUN.json and flies the same
+/// mission shape as the default deferred rewards, each bit for bit the same twice.
+#[test]
+fn eager_rewards_flag_is_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |eager: bool| -> serde_json::Value {
+        let out = dir.path().join(format!("{eager}.json"));
+        let mut args = vec![
+            "run",
+            "--dataset",
+            "st-clair",
+            "--robots",
+            "2",
+            "--budget",
+            "5",
+            "--seed",
+            "4",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if eager {
+            args.push("--eager-rewards");
+        }
+        let (code, _, err) = qipp(&args);
+        assert_eq!(code, 0, "{err}");
+        serde_json::from_slice(&std::fs::read(out).unwrap()).unwrap()
+    };
+    let (deferred, eager) = (run(false), run(true));
+    assert_eq!(deferred["settings"]["eager_rewards"], false);
+    assert_eq!(eager["settings"]["eager_rewards"], true);
+    assert_eq!(deferred["measurements"], eager["measurements"]);
+    for (v, again) in [(&deferred, run(false)), (&eager, run(true))] {
+        assert_eq!(v["rmse"], again["rmse"]);
+    }
+}

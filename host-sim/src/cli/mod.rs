@@ -202,6 +202,10 @@ pub struct PlannerArgs {
     /// Measurement noise added to each pixel (normalised units).
     #[arg(long = "sensor-noise", default_value_t = 0.05)]
     pub sensor_noise: f64,
+    /// Compute every imagined image's reward when POMCPOW generates it (POMCPOW.jl's
+    /// order) instead of only when a simulation uses it (the default; README: Planner).
+    #[arg(long = "eager-rewards")]
+    pub eager_rewards: bool,
     #[command(flatten)]
     pub gp: GpArgs,
 }
@@ -212,6 +216,7 @@ impl PlannerArgs {
         let planner = PomcpowSettings {
             tree_queries: self.queries,
             max_depth: self.depth,
+            defer_rewards: !self.eager_rewards,
             ..PomcpowSettings::DEFAULT
         };
         planner.validate().map_err(|b| {

@@ -164,7 +164,7 @@ pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
                 "planner": a.planner, "model": a.model, "profile": a.profile, "seed": a.seed,
                 "queries": p.queries, "depth": p.depth,
                 "discount": p.discount, "variance_weight": p.variance_weight,
-                "stride": p.stride, "imagine": p.imagine,
+                "stride": p.stride, "imagine": p.imagine, "eager_rewards": p.eager_rewards,
                 "lengthscale": p.gp.lengthscale, "signal_var": p.gp.signal_var,
                 "noise": p.gp.noise, "prior_mean": p.gp.prior_mean,
                 "sensor_noise": p.sensor_noise,
