@@ -607,6 +607,24 @@ fn footprint_features<C: Capacity>(
     n
 }
 
+/// The cells one move from `cell` that are in the workspace and in `allowed`, in
+/// [`Move::ALL`] order, into `out`; returns how many (at most 4, and `out.len()`): a
+/// drone's actions, for the core's planning problem and any other (the exact reference).
+pub fn allowed_moves(ws: &Workspace, allowed: &CellSet, cell: Cell, out: &mut [Cell]) -> usize {
+    let mut n = 0;
+    for mv in Move::ALL {
+        if let Some(c) = ws.step(cell, mv) {
+            if allowed.contains(c) {
+                if let Some(o) = out.get_mut(n) {
+                    *o = c;
+                    n += 1;
+                }
+            }
+        }
+    }
+    n
+}
+
 /// The problem as the solver sees it: the IPP problem with the borrowed real belief, and
 /// the probe told of each generative step ([`NoProbe`] unless profiling).
 pub struct IppView<'a, C: Capacity = Host, P: Probe = NoProbe> {
@@ -636,18 +654,7 @@ impl<C: Capacity, P: Probe> Problem for IppView<'_, C, P> {
     }
 
     fn actions(&self, s: &IppState<C>, out: &mut [Cell]) -> usize {
-        let mut n = 0;
-        for mv in Move::ALL {
-            if let Some(c) = self.problem.ws.step(s.cell, mv) {
-                if self.problem.allowed.contains(c) {
-                    if let Some(o) = out.get_mut(n) {
-                        *o = c;
-                        n += 1;
-                    }
-                }
-            }
-        }
-        n
+        allowed_moves(&self.problem.ws, &self.problem.allowed, s.cell, out)
     }
 
     fn step(

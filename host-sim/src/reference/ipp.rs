@@ -15,8 +15,9 @@
 //! Shared with the core: the objective's definition
 //! ([`qipp_core::objective::objective_value`] of the Maritz-Jarrett standard errors, via
 //! [`MjWeights`], of the mean over the same objective raster: the stride-`s` data
-//! pixels, 625 at the paper's stride 5), the actions (neighbouring allowed cells, in
-//! [`Move::ALL`] order), terminal states, the discount and the random-rollout estimate.
+//! pixels, 625 at the paper's stride 5), the actions
+//! ([`qipp_core::ipp::allowed_moves`]), terminal states, the discount and the
+//! random-rollout estimate.
 //!
 //! # Cost
 //! [`RefIppProblem::prepare`] runs once per planning step: one Cholesky factor of the
@@ -37,8 +38,8 @@
 
 use nalgebra::{Cholesky, DMatrix, DVector};
 use qipp_core::config::MAX_QUANTILES;
-use qipp_core::geometry::{Cell, Mask, Move, Workspace};
-use qipp_core::ipp::{CellSet, Imagine};
+use qipp_core::geometry::{Cell, Mask, Workspace};
+use qipp_core::ipp::{allowed_moves, CellSet, Imagine};
 use qipp_core::objective::objective_value;
 use qipp_core::pomcpow::{random_rollout, Problem};
 use qipp_core::quantile::{quantile_sorted, MjWeights, QuantileError, QuantileSet};
@@ -524,18 +525,7 @@ impl Problem for RefIppProblem {
     }
 
     fn actions(&self, s: &RefState, out: &mut [Cell]) -> usize {
-        let mut n = 0;
-        for mv in Move::ALL {
-            if let Some(c) = self.ws.step(s.cell, mv) {
-                if self.allowed.contains(c) {
-                    if let Some(o) = out.get_mut(n) {
-                        *o = c;
-                        n += 1;
-                    }
-                }
-            }
-        }
-        n
+        allowed_moves(&self.ws, &self.allowed, s.cell, out)
     }
 
     fn step(
