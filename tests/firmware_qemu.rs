@@ -8,9 +8,10 @@
 //! Skipped, with a message, when `qemu-system-arm`, `defmt-print` or the
 //! `thumbv7em-none-eabihf` target is missing, unless `QIPP_REQUIRE_FIRMWARE=1`, when
 //! that is a failure. RAM (160 KiB, statics plus peak stack; also the linker's RAM
-//! region), flash (256 KiB) and instructions (60 M at most a planning step on the M7,
-//! 100 M on the M4F, whose `f64` is software) fail the test when exceeded; the goals (RAM 128 KiB, median 40 M instructions) are reported, and
-//! fail it too under `QIPP_ENFORCE_FIRMWARE_TARGETS=1`.
+//! region), flash (256 KiB) and instructions (60 M at most a planning step and 40 M
+//! the median on the M7; 100 M at most on the M4F boards, whose `f64` is software) fail
+//! the test when exceeded; the goals (RAM 128 KiB; the median 40 M on the M4F boards)
+//! are reported, and fail it too under `QIPP_ENFORCE_FIRMWARE_TARGETS=1`.
 
 use qipp_sim::fixture;
 use std::io::Write as _;
@@ -153,6 +154,9 @@ struct Board {
     memory_x: Option<&'static str>,
     /// Most instructions a planning step may take (the test fails above it).
     max_instructions: u64,
+    /// The must for the median step (40 M), enforced on the boards that meet it
+    /// (the M7); reported on the others (the M4F's `f64` is software).
+    median_enforced: bool,
     /// The part's SRAM and core-coupled RAM, when the layout splits the statics between
     /// them (the linker enforces both; the test reports them).
     sram_ccm: Option<(u64, u64)>,
@@ -168,6 +172,7 @@ const CORTEX_M7: Board = Board {
     features: "",
     memory_x: None,
     max_instructions: 60_000_000,
+    median_enforced: true,
     sram_ccm: None,
 };
 
@@ -183,6 +188,7 @@ const CORTEX_M4F: Board = Board {
     features: "",
     memory_x: None,
     max_instructions: 100_000_000,
+    median_enforced: false,
     sram_ccm: None,
 };
 
@@ -198,6 +204,7 @@ const STM32F405: Board = Board {
     features: "ccm",
     memory_x: Some("memory-netduinoplus2.x"),
     max_instructions: 100_000_000,
+    median_enforced: false,
     sram_ccm: Some((128 * 1024, 64 * 1024)),
 };
 
@@ -368,11 +375,15 @@ fn fly_and_check(board: &Board) {
             enforce_goals,
         ),
         (
-            "goal: instructions per planning step (median)",
+            if board.median_enforced {
+                "instructions per planning step (median)"
+            } else {
+                "goal: instructions per planning step (median)"
+            },
             fw.median,
             40_000_000,
             "instructions",
-            enforce_goals,
+            board.median_enforced || enforce_goals,
         ),
     ];
     say(&format!(
