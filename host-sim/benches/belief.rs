@@ -38,7 +38,7 @@
 //!   and the covariances over the reachable cells), after at most `QIPP_BENCH_REF_MAX`
 //!   images (default 100: the unblocked factorisation takes minutes at 400).
 //!
-//! Times are on-CPU time of the process by default (wall time less the waits for a core,
+//! Times are on-CPU time of the process by default (its CPU clock, not the waits for a core,
 //! see `qipp_sim::cpu_clock::CpuStamp`), so that other jobs on a shared machine do not
 //! inflate them; the exact GP's `predict_many` uses all cores, and its figure is the work
 //! summed over them. `QIPP_BENCH_CLOCK=wall` measures wall time instead.
