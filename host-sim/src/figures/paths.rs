@@ -1,4 +1,7 @@
 //! Example paths over the field (the paper's Figs. 7-8).
+//!
+//! The viridis table stays: plotters' `ViridisRGB` has 8 other stops (ending at
+//! (254, 232, 37), not matplotlib's (253, 231, 37)), so the figures would change.
 
 use super::*;
 
