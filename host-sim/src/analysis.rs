@@ -7,7 +7,7 @@ use crate::figures::{box_plot, path_plot, BoxPlotSpec, FigureError, PathPlotSpec
 use crate::mission::{CommKind, ImagineMode, MissionError};
 use crate::quantile_set::QuantilesError;
 use crate::stats::{box_stats, lower_error_test, stars, BoxStats};
-use crate::study::{mission_config, Experiment, FlightSettings, Key, Row, Spread};
+use crate::study::{csv_line, mission_config, Experiment, FlightSettings, Key, Row, Spread};
 use crate::team::BudgetType;
 use qipp_core::geometry::Workspace;
 use std::collections::BTreeMap;
@@ -217,14 +217,12 @@ pub fn stats_csv(cs: &[Comparison]) -> String {
             .map_or(String::new(), |v| format!("{v:.6}"))
     };
     for c in cs {
-        let _ = writeln!(
-            s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            c.experiment,
-            c.robots,
-            c.a,
-            c.b,
-            c.n,
+        let fields = [
+            c.experiment.clone(),
+            c.robots.clone(),
+            c.a.clone(),
+            c.b.clone(),
+            c.n.to_string(),
             if c.statistic.is_nan() {
                 String::new()
             } else {
@@ -235,15 +233,17 @@ pub fn stats_csv(cs: &[Comparison]) -> String {
             } else {
                 format!("{:.6e}", c.p_value)
             },
-            c.stars,
-            c.pairs,
+            c.stars.to_string(),
+            c.pairs.to_string(),
             f(&c.box_a, |b| b.median),
             f(&c.box_b, |b| b.median),
             f(&c.box_a, |b| b.q3),
             f(&c.box_b, |b| b.q3),
             f(&c.box_a, |b| b.max),
             f(&c.box_b, |b| b.max),
-        );
+        ];
+        s.push_str(&csv_line(fields));
+        s.push('\n');
     }
     s
 }

@@ -386,77 +386,68 @@ pub fn enumerate(
     out
 }
 
-fn csv_field(s: &str) -> String {
-    if s.contains(',') || s.contains('"') {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
+/// One CSV line (no line end) of `fields`, quoted by the csv crate where needed.
+pub(crate) fn csv_line<I: AsRef<[u8]>>(fields: impl IntoIterator<Item = I>) -> String {
+    let mut w = csv::WriterBuilder::new()
+        .terminator(csv::Terminator::Any(b'\n'))
+        .from_writer(Vec::new());
+    w.write_record(fields).expect("CSV into memory");
+    let mut line = String::from_utf8(w.into_inner().expect("CSV into memory"))
+        .expect("CSV of strings is UTF-8");
+    line.pop();
+    line
 }
 
-fn split_csv(line: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut cur = String::new();
-    let mut quoted = false;
-    let mut chars = line.chars().peekable();
-    while let Some(c) = chars.next() {
-        match c {
-            '"' if quoted && chars.peek() == Some(&'"') => {
-                cur.push('"');
-                chars.next();
-            }
-            '"' => quoted = !quoted,
-            ',' if !quoted => out.push(std::mem::take(&mut cur)),
-            _ => cur.push(c),
-        }
-    }
-    out.push(cur);
-    out
+/// The fields of one CSV line; `None` if the csv crate reads no record in it.
+fn split_csv(line: &str) -> Option<csv::StringRecord> {
+    csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(line.as_bytes())
+        .records()
+        .next()?
+        .ok()
 }
 
 /// The columns of a finished mission after the experiment's (runs.csv and journal.csv).
-fn mission_csv(key: &Key, o: &Outcome) -> String {
+fn mission_csv(key: &Key, o: &Outcome) -> [String; 11] {
     let (dataset, quantiles, robots, budget, budget_type, comm, spread, seed) = key.columns();
-    format!(
-        "{},{},{},{},{},{},{},{},{:.17e},{},{:.3}",
-        csv_field(dataset),
-        csv_field(quantiles),
-        robots,
-        budget,
-        budget_type,
-        comm,
-        spread,
-        seed,
-        o.rmse,
-        o.measurements,
-        o.plan_ms_median
-    )
+    [
+        dataset.to_string(),
+        quantiles.to_string(),
+        robots.to_string(),
+        budget.to_string(),
+        budget_type.to_string(),
+        comm.to_string(),
+        spread.to_string(),
+        seed.to_string(),
+        format!("{:.17e}", o.rmse),
+        o.measurements.to_string(),
+        format!("{:.3}", o.plan_ms_median),
+    ]
 }
 
 /// A journal line: the mission, with `mission` in the experiment's column.
 fn journal_line(key: &Key, o: &Outcome) -> String {
-    format!("mission,{}", mission_csv(key, o))
+    csv_line(std::iter::once("mission".to_string()).chain(mission_csv(key, o)))
 }
 
 impl Row {
     fn to_csv(&self) -> String {
-        format!(
-            "{},{}",
-            self.experiment.name(),
-            mission_csv(&self.key, &self.outcome)
-        )
+        let experiment = self.experiment.name().to_string();
+        csv_line(std::iter::once(experiment).chain(mission_csv(&self.key, &self.outcome)))
     }
 }
 
 /// Parses a runs.csv or journal line's mission (its experiment column not read).
 fn parse_mission(line: &str) -> Option<(Key, Outcome)> {
-    let f = split_csv(line);
+    let f = split_csv(line)?;
     if f.len() != 12 {
         return None;
     }
     let key = Key {
-        dataset: f[1].clone(),
-        quantiles: f[2].clone(),
+        dataset: f[1].to_string(),
+        quantiles: f[2].to_string(),
         robots: f[3].parse().ok()?,
         budget: f[4].parse().ok()?,
         budget_type: BudgetType::from_name(&f[5])?,

@@ -34,7 +34,8 @@ fn parse_pair<T: std::str::FromStr>(s: &str, what: &str) -> CliResult<(T, T)> {
     split_pair(s, 'x').ok_or_else(|| CliError(format!("--{what} '{s}': want WxH, e.g. 80x60")))
 }
 
-/// Reads `x,y,value` CSV; errors name the file and line.
+/// Reads `x,y,value` CSV; errors name the file and line. Split by hand: the csv crate
+/// would unquote fields (`"1"` a number there, an error here) and not skip lines of blanks.
 fn read_obs_csv(path: &Path) -> CliResult<Vec<(f64, f64, f64)>> {
     let name = path.display();
     let text =
