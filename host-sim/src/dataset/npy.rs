@@ -4,6 +4,11 @@
 //! for version 1, u32 LE for 2 and 3), the header (a Python dict literal, Latin-1 for
 //! versions 1 and 2, UTF-8 for 3) with keys `descr`, `fortran_order`, `shape`, then the
 //! raw array data.
+//!
+//! Hand-written, not a crate (both tried on the hostile fixtures in `tests/fixtures`):
+//! `npyz` multiplies the shape unchecked and panics on a hostile shape; `ndarray-npy`
+//! 0.10's header parser takes time exponential in bracket nesting (minutes at 25
+//! levels) and overflows the stack on deep headers.
 
 use super::{is_nodata, DatasetError, RawGrid, Result, MAX_GRID_CELLS};
 

@@ -4,6 +4,10 @@
 //! (RGB, RGBA; chunky or planar strips), `K` is the sample of that image; otherwise `K` is
 //! the `K`-th image (page, IFD) of the file, and its first sample is read. GeoTIFF
 //! georeferencing tags are ignored; GDAL_NODATA (tag 42113) marks no-data.
+//!
+//! Why `tiff` 0.9 and the `catch_unwind` stay: the current release (0.11.3, tried)
+//! still panics on `tests/fixtures/overflow-ifd.tif` (a u32 overflow in its decoder)
+//! and prints a leftover `dbg!` line on some corrupt files.
 
 use std::io::Cursor;
 use std::panic::{catch_unwind, AssertUnwindSafe};
