@@ -303,11 +303,16 @@ impl ExactGp {
     }
 
     fn kernel(&self, p: (f64, f64), q: (f64, f64)) -> f64 {
-        let s = self.settings;
-        let (dx, dy) = (p.0 - q.0, p.1 - q.1);
-        let l2 = s.lengthscale_m * s.lengthscale_m;
-        s.signal_var * (-0.5 * (dx * dx + dy * dy) / l2).exp()
+        se_kernel(&self.settings, p, q)
     }
+}
+
+/// The squared-exponential kernel of `s` between points `p` and `q` (metres): the exact
+/// models' one (the exact GP's and the exact planning problem's).
+pub fn se_kernel(s: &ExactGpSettings, p: (f64, f64), q: (f64, f64)) -> f64 {
+    let (dx, dy) = (p.0 - q.0, p.1 - q.1);
+    let l2 = s.lengthscale_m * s.lengthscale_m;
+    s.signal_var * (-0.5 * (dx * dx + dy * dy) / l2).exp()
 }
 
 #[cfg(test)]

@@ -47,7 +47,7 @@ use qipp_core::rng::standard_normal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::fmt;
 
-use super::exact_gp::ExactGpSettings;
+use super::exact_gp::{se_kernel, ExactGpSettings};
 
 /// Maritz-Jarrett weight window: wide enough for any objective raster the host builds
 /// (the walk keeps the ranks whose weight matters, some hundreds).
@@ -287,7 +287,7 @@ impl RefIppProblem {
             }
         }
         let (no, nc, n) = (self.obj.len(), self.px.len(), data.len());
-        let k = |p: (f64, f64), q: (f64, f64)| kernel(&self.gp, p, q);
+        let k = |p: (f64, f64), q: (f64, f64)| se_kernel(&self.gp, p, q);
         let mut sigma_oc = DMatrix::from_fn(no, nc, |i, j| k(self.obj[i], self.px[j]));
         let mut sigma_cc = DMatrix::from_fn(nc, nc, |i, j| k(self.px[i], self.px[j]));
         let mut mu_o = DVector::from_element(no, self.gp.prior_mean);
@@ -502,11 +502,6 @@ fn forward_substitute(l: &DMatrix<f64>, m: &mut DMatrix<f64>) {
             .view((r0, r0), (rb, rb))
             .solve_lower_triangular_mut(&mut rows);
     }
-}
-
-fn kernel(s: &ExactGpSettings, p: (f64, f64), q: (f64, f64)) -> f64 {
-    let (dx, dy) = (p.0 - q.0, p.1 - q.1);
-    s.signal_var * (-0.5 * (dx * dx + dy * dy) / (s.lengthscale_m * s.lengthscale_m)).exp()
 }
 
 impl Problem for RefIppProblem {
