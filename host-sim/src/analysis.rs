@@ -5,7 +5,6 @@
 use crate::dataset::Field;
 use crate::figures::{box_plot, path_plot, BoxPlotSpec, FigureError, PathPlotSpec, RegionGrid};
 use crate::mission::{CommKind, ImagineMode, MissionError};
-use crate::quantile_set::QuantilesError;
 use crate::stats::{box_stats, lower_error_test, stars, BoxStats};
 use crate::study::{csv_line, mission_config, Experiment, FlightSettings, Key, Row, Spread};
 use crate::team::BudgetType;
@@ -21,8 +20,6 @@ pub enum FiguresError {
     Folder(PathBuf, std::io::Error),
     /// A figure could not be drawn or written.
     Figure(FigureError),
-    /// An example mission's quantile set names no set.
-    Quantiles(QuantilesError),
     /// An example mission failed.
     Mission(MissionError),
 }
@@ -32,7 +29,6 @@ impl std::fmt::Display for FiguresError {
         match self {
             Self::Folder(dir, e) => write!(f, "{}: {e}", dir.display()),
             Self::Figure(e) => write!(f, "figure: {e:?}"),
-            Self::Quantiles(e) => write!(f, "quantile set {e}"),
             Self::Mission(e) => write!(f, "{e}"),
         }
     }
@@ -418,7 +414,7 @@ pub fn figures(
                 continue;
             };
             let ws = Workspace::paper();
-            let cfg = mission_config(&key, flight).map_err(FiguresError::Quantiles)?;
+            let cfg = mission_config(&key, flight);
             let res =
                 crate::mission::run_mission(field, &ws, &cfg).map_err(FiguresError::Mission)?;
             let mut spec = PathPlotSpec::new(
@@ -532,7 +528,7 @@ fn settings_section(rows: &[Row], flight: &FlightSettings) -> String {
         .collect();
     let qsets: Vec<String> = rows
         .iter()
-        .map(|r| r.key.quantiles.clone())
+        .map(|r| r.key.quantiles.name().to_string())
         .collect::<std::collections::BTreeSet<_>>()
         .into_iter()
         .collect();

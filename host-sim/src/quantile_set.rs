@@ -74,3 +74,55 @@ pub fn quantiles_name(q: &QuantileSet) -> String {
             .join(",")
     }
 }
+
+/// A quantile set with its name ([`quantiles_name`]): what a study's key holds. Equal,
+/// hashed and ordered by the name, which spells the probabilities exactly (`quartiles`,
+/// `extrema`, or each probability's shortest round-trip decimal).
+#[derive(Debug, Clone)]
+pub struct NamedQuantiles {
+    set: QuantileSet,
+    name: String,
+}
+
+impl NamedQuantiles {
+    /// The set, named.
+    pub fn new(set: QuantileSet) -> Self {
+        let name = quantiles_name(&set);
+        Self { set, name }
+    }
+
+    /// [`parse_quantiles`], named.
+    pub fn parse(s: &str) -> Result<Self, QuantilesError> {
+        parse_quantiles(s).map(Self::new)
+    }
+
+    /// The set.
+    pub fn set(&self) -> &QuantileSet {
+        &self.set
+    }
+
+    /// Its name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+impl PartialEq for NamedQuantiles {
+    fn eq(&self, other: &Self) -> bool {
+        self.name == other.name
+    }
+}
+
+impl Eq for NamedQuantiles {}
+
+impl std::hash::Hash for NamedQuantiles {
+    fn hash<H: std::hash::Hasher>(&self, h: &mut H) {
+        self.name.hash(h);
+    }
+}
+
+impl std::fmt::Display for NamedQuantiles {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.name)
+    }
+}

@@ -16,7 +16,7 @@ use crate::analysis::FiguresError;
 use crate::dataset::{self, DatasetError, Field, LoadOptions};
 use crate::mission::{run_mission, CommKind, MissionConfig, MissionError, Planner};
 use crate::output::{create_dir_writable, write_atomic, OutputError};
-use crate::quantile_set::{parse_quantiles, QuantilesError};
+use crate::quantile_set::NamedQuantiles;
 use crate::team::BudgetType;
 use qipp_core::drone::DroneSettings;
 use qipp_core::geometry::Workspace;
@@ -43,8 +43,8 @@ pub struct StudyConfig {
     pub datasets: Vec<String>,
     /// How to read them.
     pub load: LoadOptions,
-    /// Quantile set names ([`crate::quantile_set::quantiles_name`]).
-    pub quantile_sets: Vec<String>,
+    /// The quantile sets.
+    pub quantile_sets: Vec<NamedQuantiles>,
     /// Seeds per setting.
     pub seeds: u64,
     /// Worker threads (`None`: all cores).
@@ -81,8 +81,6 @@ pub enum StudyError {
     Dataset(DatasetError),
     /// An output could not be written.
     Output(OutputError),
-    /// A quantile set name (from a manifest) names no set.
-    Quantiles(QuantilesError),
     /// The journal could not be opened or appended to.
     Journal {
         /// The journal.
@@ -113,7 +111,6 @@ impl std::fmt::Display for StudyError {
         match self {
             Self::Dataset(e) => write!(f, "{e}"),
             Self::Output(e) => write!(f, "{e}"),
-            Self::Quantiles(e) => write!(f, "quantile set {e}"),
             Self::Journal {
                 path,
                 action,
@@ -225,10 +222,11 @@ impl std::fmt::Display for Spread {
 /// One mission's settings: everything but the experiment it serves.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct Key {
-    /// Dataset spec.
+    /// Dataset spec as the user gave it (a built-in name or a file path): it names one
+    /// of the study's loaded fields.
     pub dataset: String,
-    /// Quantile set name ([`crate::quantile_set::quantiles_name`]).
-    pub quantiles: String,
+    /// The quantile set (with its name).
+    pub quantiles: NamedQuantiles,
     /// Team size.
     pub robots: usize,
     /// Total budget.
@@ -266,7 +264,7 @@ impl Key {
     fn columns(&self) -> (&str, &str, usize, u16, &str, &str, Spread, u64) {
         (
             &self.dataset,
-            &self.quantiles,
+            self.quantiles.name(),
             self.robots,
             self.budget,
             self.budget_type.name(),
@@ -317,7 +315,7 @@ const SPREADS: [f64; 4] = [0.0, 0.33, 0.66, 1.0];
 pub fn enumerate(
     experiments: &[Experiment],
     datasets: &[String],
-    qsets: &[String],
+    qsets: &[NamedQuantiles],
     seeds: u64,
 ) -> Vec<(Experiment, Key)> {
     use BudgetType::{Complete, Shared};
@@ -447,7 +445,7 @@ fn parse_mission(line: &str) -> Option<(Key, Outcome)> {
     }
     let key = Key {
         dataset: f[1].to_string(),
-        quantiles: f[2].to_string(),
+        quantiles: NamedQuantiles::parse(&f[2]).ok()?,
         robots: f[3].parse().ok()?,
         budget: f[4].parse().ok()?,
         budget_type: BudgetType::from_name(&f[5])?,
@@ -496,10 +494,10 @@ fn load_fields(
 }
 
 /// The mission of a key.
-pub fn mission_config(key: &Key, flight: &FlightSettings) -> Result<MissionConfig, QuantilesError> {
+pub fn mission_config(key: &Key, flight: &FlightSettings) -> MissionConfig {
     let mut drone = flight.drone.clone();
-    drone.quantiles = parse_quantiles(&key.quantiles)?;
-    Ok(MissionConfig {
+    drone.quantiles = key.quantiles.set().clone();
+    MissionConfig {
         robots: key.robots,
         budget: key.budget,
         budget_type: key.budget_type,
@@ -511,7 +509,7 @@ pub fn mission_config(key: &Key, flight: &FlightSettings) -> Result<MissionConfi
         noise_sd: flight.noise_sd,
         dropouts: vec![],
         blackout: None,
-    })
+    }
 }
 
 /// Runs a study: the missions not yet in its journal, then runs.csv, stats.csv and
@@ -522,7 +520,8 @@ pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
     let (experiments, datasets, qsets) = (&a.experiments, &a.datasets, &a.quantile_sets);
     let manifest = serde_json::json!({
         "experiments": experiments.iter().map(|e| e.name()).collect::<Vec<_>>(),
-        "datasets": datasets, "quantiles": qsets, "seeds": a.seeds,
+        "datasets": datasets, "quantiles": qsets.iter().map(|q| q.name()).collect::<Vec<_>>(),
+        "seeds": a.seeds,
     });
     write_atomic(&a.out.join("study.json"), manifest.to_string().as_bytes())?;
     let rows = enumerate(experiments, datasets, qsets, a.seeds);
@@ -637,7 +636,7 @@ fn run_missions(
                     let field = fields
                         .get(&key.dataset)
                         .ok_or_else(|| StudyError::NoDataset(key.dataset.clone()))?;
-                    let cfg = mission_config(key, flight).map_err(StudyError::Quantiles)?;
+                    let cfg = mission_config(key, flight);
                     let r = run_mission(field, &ws, &cfg)
                         .map_err(|e| StudyError::Mission(Box::new(key.clone()), e))?;
                     let ms: Vec<f64> = r
@@ -784,13 +783,19 @@ pub fn merge(a: &MergeConfig) -> Result<(), StudyError> {
         .into_iter()
         .filter(|e| experiments.iter().any(|x| x == e.name()))
         .collect();
+    // Names a manifest holds that name no set (hand-edited) enumerate nothing.
+    let qsets: Vec<NamedQuantiles> = qsets
+        .iter()
+        .filter_map(|q| NamedQuantiles::parse(q).ok())
+        .collect();
     let rows: Vec<(Experiment, Key)> = enumerate(&exps, &datasets, &qsets, seeds)
         .into_iter()
         .filter(|(_, k)| done.contains_key(k))
         .collect();
     let manifest = serde_json::json!({
         "experiments": exps.iter().map(|e| e.name()).collect::<Vec<_>>(),
-        "datasets": datasets, "quantiles": qsets, "seeds": seeds,
+        "datasets": datasets, "quantiles": qsets.iter().map(|q| q.name()).collect::<Vec<_>>(),
+        "seeds": seeds,
     });
     write_atomic(&a.out.join("study.json"), manifest.to_string().as_bytes())?;
     // A merged journal, so the merged folder can itself be resumed or merged again.

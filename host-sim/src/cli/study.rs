@@ -3,7 +3,7 @@
 
 use super::{split_pair, CliError, CliResult, DatasetArgs, PlannerArgs};
 use crate::dataset;
-use crate::quantile_set::{parse_quantiles, quantiles_name};
+use crate::quantile_set::{parse_quantiles, NamedQuantiles};
 use crate::study::{self, Experiment, FlightSettings, MergeConfig, StudyConfig, StudyError};
 use qipp_core::quantile::QuantileSet;
 use std::path::PathBuf;
@@ -59,13 +59,10 @@ pub struct MergeArgs {
     pub data: DatasetArgs,
 }
 
-/// A study's error as the user reads it (a quantile set's named by its flags).
+/// A study's error as the user reads it.
 impl From<StudyError> for CliError {
     fn from(e: StudyError) -> Self {
-        match e {
-            StudyError::Quantiles(q) => q.into(),
-            e => CliError(e.to_string()),
-        }
+        CliError(e.to_string())
     }
 }
 
@@ -124,7 +121,7 @@ fn datasets_of(s: &Option<String>) -> Vec<String> {
 
 /// The quantile sets' names: `;`-separated sets, or a comma-separated list of named
 /// ones (`quartiles,extrema`).
-fn qsets_of(s: &str) -> CliResult<Vec<String>> {
+fn qsets_of(s: &str) -> CliResult<Vec<NamedQuantiles>> {
     let mut out = Vec::new();
     for part in s.split(';').flat_map(|p| {
         if p.contains("quartiles") || p.contains("extrema") {
@@ -133,8 +130,7 @@ fn qsets_of(s: &str) -> CliResult<Vec<String>> {
             vec![p.to_string()]
         }
     }) {
-        let q = parse_quantiles(part.trim())?;
-        out.push(quantiles_name(&q));
+        out.push(NamedQuantiles::new(parse_quantiles(part.trim())?));
     }
     Ok(out)
 }
