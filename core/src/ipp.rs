@@ -59,15 +59,6 @@ pub enum Imagine {
     Mean,
 }
 
-/// One imagined image on a simulated path.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Imagined {
-    /// Index of the cell in the plan cache.
-    pub slot: u8,
-    /// The standard-normal draw that made the image (0 for `Imagine::Mean`).
-    pub z: f32,
-}
-
 /// A simulated state of the drone; `C` sets the path's and the quantiles' capacity.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IppState<C: Capacity = Host> {
@@ -386,7 +377,8 @@ impl<C: Capacity> IppProblem<C> {
     }
 
     /// Imagines an image at `cell`, of standard-normal draw `z`, after the images of
-    /// `s`'s path and returns `(reward, z, se_after)`.
+    /// `s`'s path: its reward and its cell's cache slot, the standard errors after it in
+    /// `se_after`.
     // Index loops over the small path matrices read as the formulas do.
     #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
     fn imagine_at(
@@ -399,7 +391,7 @@ impl<C: Capacity> IppProblem<C> {
         objective: &mut Objective<C>,
         se_after: &mut [f64; MAX_QUANTILES],
         probe: &mut impl Probe,
-    ) -> Option<(f64, Imagined)> {
+    ) -> Option<(f64, u8)> {
         self.steps += 1;
         let d = gp.features();
         let stride = C::FEATURES;
@@ -496,13 +488,7 @@ impl<C: Capacity> IppProblem<C> {
             n as f64 * var_mean,
             variance_weight,
         );
-        Some((
-            reward,
-            Imagined {
-                slot: new_slot,
-                z: z as f32,
-            },
-        ))
+        Some((reward, new_slot))
     }
 }
 
@@ -539,7 +525,7 @@ impl<C: Capacity, P: Probe> IppView<'_, C, P> {
         a: Cell,
         z: f32,
         se: &mut [f64; MAX_QUANTILES],
-    ) -> Option<(f64, Imagined)> {
+    ) -> Option<(f64, u8)> {
         self.probe.enter(Phase::Imagine);
         let imagined = self.problem.imagine_at(
             s,
@@ -695,11 +681,11 @@ impl<C: Capacity, P: Probe> Problem for IppView<'_, C, P> {
             ..*sp
         };
         let mut se = [0.0; MAX_QUANTILES];
-        let Some((reward, im)) = self.imagine(&before, sp.cell, z, &mut se) else {
+        let Some((reward, new_slot)) = self.imagine(&before, sp.cell, z, &mut se) else {
             return 0.0;
         };
         if let Some(slot) = sp.slots.as_mut_slice().get_mut(k) {
-            *slot = im.slot;
+            *slot = new_slot;
         }
         for (n, v) in sp.se.as_mut_slice().iter_mut().zip(&se) {
             *n = *v as f32;

@@ -339,15 +339,14 @@ impl<C: Capacity> Objective<C> {
 }
 
 /// Sorts `keys` ascending, exactly as a comparison sort would: a least-significant-digit
-/// radix sort on the top 16 (32-bit keys) or 24 (64-bit) bits of `key - min` (passes of
-/// 8 bits through `spare`,
-/// the same length; a pass skipped when every key shares its digit), which leaves only
-/// keys alike in those bits out of order, then an insertion pass that orders those
-/// (they are adjacent and few). Taking the digits relative to the smallest key, below
-/// the highest bit the keys differ in, spends both passes on the bits that tell the
-/// imagined means apart (a lake's means share their sign, exponent and leading
-/// mantissa bits). No comparison sort's O(n log n) wide compares: on a 32-bit core the
-/// step's largest cost.
+/// radix sort on the top 16 (32-bit keys) or 24 (64-bit) bits of `key - min`, in passes
+/// of 8 bits through `spare` (the same length; a pass skipped when every key shares its
+/// digit), which leaves only keys alike in those bits out of order, then an insertion
+/// pass that orders those (they are adjacent and few). Taking the digits relative to the
+/// smallest key, below the highest bit the keys differ in, spends the passes on the bits
+/// that tell the imagined means apart (a lake's means share their sign, exponent and
+/// leading mantissa bits). No comparison sort's O(n log n) wide compares: on a 32-bit
+/// core the step's largest cost.
 fn radix_sort<R: Real>(keys: &mut [R::Key], spare: &mut [R::Key]) {
     /// Most digits of 8 bits the radix sort orders by (from the highest bit keys differ
     /// in): 2 for 32-bit keys, 3 for 64-bit ones. A mean that dips below zero puts its

@@ -651,8 +651,7 @@ fn deferred_rewards_are_computed_once_and_only_when_used() {
         let plan = run(&mut lazy, &mut tree, deferred, &root, seed).unwrap();
         check_tree(&tree, &deferred);
         assert_eq!(lazy.misuse, 0, "{plan:?}");
-        // Rollout steps are eager; tree steps generate one state each.
-        let generated = lazy.steps + lazy.completes;
+        // Rollout steps are eager; each tree step defers its state's reward.
         let mut pending = 0;
         for h in 0..tree.obs_nodes_used() {
             for (s, r, _) in tree.particles(h) {
@@ -660,9 +659,13 @@ fn deferred_rewards_are_computed_once_and_only_when_used() {
                 pending += u32::from(r.is_nan());
             }
         }
-        // With room, some particles are never drawn (a full arena stores few).
-        assert!(!roomy || pending > 0, "{plan:?}");
-        assert!(lazy.completes < generated);
+        // Each deferred state is completed once or, stored, never drawn; with room every
+        // one is stored (a full arena drops some undrawn) and some are never drawn.
+        assert!(lazy.completes + pending <= lazy.deferred, "{plan:?}");
+        if roomy {
+            assert_eq!(lazy.completes + pending, lazy.deferred, "{plan:?}");
+            assert!(pending > 0, "{plan:?}");
+        }
 
         let mut split_off = Deferred::new(3, 50, true);
         let mut no_split = Deferred::new(3, 50, false);

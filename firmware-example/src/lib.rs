@@ -88,7 +88,10 @@ pub const QEMU_CORE_CLOCK_HZ: u64 = 168_000_000;
 /// SysTick ticks of the core clock: 40 per tick on the mps2 boards, 5.95 on
 /// netduinoplus2 (there a count is good to 6 instructions).
 pub const fn insns_of_ticks(ticks: u64) -> u64 {
-    ticks * 1_000_000_000 / QEMU_CORE_CLOCK_HZ
+    // Whole seconds and the rest apart: `ticks * 10^9` would overflow after 110 s of
+    // virtual time at 168 MHz.
+    let (hz, ns) = (QEMU_CORE_CLOCK_HZ, 1_000_000_000);
+    ticks / hz * ns + ticks % hz * ns / hz
 }
 
 const SYST_RELOAD: u32 = 0x00FF_FFFF;

@@ -676,6 +676,21 @@ where
 
 #[cfg(test)]
 mod tests {
+
+    /// A deferred reward is told apart from every reward the problem can give, NaN
+    /// included (stored as `f64::NAN`, even one with the marker's own bits).
+    #[test]
+    fn deferred_reward_marker_is_no_reward() {
+        assert_eq!(reward_of(stored_reward(None)), None);
+        for r in [0.0, -1.5, f64::INFINITY, f64::NAN, f64::from_bits(PENDING)] {
+            let back = reward_of(stored_reward(Some(r)));
+            assert!(
+                back.is_some_and(|b| b == r || (b.is_nan() && r.is_nan())),
+                "{r}"
+            );
+        }
+    }
+
     extern crate std;
     use super::*;
     use std::vec::Vec;

@@ -415,6 +415,8 @@ pub struct Deferred {
     pub steps: u32,
     /// See [`Deferred::steps`].
     pub completes: u32,
+    /// Calls of `step_deferred` that gave a state.
+    pub deferred: u32,
     /// Unfinished states stepped from or estimated, and finished ones completed again.
     pub misuse: u32,
 }
@@ -428,6 +430,7 @@ impl Deferred {
             split,
             steps: 0,
             completes: 0,
+            deferred: 0,
             misuse: 0,
         }
     }
@@ -488,6 +491,7 @@ impl Problem for Deferred {
             return None;
         }
         self.misuse += u32::from(!s.done);
+        self.deferred += 1;
         let sp = Self::draw(s, a, rng);
         Some((sp, sp.draw))
     }
