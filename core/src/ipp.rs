@@ -578,17 +578,17 @@ fn footprint_features<C: Capacity>(
         return 0;
     }
     let n_real = C::Real::from_f64(n as f64);
-    let mut phi = C::Features::ZERO;
-    let phi = phi.as_mut_slice();
-    for (i, j) in ws.footprint(cell) {
-        if mask.is_no_data(raster.index(i, j)) {
-            continue;
+    let data = ws
+        .footprint(cell)
+        .filter(|&(i, j)| !mask.is_no_data(raster.index(i, j)))
+        .map(|(i, j)| (raster.x_m(i), raster.y_m(j)));
+    let summed = gp.for_each_feature_vector(data, |phi| {
+        for (o, p) in out.iter_mut().zip(&phi[..dx * dy]) {
+            *o += *p / n_real;
         }
-        if gp.feature_vector(raster.x_m(i), raster.y_m(j), phi).is_ok() {
-            for (o, p) in out.iter_mut().zip(&phi[..dx * dy]) {
-                *o += *p / n_real;
-            }
-        }
+    });
+    if summed.is_err() {
+        out.iter_mut().for_each(|o| *o = C::Real::ZERO);
     }
     n
 }

@@ -414,22 +414,27 @@ fn radix_sort<R: Real>(keys: &mut [R::Key], spare: &mut [R::Key]) {
 /// result).
 fn insertion_pass<K: Copy + Ord>(keys: &mut [K]) {
     let n = keys.len();
-    let Some(&first) = keys.first() else {
-        return;
-    };
-    // The largest key so far is held in a register: a key in order (nearly all) costs
-    // one load and one compare.
     let mut moves = 0;
-    let mut top = first;
-    for i in 1..n {
-        let k = keys[i];
-        if k >= top {
-            top = k;
-            continue;
-        }
+    let mut i = 1;
+    while i < n {
+        // Skip the keys in order (nearly all) in a tight scan: one load and one compare
+        // each. `keys[..i]` is sorted, so its largest key is `keys[i - 1]`.
+        let Some(run) = keys
+            .get(i - 1..)
+            .and_then(|rest| rest.windows(2).position(|w| w[1] < w[0]))
+        else {
+            return;
+        };
+        i += run;
+        let Some(&k) = keys.get(i) else {
+            return;
+        };
         let mut j = i;
-        while j > 0 && keys[j - 1] > k {
-            keys[j] = keys[j - 1];
+        while let Some(&prev) = keys.get(j.wrapping_sub(1)) {
+            if prev <= k {
+                break;
+            }
+            keys[j] = prev;
             j -= 1;
         }
         keys[j] = k;
@@ -438,6 +443,7 @@ fn insertion_pass<K: Copy + Ord>(keys: &mut [K]) {
             keys.sort_unstable();
             return;
         }
+        i += 1;
     }
 }
 

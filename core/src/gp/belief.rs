@@ -6,6 +6,49 @@ use crate::capacity::{Capacity, Host, Storage, Zeroed};
 use crate::real::Real;
 use core::marker::PhantomData;
 
+/// Coordinates an [`AxisMemo`] remembers: an image's pixels share their columns and
+/// rows, 5 each for the paper's 5 x 5 camera. A wider image still gets its features
+/// right, computing each one again (as without the memo).
+const AXIS_MEMO: usize = 5;
+
+/// The axis features of the last [`AXIS_MEMO`] coordinates seen (by their bits, replaced
+/// oldest first), so that absorbing an image costs one axis evaluation (`d`
+/// exponentials and a triangular solve in `f64`) per column and per row, not per
+/// pixel: on a core without a double-precision FPU that is most of absorbing a frame.
+/// `4 + AXIS_MEMO * (8 + MAX_AXIS * size_of::<R>())` bytes of stack, per axis.
+struct AxisMemo<R> {
+    len: usize,
+    next: usize,
+    keys: [u64; AXIS_MEMO],
+    rows: [[R; MAX_AXIS]; AXIS_MEMO],
+}
+
+impl<R: Real> AxisMemo<R> {
+    const EMPTY: Self = Self {
+        len: 0,
+        next: 0,
+        keys: [0; AXIS_MEMO],
+        rows: [[R::ZERO; MAX_AXIS]; AXIS_MEMO],
+    };
+
+    /// `axis`'s feature of `t` metres, rounded to `R`.
+    fn get(&mut self, axis: &AxisFactor, t: f64) -> [R; MAX_AXIS] {
+        let key = t.to_bits();
+        if let Some(k) = self.keys[..self.len].iter().position(|&k| k == key) {
+            return self.rows[k];
+        }
+        let mut f = [0.0; MAX_AXIS];
+        axis.eval(t, &mut f);
+        let row = f.map(R::from_f64);
+        let slot = self.next;
+        self.keys[slot] = key;
+        self.rows[slot] = row;
+        self.next = (slot + 1) % AXIS_MEMO;
+        self.len = (self.len + 1).min(AXIS_MEMO);
+        row
+    }
+}
+
 /// Axis features precomputed for a list of coordinates (a raster's columns or rows), so
 /// that grid evaluations cost no exponentials. Stored feature-major (`MAX_AXIS` columns
 /// of [`Self::CAPACITY`] coordinates each) in `T`, of scalars `R`, so grid evaluation
@@ -252,6 +295,41 @@ impl<C: Capacity> SparseGp<C> {
         (fx.map(C::Real::from_f64), fy.map(C::Real::from_f64))
     }
 
+    /// The axis features of `(x, y)` metres, from `memo` when these coordinates were
+    /// seen in this call before: the same values as [`axis_features`](Self::axis_features).
+    fn axis_features_memo(
+        &self,
+        memo: &mut (AxisMemo<C::Real>, AxisMemo<C::Real>),
+        x_m: f64,
+        y_m: f64,
+    ) -> ([C::Real; MAX_AXIS], [C::Real; MAX_AXIS]) {
+        (memo.0.get(&self.ax, x_m), memo.1.get(&self.ay, y_m))
+    }
+
+    /// Calls `f` with the feature vector ([`feature_vector`](Self::feature_vector)) of
+    /// each of `points` (metres) in turn, each distinct x and y axis feature computed
+    /// once: the same vectors, for an image's pixels at a fifth of the cost.
+    pub fn for_each_feature_vector<I, F>(&self, points: I, mut f: F) -> Result<(), GpError>
+    where
+        I: IntoIterator<Item = (f64, f64)>,
+        F: FnMut(&[C::Real]),
+    {
+        let mut phi = C::Features::ZERO;
+        let phi = phi
+            .as_mut_slice()
+            .get_mut(..self.features())
+            .ok_or(GpError::BufferTooSmall)?;
+        let s = C::Real::from_f64(libm::sqrt(self.settings.signal_var));
+        let (dx, dy) = (self.ax.len(), self.ay.len());
+        let mut memo = (AxisMemo::EMPTY, AxisMemo::EMPTY);
+        for (x, y) in points {
+            let (fx, fy) = self.axis_features_memo(&mut memo, x, y);
+            outer(&fx[..dx], &fy[..dy], s, phi);
+            f(phi);
+        }
+        Ok(())
+    }
+
     /// Absorbs measured points `(x m, y m, value)`; a NaN value is no-data and skipped.
     /// Returns how many were absorbed. A non-finite coordinate or infinite value is an
     /// error, and then nothing of this call is absorbed.
@@ -274,13 +352,20 @@ impl<C: Capacity> SparseGp<C> {
         );
         let inv_sd = C::Real::from_f64(1.0 / self.settings.noise_sd);
         let mut phi = C::Features::ZERO;
-        let phi = phi.as_mut_slice();
+        let phi = phi
+            .as_mut_slice()
+            .get_mut(..d)
+            .ok_or(GpError::BufferTooSmall)?;
+        let s = C::Real::from_f64(libm::sqrt(self.settings.signal_var));
+        let (dx, dy) = (self.ax.len(), self.ay.len());
+        let mut memo = (AxisMemo::EMPTY, AxisMemo::EMPTY);
         let mut n = 0;
         for &(x, y, v) in points {
             if v.is_nan() {
                 continue;
             }
-            self.feature_vector(x, y, phi)?;
+            let (fx, fy) = self.axis_features_memo(&mut memo, x, y);
+            outer(&fx[..dx], &fy[..dy], s, phi);
             let r = C::Real::from_f64((v - m0) / var_n);
             for (bj, pj) in self.b.as_mut_slice()[..d].iter_mut().zip(&phi[..d]) {
                 *bj += *pj * r;
@@ -586,6 +671,66 @@ mod tests {
     extern crate std;
     use std::boxed::Box;
     use std::vec::Vec;
+
+    /// The axis memo changes no feature: [`SparseGp::for_each_feature_vector`] gives
+    /// each point's [`SparseGp::feature_vector`] bit for bit, for a 5 x 5 image (every
+    /// coordinate remembered), a 7 x 7 one (more columns than the memo holds, so they
+    /// are evicted and computed again) and points with nothing shared; and absorbing
+    /// the points gives the weights of absorbing them one at a time.
+    fn memo_matches_direct<C: Capacity>() {
+        let mut gp: Box<SparseGp<C>> = Box::new(SparseGp::EMPTY);
+        gp.reset(GpSettings::default(), 80.0, 60.0).unwrap();
+        let d = gp.features();
+        let grid = |side: usize| -> Vec<(f64, f64)> {
+            (0..side * side)
+                .map(|k| {
+                    (
+                        10.0 + 1.6 * (k % side) as f64,
+                        20.0 + 1.6 * (k / side) as f64,
+                    )
+                })
+                .collect()
+        };
+        let scattered: Vec<(f64, f64)> = (0..30)
+            .map(|k| {
+                (
+                    libm::fmod(k as f64 * 7.3, 80.0),
+                    libm::fmod(k as f64 * 3.1, 60.0),
+                )
+            })
+            .collect();
+        for points in [grid(5), grid(7), scattered] {
+            let mut got = Vec::new();
+            gp.for_each_feature_vector(points.iter().copied(), |phi| got.push(phi.to_vec()))
+                .unwrap();
+            assert_eq!(got.len(), points.len());
+            for (&(x, y), g) in points.iter().zip(&got) {
+                let mut want = std::vec![C::Real::ZERO; d];
+                gp.feature_vector(x, y, &mut want).unwrap();
+                assert_eq!(g, &want, "({x}, {y})");
+            }
+            let values: Vec<(f64, f64, f64)> = points
+                .iter()
+                .enumerate()
+                .map(|(k, &(x, y))| (x, y, 0.3 + 0.01 * k as f64))
+                .collect();
+            let mut all: Box<SparseGp<C>> = Box::new(SparseGp::EMPTY);
+            let mut one: Box<SparseGp<C>> = Box::new(SparseGp::EMPTY);
+            all.reset(GpSettings::default(), 80.0, 60.0).unwrap();
+            one.reset(GpSettings::default(), 80.0, 60.0).unwrap();
+            all.absorb_points(&values).unwrap();
+            for p in &values {
+                one.absorb_points(core::slice::from_ref(p)).unwrap();
+            }
+            assert_eq!(all.mean_weights(), one.mean_weights());
+        }
+    }
+
+    #[test]
+    fn axis_memo_changes_no_feature() {
+        memo_matches_direct::<Host>();
+        memo_matches_direct::<Paper>();
+    }
 
     /// `eval_grid_blocks` equals the grid written out plainly, bit for bit: each
     /// output `base + t_0 fx_0(i) + t_1 fx_1(i) + ...` with `t_a = sum_b W_ab fy_b(j)`

@@ -150,6 +150,7 @@ where
             gamma,
             r_min: f64::INFINITY,
             r_max: f64::NEG_INFINITY,
+            limits: WideningLimits::EMPTY,
         };
         let root = Tree::<S, A, O, NA, NO, NP>::ROOT as u32;
         let mut queries_run = 0u32;
@@ -240,6 +241,68 @@ struct Search<'a, P: Problem, const NA: usize, const NO: usize, const NP: usize>
     gamma: f64,
     r_min: f64,
     r_max: f64,
+    limits: WideningLimits,
+}
+
+/// Visit counts below which [`WideningLimits`] remembers a limit: the counts of a
+/// search of up to 111 queries (the paper's has 100), so that each limit of a search
+/// costs one `pow`, not one per visit.
+const LIMIT_MEMO: usize = 112;
+
+/// The progressive-widening limits `floor(k N^alpha)` of this search, by visit count
+/// `N`, computed when first asked (a `pow` is a software routine on a chip without a
+/// double-precision FPU). A count `m` is within `k N^alpha` exactly when it is within
+/// its floor, so the tests are the same as on the real-valued limit. Kept as `u16`
+/// (`2 * 2 * LIMIT_MEMO` bytes of the search's stack): `u16::MAX` marks a limit not
+/// computed yet, and a limit of `u16::MAX - 1` or more is not kept but computed each
+/// time.
+struct WideningLimits {
+    action: [u16; LIMIT_MEMO],
+    observation: [u16; LIMIT_MEMO],
+}
+
+impl WideningLimits {
+    const UNKNOWN: u16 = u16::MAX;
+    const LARGE: u16 = u16::MAX - 1;
+    const EMPTY: Self = Self {
+        action: [Self::UNKNOWN; LIMIT_MEMO],
+        observation: [Self::UNKNOWN; LIMIT_MEMO],
+    };
+
+    /// `floor(k_action n^alpha_action)`.
+    fn action(&mut self, s: &PomcpowSettings, n: u32) -> u32 {
+        Self::memo(&mut self.action, s.k_action, s.alpha_action, n)
+    }
+
+    /// `floor(k_observation n^alpha_observation)`.
+    fn observation(&mut self, s: &PomcpowSettings, n: u32) -> u32 {
+        Self::memo(
+            &mut self.observation,
+            s.k_observation,
+            s.alpha_observation,
+            n,
+        )
+    }
+
+    fn memo(table: &mut [u16; LIMIT_MEMO], k: f64, alpha: f64, n: u32) -> u32 {
+        let slot = table.get_mut(n as usize);
+        if let Some(&t) = slot.as_deref() {
+            if t < Self::LARGE {
+                return u32::from(t);
+            }
+        }
+        let limit = Self::floor_limit(k * libm::pow(n as f64, alpha));
+        if let Some(t) = slot {
+            *t = u16::try_from(limit).map_or(Self::LARGE, |l| l.min(Self::LARGE));
+        }
+        limit
+    }
+
+    /// The floor of a limit (finite and >= 0 for valid settings; `inf` saturates, NaN
+    /// would read 0), as a count.
+    fn floor_limit(limit: f64) -> u32 {
+        (limit as u32).min(u32::MAX - 1)
+    }
 }
 
 impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P, NA, NO, NP> {
@@ -283,8 +346,8 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
         if node.exhausted {
             return true;
         }
-        let limit = self.settings.k_action * libm::pow(node.n as f64, self.settings.alpha_action);
-        if node.n_actions as f64 > limit {
+        let limit = self.limits.action(self.settings, node.n);
+        if node.n_actions > limit {
             return true;
         }
         let tried = node.n_actions as usize;
@@ -450,9 +513,8 @@ impl<P: Problem, const NA: usize, const NO: usize, const NP: usize> Search<'_, P
 
         // Observation progressive widening.
         let mut new_child = None;
-        let limit =
-            self.settings.k_observation * libm::pow(n_ha as f64, self.settings.alpha_observation);
-        if n_obs as f64 <= limit {
+        let limit = self.limits.observation(self.settings, n_ha);
+        if n_obs <= limit {
             let repeat = if self.settings.check_repeat_obs {
                 self.find_obs_child(ha, &o)
             } else {
@@ -515,5 +577,50 @@ fn clean_weight(w: f64) -> f64 {
         w
     } else {
         0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The memo answers every widening test as the real-valued limit does: counts
+    /// around the limit, visit counts inside and past the memo, asked twice (computed,
+    /// then remembered), and limits too large to keep.
+    #[test]
+    fn widening_limits_decide_as_the_real_valued_limit() {
+        let settings = [
+            (10.0, 0.1),
+            (5.0, 1.0 / 15.0),
+            (1.0, 0.5),
+            (2.5, 1.0),
+            (3.0, 0.0),
+            (1e9, 0.5),
+            (1e300, 2.0),
+        ];
+        for (k, alpha) in settings {
+            let s = PomcpowSettings {
+                k_action: k,
+                alpha_action: alpha,
+                k_observation: k,
+                alpha_observation: alpha,
+                ..PomcpowSettings::DEFAULT
+            };
+            let mut memo = WideningLimits::EMPTY;
+            for _ in 0..2 {
+                for n in (0..130u32).chain([1_000, 70_000, u32::MAX]) {
+                    let limit = k * libm::pow(n as f64, alpha);
+                    let (a, o) = (memo.action(&s, n), memo.observation(&s, n));
+                    let near = libm::floor(limit.min(4e9)) as u32;
+                    for m in [0, 1, 2, 3, 4, 7, 10, 100, 65_533, 65_534, 65_535]
+                        .into_iter()
+                        .chain([near.saturating_sub(1), near, near.saturating_add(1)])
+                    {
+                        assert_eq!(m > a, m as f64 > limit, "k {k} alpha {alpha} n {n} m {m}");
+                        assert_eq!(m <= o, m as f64 <= limit, "k {k} alpha {alpha} n {n} m {m}");
+                    }
+                }
+            }
+        }
     }
 }
