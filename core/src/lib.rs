@@ -23,6 +23,7 @@
 //! | [`pomcpow`] | a bounded POMCPOW solver behind a small generative problem interface |
 //! | [`probe`] | phases of a planning step, for a profiler (`Drone::plan_with`) |
 //! | [`ipp`] | informative path planning: the lake problem on the solver's interface |
+//! | [`observation_log`] | a power-fail-safe, fixed-capacity log of records on NOR flash (`embedded-storage`) |
 //! | [`wire`] | observation frames exchanged between drones (postcard + CRC + MAC) |
 //! | [`drone`] | the onboard agent: belief, budget, plan, ingest, estimate |
 #![no_std]
@@ -40,6 +41,7 @@ pub mod geometry;
 pub mod gp;
 pub mod ipp;
 pub mod objective;
+pub mod observation_log;
 pub mod pomcpow;
 pub mod probe;
 pub mod quantile;

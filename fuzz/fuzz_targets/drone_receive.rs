@@ -18,17 +18,33 @@ static DRONE: Mutex<Option<Box<Drone>>> = Mutex::new(None);
 
 fn fresh() -> Box<Drone> {
     let ws = Workspace::paper();
-    let s = DroneSettings { id: 0, key: Some(KEY.clone()), team: 0b11, ..DroneSettings::default() };
+    let s = DroneSettings {
+        id: 0,
+        key: Some(KEY.clone()),
+        team: 0b11,
+        ..DroneSettings::default()
+    };
     let mut d = Box::new(<Drone>::EMPTY);
-    d.reset(&s, &ws, &Mask::all_data(ws.raster.len()), &CellSet::ALL, Cell::new(12, 12), 1)
-        .expect("reset");
+    d.reset(
+        &s,
+        &ws,
+        &Mask::all_data(ws.raster.len()),
+        &CellSet::ALL,
+        Cell::new(12, 12),
+        1,
+    )
+    .expect("reset");
     d
 }
 
 fn fingerprint(d: &mut Drone) -> (u64, u64, usize) {
     let mut est = [0.0; 8];
     let _ = d.estimate(&mut est);
-    (d.belief().mean_at(40.0, 30.0).to_bits(), est[0].to_bits(), d.images() as usize)
+    (
+        d.belief().mean_at(40.0, 30.0).to_bits(),
+        est[0].to_bits(),
+        d.images() as usize,
+    )
 }
 
 fuzz_target!(|data: &[u8]| {
@@ -36,7 +52,11 @@ fuzz_target!(|data: &[u8]| {
     let d = slot.get_or_insert_with(fresh);
     let before = fingerprint(d);
     if d.receive_bytes(data).is_err() {
-        assert_eq!(fingerprint(d), before, "a rejected frame changed the belief");
+        assert_eq!(
+            fingerprint(d),
+            before,
+            "a rejected frame changed the belief"
+        );
     } else {
         // Accepted frames accumulate; start over now and then to keep runs fast.
         if d.images() > 64 {
