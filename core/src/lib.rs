@@ -25,6 +25,7 @@
 //! | [`ipp`] | informative path planning: the lake problem on the solver's interface |
 //! | [`observation_log`] | a power-fail-safe, fixed-capacity log of records on NOR flash (`embedded-storage`) |
 //! | [`wire`] | observation frames exchanged between drones (postcard + CRC + MAC) |
+//! | [`journal`] | a drone's calls written to an observation log as they happen, replayed after a reboot |
 //! | [`drone`] | the onboard agent: belief, budget, plan, ingest, estimate |
 #![no_std]
 #![forbid(unsafe_code)]
@@ -40,6 +41,7 @@ pub mod drone;
 pub mod geometry;
 pub mod gp;
 pub mod ipp;
+pub mod journal;
 pub mod objective;
 pub mod observation_log;
 pub mod pomcpow;
