@@ -4,10 +4,9 @@
 
 use crate::dataset::Field;
 use crate::figures::{box_plot, path_plot, BoxPlotSpec, FigureError, PathPlotSpec, RegionGrid};
-use crate::mission::{CommKind, ImagineMode, MissionError};
+use crate::mission::{ImagineMode, MissionError};
 use crate::stats::{box_stats, lower_error_test, stars, BoxStats};
-use crate::study::{csv_line, mission_config, Experiment, FlightSettings, Key, Row, Spread};
-use crate::team::BudgetType;
+use crate::study::{csv_line, CompareSpec, FlightSettings, Key, Row, SettingValue, StudyPlan};
 use qipp_core::geometry::Workspace;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -22,6 +21,8 @@ pub enum FiguresError {
     Figure(FigureError),
     /// An example mission failed.
     Mission(MissionError),
+    /// An example mission's settings make no mission.
+    Setting(String),
 }
 
 impl std::fmt::Display for FiguresError {
@@ -30,6 +31,7 @@ impl std::fmt::Display for FiguresError {
             Self::Folder(dir, e) => write!(f, "{}: {e}", dir.display()),
             Self::Figure(e) => write!(f, "figure: {e:?}"),
             Self::Mission(e) => write!(f, "{e}"),
+            Self::Setting(e) => write!(f, "example mission: {e}"),
         }
     }
 }
@@ -39,10 +41,10 @@ impl std::error::Error for FiguresError {}
 /// One comparison of the study.
 #[derive(Debug, Clone)]
 pub struct Comparison {
-    /// Group, e.g. `spread/none`, `budget`, `budget-type`, `comm`.
+    /// The comparison's name, e.g. `spread/none`, `budget`, `budget-type`, `comm`.
     pub experiment: String,
-    /// `all` or a team size.
-    pub robots: String,
+    /// Pooled (`None`) or only the rows where a `by` axis has a value.
+    pub scope: Option<(String, String)>,
     /// Setting whose error is expected higher.
     pub a: String,
     /// Setting whose error is tested lower.
@@ -63,115 +65,79 @@ pub struct Comparison {
     pub box_b: Option<BoxStats>,
 }
 
-/// A group of the study: which rows, which column varies, which pairs are tested, and
-/// which team sizes the aggregate covers.
-struct Group {
-    name: &'static str,
-    experiment: Experiment,
-    comm_filter: Option<CommKind>,
-    setting: fn(&Key) -> String,
-    pairs: &'static [(&'static str, &'static str)],
-    sizes: &'static [usize],
-    aggregate: &'static [usize],
+impl Comparison {
+    /// `all` when pooled, else the value of the `by` axis it is for.
+    pub fn scope_label(&self) -> &str {
+        self.scope.as_ref().map_or("all", |(_, v)| v.as_str())
+    }
 }
 
-fn groups() -> Vec<Group> {
-    vec![
-        Group {
-            name: "spread/none",
-            experiment: Experiment::Spread,
-            comm_filter: Some(CommKind::None),
-            setting: |k| k.spread.to_string(),
-            pairs: &[("0", "0.33"), ("0.33", "0.66"), ("0.66", "1"), ("0", "1")],
-            sizes: &[2, 4, 8],
-            aggregate: &[2, 4, 8],
-        },
-        Group {
-            name: "spread/stochastic",
-            experiment: Experiment::Spread,
-            comm_filter: Some(CommKind::Stochastic),
-            setting: |k| k.spread.to_string(),
-            pairs: &[("0", "0.33"), ("0.33", "0.66"), ("0.66", "1"), ("0", "1")],
-            sizes: &[2, 4, 8],
-            aggregate: &[2, 4, 8],
-        },
-        Group {
-            name: "budget",
-            experiment: Experiment::Budget,
-            comm_filter: None,
-            setting: |k| k.budget.to_string(),
-            pairs: &[("10", "15"), ("15", "30"), ("10", "30")],
-            sizes: &[1, 2, 4, 8],
-            aggregate: &[1, 2, 4, 8],
-        },
-        Group {
-            name: "budget-type",
-            experiment: Experiment::BudgetType,
-            comm_filter: None,
-            setting: |k| k.budget_type.name().to_string(),
-            pairs: &[("shared", "complete")],
-            sizes: &[2, 4, 8],
-            aggregate: &[2, 4, 8],
-        },
-        Group {
-            name: "comm",
-            experiment: Experiment::Comm,
-            comm_filter: None,
-            setting: |k| k.comm.name().to_string(),
-            pairs: &[
-                ("none", "stochastic"),
-                ("none", "full"),
-                ("stochastic", "full"),
-                ("none", "partitioned"),
-                ("stochastic", "partitioned"),
-                ("full", "partitioned"),
-                ("partitioned", "stochastic"),
-                ("partitioned", "full"),
-            ],
-            sizes: &[2, 4, 8],
-            aggregate: &[2, 4, 8],
-        },
-    ]
+/// The team size of a key (0 if the study has no `robots` column).
+fn robots(k: &Key) -> usize {
+    k.get("robots").and_then(|v| v.parse().ok()).unwrap_or(0)
 }
 
-/// The columns a pair must share: everything but the group's setting (set to one value
-/// for every row of the group).
-fn pair_key(k: &Key, group: &Group) -> Key {
+/// The columns a pair must share: everything but the compared setting and what its
+/// values carry (blanked).
+fn pair_key(k: &Key, ignore: &[String]) -> Key {
     let mut k = k.clone();
-    match group.experiment {
-        Experiment::Spread => k.spread = Spread(0.0),
-        Experiment::Budget => k.budget = 0,
-        Experiment::BudgetType => k.budget_type = BudgetType::Complete,
-        Experiment::Comm => {
-            k.comm = CommKind::None;
-            k.spread = Spread(0.0);
+    for (n, v) in &mut k.settings {
+        if ignore.contains(n) {
+            *v = SettingValue(String::new());
         }
     }
     k
 }
 
-fn rows_of<'a>(rows: &'a [Row], g: &Group) -> Vec<&'a Row> {
+/// Whether `k` has one of the values `filter` keeps, for every setting it names.
+fn kept(k: &Key, filter: &[(String, Vec<SettingValue>)]) -> bool {
+    filter
+        .iter()
+        .all(|(n, vals)| vals.iter().any(|v| k.get(n) == Some(v.0.as_str())))
+}
+
+/// The rows a comparison reads.
+pub fn rows_of<'a>(rows: &'a [Row], c: &CompareSpec) -> Vec<&'a Row> {
     rows.iter()
-        .filter(|r| r.experiment == g.experiment && g.comm_filter.is_none_or(|c| r.key.comm == c))
+        .filter(|r| r.experiment == c.experiment && kept(&r.key, &c.filter))
         .collect()
 }
 
-/// All comparisons the study makes.
-pub fn compare(rows: &[Row]) -> Vec<Comparison> {
+/// The stats.csv scope columns of a study: every `by` axis, in order of first use.
+pub fn scope_columns(specs: &[CompareSpec]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for (b, _) in specs.iter().flat_map(|c| &c.by) {
+        if !out.contains(b) {
+            out.push(b.clone());
+        }
+    }
+    out
+}
+
+/// All comparisons the study makes: per spec, pooled then per value of each `by` axis,
+/// each of its pairs.
+pub fn compare(rows: &[Row], specs: &[CompareSpec]) -> Vec<Comparison> {
     let mut out = Vec::new();
-    for g in groups() {
-        let rs = rows_of(rows, &g);
-        let mut scopes: Vec<(String, Vec<usize>)> = vec![("all".into(), g.aggregate.to_vec())];
-        scopes.extend(g.sizes.iter().map(|&n| (n.to_string(), vec![n])));
-        for (scope, sizes) in scopes {
-            for &(a, b) in g.pairs {
+    for c in specs {
+        let rs = rows_of(rows, c);
+        let mut scopes: Vec<Option<(String, String)>> = vec![None];
+        for (b, vals) in &c.by {
+            scopes.extend(vals.iter().map(|v| Some((b.clone(), v.0.clone()))));
+        }
+        for scope in scopes {
+            for (a, b) in &c.pairs {
                 let mut by_pair: BTreeMap<Key, (Option<f64>, Option<f64>)> = BTreeMap::new();
-                for r in rs.iter().filter(|r| sizes.contains(&r.key.robots)) {
-                    let s = (g.setting)(&r.key);
-                    let e = by_pair.entry(pair_key(&r.key, &g)).or_default();
-                    if s == a {
+                let in_scope = |r: &&&Row| {
+                    scope
+                        .as_ref()
+                        .is_none_or(|(n, v)| r.key.get(n) == Some(v.as_str()))
+                };
+                for r in rs.iter().filter(in_scope) {
+                    let s = r.key.get(&c.axis);
+                    let e = by_pair.entry(pair_key(&r.key, &c.ignore)).or_default();
+                    if s == Some(a.0.as_str()) {
                         e.0 = Some(r.outcome.rmse);
-                    } else if s == b {
+                    } else if s == Some(b.0.as_str()) {
                         e.1 = Some(r.outcome.rmse);
                     }
                 }
@@ -184,10 +150,10 @@ pub fn compare(rows: &[Row]) -> Vec<Comparison> {
                     Err(_) => (0, f64::NAN, f64::NAN),
                 };
                 out.push(Comparison {
-                    experiment: g.name.into(),
-                    robots: scope.clone(),
-                    a: a.into(),
-                    b: b.into(),
+                    experiment: c.name.clone(),
+                    scope: scope.clone(),
+                    a: a.0.clone(),
+                    b: b.0.clone(),
                     n,
                     pairs: xa.len(),
                     statistic,
@@ -202,20 +168,30 @@ pub fn compare(rows: &[Row]) -> Vec<Comparison> {
     out
 }
 
-/// stats.csv text.
-pub fn stats_csv(cs: &[Comparison]) -> String {
-    let mut s = String::from(
-        "experiment,robots,a,b,n,statistic,p_value,stars,pairs,median_a,median_b,q3_a,q3_b,max_a,max_b\n",
+/// stats.csv text, with one scope column per `by` axis (`all` when pooled or scoped by
+/// another axis).
+pub fn stats_csv(cs: &[Comparison], scope_columns: &[String]) -> String {
+    let mut header = vec!["experiment".to_string()];
+    header.extend(scope_columns.iter().cloned());
+    header.extend(
+        "a,b,n,statistic,p_value,stars,pairs,median_a,median_b,q3_a,q3_b,max_a,max_b"
+            .split(',')
+            .map(str::to_string),
     );
+    let mut s = csv_line(header);
+    s.push('\n');
     let f = |b: &Option<BoxStats>, which: fn(&BoxStats) -> f64| {
         b.as_ref()
             .map(which)
             .map_or(String::new(), |v| format!("{v:.6}"))
     };
     for c in cs {
-        let fields = [
-            c.experiment.clone(),
-            c.robots.clone(),
+        let mut fields = vec![c.experiment.clone()];
+        fields.extend(scope_columns.iter().map(|col| match &c.scope {
+            Some((n, v)) if n == col => v.clone(),
+            _ => "all".to_string(),
+        }));
+        fields.extend([
             c.a.clone(),
             c.b.clone(),
             c.n.to_string(),
@@ -237,7 +213,7 @@ pub fn stats_csv(cs: &[Comparison]) -> String {
             f(&c.box_b, |b| b.q3),
             f(&c.box_a, |b| b.max),
             f(&c.box_b, |b| b.max),
-        ];
+        ]);
         s.push_str(&csv_line(fields));
         s.push('\n');
     }
@@ -252,7 +228,71 @@ fn find<'a>(
     b: &str,
 ) -> Option<&'a Comparison> {
     cs.iter()
-        .find(|c| c.experiment == exp && c.robots == robots && c.a == a && c.b == b)
+        .find(|c| c.experiment == exp && c.scope_label() == robots && c.a == a && c.b == b)
+}
+
+/// A box-plot group of the paper's figures: one of Table I's comparisons, with what
+/// its figures show (the rows of its experiment and communication, the team sizes).
+struct Group<'a> {
+    name: &'a str,
+    experiment: &'a str,
+    comm_filter: Option<&'a str>,
+    column: &'a str,
+    pairs: Vec<(&'a str, &'a str)>,
+    sizes: Vec<usize>,
+    aggregate: Vec<usize>,
+}
+
+impl<'a> Group<'a> {
+    /// The figure group of comparison `c` of the paper's spec: its `by` team sizes, and
+    /// the pooled team sizes its `where` keeps (all of them if it keeps any).
+    fn of(c: &'a CompareSpec) -> Self {
+        let numbers = |v: &[SettingValue]| -> Vec<usize> {
+            v.iter().filter_map(|x| x.0.parse().ok()).collect()
+        };
+        let sizes =
+            c.by.iter()
+                .find(|(b, _)| b == "robots")
+                .map_or(vec![], |(_, v)| numbers(v));
+        let aggregate = c
+            .filter
+            .iter()
+            .find(|(n, _)| n == "robots")
+            .map_or(sizes.clone(), |(_, v)| numbers(v));
+        let comm_filter = c
+            .filter
+            .iter()
+            .find(|(n, _)| n == "comm")
+            .and_then(|(_, v)| v.first())
+            .map(|v| v.0.as_str());
+        Group {
+            name: &c.name,
+            experiment: &c.experiment,
+            comm_filter,
+            column: &c.axis,
+            pairs: c
+                .pairs
+                .iter()
+                .map(|(a, b)| (a.0.as_str(), b.0.as_str()))
+                .collect(),
+            sizes,
+            aggregate,
+        }
+    }
+
+    /// The value of the group's column in `k`.
+    fn setting(&self, k: &Key) -> String {
+        k.get(self.column).unwrap_or_default().to_string()
+    }
+}
+
+fn paper_rows_of<'a>(rows: &'a [Row], g: &Group) -> Vec<&'a Row> {
+    rows.iter()
+        .filter(|r| {
+            r.experiment == g.experiment
+                && g.comm_filter.is_none_or(|c| r.key.get("comm") == Some(c))
+        })
+        .collect()
 }
 
 /// Figures written, as (file stem relative to the study folder, caption).
@@ -264,26 +304,26 @@ pub fn figures(
     rows: &[Row],
     cs: &[Comparison],
     fields: &BTreeMap<String, Field>,
-    flight: &FlightSettings,
+    plan: &StudyPlan,
 ) -> Result<Figures, FiguresError> {
     let dir = out.join("figures");
     std::fs::create_dir_all(&dir).map_err(|e| FiguresError::Folder(dir.clone(), e))?;
     let mut figs = Vec::new();
     let fig_err = FiguresError::Figure;
-    for g in groups() {
-        let rs = rows_of(rows, &g);
+    for g in plan.compares.iter().map(Group::of) {
+        let rs = paper_rows_of(rows, &g);
         if rs.is_empty() {
             continue;
         }
         let mut cats: Vec<String> = Vec::new();
-        for &(a, b) in g.pairs {
+        for &(a, b) in &g.pairs {
             for s in [a, b] {
                 if !cats.iter().any(|c| c == s) {
                     cats.push(s.to_string());
                 }
             }
         }
-        if matches!(g.experiment, Experiment::Spread | Experiment::Budget) {
+        if matches!(g.experiment, "spread" | "budget") {
             cats.sort_by(|x, y| {
                 x.parse::<f64>()
                     .unwrap_or(0.0)
@@ -291,10 +331,10 @@ pub fn figures(
             });
         }
         let label = match g.experiment {
-            Experiment::Spread => "initial location spread (alpha)",
-            Experiment::Budget => "total budget B_T (steps)",
-            Experiment::BudgetType => "budget type",
-            Experiment::Comm => "communication",
+            "spread" => "initial location spread (alpha)",
+            "budget" => "total budget B_T (steps)",
+            "budget-type" => "budget type",
+            _ => "communication",
         };
         let stem = g.name.replace('/', "-");
         // Aggregated.
@@ -305,12 +345,12 @@ pub fn figures(
         spec.categories = cats.clone();
         spec.data = rs
             .iter()
-            .filter(|r| g.aggregate.contains(&r.key.robots))
-            .map(|r| ((g.setting)(&r.key), None, r.outcome.rmse))
+            .filter(|r| g.aggregate.contains(&robots(&r.key)))
+            .map(|r| (g.setting(&r.key), None, r.outcome.rmse))
             .collect();
         spec.brackets = cs
             .iter()
-            .filter(|c| c.experiment == g.name && c.robots == "all" && bracket_pair(&g, &c.a, &c.b))
+            .filter(|c| c.experiment == g.name && c.scope.is_none() && bracket_pair(&g, &c.a, &c.b))
             .map(|c| (c.a.clone(), c.b.clone(), None, c.stars.to_string()))
             .collect();
         box_plot(&dir.join(format!("{stem}-all")), &spec).map_err(fig_err)?;
@@ -322,19 +362,19 @@ pub fn figures(
         let mut spec =
             BoxPlotSpec::new(format!("RMSE vs {label} by team size ({})", g.name), label);
         spec.categories = cats.clone();
-        let mut sizes: Vec<usize> = g.sizes.to_vec();
-        if matches!(g.experiment, Experiment::Comm | Experiment::BudgetType) {
+        let mut sizes: Vec<usize> = g.sizes.clone();
+        if matches!(g.experiment, "comm" | "budget-type") {
             sizes.insert(0, 1);
         }
         spec.hues = sizes.iter().map(|n| format!("N={n}")).collect();
         spec.hue_label = "team".into();
         spec.data = rs
             .iter()
-            .filter(|r| sizes.contains(&r.key.robots))
+            .filter(|r| sizes.contains(&robots(&r.key)))
             .map(|r| {
                 (
-                    (g.setting)(&r.key),
-                    Some(format!("N={}", r.key.robots)),
+                    g.setting(&r.key),
+                    Some(format!("N={}", robots(&r.key))),
                     r.outcome.rmse,
                 )
             })
@@ -343,7 +383,7 @@ pub fn figures(
             .iter()
             .filter(|c| {
                 c.experiment == g.name
-                    && c.robots != "all"
+                    && c.scope.is_some()
                     && bracket_pair(&g, &c.a, &c.b)
                     && c.p_value <= 0.05
             })
@@ -351,7 +391,7 @@ pub fn figures(
                 (
                     c.a.clone(),
                     c.b.clone(),
-                    Some(format!("N={}", c.robots)),
+                    Some(format!("N={}", c.scope_label())),
                     c.stars.to_string(),
                 )
             })
@@ -369,54 +409,52 @@ pub fn figures(
         let examples = [
             (
                 "paths-budget-10",
-                4,
-                10,
-                CommKind::Stochastic,
-                0.66,
+                "4",
+                "10",
+                "stochastic",
+                "0.66",
                 "4 robots, B_T = 10, stochastic",
             ),
             (
                 "paths-budget-30",
-                4,
-                30,
-                CommKind::Stochastic,
-                0.66,
+                "4",
+                "30",
+                "stochastic",
+                "0.66",
                 "4 robots, B_T = 30, stochastic",
             ),
             (
                 "paths-partitioned",
-                8,
-                15,
-                CommKind::Partitioned,
-                1.0,
+                "8",
+                "15",
+                "partitioned",
+                "1",
                 "8 robots, partitioned",
             ),
             (
                 "paths-none",
-                8,
-                15,
-                CommKind::None,
-                0.66,
+                "8",
+                "15",
+                "none",
+                "0.66",
                 "8 robots, no communication",
             ),
         ];
         for (stem, n, b, comm, spread, title) in examples {
-            let key = Key {
-                robots: n,
-                budget: b,
-                comm,
-                spread: Spread(spread),
-                budget_type: BudgetType::Complete,
-                seed: 0,
-                ..base.clone()
-            };
+            let mut key = base
+                .clone()
+                .with("robots", n)
+                .with("budget", b)
+                .with("comm", comm)
+                .with("spread", spread)
+                .with("budget_type", "complete");
+            key.seed = 0;
             let Some(field) = fields.get(&key.dataset) else {
                 continue;
             };
             let ws = Workspace::paper();
-            let cfg = mission_config(&key, flight);
-            let res =
-                crate::mission::run_mission(field, &ws, &cfg).map_err(FiguresError::Mission)?;
+            let setup = (plan.resolve)(&key).map_err(FiguresError::Setting)?;
+            let res = crate::mission::fly(field, &ws, &setup).map_err(FiguresError::Mission)?;
             let mut spec = PathPlotSpec::new(
                 format!(
                     "{title} ({}, {}, seed 0, RMSE {:.4})",
@@ -452,13 +490,13 @@ pub fn figures(
 /// Which pairs get a bracket in the figures: adjacent settings (as the paper's bars).
 fn bracket_pair(g: &Group, a: &str, b: &str) -> bool {
     match g.experiment {
-        Experiment::Spread => !(a == "0" && b == "1"),
-        Experiment::Budget => !(a == "10" && b == "30"),
-        Experiment::Comm => matches!(
+        "spread" => !(a == "0" && b == "1"),
+        "budget" => !(a == "10" && b == "30"),
+        "comm" => matches!(
             (a, b),
             ("none", "stochastic") | ("stochastic", "full") | ("none", "partitioned")
         ),
-        Experiment::BudgetType => true,
+        _ => true,
     }
 }
 
@@ -567,12 +605,12 @@ fn settings_section(rows: &[Row], flight: &FlightSettings) -> String {
 
 /// Median RMSE of the spread experiment's rows with communication `comm`, spread
 /// `spread` and (if given) `n` robots.
-fn spread_median(rows: &[Row], comm: CommKind, spread: f64, n: Option<usize>) -> Option<f64> {
+fn spread_median(rows: &[Row], comm: &str, spread: f64, n: Option<usize>) -> Option<f64> {
     stat_of(rows, |r| {
-        r.experiment == Experiment::Spread
-            && r.key.comm == comm
-            && r.key.spread == Spread(spread)
-            && n.is_none_or(|n| r.key.robots == n)
+        r.experiment == "spread"
+            && r.key.get("comm") == Some(comm)
+            && r.key.number("spread").to_bits() == spread.to_bits()
+            && n.is_none_or(|n| robots(&r.key) == n)
     })
     .map(|b| b.median)
 }
@@ -582,7 +620,7 @@ fn finding_1(rows: &[Row], cs: &[Comparison]) -> String {
     let mut s = String::new();
     let meds: Vec<Option<f64>> = [0.0, 0.33, 0.66, 1.0]
         .into_iter()
-        .map(|a| spread_median(rows, CommKind::None, a, None))
+        .map(|a| spread_median(rows, "none", a, None))
         .collect();
     let f1_all = find(cs, "spread/none", "all", "0.33", "0.66");
     let f1_2 = find(cs, "spread/none", "2", "0.33", "0.66");
@@ -617,8 +655,8 @@ fn finding_2(rows: &[Row]) -> String {
         .iter()
         .map(|&n| {
             Some(
-                spread_median(rows, CommKind::None, 0.0, Some(n))?
-                    - spread_median(rows, CommKind::None, 1.0, Some(n))?,
+                spread_median(rows, "none", 0.0, Some(n))?
+                    - spread_median(rows, "none", 1.0, Some(n))?,
             )
         })
         .collect();
@@ -639,7 +677,9 @@ fn finding_3(rows: &[Row], cs: &[Comparison]) -> String {
     let mut s = String::new();
     let bmed = |n: usize, b: u16| {
         stat_of(rows, |r| {
-            r.experiment == Experiment::Budget && r.key.robots == n && r.key.budget == b
+            r.experiment == "budget"
+                && robots(&r.key) == n
+                && r.key.number("budget") == f64::from(b)
         })
     };
     let by_n: Vec<Option<f64>> = [1usize, 2, 4, 8]
@@ -651,7 +691,7 @@ fn finding_3(rows: &[Row], cs: &[Comparison]) -> String {
         .all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b <= a));
     let bmax = |b: u16| {
         stat_of(rows, |r| {
-            r.experiment == Experiment::Budget && r.key.budget == b
+            r.experiment == "budget" && r.key.number("budget") == f64::from(b)
         })
     };
     let (b10, b30) = (bmax(10), bmax(30));
@@ -683,12 +723,12 @@ fn finding_4(rows: &[Row], cs: &[Comparison]) -> String {
         _ => false,
     });
     let shared8 = stat_of(rows, |r| {
-        r.experiment == Experiment::BudgetType
-            && r.key.budget_type == BudgetType::Shared
-            && r.key.robots == 8
+        r.experiment == "budget-type"
+            && r.key.get("budget_type") == Some("shared")
+            && robots(&r.key) == 8
     });
     let single = stat_of(rows, |r| {
-        r.experiment == Experiment::BudgetType && r.key.robots == 1
+        r.experiment == "budget-type" && robots(&r.key) == 1
     });
     let max_lower = matches!((&shared8, &single), (Some(a), Some(b)) if a.max < b.max);
     let _ = writeln!(
@@ -707,19 +747,17 @@ fn finding_4(rows: &[Row], cs: &[Comparison]) -> String {
 /// Finding 5: communication lowers the upper quartile and maximum error.
 fn finding_5(rows: &[Row], cs: &[Comparison]) -> String {
     let mut s = String::new();
-    let cq = |comm: CommKind, n: usize| {
+    let cq = |comm: &str, n: usize| {
         stat_of(rows, |r| {
-            r.experiment == Experiment::Comm && r.key.comm == comm && r.key.robots == n
+            r.experiment == "comm" && r.key.get("comm") == Some(comm) && robots(&r.key) == n
         })
     };
     let mut gaps = Vec::new();
     let mut lower_q3 = 0;
     for n in [2usize, 4, 8] {
-        if let (Some(none), Some(st), Some(full)) = (
-            cq(CommKind::None, n),
-            cq(CommKind::Stochastic, n),
-            cq(CommKind::Full, n),
-        ) {
+        if let (Some(none), Some(st), Some(full)) =
+            (cq("none", n), cq("stochastic", n), cq("full", n))
+        {
             gaps.push((
                 n,
                 none.q3 - st.q3.min(full.q3),
@@ -756,14 +794,15 @@ fn medians_section(rows: &[Row]) -> String {
     // By the experiment's name, so the table lists them alphabetically.
     let mut table: BTreeMap<(&str, String, usize), Vec<f64>> = BTreeMap::new();
     for r in rows {
-        let setting = match r.experiment {
-            Experiment::Spread => format!("{} alpha={}", r.key.comm.name(), r.key.spread),
-            Experiment::Budget => format!("B_T={}", r.key.budget),
-            Experiment::BudgetType => r.key.budget_type.name().to_string(),
-            Experiment::Comm => r.key.comm.name().to_string(),
+        let get = |n: &str| r.key.get(n).unwrap_or_default();
+        let setting = match r.experiment.as_str() {
+            "spread" => format!("{} alpha={}", get("comm"), get("spread")),
+            "budget" => format!("B_T={}", get("budget")),
+            "budget-type" => get("budget_type").to_string(),
+            _ => get("comm").to_string(),
         };
         table
-            .entry((r.experiment.name(), setting, r.key.robots))
+            .entry((r.experiment.as_str(), setting, robots(&r.key)))
             .or_default()
             .push(r.outcome.rmse);
     }

@@ -9,6 +9,7 @@
 #![forbid(unsafe_code)]
 
 pub mod analysis;
+pub mod axis_report;
 pub mod bench;
 pub mod cli;
 pub mod cpu_clock;
@@ -19,6 +20,7 @@ pub mod mission;
 pub mod output;
 pub mod quantile_set;
 pub mod reference;
+pub mod spec;
 pub mod stats;
 pub mod study;
 pub mod team;

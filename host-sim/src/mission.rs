@@ -425,6 +425,58 @@ pub fn team_layout(
     })
 }
 
+/// Which model the drones carry (`--model` of run, map and a study's settings).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Model {
+    /// The bounded core: sparse GP, rank-one imagined images, bounded tree.
+    #[value(help = None)]
+    Sparse,
+    /// The reference: dense f64 GP, a search tree that never fills.
+    #[value(help = None)]
+    Exact,
+}
+
+/// The core drones' capacity profile (`--profile`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Profile {
+    /// Roomy, f64.
+    #[value(help = None)]
+    Host,
+    /// The firmware's: sized for the paper's settings, hot loops in f32.
+    #[value(help = None)]
+    Paper,
+}
+
+/// A mission as `qipp run` flies it: its settings and which drones fly it.
+#[derive(Debug, Clone)]
+pub struct MissionSetup {
+    /// The settings.
+    pub config: MissionConfig,
+    /// The drones' model.
+    pub model: Model,
+    /// The core drones' capacity profile (with the sparse model).
+    pub profile: Profile,
+}
+
+/// Flies `setup` with the drones it names (the exact reference, or the core at its
+/// capacity profile).
+pub fn fly(
+    field: &Field,
+    ws: &Workspace,
+    setup: &MissionSetup,
+) -> Result<MissionResult, MissionError> {
+    let cfg = &setup.config;
+    match (setup.model, setup.profile) {
+        (Model::Exact, _) => crate::reference::mission::run_reference_mission(field, ws, cfg),
+        (Model::Sparse, Profile::Paper) => {
+            run_mission_with::<qipp_core::capacity::Paper>(field, ws, cfg)
+        }
+        (Model::Sparse, Profile::Host) => run_mission(field, ws, cfg),
+    }
+}
+
 /// Runs one mission.
 pub fn run_mission(
     field: &Field,

@@ -1,6 +1,6 @@
-//! The paper's study (Table I): experiments over start spread, budget, budget type and
-//! communication, every dataset and quantile set, K seeds each; then the one-sided
-//! Wilcoxon comparisons, box plots, example paths and a report.
+//! A study: the missions of a plan (a spec's experiments over every dataset and
+//! quantile set, K seeds each; the paper's Table I is one such spec), run in parallel,
+//! then the one-sided Wilcoxon comparisons, box plots and a report.
 //!
 //! # Durability and determinism
 //! Every finished mission is appended at once, as one line, to `DIR/journal.csv`
@@ -13,8 +13,8 @@
 //! modulo `N`; `qipp merge` joins shards' journals.
 
 use crate::analysis::FiguresError;
-use crate::dataset::{self, DatasetError, Field, LoadOptions};
-use crate::mission::{run_mission, CommKind, MissionConfig, MissionError, Planner};
+use crate::dataset::{DatasetError, Field};
+use crate::mission::{fly, MissionError, MissionSetup};
 use crate::output::{create_dir_writable, write_atomic, OutputError};
 use crate::quantile_set::NamedQuantiles;
 use crate::team::BudgetType;
@@ -23,9 +23,9 @@ use qipp_core::geometry::Workspace;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
-/// What every mission of a study shares besides its [`Key`].
+/// What every mission of a study shares besides its [`Key`] (for the report).
 #[derive(Debug, Clone)]
 pub struct FlightSettings {
     /// The drones' settings (the quantiles are set per key, id and budget per drone).
@@ -34,19 +34,48 @@ pub struct FlightSettings {
     pub noise_sd: f64,
 }
 
+/// Turns a key into the mission it names (the spec's settings over the study's base).
+pub type Resolver = Arc<dyn Fn(&Key) -> Result<MissionSetup, String> + Send + Sync>;
+
+/// What to run and how to read it: a spec made concrete.
+#[derive(Clone)]
+pub struct StudyPlan {
+    /// The settings that vary (runs.csv's columns between quantiles and seed).
+    pub columns: Vec<String>,
+    /// Rows in canonical order: (experiment, mission).
+    pub rows: Vec<(String, Key)>,
+    /// The comparisons to test.
+    pub compares: Vec<CompareSpec>,
+    /// The paper's findings report (the paper's spec) rather than the generic one.
+    pub findings: bool,
+    /// study.json: what makes this study this study (a resume or merge of another is
+    /// refused). `spec_file` is kept but not compared.
+    pub manifest: serde_json::Value,
+    /// The dataset specs, in the spec's order.
+    pub datasets: Vec<String>,
+    /// Key to mission.
+    pub resolve: Resolver,
+    /// The shared settings, for the report.
+    pub flight: FlightSettings,
+}
+
+impl std::fmt::Debug for StudyPlan {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StudyPlan")
+            .field("columns", &self.columns)
+            .field("rows", &self.rows.len())
+            .field("manifest", &self.manifest)
+            .finish()
+    }
+}
+
 /// A study to run (`qipp study`).
 #[derive(Debug, Clone)]
 pub struct StudyConfig {
-    /// Experiments, in [`Experiment::ALL`]'s order or any other.
-    pub experiments: Vec<Experiment>,
-    /// Dataset specs (built-in names or files).
-    pub datasets: Vec<String>,
-    /// How to read them.
-    pub load: LoadOptions,
-    /// The quantile sets.
-    pub quantile_sets: Vec<NamedQuantiles>,
-    /// Seeds per setting.
-    pub seeds: u64,
+    /// What to run.
+    pub plan: StudyPlan,
+    /// The loaded datasets, by spec.
+    pub fields: BTreeMap<String, Field>,
     /// Worker threads (`None`: all cores).
     pub jobs: Option<usize>,
     /// Output folder (created if missing).
@@ -55,23 +84,21 @@ pub struct StudyConfig {
     pub shard: Option<(usize, usize)>,
     /// Write figures and report (never for a shard).
     pub figures: bool,
-    /// The missions' shared settings.
-    pub flight: FlightSettings,
 }
 
 /// Shard folders to join (`qipp merge`).
 #[derive(Debug, Clone)]
 pub struct MergeConfig {
+    /// The study the shards ran.
+    pub plan: StudyPlan,
+    /// The loaded datasets (for the figures; empty without).
+    pub fields: BTreeMap<String, Field>,
     /// Output folder for the merged runs, stats, figures and report.
     pub out: PathBuf,
     /// Folders written by shards of a study.
     pub dirs: Vec<PathBuf>,
     /// Write figures and report.
     pub figures: bool,
-    /// How to read the datasets (for the figures).
-    pub load: LoadOptions,
-    /// The missions' shared settings (the report and example paths).
-    pub flight: FlightSettings,
 }
 
 /// Why a study or merge failed.
@@ -94,6 +121,8 @@ pub enum StudyError {
     ThreadPool(String),
     /// A key names a dataset that was not loaded.
     NoDataset(String),
+    /// A key's settings make no mission.
+    Setting(Box<Key>, String),
     /// A mission failed.
     Mission(Box<Key>, MissionError),
     /// A folder to merge has no journal.
@@ -102,6 +131,13 @@ pub enum StudyError {
     ManifestRead(PathBuf, std::io::Error),
     /// A manifest is not one.
     Manifest(PathBuf, serde_json::Error),
+    /// The folder holds another study (its study.json differs in `what`).
+    OtherStudy {
+        /// The manifest.
+        path: PathBuf,
+        /// The first field that differs.
+        what: String,
+    },
     /// Figures could not be made.
     Figures(FiguresError),
 }
@@ -118,12 +154,18 @@ impl std::fmt::Display for StudyError {
             } => write!(f, "{}: cannot {action}: {source}", path.display()),
             Self::ThreadPool(e) => write!(f, "thread pool: {e}"),
             Self::NoDataset(d) => write!(f, "no dataset {d}"),
-            Self::Mission(key, e) => write!(f, "{key:?}: {e}"),
+            Self::Setting(key, e) => write!(f, "{}: {e}", key.describe()),
+            Self::Mission(key, e) => write!(f, "{}: {e}", key.describe()),
             Self::NotAStudyFolder(d) => {
                 write!(f, "{}: no journal.csv (not a study folder)", d.display())
             }
             Self::ManifestRead(p, e) => write!(f, "{}: {e}", p.display()),
             Self::Manifest(p, e) => write!(f, "{}: not a study manifest: {e}", p.display()),
+            Self::OtherStudy { path, what } => write!(
+                f,
+                "{}: another study ({what} differs): use another folder, or the same spec and flags",
+                path.display()
+            ),
             Self::Figures(e) => write!(f, "{e}"),
         }
     }
@@ -143,79 +185,38 @@ impl From<FiguresError> for StudyError {
     }
 }
 
-/// The experiments of Table I: what varies across a group of missions.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Experiment {
-    /// Start spread alpha, with and without communication.
-    Spread,
-    /// Total budget.
-    Budget,
-    /// Complete against shared budgets.
-    BudgetType,
-    /// Communication.
-    Comm,
+/// A setting's value as a study writes it (runs.csv, the journal): its text, which is
+/// what a spec gave (numbers as Rust prints them, so it reads back to the same bits).
+/// Ordered as numbers when both read as numbers (team sizes 2 < 10), else as text.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct SettingValue(pub String);
+
+impl SettingValue {
+    fn number(&self) -> Option<f64> {
+        self.0.parse::<f64>().ok().filter(|x| !x.is_nan())
+    }
 }
 
-impl Experiment {
-    /// Every experiment, in the study's order.
-    pub const ALL: [Experiment; 4] = [
-        Experiment::Spread,
-        Experiment::Budget,
-        Experiment::BudgetType,
-        Experiment::Comm,
-    ];
-
-    /// Name as in `--experiment`, runs.csv and study.json.
-    pub fn name(self) -> &'static str {
-        match self {
-            Experiment::Spread => "spread",
-            Experiment::Budget => "budget",
-            Experiment::BudgetType => "budget-type",
-            Experiment::Comm => "comm",
+impl Ord for SettingValue {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        match (self.number(), other.number()) {
+            (Some(a), Some(b)) => a.total_cmp(&b).then_with(|| self.0.cmp(&other.0)),
+            (Some(_), None) => std::cmp::Ordering::Less,
+            (None, Some(_)) => std::cmp::Ordering::Greater,
+            (None, None) => self.0.cmp(&other.0),
         }
     }
-
-    /// The experiment of `name` (as [`Experiment::name`] writes it).
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|e| e.name() == name)
-    }
 }
 
-/// A start spread alpha in [0, 1] as a study writes it: compared and hashed by its
-/// bits, written as Rust prints the f64 (`0`, `0.33`, `0.66`, `1`), which reads back to
-/// the same bits.
-#[derive(Debug, Clone, Copy)]
-pub struct Spread(pub f64);
-
-impl PartialEq for Spread {
-    fn eq(&self, other: &Self) -> bool {
-        self.0.to_bits() == other.0.to_bits()
-    }
-}
-
-impl Eq for Spread {}
-
-impl std::hash::Hash for Spread {
-    fn hash<H: std::hash::Hasher>(&self, state: &mut H) {
-        self.0.to_bits().hash(state);
-    }
-}
-
-impl PartialOrd for Spread {
+impl PartialOrd for SettingValue {
     fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
         Some(self.cmp(other))
     }
 }
 
-impl Ord for Spread {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.0.total_cmp(&other.0)
-    }
-}
-
-impl std::fmt::Display for Spread {
+impl std::fmt::Display for SettingValue {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}", self.0)
+        f.write_str(&self.0)
     }
 }
 
@@ -227,27 +228,52 @@ pub struct Key {
     pub dataset: String,
     /// The quantile set (with its name).
     pub quantiles: NamedQuantiles,
-    /// Team size.
-    pub robots: usize,
-    /// Total budget.
-    pub budget: u16,
-    /// How the budget is split.
-    pub budget_type: BudgetType,
-    /// Communication.
-    pub comm: CommKind,
-    /// Start spread.
-    pub spread: Spread,
+    /// The study's columns and this mission's values, in column order.
+    pub settings: Vec<(String, SettingValue)>,
     /// Seed.
     pub seed: u64,
 }
 
 impl Key {
-    /// Planning steps the mission takes, summed over the team (its cost, roughly).
-    pub fn planning_steps(&self) -> usize {
-        match self.budget_type {
-            BudgetType::Shared => self.budget as usize,
-            BudgetType::Complete => self.robots * self.budget as usize,
+    /// The value of setting `name`, if it is a column of the study.
+    pub fn get(&self, name: &str) -> Option<&str> {
+        self.settings
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.0.as_str())
+    }
+
+    /// The value of `name` as a number (`NaN` if none).
+    pub fn number(&self, name: &str) -> f64 {
+        self.get(name)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(f64::NAN)
+    }
+
+    /// This key with setting `name` set to `value` (if it is a column).
+    pub fn with(mut self, name: &str, value: &str) -> Self {
+        if let Some((_, v)) = self.settings.iter_mut().find(|(n, _)| n == name) {
+            v.0 = value.to_string();
         }
+        self
+    }
+
+    /// The settings as (name, text) pairs.
+    pub fn setting_texts(&self) -> Vec<(String, String)> {
+        self.settings
+            .iter()
+            .map(|(n, v)| (n.clone(), v.0.clone()))
+            .collect()
+    }
+
+    /// One line for errors: every setting by name.
+    pub fn describe(&self) -> String {
+        let mut s = format!("dataset {}, quantiles {}", self.dataset, self.quantiles);
+        for (n, v) in &self.settings {
+            s.push_str(&format!(", {n} {v}"));
+        }
+        s.push_str(&format!(", seed {}", self.seed));
+        s
     }
 }
 
@@ -255,23 +281,14 @@ impl Key {
 /// journal lists its missions in that order.
 impl Ord for Key {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.columns().cmp(&other.columns())
-    }
-}
-
-impl Key {
-    /// The key as runs.csv's columns write it (dataset and quantiles unquoted).
-    fn columns(&self) -> (&str, &str, usize, u16, &str, &str, Spread, u64) {
-        (
-            &self.dataset,
-            self.quantiles.name(),
-            self.robots,
-            self.budget,
-            self.budget_type.name(),
-            self.comm.name(),
-            self.spread,
-            self.seed,
-        )
+        (&self.dataset, self.quantiles.name())
+            .cmp(&(&other.dataset, other.quantiles.name()))
+            .then_with(|| {
+                let a = self.settings.iter().map(|(_, v)| v);
+                let b = other.settings.iter().map(|(_, v)| v);
+                a.cmp(b)
+            })
+            .then_with(|| self.seed.cmp(&other.seed))
     }
 }
 
@@ -279,6 +296,37 @@ impl PartialOrd for Key {
     fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
         Some(self.cmp(other))
     }
+}
+
+/// Planning steps a mission takes, summed over the team (its cost, roughly).
+pub fn planning_steps(setup: &MissionSetup) -> usize {
+    let c = &setup.config;
+    match c.budget_type {
+        BudgetType::Shared => c.budget as usize,
+        BudgetType::Complete => c.robots * c.budget as usize,
+    }
+}
+
+/// A comparison a study tests: one-sided Wilcoxon signed-rank on paired rows, H1 error
+/// under `b` < error under `a`, pooled and per value of each `by` axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CompareSpec {
+    /// Name in stats.csv's experiment column.
+    pub name: String,
+    /// The experiment whose rows it reads.
+    pub experiment: String,
+    /// The compared setting.
+    pub axis: String,
+    /// The axis' values in the spec's order.
+    pub values: Vec<SettingValue>,
+    /// `(a, b)` pairs.
+    pub pairs: Vec<(SettingValue, SettingValue)>,
+    /// Axes also tested per value, with the values they take (after `filter`).
+    pub by: Vec<(String, Vec<SettingValue>)>,
+    /// Only rows whose settings have one of these values.
+    pub filter: Vec<(String, Vec<SettingValue>)>,
+    /// Settings left out of the pairing: the axis and what its values carry.
+    pub ignore: Vec<String>,
 }
 
 /// What a finished mission gave: what the journal keeps of it, by its key.
@@ -297,91 +345,19 @@ pub struct Outcome {
 #[derive(Debug, Clone)]
 pub struct Row {
     /// Experiment.
-    pub experiment: Experiment,
+    pub experiment: String,
     /// Settings.
     pub key: Key,
     /// Results.
     pub outcome: Outcome,
 }
 
-/// The runs.csv header.
-pub const RUNS_HEADER: &str =
-    "experiment,dataset,quantiles,robots,budget,budget_type,comm,spread,seed,rmse,measurements,plan_ms_median";
-
-/// The spread experiment's settings of alpha.
-const SPREADS: [f64; 4] = [0.0, 0.33, 0.66, 1.0];
-
-/// The study's rows in canonical order (results not yet filled).
-pub fn enumerate(
-    experiments: &[Experiment],
-    datasets: &[String],
-    qsets: &[NamedQuantiles],
-    seeds: u64,
-) -> Vec<(Experiment, Key)> {
-    use BudgetType::{Complete, Shared};
-    use CommKind::{Full, None, Partitioned, Stochastic};
-    let mut out = Vec::new();
-    for exp in experiments {
-        for ds in datasets {
-            for q in qsets {
-                for seed in 0..seeds {
-                    let mut push = |robots: usize,
-                                    budget: u16,
-                                    bt: BudgetType,
-                                    comm: CommKind,
-                                    spread: f64| {
-                        out.push((
-                            *exp,
-                            Key {
-                                dataset: ds.clone(),
-                                quantiles: q.clone(),
-                                robots,
-                                budget,
-                                budget_type: bt,
-                                comm,
-                                spread: Spread(spread),
-                                seed,
-                            },
-                        ))
-                    };
-                    match exp {
-                        Experiment::Spread => {
-                            for comm in [None, Stochastic] {
-                                for n in [2, 4, 8] {
-                                    for a in SPREADS {
-                                        push(n, 15, Complete, comm, a);
-                                    }
-                                }
-                            }
-                        }
-                        Experiment::Budget => {
-                            for n in [1, 2, 4, 8] {
-                                for b in [10, 15, 30] {
-                                    push(n, b, Complete, Stochastic, 0.66);
-                                }
-                            }
-                        }
-                        Experiment::BudgetType => {
-                            for n in [1, 2, 4, 8] {
-                                for bt in [Complete, Shared] {
-                                    push(n, 15, bt, Stochastic, 0.66);
-                                }
-                            }
-                        }
-                        Experiment::Comm => {
-                            for n in [1, 2, 4, 8] {
-                                for comm in [None, Stochastic, Full, Partitioned] {
-                                    let a = if comm == Partitioned { 1.0 } else { 0.66 };
-                                    push(n, 15, Complete, comm, a);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-    out
+/// The runs.csv header of a study with these columns.
+pub fn runs_header(columns: &[String]) -> String {
+    let mut fields = vec!["experiment", "dataset", "quantiles"];
+    fields.extend(columns.iter().map(String::as_str));
+    fields.extend(["seed", "rmse", "measurements", "plan_ms_median"]);
+    csv_line(fields)
 }
 
 /// One CSV line (no line end) of `fields`, quoted by the csv crate where needed.
@@ -408,21 +384,16 @@ fn split_csv(line: &str) -> Option<csv::StringRecord> {
 }
 
 /// The columns of a finished mission after the experiment's (runs.csv and journal.csv).
-fn mission_csv(key: &Key, o: &Outcome) -> [String; 11] {
-    let (dataset, quantiles, robots, budget, budget_type, comm, spread, seed) = key.columns();
-    [
-        dataset.to_string(),
-        quantiles.to_string(),
-        robots.to_string(),
-        budget.to_string(),
-        budget_type.to_string(),
-        comm.to_string(),
-        spread.to_string(),
-        seed.to_string(),
+fn mission_csv(key: &Key, o: &Outcome) -> Vec<String> {
+    let mut out = vec![key.dataset.clone(), key.quantiles.name().to_string()];
+    out.extend(key.settings.iter().map(|(_, v)| v.0.clone()));
+    out.extend([
+        key.seed.to_string(),
         format!("{:.17e}", o.rmse),
         o.measurements.to_string(),
         format!("{:.3}", o.plan_ms_median),
-    ]
+    ]);
+    out
 }
 
 /// A journal line: the mission, with `mission` in the experiment's column.
@@ -432,38 +403,41 @@ fn journal_line(key: &Key, o: &Outcome) -> String {
 
 impl Row {
     fn to_csv(&self) -> String {
-        let experiment = self.experiment.name().to_string();
-        csv_line(std::iter::once(experiment).chain(mission_csv(&self.key, &self.outcome)))
+        csv_line(
+            std::iter::once(self.experiment.clone()).chain(mission_csv(&self.key, &self.outcome)),
+        )
     }
 }
 
-/// Parses a runs.csv or journal line's mission (its experiment column not read).
-fn parse_mission(line: &str) -> Option<(Key, Outcome)> {
+/// Parses a runs.csv or journal line's mission (its experiment column not read) of a
+/// study with these columns.
+fn parse_mission(line: &str, columns: &[String]) -> Option<(Key, Outcome)> {
     let f = split_csv(line)?;
-    if f.len() != 12 {
+    let n = columns.len();
+    if f.len() != n + 7 {
         return None;
     }
     let key = Key {
         dataset: f[1].to_string(),
         quantiles: NamedQuantiles::parse(&f[2]).ok()?,
-        robots: f[3].parse().ok()?,
-        budget: f[4].parse().ok()?,
-        budget_type: BudgetType::from_name(&f[5])?,
-        comm: CommKind::from_name(&f[6])?,
-        spread: Spread(f[7].parse().ok()?),
-        seed: f[8].parse().ok()?,
+        settings: columns
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (c.clone(), SettingValue(f[3 + i].to_string())))
+            .collect(),
+        seed: f[3 + n].parse().ok()?,
     };
     let outcome = Outcome {
-        rmse: f[9].parse().ok()?,
-        measurements: f[10].parse().ok()?,
-        plan_ms_median: f[11].parse().ok()?,
+        rmse: f[4 + n].parse().ok()?,
+        measurements: f[5 + n].parse().ok()?,
+        plan_ms_median: f[6 + n].parse().ok()?,
     };
     Some((key, outcome))
 }
 
-/// Reads the journal (or runs.csv) of a study folder: finished missions by key. Lines
-/// that do not parse (a torn last line after a kill) are dropped.
-pub fn read_journal(path: &Path) -> HashMap<Key, Outcome> {
+/// Reads the journal (or runs.csv) of a study folder with these columns: finished
+/// missions by key. Lines that do not parse (a torn last line after a kill) are dropped.
+pub fn read_journal(path: &Path, columns: &[String]) -> HashMap<Key, Outcome> {
     let mut out = HashMap::new();
     let Ok(text) = std::fs::read_to_string(path) else {
         return out;
@@ -472,62 +446,64 @@ pub fn read_journal(path: &Path) -> HashMap<Key, Outcome> {
         if line.starts_with("experiment,") || !line.ends_with(|c: char| c.is_ascii_digit()) {
             continue;
         }
-        if let Some((key, outcome)) = parse_mission(line) {
+        if let Some((key, outcome)) = parse_mission(line, columns) {
             out.insert(key, outcome);
         }
     }
     out
 }
 
-/// Loads each dataset once.
-fn load_fields(
-    datasets: &[String],
-    opts: &LoadOptions,
-) -> Result<BTreeMap<String, Field>, StudyError> {
-    let ws = Workspace::paper();
-    let mut out = BTreeMap::new();
-    for d in datasets {
-        let f = dataset::load(d, opts, ws.raster.nx, ws.raster.ny).map_err(StudyError::Dataset)?;
-        out.insert(d.clone(), f);
-    }
-    Ok(out)
+/// Reads a folder's study.json.
+pub fn read_manifest(dir: &Path) -> Result<serde_json::Value, StudyError> {
+    let path = dir.join("study.json");
+    let text =
+        std::fs::read_to_string(&path).map_err(|e| StudyError::ManifestRead(path.clone(), e))?;
+    serde_json::from_str(&text).map_err(|e| StudyError::Manifest(path, e))
 }
 
-/// The mission of a key.
-pub fn mission_config(key: &Key, flight: &FlightSettings) -> MissionConfig {
-    let mut drone = flight.drone.clone();
-    drone.quantiles = key.quantiles.set().clone();
-    MissionConfig {
-        robots: key.robots,
-        budget: key.budget,
-        budget_type: key.budget_type,
-        comm: key.comm.channel(),
-        spread: key.spread.0,
-        planner: Planner::Pomcpow,
-        seed: key.seed,
-        drone,
-        noise_sd: flight.noise_sd,
-        dropouts: vec![],
-        blackout: None,
+/// The manifest field by which two differ (`spec_file`, where the spec was read
+/// from, aside), or `None` if they describe the same study.
+pub fn manifest_difference(a: &serde_json::Value, b: &serde_json::Value) -> Option<String> {
+    let fields = |m: &serde_json::Value| -> BTreeMap<String, serde_json::Value> {
+        m.as_object()
+            .map(|o| {
+                o.iter()
+                    .filter(|(k, _)| k.as_str() != "spec_file")
+                    .map(|(k, v)| (k.clone(), v.clone()))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let (fa, fb) = (fields(a), fields(b));
+    let names: std::collections::BTreeSet<&String> = fa.keys().chain(fb.keys()).collect();
+    let differs = names
+        .into_iter()
+        .find(|k| fa.get(*k) != fb.get(*k))
+        .cloned();
+    differs
+}
+
+/// Refuses a folder whose study.json describes another study (an earlier run of
+/// another spec or other settings): resuming it would mix two studies' rows.
+fn check_same_study(out: &Path, manifest: &serde_json::Value) -> Result<(), StudyError> {
+    let path = out.join("study.json");
+    if !path.exists() {
+        return Ok(());
+    }
+    let old = read_manifest(out)?;
+    match manifest_difference(&old, manifest) {
+        Some(what) => Err(StudyError::OtherStudy { path, what }),
+        None => Ok(()),
     }
 }
 
 /// Runs a study: the missions not yet in its journal, then runs.csv, stats.csv and
 /// (unless a shard or asked not to) the figures and report.
 pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
-    let fields = load_fields(&a.datasets, &a.load)?;
-    create_dir_writable(&a.out)?;
-    let (experiments, datasets, qsets) = (&a.experiments, &a.datasets, &a.quantile_sets);
-    let manifest = serde_json::json!({
-        "experiments": experiments.iter().map(|e| e.name()).collect::<Vec<_>>(),
-        "datasets": datasets, "quantiles": qsets.iter().map(|q| q.name()).collect::<Vec<_>>(),
-        "seeds": a.seeds,
-    });
-    write_atomic(&a.out.join("study.json"), manifest.to_string().as_bytes())?;
-    let rows = enumerate(experiments, datasets, qsets, a.seeds);
+    let plan = &a.plan;
     let mut unique: Vec<Key> = Vec::new();
     let mut seen = HashSet::new();
-    for (_, k) in &rows {
+    for (_, k) in &plan.rows {
         if seen.insert(k.clone()) {
             unique.push(k.clone());
         }
@@ -541,43 +517,58 @@ pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
             .collect(),
         None => unique.clone(),
     };
+    // Every mission's settings before anything is written.
+    let mut setups: HashMap<Key, MissionSetup> = HashMap::new();
+    for k in &mine {
+        let s = (plan.resolve)(k).map_err(|e| StudyError::Setting(Box::new(k.clone()), e))?;
+        setups.insert(k.clone(), s);
+    }
+    check_same_study(&a.out, &plan.manifest)?;
+    create_dir_writable(&a.out)?;
+    write_atomic(
+        &a.out.join("study.json"),
+        plan.manifest.to_string().as_bytes(),
+    )?;
     let journal_path = a.out.join("journal.csv");
-    let done = read_journal(&journal_path);
-    let mut todo: Vec<Key> = mine
+    let done = read_journal(&journal_path, &plan.columns);
+    let mut todo: Vec<(Key, MissionSetup)> = mine
         .iter()
         .filter(|k| !done.contains_key(k))
-        .cloned()
+        .map(|k| (k.clone(), setups[k].clone()))
         .collect();
     // Longest first, so that no worker is left with a long mission at the end (the
     // results do not depend on the order).
-    todo.sort_by_key(|k| std::cmp::Reverse(k.planning_steps()));
+    todo.sort_by_key(|(_, s)| std::cmp::Reverse(planning_steps(s)));
     eprintln!(
         "qipp study: {} rows, {} missions ({} in this shard), {} already done, {} to run",
-        rows.len(),
+        plan.rows.len(),
         unique.len(),
         mine.len(),
         mine.len() - todo.len(),
         todo.len()
     );
-    run_missions(&todo, &fields, &a.flight, &journal_path, a.jobs)?;
-    let done = read_journal(&journal_path);
+    run_missions(&todo, &a.fields, &journal_path, a.jobs)?;
+    let done = read_journal(&journal_path, &plan.columns);
     let mine: HashSet<&Key> = mine.iter().collect();
-    let my_rows: Vec<(Experiment, Key)> =
-        rows.into_iter().filter(|(_, k)| mine.contains(k)).collect();
+    let my_rows: Vec<(String, Key)> = plan
+        .rows
+        .iter()
+        .filter(|(_, k)| mine.contains(k))
+        .cloned()
+        .collect();
     finish(
         &a.out,
+        plan,
         &my_rows,
         &done,
-        &fields,
-        &a.flight,
+        &a.fields,
         a.figures && a.shard.is_none(),
     )
 }
 
 fn run_missions(
-    todo: &[Key],
+    todo: &[(Key, MissionSetup)],
     fields: &BTreeMap<String, Field>,
-    flight: &FlightSettings,
     journal: &Path,
     jobs: Option<usize>,
 ) -> Result<(), StudyError> {
@@ -628,7 +619,9 @@ fn run_missions(
         for _ in 0..workers {
             scope.spawn(|_| loop {
                 let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(key) = todo.get(i) else { break };
+                let Some((key, setup)) = todo.get(i) else {
+                    break;
+                };
                 if failure.lock().map(|f| f.is_some()).unwrap_or(true) {
                     break;
                 }
@@ -636,8 +629,7 @@ fn run_missions(
                     let field = fields
                         .get(&key.dataset)
                         .ok_or_else(|| StudyError::NoDataset(key.dataset.clone()))?;
-                    let cfg = mission_config(key, flight);
-                    let r = run_mission(field, &ws, &cfg)
+                    let r = fly(field, &ws, setup)
                         .map_err(|e| StudyError::Mission(Box::new(key.clone()), e))?;
                     let ms: Vec<f64> = r
                         .robots
@@ -691,13 +683,13 @@ fn run_missions(
 /// Writes runs.csv (canonical order), stats.csv, figures and the report.
 fn finish(
     out: &Path,
-    rows: &[(Experiment, Key)],
+    plan: &StudyPlan,
+    rows: &[(String, Key)],
     done: &HashMap<Key, Outcome>,
     fields: &BTreeMap<String, Field>,
-    flight: &FlightSettings,
     figures: bool,
 ) -> Result<(), StudyError> {
-    let mut text = String::from(RUNS_HEADER);
+    let mut text = runs_header(&plan.columns);
     text.push('\n');
     let mut full: Vec<Row> = Vec::new();
     let mut missing = 0;
@@ -705,7 +697,7 @@ fn finish(
         match done.get(key) {
             Some(outcome) => {
                 let row = Row {
-                    experiment: *exp,
+                    experiment: exp.clone(),
                     key: key.clone(),
                     outcome: *outcome,
                 };
@@ -720,84 +712,51 @@ fn finish(
     if missing > 0 {
         eprintln!("qipp study: {missing} rows not in this folder (other shards): stats are for what is here");
     }
-    let comparisons = crate::analysis::compare(&full);
+    let comparisons = crate::analysis::compare(&full, &plan.compares);
     write_atomic(
         &out.join("stats.csv"),
-        crate::analysis::stats_csv(&comparisons).as_bytes(),
+        crate::analysis::stats_csv(
+            &comparisons,
+            &crate::analysis::scope_columns(&plan.compares),
+        )
+        .as_bytes(),
     )?;
     if figures {
-        let figs = crate::analysis::figures(out, &full, &comparisons, fields, flight)?;
-        let report = crate::analysis::report(&full, &comparisons, &figs, flight);
+        let report = if plan.findings {
+            let figs = crate::analysis::figures(out, &full, &comparisons, fields, plan)?;
+            crate::analysis::report(&full, &comparisons, &figs, &plan.flight)
+        } else {
+            crate::axis_report::write(out, &full, &comparisons, plan)?
+        };
         write_atomic(&out.join("report.md"), report.as_bytes())?;
     }
     eprintln!("qipp study: wrote {}", out.display());
     Ok(())
 }
 
-/// Joins the journals of shard folders and writes the merged runs, stats and (if asked)
-/// figures and report.
+/// Joins the journals of shard folders of one study and writes the merged runs, stats
+/// and (if asked) figures and report.
 pub fn merge(a: &MergeConfig) -> Result<(), StudyError> {
+    let plan = &a.plan;
     let mut done: HashMap<Key, Outcome> = HashMap::new();
     for d in &a.dirs {
         let j = d.join("journal.csv");
         if !j.exists() {
             return Err(StudyError::NotAStudyFolder(d.clone()));
         }
-        done.extend(read_journal(&j));
+        done.extend(read_journal(&j, &plan.columns));
     }
     create_dir_writable(&a.out)?;
-    // The enumeration is the union of the shards' manifests (study.json).
-    let mut experiments: Vec<String> = Vec::new();
-    let mut datasets: Vec<String> = Vec::new();
-    let mut qsets: Vec<String> = Vec::new();
-    let mut seeds = 0;
-    for d in &a.dirs {
-        let path = d.join("study.json");
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| StudyError::ManifestRead(path.clone(), e))?;
-        let m: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| StudyError::Manifest(path.clone(), e))?;
-        let list = |k: &str| -> Vec<String> {
-            m[k].as_array()
-                .map(|v| {
-                    v.iter()
-                        .filter_map(|x| x.as_str().map(str::to_string))
-                        .collect()
-                })
-                .unwrap_or_default()
-        };
-        for (dst, k) in [
-            (&mut experiments, "experiments"),
-            (&mut datasets, "datasets"),
-            (&mut qsets, "quantiles"),
-        ] {
-            for x in list(k) {
-                if !dst.contains(&x) {
-                    dst.push(x);
-                }
-            }
-        }
-        seeds = seeds.max(m["seeds"].as_u64().unwrap_or(0));
-    }
-    let exps: Vec<Experiment> = Experiment::ALL
-        .into_iter()
-        .filter(|e| experiments.iter().any(|x| x == e.name()))
-        .collect();
-    // Names a manifest holds that name no set (hand-edited) enumerate nothing.
-    let qsets: Vec<NamedQuantiles> = qsets
+    let rows: Vec<(String, Key)> = plan
+        .rows
         .iter()
-        .filter_map(|q| NamedQuantiles::parse(q).ok())
-        .collect();
-    let rows: Vec<(Experiment, Key)> = enumerate(&exps, &datasets, &qsets, seeds)
-        .into_iter()
         .filter(|(_, k)| done.contains_key(k))
+        .cloned()
         .collect();
-    let manifest = serde_json::json!({
-        "experiments": exps.iter().map(|e| e.name()).collect::<Vec<_>>(),
-        "datasets": datasets, "quantiles": qsets.iter().map(|q| q.name()).collect::<Vec<_>>(),
-        "seeds": seeds,
-    });
-    write_atomic(&a.out.join("study.json"), manifest.to_string().as_bytes())?;
+    write_atomic(
+        &a.out.join("study.json"),
+        plan.manifest.to_string().as_bytes(),
+    )?;
     // A merged journal, so the merged folder can itself be resumed or merged again.
     let mut j = String::new();
     let mut keys: Vec<&Key> = done.keys().collect();
@@ -807,10 +766,5 @@ pub fn merge(a: &MergeConfig) -> Result<(), StudyError> {
         j.push('\n');
     }
     write_atomic(&a.out.join("journal.csv"), j.as_bytes())?;
-    let fields = if a.figures {
-        load_fields(&datasets, &a.load)?
-    } else {
-        BTreeMap::new()
-    };
-    finish(&a.out, &rows, &done, &fields, &a.flight, a.figures)
+    finish(&a.out, plan, &rows, &done, &a.fields, a.figures)
 }

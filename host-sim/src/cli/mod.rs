@@ -20,6 +20,7 @@ mod compare;
 mod map;
 mod quantiles;
 mod run;
+mod settings;
 mod study;
 
 /// A one-line error for the user.

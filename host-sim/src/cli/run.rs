@@ -2,7 +2,7 @@
 
 use super::{split_pair, CliError, CliResult, DatasetArgs, PlannerArgs};
 use crate::dataset;
-use crate::mission::{run_mission, CommKind, ConfigError, MissionConfig, Planner};
+use crate::mission::{fly, CommKind, ConfigError, MissionConfig, MissionSetup, Planner};
 use crate::output::{check_writable, write_atomic};
 use crate::quantile_set::parse_quantiles;
 use crate::team::BudgetType;
@@ -10,29 +10,7 @@ use clap::Args;
 use qipp_core::geometry::Workspace;
 use std::path::PathBuf;
 
-/// Which model the drones carry (`--model` of run and map).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Model {
-    /// The bounded core: sparse GP, rank-one imagined images, bounded tree.
-    #[value(help = None)]
-    Sparse,
-    /// The reference: dense f64 GP, a search tree that never fills.
-    #[value(help = None)]
-    Exact,
-}
-
-/// The core drones' capacity profile (`--profile`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Profile {
-    /// Roomy, f64.
-    #[value(help = None)]
-    Host,
-    /// The firmware's: sized for the paper's settings, hot loops in f32.
-    #[value(help = None)]
-    Paper,
-}
+pub use crate::mission::{Model, Profile};
 
 /// `qipp run`.
 #[derive(Args, Debug)]
@@ -120,39 +98,47 @@ fn flag_error(e: &ConfigError) -> String {
     }
 }
 
+impl RunArgs {
+    /// The mission these flags describe, validated (the dataset, quantiles and seed
+    /// included; the dataset is not loaded). The one place flags become a mission, for
+    /// `qipp run` and every mission of a study.
+    pub(crate) fn setup(&self) -> CliResult<MissionSetup> {
+        let q = parse_quantiles(&self.quantiles)?;
+        let config = MissionConfig {
+            robots: self.robots,
+            budget: self.budget,
+            budget_type: self.budget_type,
+            comm: self.comm.channel(),
+            spread: self.spread,
+            planner: self.planner,
+            seed: self.seed,
+            drone: self.planner_args.drone(q)?,
+            noise_sd: self.planner_args.sensor_noise,
+            dropouts: self
+                .dropout
+                .iter()
+                .map(|d| parse_dropout(d))
+                .collect::<CliResult<_>>()?,
+            blackout: self.blackout.as_deref().map(parse_blackout).transpose()?,
+        };
+        config.validate().map_err(|e| CliError(flag_error(&e)))?;
+        Ok(MissionSetup {
+            config,
+            model: self.model,
+            profile: self.profile,
+        })
+    }
+}
+
 pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
     let ws = Workspace::paper();
-    let q = parse_quantiles(&a.quantiles)?;
-    let cfg = MissionConfig {
-        robots: a.robots,
-        budget: a.budget,
-        budget_type: a.budget_type,
-        comm: a.comm.channel(),
-        spread: a.spread,
-        planner: a.planner,
-        seed: a.seed,
-        drone: a.planner_args.drone(q.clone())?,
-        noise_sd: a.planner_args.sensor_noise,
-        dropouts: a
-            .dropout
-            .iter()
-            .map(|d| parse_dropout(d))
-            .collect::<CliResult<_>>()?,
-        blackout: a.blackout.as_deref().map(parse_blackout).transpose()?,
-    };
-    cfg.validate().map_err(|e| CliError(flag_error(&e)))?;
+    let setup = a.setup()?;
+    let q = setup.config.drone.quantiles.clone();
     let field = dataset::load(&a.dataset, &a.data.options()?, ws.raster.nx, ws.raster.ny)?;
     if let Some(out) = &a.out {
         check_writable(out)?;
     }
-    let res = match (a.model, a.profile) {
-        (Model::Exact, _) => crate::reference::mission::run_reference_mission(&field, &ws, &cfg),
-        (Model::Sparse, Profile::Paper) => {
-            crate::mission::run_mission_with::<qipp_core::capacity::Paper>(&field, &ws, &cfg)
-        }
-        (Model::Sparse, Profile::Host) => run_mission(&field, &ws, &cfg),
-    }
-    .map_err(|e| CliError(format!("mission failed: {e}")))?;
+    let res = fly(&field, &ws, &setup).map_err(|e| CliError(format!("mission failed: {e}")))?;
     println!("rmse,{}", res.rmse);
     if let Some(out) = &a.out {
         let p = &a.planner_args;

@@ -1,28 +1,40 @@
-//! `qipp study` and `qipp merge`: the flags of a study, parsed into a
-//! [`StudyConfig`] or [`MergeConfig`].
+//! `qipp study` and `qipp merge`: the flags of a study and its spec (the paper's
+//! Table I unless `--spec`), parsed into a [`StudyConfig`] or [`MergeConfig`].
 
+use super::settings::{settings_table, RunCatalog};
 use super::{split_pair, CliError, CliResult, DatasetArgs, PlannerArgs};
-use crate::dataset;
 use crate::quantile_set::{parse_quantiles, NamedQuantiles};
-use crate::study::{self, Experiment, FlightSettings, MergeConfig, StudyConfig, StudyError};
+use crate::spec::{Catalog, ExperimentSpec, Spec, SpecError, PAPER_TABLE_1, PAPER_TABLE_1_FILE};
+use crate::study::{
+    self, FlightSettings, Key, MergeConfig, Resolver, StudyConfig, StudyError, StudyPlan,
+};
 use qipp_core::quantile::QuantileSet;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 /// `qipp study` flags.
 #[derive(clap::Args, Debug, Clone)]
 pub struct StudyArgs {
-    /// spread | budget | budget-type | comm | all.
+    /// A study spec (TOML; README: Your own study); default: the paper's Table I
+    /// (studies/paper-table-1.toml, built in).
+    #[arg(long)]
+    pub spec: Option<PathBuf>,
+    /// Print the table of every setting a spec can name, and exit.
+    #[arg(long)]
+    pub list_settings: bool,
+    /// Comma-separated experiments of the spec to run, or all (Table I: spread,
+    /// budget, budget-type, comm).
     #[arg(long, default_value = "all")]
     pub experiment: String,
-    /// Comma-separated datasets (built-in names or files); default: every built-in.
+    /// Comma-separated datasets (built-in names or files), instead of the spec's.
     #[arg(long)]
     pub datasets: Option<String>,
-    /// Comma-separated quantile sets: quartiles, extrema.
-    #[arg(long, default_value = "quartiles,extrema")]
-    pub quantiles: String,
-    /// Seeds per setting.
-    #[arg(long, default_value_t = 10)]
-    pub seeds: u64,
+    /// Comma-separated quantile sets (quartiles, extrema), instead of the spec's.
+    #[arg(long)]
+    pub quantiles: Option<String>,
+    /// Seeds per setting, instead of the spec's.
+    #[arg(long)]
+    pub seeds: Option<u64>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -35,6 +47,7 @@ pub struct StudyArgs {
     /// Skip figures and report (runs and stats only).
     #[arg(long)]
     pub no_figures: bool,
+    /// The missions' settings unless the spec sets them.
     #[command(flatten)]
     pub planner: PlannerArgs,
     #[command(flatten)]
@@ -53,6 +66,7 @@ pub struct MergeArgs {
     /// Skip figures and report.
     #[arg(long)]
     pub no_figures: bool,
+    /// Shards of an older qipp (no spec in their study.json) only: their settings.
     #[command(flatten)]
     pub planner: PlannerArgs,
     #[command(flatten)]
@@ -85,38 +99,12 @@ fn parse_shard(s: &str) -> CliResult<(usize, usize)> {
         })
 }
 
-/// Parses `all` or a comma-separated list of experiments.
-fn experiments_of(s: &str) -> CliResult<Vec<Experiment>> {
-    if s == "all" {
-        return Ok(Experiment::ALL.to_vec());
-    }
-    let mut out = Vec::new();
-    for part in s.split(',') {
-        match Experiment::from_name(part.trim()) {
-            Some(e) => out.push(e),
-            None => {
-                return Err(CliError(format!(
-                    "--experiment '{part}': want spread, budget, budget-type, comm or all"
-                )))
-            }
-        }
-    }
-    Ok(out)
-}
-
-/// The comma-separated datasets, or every built-in.
-fn datasets_of(s: &Option<String>) -> Vec<String> {
-    match s {
-        Some(s) => s
-            .split(',')
-            .map(|x| x.trim().to_string())
-            .filter(|x| !x.is_empty())
-            .collect(),
-        None => dataset::builtin_names()
-            .iter()
-            .map(|(n, _)| n.to_string())
-            .collect(),
-    }
+/// The comma-separated list `s`, trimmed, empty parts dropped.
+fn list_of(s: &str) -> Vec<String> {
+    s.split(',')
+        .map(|x| x.trim().to_string())
+        .filter(|x| !x.is_empty())
+        .collect()
 }
 
 /// The quantile sets' names: `;`-separated sets, or a comma-separated list of named
@@ -135,43 +123,294 @@ fn qsets_of(s: &str) -> CliResult<Vec<NamedQuantiles>> {
     Ok(out)
 }
 
-pub(super) fn study_cmd(a: &StudyArgs) -> CliResult {
-    let experiments = experiments_of(&a.experiment)?;
-    let datasets = datasets_of(&a.datasets);
-    if datasets.is_empty() {
-        return Err(CliError("--datasets is empty".into()));
+/// What the command line (or a shard's study.json) puts in place of the spec's own.
+#[derive(Debug, Default)]
+struct Overrides {
+    experiments: Option<Vec<String>>,
+    datasets: Option<Vec<String>>,
+    quantiles: Option<Vec<NamedQuantiles>>,
+    seeds: Option<u64>,
+}
+
+/// A spec error as the user reads it.
+impl From<SpecError> for CliError {
+    fn from(e: SpecError) -> Self {
+        CliError(e.to_string())
     }
-    let quantile_sets = qsets_of(&a.quantiles)?;
-    if a.seeds == 0 {
+}
+
+/// The experiments of `spec` with their lines blanked: what makes an experiment the
+/// same whatever the comments and layout of its file.
+fn experiments_without_lines(spec: &Spec) -> Vec<ExperimentSpec> {
+    let mut out = spec.experiments.clone();
+    for e in &mut out {
+        e.line = 0;
+        for a in &mut e.axes {
+            a.line = 0;
+            for v in &mut a.values {
+                v.line = 0;
+            }
+        }
+    }
+    out
+}
+
+/// Whether every experiment of `spec` is the paper's of that name (so the paper's
+/// findings report applies).
+fn is_paper(spec: &Spec, catalog: &RunCatalog) -> bool {
+    let Ok(paper) = Spec::parse(PAPER_TABLE_1_FILE, PAPER_TABLE_1, catalog) else {
+        return false;
+    };
+    let paper = experiments_without_lines(&paper);
+    experiments_without_lines(spec)
+        .iter()
+        .all(|e| paper.iter().any(|p| p == e))
+}
+
+/// Parses a spec, applies the overrides and makes the study's plan over `base`.
+fn plan_of(
+    file: &str,
+    text: &str,
+    base: Vec<(String, String)>,
+    ov: Overrides,
+) -> CliResult<(Spec, StudyPlan)> {
+    let catalog = Arc::new(RunCatalog::new(base.clone()));
+    let mut spec = Spec::parse(file, text, catalog.as_ref())?;
+    let columns = spec.columns(catalog.as_ref());
+    spec.select(ov.experiments.as_deref())
+        .map_err(|e| CliError(format!("--experiment: {e}")))?;
+    if let Some(d) = ov.datasets {
+        if d.is_empty() {
+            return Err(CliError("--datasets is empty".into()));
+        }
+        spec.datasets = d.into_iter().map(|d| (d, 0)).collect();
+    }
+    if let Some(q) = ov.quantiles {
+        spec.quantiles = q;
+    }
+    if let Some(n) = ov.seeds {
+        spec.seeds = n;
+    }
+    let rows = spec.enumerate(&columns, catalog.as_ref());
+    let findings = is_paper(&spec, &catalog);
+    let flight = {
+        let s = catalog.resolve(&[]).map_err(CliError)?;
+        FlightSettings {
+            drone: s.config.drone,
+            noise_sd: s.config.noise_sd,
+        }
+    };
+    let manifest = serde_json::json!({
+        "name": spec.name,
+        "spec_file": file,
+        "spec": text,
+        "experiments": spec.experiments.iter().map(|e| e.name.as_str()).collect::<Vec<_>>(),
+        "datasets": spec.datasets.iter().map(|(d, _)| d.as_str()).collect::<Vec<_>>(),
+        "quantiles": spec.quantiles.iter().map(|q| q.name()).collect::<Vec<_>>(),
+        "seeds": spec.seeds,
+        "settings": base
+            .iter()
+            .map(|(k, v)| (k.clone(), serde_json::Value::from(v.as_str())))
+            .collect::<serde_json::Map<String, serde_json::Value>>(),
+    });
+    let resolver = catalog.clone();
+    let resolve: Resolver = Arc::new(move |k: &Key| {
+        let mut s = resolver.resolve(&k.setting_texts())?;
+        s.config.seed = k.seed;
+        s.config.drone.quantiles = k.quantiles.set().clone();
+        Ok(s)
+    });
+    let plan = StudyPlan {
+        columns,
+        rows,
+        compares: spec.comparisons(),
+        findings,
+        manifest,
+        datasets: spec.datasets.iter().map(|(d, _)| d.clone()).collect(),
+        resolve,
+        flight,
+    };
+    Ok((spec, plan))
+}
+
+pub(super) fn study_cmd(a: &StudyArgs) -> CliResult {
+    if a.list_settings {
+        print!("{}", settings_table());
+        return Ok(());
+    }
+    if a.seeds == Some(0) {
         return Err(CliError("--seeds 0: at least one seed".into()));
     }
     if a.jobs == Some(0) {
         return Err(CliError("--jobs 0: at least one worker".into()));
     }
     let shard = a.shard.as_deref().map(parse_shard).transpose()?;
-    let flight = flight(&a.planner)?;
-    let cfg = StudyConfig {
-        experiments,
-        datasets,
-        load: a.data.options()?,
-        quantile_sets,
+    flight(&a.planner)?;
+    let (file, text) = match &a.spec {
+        Some(p) => (
+            p.display().to_string(),
+            std::fs::read_to_string(p).map_err(|e| CliError(format!("{}: {e}", p.display())))?,
+        ),
+        None => (
+            format!("{PAPER_TABLE_1_FILE} (built in)"),
+            PAPER_TABLE_1.to_string(),
+        ),
+    };
+    let ov = Overrides {
+        experiments: (a.experiment != "all").then(|| list_of(&a.experiment)),
+        datasets: a.datasets.as_deref().map(list_of),
+        quantiles: a.quantiles.as_deref().map(qsets_of).transpose()?,
         seeds: a.seeds,
+    };
+    let load = a.data.options()?;
+    let (spec, plan) = plan_of(&file, &text, a.planner.to_settings(), ov)?;
+    let fields = spec.load_fields(&load)?;
+    let cfg = StudyConfig {
+        plan,
+        fields,
         jobs: a.jobs,
         out: a.out.clone(),
         shard,
         figures: !a.no_figures,
-        flight,
     };
     Ok(study::run(&cfg)?)
 }
 
+/// The strings of a manifest's array `key`.
+fn strings_of(m: &serde_json::Value, key: &str) -> Vec<String> {
+    m[key]
+        .as_array()
+        .map(|v| {
+            v.iter()
+                .filter_map(|x| x.as_str().map(str::to_string))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// The plan of shards written by a qipp before specs (their study.json lists Table I's
+/// experiments, datasets, quantile sets and seeds): the union of what they list.
+fn plan_of_old_shards(
+    manifests: &[(PathBuf, serde_json::Value)],
+    planner: &PlannerArgs,
+) -> CliResult<(Spec, StudyPlan)> {
+    let (mut experiments, mut datasets, mut qsets) = (Vec::new(), Vec::new(), Vec::new());
+    let mut seeds = 0;
+    for (_, m) in manifests {
+        for (dst, k) in [
+            (&mut experiments, "experiments"),
+            (&mut datasets, "datasets"),
+            (&mut qsets, "quantiles"),
+        ] {
+            for x in strings_of(m, k) {
+                if !dst.contains(&x) {
+                    dst.push(x);
+                }
+            }
+        }
+        seeds = seeds.max(m["seeds"].as_u64().unwrap_or(0));
+    }
+    let paper_order = ["spread", "budget", "budget-type", "comm"];
+    let ov = Overrides {
+        experiments: Some(
+            paper_order
+                .iter()
+                .filter(|e| experiments.iter().any(|x| x == *e))
+                .map(|e| e.to_string())
+                .collect(),
+        ),
+        datasets: Some(datasets),
+        // Names a manifest holds that name no set (hand-edited) enumerate nothing.
+        quantiles: Some(
+            qsets
+                .iter()
+                .filter_map(|q| NamedQuantiles::parse(q).ok())
+                .collect(),
+        ),
+        seeds: Some(seeds),
+    };
+    plan_of(
+        &format!("{PAPER_TABLE_1_FILE} (built in)"),
+        PAPER_TABLE_1,
+        planner.to_settings(),
+        ov,
+    )
+}
+
+/// The plan of shards of one spec: their study.json must agree.
+fn plan_of_shards(manifests: &[(PathBuf, serde_json::Value)]) -> CliResult<(Spec, StudyPlan)> {
+    let (_, first) = &manifests[0];
+    for (dir, m) in &manifests[1..] {
+        if let Some(what) = study::manifest_difference(first, m) {
+            return Err(StudyError::OtherStudy {
+                path: dir.join("study.json"),
+                what: format!("{what} (against {})", manifests[0].0.display()),
+            }
+            .into());
+        }
+    }
+    let base: Vec<(String, String)> = first["settings"]
+        .as_object()
+        .map(|o| {
+            o.iter()
+                .map(|(k, v)| (k.clone(), v.as_str().unwrap_or_default().to_string()))
+                .collect()
+        })
+        .unwrap_or_default();
+    let quantiles = strings_of(first, "quantiles")
+        .iter()
+        .map(|q| NamedQuantiles::parse(q))
+        .collect::<Result<Vec<_>, _>>()?;
+    let ov = Overrides {
+        experiments: Some(strings_of(first, "experiments")),
+        datasets: Some(strings_of(first, "datasets")),
+        quantiles: Some(quantiles),
+        seeds: first["seeds"].as_u64(),
+    };
+    let file = format!(
+        "{} (spec in study.json)",
+        manifests[0].0.join("study.json").display()
+    );
+    plan_of(&file, first["spec"].as_str().unwrap_or_default(), base, ov)
+}
+
 pub(super) fn merge_cmd(a: &MergeArgs) -> CliResult {
+    let mut manifests = Vec::new();
+    for d in &a.dirs {
+        if !d.join("journal.csv").exists() {
+            return Err(StudyError::NotAStudyFolder(d.clone()).into());
+        }
+        manifests.push((d.clone(), study::read_manifest(d)?));
+    }
+    let with_spec = manifests
+        .iter()
+        .filter(|(_, m)| m.get("spec").is_some())
+        .count();
+    let (spec, mut plan) = if with_spec == 0 {
+        flight(&a.planner)?;
+        plan_of_old_shards(&manifests, &a.planner)?
+    } else if with_spec == manifests.len() {
+        plan_of_shards(&manifests)?
+    } else {
+        return Err(CliError(
+            "shards of an older qipp (no spec in study.json) and of this one: merge each kind apart".into(),
+        ));
+    };
+    let fields = if a.no_figures {
+        Default::default()
+    } else {
+        spec.load_fields(&a.data.options()?)?
+    };
+    // The merged folder records the study as its shards ran it.
+    if with_spec > 0 {
+        plan.manifest = manifests[0].1.clone();
+    }
     let cfg = MergeConfig {
+        plan,
+        fields,
         out: a.out.clone(),
         dirs: a.dirs.clone(),
         figures: !a.no_figures,
-        load: a.data.options()?,
-        flight: flight(&a.planner)?,
     };
     Ok(study::merge(&cfg)?)
 }
