@@ -136,6 +136,8 @@ pub struct ExperimentSpec {
     pub compares: Vec<CompareTable>,
     /// Line of its table (1 for a file without experiments).
     pub line: usize,
+    /// Its keys' prefix in errors (`experiment[2].`, or empty).
+    pub path: String,
 }
 
 /// A parsed spec.
@@ -635,6 +637,7 @@ impl<'a> Parser<'a> {
             axes,
             compares,
             line,
+            path: path.to_string(),
         })
     }
 }
@@ -793,7 +796,11 @@ impl Spec {
             };
             for (n, v) in &e.fixed {
                 let line = find_line(&self.text, n, e.line);
-                check(vec![(n.clone(), v.clone())], line, n)?;
+                check(
+                    vec![(n.clone(), v.clone())],
+                    line,
+                    &format!("{}fixed.{n}", e.path),
+                )?;
             }
             for a in &e.axes {
                 for v in &a.values {
@@ -801,7 +808,7 @@ impl Spec {
                     s.extend(first.iter().filter(|(n, _)| *n != a.setting).cloned());
                     s.push((a.setting.clone(), v.value.clone()));
                     s.extend(v.carries.iter().cloned());
-                    check(s, v.line, &a.setting)?;
+                    check(s, v.line, &format!("{}axes.{}", e.path, a.setting))?;
                 }
             }
             for combo in cross(e) {

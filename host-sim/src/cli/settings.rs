@@ -267,3 +267,79 @@ impl Catalog for RunCatalog {
         args.setup().map_err(|e| e.0)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn planner_command() -> clap::Command {
+        PlannerArgs::augment_args(clap::Command::new("planner")).no_binary_name(true)
+    }
+
+    /// `to_settings` names every planner flag, and its values, given back as flags,
+    /// read back to the same settings: study.json's base cannot lose or bend a flag.
+    #[test]
+    fn planner_settings_cover_every_flag_and_read_back() {
+        let argv = [
+            "--queries=7",
+            "--depth=3",
+            "--discount=0.7",
+            "--variance-weight=0.02",
+            "--stride=4",
+            "--imagine=mean",
+            "--sensor-noise=0.01",
+            "--eager-rewards",
+            "--lengthscale=9.5",
+            "--signal-var=2",
+            "--noise=0.1",
+            "--prior-mean=-0.5",
+        ];
+        let parse = |argv: &[String]| {
+            let m = planner_command().try_get_matches_from(argv).unwrap();
+            PlannerArgs::from_arg_matches(&m).unwrap()
+        };
+        let given: Vec<String> = argv.iter().map(|s| s.to_string()).collect();
+        let a = parse(&given);
+        let s = a.to_settings();
+        let cmd = planner_command();
+        assert_eq!(s.len(), cmd.get_arguments().count());
+        for arg in cmd.get_arguments() {
+            let name = arg.get_long().unwrap().replace('-', "_");
+            assert!(
+                s.iter().any(|(n, _)| *n == name),
+                "{name} not in to_settings"
+            );
+        }
+        let all = settings();
+        let back: Vec<String> = s
+            .iter()
+            .flat_map(|(n, v)| all.iter().find(|x| x.name == *n).unwrap().argv(v).unwrap())
+            .collect();
+        assert_eq!(format!("{:?}", parse(&back)), format!("{a:?}"));
+    }
+
+    /// Every setting's own default makes a mission, and it is the one with no setting.
+    #[test]
+    fn every_default_is_a_mission() {
+        let c = RunCatalog::new(vec![]);
+        let plain = format!("{:?}", c.resolve(&[]).unwrap().config);
+        for s in settings() {
+            let one = c
+                .resolve(&[(s.name.clone(), s.default.clone())])
+                .unwrap_or_else(|e| panic!("{}: {e}", s.name));
+            assert_eq!(format!("{:?}", one.config), plain, "{}", s.name);
+        }
+    }
+
+    /// Names with - or _ are the same setting; study-level and unknown names are not.
+    #[test]
+    fn names_are_run_flags() {
+        let c = RunCatalog::new(vec![]);
+        assert_eq!(c.setting("variance-weight").unwrap(), "variance_weight");
+        assert_eq!(c.setting("budget_type").unwrap(), "budget_type");
+        assert!(c.setting("seed").unwrap_err().contains("seeds"));
+        assert!(c.setting("colour").unwrap_err().contains("unknown setting"));
+        let e = c.resolve(&[("robots".into(), "0".into())]).unwrap_err();
+        assert!(e.contains("--robots 0"), "{e}");
+    }
+}

@@ -167,11 +167,21 @@ fn is_paper(spec: &Spec, catalog: &RunCatalog) -> bool {
         .all(|e| paper.iter().any(|p| p == e))
 }
 
+/// How the study's datasets load, as study.json records it (a resume with other load
+/// flags is another study).
+fn load_record(d: &DatasetArgs) -> serde_json::Value {
+    serde_json::json!({
+        "band": d.band, "channel": d.channel, "nodata": d.nodata,
+        "fit": d.fit, "normalise": d.normalise,
+    })
+}
+
 /// Parses a spec, applies the overrides and makes the study's plan over `base`.
 fn plan_of(
     file: &str,
     text: &str,
     base: Vec<(String, String)>,
+    load: serde_json::Value,
     ov: Overrides,
 ) -> CliResult<(Spec, StudyPlan)> {
     let catalog = Arc::new(RunCatalog::new(base.clone()));
@@ -212,6 +222,7 @@ fn plan_of(
             .iter()
             .map(|(k, v)| (k.clone(), serde_json::Value::from(v.as_str())))
             .collect::<serde_json::Map<String, serde_json::Value>>(),
+        "load": load,
     });
     let resolver = catalog.clone();
     let resolve: Resolver = Arc::new(move |k: &Key| {
@@ -263,7 +274,13 @@ pub(super) fn study_cmd(a: &StudyArgs) -> CliResult {
         seeds: a.seeds,
     };
     let load = a.data.options()?;
-    let (spec, plan) = plan_of(&file, &text, a.planner.to_settings(), ov)?;
+    let (spec, plan) = plan_of(
+        &file,
+        &text,
+        a.planner.to_settings(),
+        load_record(&a.data),
+        ov,
+    )?;
     let fields = spec.load_fields(&load)?;
     let cfg = StudyConfig {
         plan,
@@ -293,6 +310,7 @@ fn strings_of(m: &serde_json::Value, key: &str) -> Vec<String> {
 fn plan_of_old_shards(
     manifests: &[(PathBuf, serde_json::Value)],
     planner: &PlannerArgs,
+    data: &DatasetArgs,
 ) -> CliResult<(Spec, StudyPlan)> {
     let (mut experiments, mut datasets, mut qsets) = (Vec::new(), Vec::new(), Vec::new());
     let mut seeds = 0;
@@ -333,6 +351,7 @@ fn plan_of_old_shards(
         &format!("{PAPER_TABLE_1_FILE} (built in)"),
         PAPER_TABLE_1,
         planner.to_settings(),
+        load_record(data),
         ov,
     )
 }
@@ -342,11 +361,11 @@ fn plan_of_shards(manifests: &[(PathBuf, serde_json::Value)]) -> CliResult<(Spec
     let (_, first) = &manifests[0];
     for (dir, m) in &manifests[1..] {
         if let Some(what) = study::manifest_difference(first, m) {
-            return Err(StudyError::OtherStudy {
-                path: dir.join("study.json"),
-                what: format!("{what} (against {})", manifests[0].0.display()),
-            }
-            .into());
+            return Err(CliError(format!(
+                "{}: a shard of another study than {} ({what} differs in study.json): merge shards of one spec and flags",
+                dir.display(),
+                manifests[0].0.display()
+            )));
         }
     }
     let base: Vec<(String, String)> = first["settings"]
@@ -371,7 +390,14 @@ fn plan_of_shards(manifests: &[(PathBuf, serde_json::Value)]) -> CliResult<(Spec
         "{} (spec in study.json)",
         manifests[0].0.join("study.json").display()
     );
-    plan_of(&file, first["spec"].as_str().unwrap_or_default(), base, ov)
+    let load = first["load"].clone();
+    plan_of(
+        &file,
+        first["spec"].as_str().unwrap_or_default(),
+        base,
+        load,
+        ov,
+    )
 }
 
 pub(super) fn merge_cmd(a: &MergeArgs) -> CliResult {
@@ -388,7 +414,7 @@ pub(super) fn merge_cmd(a: &MergeArgs) -> CliResult {
         .count();
     let (spec, mut plan) = if with_spec == 0 {
         flight(&a.planner)?;
-        plan_of_old_shards(&manifests, &a.planner)?
+        plan_of_old_shards(&manifests, &a.planner, &a.data)?
     } else if with_spec == manifests.len() {
         plan_of_shards(&manifests)?
     } else {
@@ -413,4 +439,86 @@ pub(super) fn merge_cmd(a: &MergeArgs) -> CliResult {
         figures: !a.no_figures,
     };
     Ok(study::merge(&cfg)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper(text: &str, ov: Overrides) -> CliResult<(Spec, StudyPlan)> {
+        plan_of("t.toml", text, vec![], serde_json::Value::Null, ov)
+    }
+
+    /// Table I as a spec: its columns, 60 rows per dataset, quantile set and seed, the
+    /// partitioned rows spread out, five comparisons, the findings report.
+    #[test]
+    fn table_one_spec_is_table_one() {
+        let (_, plan) = paper(PAPER_TABLE_1, Overrides::default()).unwrap();
+        assert_eq!(
+            plan.columns,
+            ["robots", "budget", "budget_type", "comm", "spread"]
+        );
+        assert_eq!(plan.rows.len(), 60 * 3 * 2 * 10);
+        let count = |e: &str| plan.rows.iter().filter(|(x, _)| x == e).count() / 60;
+        assert_eq!(
+            [
+                count("spread"),
+                count("budget"),
+                count("budget-type"),
+                count("comm")
+            ],
+            [24, 12, 8, 16]
+        );
+        for (e, k) in &plan.rows {
+            if k.get("comm") == Some("partitioned") {
+                assert_eq!((e.as_str(), k.get("spread")), ("comm", Some("1")));
+            }
+        }
+        let names: Vec<&str> = plan.compares.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "spread/none",
+                "spread/stochastic",
+                "budget",
+                "budget-type",
+                "comm"
+            ]
+        );
+        let comm = &plan.compares[4];
+        assert_eq!(comm.ignore, ["comm", "spread"]);
+        assert!(plan.findings);
+    }
+
+    /// A changed Table I is not the paper's: it gets the generic report.
+    #[test]
+    fn a_changed_table_one_gets_the_generic_report() {
+        let changed = PAPER_TABLE_1.replace("budget = [10, 15, 30]", "budget = [10, 20]");
+        let changed = changed.replace("[[10, 15], [15, 30], [10, 30]]", "[[10, 20]]");
+        let (_, plan) = paper(&changed, Overrides::default()).unwrap();
+        assert!(!plan.findings);
+        let ov = Overrides {
+            experiments: Some(vec!["comm".into()]),
+            ..Overrides::default()
+        };
+        let (_, plan) = paper(&changed, ov).unwrap();
+        assert!(
+            plan.findings,
+            "the comm experiment alone is still the paper's"
+        );
+    }
+
+    /// `--experiment` names experiments of the spec; another name is an error.
+    #[test]
+    fn unknown_experiment_is_refused() {
+        let ov = Overrides {
+            experiments: Some(vec!["spred".into()]),
+            ..Overrides::default()
+        };
+        let e = paper(PAPER_TABLE_1, ov).unwrap_err().0;
+        assert!(
+            e.contains("no experiment spred") && e.contains("budget-type"),
+            "{e}"
+        );
+    }
 }

@@ -1,0 +1,386 @@
+//! `qipp study --spec`: the paper's Table I as a spec gives what the hard-coded
+//! enumeration gave; any spec resumes, shards, merges and stays deterministic; a spec
+//! setting means what the `qipp run` flag means; a bad spec is one line naming file,
+//! line and key, and runs nothing; the README's settings table is the generated one.
+
+mod support;
+
+use std::path::{Path, PathBuf};
+use support::{fixture, qipp, qipp_command, runs_without_wall_time};
+
+/// A small study of the issue's shape on a built-in field (24 missions of 4 steps).
+const SMALL_SPEC: &str = r#"name = "c-sweep"
+seeds = 2
+datasets = ["synthetic-A"]
+quantiles = ["quartiles", "extrema"]
+[fixed]
+budget = 4
+queries = 4
+comm = "stochastic"
+[axes]
+robots = [1, 2]
+variance-weight = [0.001, 0.01, 0.1]
+[[compare]]
+axis = "variance_weight"
+pairs = [[0.01, 0.001], [0.01, 0.1]]
+by = ["robots"]
+"#;
+
+fn write_spec(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Runs `qipp study ARGS --out OUT`, asserting success.
+fn study(out: &Path, args: &[&str]) {
+    let o = qipp_command()
+        .arg("study")
+        .args(args)
+        .args(["--out", out.to_str().unwrap()])
+        .output()
+        .expect("run qipp study");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn text(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// The paper's spec, built in or read from studies/, gives the rows and statistics that
+/// the hard-coded Table I enumeration gave (fixtures written by the binary before
+/// specs: `qipp study --datasets synthetic-A --quantiles extrema --seeds 1 --queries 4`).
+#[test]
+fn paper_spec_gives_the_hard_coded_study_bit_for_bit() {
+    let want_runs = text(&fixture("paper-spec/runs.csv"));
+    let want_stats = text(&fixture("paper-spec/stats.csv"));
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../studies/paper-table-1.toml");
+    let small = [
+        "--datasets",
+        "synthetic-A",
+        "--quantiles",
+        "extrema",
+        "--seeds",
+        "1",
+        "--queries",
+        "4",
+        "--no-figures",
+        "--jobs",
+        "2",
+    ];
+    for spec in [None, Some(file.to_str().unwrap())] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut args: Vec<&str> = small.to_vec();
+        if let Some(f) = spec {
+            args.extend(["--spec", f]);
+        }
+        study(dir.path(), &args);
+        let runs: String = runs_without_wall_time(dir.path())
+            .iter()
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_eq!(runs, want_runs, "runs.csv, spec {spec:?}");
+        assert_eq!(
+            text(&dir.path().join("stats.csv")),
+            want_stats,
+            "stats.csv, spec {spec:?}"
+        );
+    }
+}
+
+/// Rows are the same whatever the thread count, and after a study is cut short (the
+/// journal cut mid-line, as a kill leaves it) a rerun finishes it to the same rows.
+#[test]
+fn a_spec_study_is_deterministic_and_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = write_spec(tmp.path(), "c.toml", SMALL_SPEC);
+    let spec = spec.to_str().unwrap();
+    let one = tmp.path().join("one");
+    let two = tmp.path().join("two");
+    study(&one, &["--spec", spec, "--jobs", "1", "--no-figures"]);
+    study(&two, &["--spec", spec, "--jobs", "2"]);
+    let want = runs_without_wall_time(&one);
+    assert_eq!(
+        want.len(),
+        25,
+        "header + 2 seeds x 2 sets x 2 teams x 3 weights"
+    );
+    assert_eq!(runs_without_wall_time(&two), want);
+    assert!(two.join("report.md").exists() && two.join("figures/c-sweep-by-robots.svg").exists());
+    let report = text(&two.join("report.md"));
+    assert!(report.contains("| pooled | 0.01 | 0.001 |"), "{report}");
+
+    // Keep 10 finished missions and a torn eleventh, then rerun.
+    let journal = text(&one.join("journal.csv"));
+    let lines: Vec<&str> = journal.lines().collect();
+    let mut cut: String = lines[..10].iter().map(|l| format!("{l}\n")).collect();
+    cut.push_str(&lines[10][..lines[10].len() / 2]);
+    std::fs::write(one.join("journal.csv"), cut).unwrap();
+    let o = qipp_command()
+        .args([
+            "study",
+            "--spec",
+            spec,
+            "--jobs",
+            "2",
+            "--no-figures",
+            "--out",
+        ])
+        .arg(&one)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("10 already done, 14 to run"), "{err}");
+    assert_eq!(runs_without_wall_time(&one), want);
+}
+
+/// Shards of a spec merge to the whole study; shards of two specs are refused.
+#[test]
+fn shards_of_a_spec_merge_and_another_spec_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = write_spec(tmp.path(), "c.toml", SMALL_SPEC);
+    let spec = spec.to_str().unwrap();
+    let whole = tmp.path().join("whole");
+    study(&whole, &["--spec", spec, "--no-figures"]);
+    let (s1, s2) = (tmp.path().join("s1"), tmp.path().join("s2"));
+    study(&s1, &["--spec", spec, "--shard", "1/2", "--no-figures"]);
+    study(&s2, &["--spec", spec, "--shard", "2/2", "--no-figures"]);
+    let merged = tmp.path().join("merged");
+    let (code, _, err) = qipp(&[
+        "merge",
+        "--out",
+        merged.to_str().unwrap(),
+        s1.to_str().unwrap(),
+        s2.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(
+        runs_without_wall_time(&merged),
+        runs_without_wall_time(&whole)
+    );
+    assert_eq!(
+        text(&merged.join("stats.csv")),
+        text(&whole.join("stats.csv"))
+    );
+    assert!(merged.join("report.md").exists());
+
+    let other = write_spec(
+        tmp.path(),
+        "d.toml",
+        &SMALL_SPEC.replace("seeds = 2", "seeds = 3"),
+    );
+    let s3 = tmp.path().join("s3");
+    study(
+        &s3,
+        &[
+            "--spec",
+            other.to_str().unwrap(),
+            "--shard",
+            "2/2",
+            "--no-figures",
+        ],
+    );
+    let out = tmp.path().join("refused");
+    let (code, _, err) = qipp(&[
+        "merge",
+        "--out",
+        out.to_str().unwrap(),
+        s1.to_str().unwrap(),
+        s3.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("a shard of another study than") && err.contains("(seeds differs"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
+
+/// A folder of a study is not resumed with other planner flags or another spec: its
+/// files stay as they were.
+#[test]
+fn a_resume_with_other_settings_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = write_spec(tmp.path(), "c.toml", SMALL_SPEC);
+    let spec = spec.to_str().unwrap();
+    let out = tmp.path().join("out");
+    study(&out, &["--spec", spec, "--no-figures", "--seeds", "1"]);
+    let before = text(&out.join("runs.csv"));
+    for extra in [
+        vec!["--spec", spec, "--seeds", "1", "--depth", "3"],
+        vec!["--spec", spec, "--seeds", "2"],
+        vec!["--seeds", "1"],
+    ] {
+        let mut args = vec!["study", "--no-figures", "--out", out.to_str().unwrap()];
+        args.extend(extra.iter().copied());
+        let (code, _, err) = qipp(&args);
+        assert_eq!(code, 1, "{extra:?}");
+        assert!(err.contains("another study"), "{err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+    }
+    assert_eq!(text(&out.join("runs.csv")), before);
+}
+
+/// A setting in a spec flies the mission the `qipp run` flag flies, bit for bit.
+#[test]
+fn a_spec_setting_means_what_the_run_flag_means() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = write_spec(tmp.path(), "c.toml", SMALL_SPEC);
+    let out = tmp.path().join("out");
+    study(&out, &["--spec", spec.to_str().unwrap(), "--no-figures"]);
+    let row = runs_without_wall_time(&out)
+        .into_iter()
+        .find(|l| l.starts_with("c-sweep,synthetic-A,extrema,2,4,stochastic,4,0.1,1,"))
+        .expect("the row");
+    let rmse: f64 = row.split(',').nth(9).unwrap().parse().unwrap();
+    let (code, stdout, err) = qipp(&[
+        "run",
+        "--dataset",
+        "synthetic-A",
+        "--quantiles",
+        "extrema",
+        "--robots",
+        "2",
+        "--budget",
+        "4",
+        "--queries",
+        "4",
+        "--variance-weight",
+        "0.1",
+        "--seed",
+        "1",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let run: f64 = stdout
+        .trim()
+        .strip_prefix("rmse,")
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(run.to_bits(), rmse.to_bits(), "{run} vs {rmse}");
+}
+
+/// Each bad spec: exit 1, one line `FILE:LINE: KEY: problem`, nothing run, an existing
+/// output folder untouched.
+#[test]
+fn bad_specs_name_file_line_and_key_and_run_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("keep.txt"), "mine").unwrap();
+    let cases: [(&str, &str, &str, &str); 9] = [
+        (
+            "unknown key",
+            "seeds = 2",
+            "seeds = 2\ncolour = \"red\"",
+            ":3: colour: unknown key",
+        ),
+        (
+            "unknown setting",
+            "budget = 4",
+            "budgett = 4",
+            ":6: fixed.budgett: unknown setting",
+        ),
+        (
+            "study-level setting",
+            "budget = 4",
+            "seed = 4",
+            ":6: fixed.seed: not a setting a spec can name",
+        ),
+        (
+            "wrong type",
+            "budget = 4",
+            "budget = \"four\"",
+            ":6: fixed.budget: invalid value 'four' for '--budget",
+        ),
+        (
+            "an array for a value",
+            "budget = 4",
+            "budget = [4]",
+            ":6: fixed.budget: want a string, number or boolean",
+        ),
+        (
+            "out of range",
+            "robots = [1, 2]",
+            "robots = [1, 20]",
+            ":10: axes.robots: --robots 20: must be 1 to",
+        ),
+        (
+            "axis with no values",
+            "robots = [1, 2]",
+            "robots = []",
+            ":10: axes.robots: an axis with no values",
+        ),
+        (
+            "compared value not on its axis",
+            "[0.01, 0.1]]",
+            "[0.01, 0.5]]",
+            ":14: compare.pairs: 0.5 is not on axis variance_weight",
+        ),
+        (
+            "dataset that does not load",
+            "[\"synthetic-A\"]",
+            "[\"synthetic-A\",\n  \"no-such-lake.tif\"]",
+            ":4: datasets: no-such-lake.tif: cannot read",
+        ),
+    ];
+    for (what, from, to, want) in cases {
+        assert!(SMALL_SPEC.contains(from), "{what}");
+        let spec = write_spec(tmp.path(), "bad.toml", &SMALL_SPEC.replacen(from, to, 1));
+        let (code, _, err) = qipp(&[
+            "study",
+            "--spec",
+            spec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 1, "{what}: {err}");
+        assert_eq!(err.lines().count(), 1, "{what}: {err}");
+        assert!(err.contains(&format!("bad.toml{want}")), "{what}: {err}");
+        let entries: Vec<_> = std::fs::read_dir(&out).unwrap().collect();
+        assert_eq!(entries.len(), 1, "{what}: the output folder was touched");
+    }
+    let fresh = tmp.path().join("fresh");
+    let spec = write_spec(
+        tmp.path(),
+        "bad.toml",
+        &SMALL_SPEC.replace("budget = 4", "budget = 0"),
+    );
+    let (code, _, err) = qipp(&[
+        "study",
+        "--spec",
+        spec.to_str().unwrap(),
+        "--out",
+        fresh.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("bad.toml:6: fixed.budget: --budget 0"),
+        "{err}"
+    );
+    assert!(!fresh.exists(), "an output folder was made for a bad spec");
+}
+
+/// The README's table of settings is `qipp study --list-settings`, which reads
+/// `qipp run`'s own flags.
+#[test]
+fn readme_settings_table_is_the_generated_one() {
+    let (code, table, err) = qipp(&["study", "--list-settings"]);
+    assert_eq!(code, 0, "{err}");
+    let (_, help, _) = qipp(&["run", "--help"]);
+    for line in table.lines().skip(2).take_while(|l| l.starts_with('|')) {
+        let flag = line.split('`').nth(3).unwrap();
+        assert!(help.contains(flag), "{flag} not in qipp run --help");
+    }
+    let readme = text(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../README.md"));
+    let begin = "<!-- settings: qipp study --list-settings -->\n";
+    let end = "<!-- end of settings -->";
+    let start = readme.find(begin).expect("README marker") + begin.len();
+    let stop = start + readme[start..].find(end).expect("README end marker");
+    assert_eq!(
+        readme[start..stop],
+        table,
+        "README's settings table is stale: paste `qipp study --list-settings` between its markers"
+    );
+}
