@@ -99,7 +99,7 @@ enum Command {
     Run(Box<run::RunArgs>),
     /// List the built-in datasets.
     Datasets,
-    /// Run the paper's study (or part of it) and write runs, stats, figures, report.
+    /// Run a study spec (default: the paper's Table I) and write runs, stats, figures, report.
     Study(Box<study::StudyArgs>),
     /// Join the outputs of study shards and write the stats, figures and report.
     Merge(study::MergeArgs),
