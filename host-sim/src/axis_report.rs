@@ -1,7 +1,8 @@
 //! The report of any spec but the paper's (whose findings report is in
 //! [`crate::analysis`]): per comparison, box plots of RMSE by the compared axis, pooled
-//! and with each `by` axis as hues, with significance brackets; the comparison table;
-//! the median RMSE of every setting.
+//! and with each `by` axis as hues, with significance brackets, and the comparison
+//! table; per axis of an experiment that compares nothing, a box plot; the median RMSE
+//! of every setting.
 
 use crate::analysis::{rows_of, Comparison, FiguresError};
 use crate::figures::{box_plot, BoxPlotSpec};
@@ -193,6 +194,41 @@ fn medians_table(plan: &StudyPlan, rows: &[Row]) -> String {
     s
 }
 
+/// Box plots of RMSE by each axis of the experiments that compare nothing, and their
+/// report section.
+fn uncompared_figures(dir: &Path, plan: &StudyPlan, rows: &[Row]) -> Result<String, FiguresError> {
+    let mut s = String::new();
+    for (e, axes) in &plan.axes {
+        let rs: Vec<&Row> = rows.iter().filter(|r| r.experiment == *e).collect();
+        if rs.is_empty() || plan.compares.iter().any(|c| c.experiment == *e) {
+            continue;
+        }
+        let _ = writeln!(s, "## Experiment {e} (no comparisons)\n");
+        for (axis, values) in axes {
+            let stem = format!("{}-{}", stem_of(e), stem_of(axis));
+            let mut spec = BoxPlotSpec::new(format!("RMSE vs {axis} ({e})"), axis);
+            spec.categories = values.iter().map(|v| v.0.clone()).collect();
+            spec.data = rs
+                .iter()
+                .map(|r| {
+                    (
+                        r.key.get(axis).unwrap_or_default().to_string(),
+                        None,
+                        r.outcome.rmse,
+                    )
+                })
+                .collect();
+            box_plot(&dir.join(&stem), &spec).map_err(FiguresError::Figure)?;
+            let caption = format!("{e}: by {axis}");
+            let _ = writeln!(
+                s,
+                "### {caption}\n\n![{caption}](figures/{stem}.png)\n\n([SVG](figures/{stem}.svg))\n"
+            );
+        }
+    }
+    Ok(s)
+}
+
 /// Writes the figures and returns report.md's text.
 pub fn write(
     out: &Path,
@@ -241,6 +277,7 @@ pub fn write(
         s.push_str(&comparison_table(c, cs));
         s.push('\n');
     }
+    s.push_str(&uncompared_figures(&dir, plan, rows)?);
     let _ = writeln!(
         s,
         "Stars: *** p <= 1e-3, ** p <= 1e-2, * p <= 5e-2, ns otherwise.\n"

@@ -37,6 +37,9 @@ pub struct FlightSettings {
 /// Turns a key into the mission it names (the spec's settings over the study's base).
 pub type Resolver = Arc<dyn Fn(&Key) -> Result<MissionSetup, String> + Send + Sync>;
 
+/// An axis of an experiment: its setting and values, in the spec's order.
+pub type AxisValues = (String, Vec<SettingValue>);
+
 /// What to run and how to read it: a spec made concrete.
 #[derive(Clone)]
 pub struct StudyPlan {
@@ -46,6 +49,9 @@ pub struct StudyPlan {
     pub rows: Vec<(String, Key)>,
     /// The comparisons to test.
     pub compares: Vec<CompareSpec>,
+    /// Each experiment's axes and their values (for the figures of experiments that
+    /// compare nothing).
+    pub axes: Vec<(String, Vec<AxisValues>)>,
     /// The paper's findings report (the paper's spec) rather than the generic one.
     pub findings: bool,
     /// study.json: what makes this study this study (a resume or merge of another is

@@ -384,3 +384,73 @@ fn readme_settings_table_is_the_generated_one() {
         "README's settings table is stale: paste `qipp study --list-settings` between its markers"
     );
 }
+
+/// Several experiments make one study: runs.csv has every setting any of them names,
+/// each gets its report section; an error inside one names it.
+#[test]
+fn several_experiments_make_one_study() {
+    let multi = r#"name = "multi"
+seeds = 2
+datasets = ["synthetic-B"]
+[fixed]
+budget = 3
+queries = 4
+
+[[experiment]]
+name = "depth-sweep"
+axes = { depth = [2, 3] }
+
+[[experiment]]
+name = "planners"
+fixed = { robots = 2 }
+axes = { planner = ["pomcpow", "random", "lawnmower"] }
+[[experiment.compare]]
+axis = "planner"
+pairs = [["random", "pomcpow"], ["lawnmower", "pomcpow"]]
+"#;
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = write_spec(tmp.path(), "multi.toml", multi);
+    let out = tmp.path().join("out");
+    study(&out, &["--spec", spec.to_str().unwrap()]);
+    let runs = runs_without_wall_time(&out);
+    assert_eq!(
+        runs[0],
+        "experiment,dataset,quantiles,robots,budget,planner,queries,depth,seed,rmse,measurements"
+    );
+    assert_eq!(runs.len(), 1 + 4 + 6);
+    assert!(runs[1].starts_with("depth-sweep,synthetic-B,quartiles,1,3,pomcpow,4,2,0,"));
+    let stats = text(&out.join("stats.csv"));
+    assert_eq!(stats.lines().count(), 3, "{stats}");
+    assert!(stats
+        .lines()
+        .nth(1)
+        .unwrap()
+        .starts_with("planners,random,pomcpow,"));
+    let report = text(&out.join("report.md"));
+    assert!(
+        report.contains("## planners: planner")
+            && report.contains("## Experiment depth-sweep (no comparisons)")
+    );
+    assert!(
+        out.join("figures/depth-sweep-depth.svg").exists()
+            && out.join("figures/planners-all.svg").exists()
+    );
+
+    let bad = write_spec(
+        tmp.path(),
+        "bad.toml",
+        &multi.replace("pairs = [[\"random\"", "pairs = [[\"randomm\""),
+    );
+    let (code, _, err) = qipp(&[
+        "study",
+        "--spec",
+        bad.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("bad.toml:18: experiment[2].compare.pairs: randomm is not on axis planner"),
+        "{err}"
+    );
+}

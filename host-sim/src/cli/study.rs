@@ -6,7 +6,8 @@ use super::{split_pair, CliError, CliResult, DatasetArgs, PlannerArgs};
 use crate::quantile_set::{parse_quantiles, NamedQuantiles};
 use crate::spec::{Catalog, ExperimentSpec, Spec, SpecError, PAPER_TABLE_1, PAPER_TABLE_1_FILE};
 use crate::study::{
-    self, FlightSettings, Key, MergeConfig, Resolver, StudyConfig, StudyError, StudyPlan,
+    self, FlightSettings, Key, MergeConfig, Resolver, SettingValue, StudyConfig, StudyError,
+    StudyPlan,
 };
 use qipp_core::quantile::QuantileSet;
 use std::path::PathBuf;
@@ -235,6 +236,21 @@ fn plan_of(
         columns,
         rows,
         compares: spec.comparisons(),
+        axes: spec
+            .experiments
+            .iter()
+            .map(|e| {
+                let axes = e
+                    .axes
+                    .iter()
+                    .map(|a| {
+                        let values = a.values.iter().map(|v| SettingValue(v.value.clone()));
+                        (a.setting.clone(), values.collect())
+                    })
+                    .collect();
+                (e.name.clone(), axes)
+            })
+            .collect(),
         findings,
         manifest,
         datasets: spec.datasets.iter().map(|(d, _)| d.clone()).collect(),
