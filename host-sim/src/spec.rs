@@ -130,6 +130,8 @@ pub struct ExperimentSpec {
     pub name: String,
     /// Fixed settings (the file's top-level ones included).
     pub fixed: Vec<(String, String)>,
+    /// Where each fixed setting is: (line, dotted key), for errors.
+    pub fixed_at: Vec<(usize, String)>,
     /// Axes, outermost first.
     pub axes: Vec<Axis>,
     /// Comparisons.
@@ -205,6 +207,9 @@ struct Parser<'a> {
     text: &'a str,
     catalog: &'a dyn Catalog,
 }
+
+/// A fixed setting as parsed: name, value, line, dotted key.
+type FixedEntry = (String, String, usize, String);
 
 type Entry<'i> = (
     &'i Spanned<toml::de::DeString<'i>>,
@@ -314,19 +319,16 @@ impl<'a> Parser<'a> {
     }
 
     /// `[fixed]`: setting = value.
-    fn fixed(
-        &self,
-        t: &DeTable<'_>,
-        path: &str,
-    ) -> Result<Vec<(String, String, usize)>, SpecError> {
-        let mut out: Vec<(String, String, usize)> = Vec::new();
+    fn fixed(&self, t: &DeTable<'_>, path: &str) -> Result<Vec<FixedEntry>, SpecError> {
+        let mut out: Vec<FixedEntry> = Vec::new();
         for (k, v) in t.iter() {
             let name = self.setting(k, path)?;
             let key = format!("{path}{}", k.get_ref());
-            if out.iter().any(|(n, _, _)| *n == name) {
+            if out.iter().any(|(n, _, _, _)| *n == name) {
                 return Err(self.error(k.span(), &key, "set twice"));
             }
-            out.push((name, self.value(v, &key)?, self.line(v.span())));
+            let value = self.value(v, &key)?;
+            out.push((name, value, self.line(v.span()), key));
         }
         Ok(out)
     }
@@ -560,11 +562,11 @@ impl<'a> Parser<'a> {
         entries: &[Entry<'_>],
         path: &str,
         default_name: &str,
-        shared_fixed: &[(String, String, usize)],
+        shared_fixed: &[FixedEntry],
         line: usize,
     ) -> Result<ExperimentSpec, SpecError> {
         let mut name = default_name.to_string();
-        let mut fixed: Vec<(String, String, usize)> = shared_fixed.to_vec();
+        let mut fixed: Vec<FixedEntry> = shared_fixed.to_vec();
         let mut axes = Vec::new();
         let mut compare_at = None;
         for (k, v) in entries {
@@ -573,7 +575,7 @@ impl<'a> Parser<'a> {
                 "name" if !path.is_empty() => name = self.string(v, &kk)?,
                 "fixed" => {
                     for f in self.fixed(self.table(v, &kk)?, &format!("{kk}."))? {
-                        fixed.retain(|(n, _, _)| *n != f.0);
+                        fixed.retain(|(n, _, _, _)| *n != f.0);
                         fixed.push(f);
                     }
                 }
@@ -603,7 +605,7 @@ impl<'a> Parser<'a> {
                 message: format!("experiment {name} has no axes"),
             });
         }
-        for (n, _, l) in &fixed {
+        for (n, _, l, _) in &fixed {
             if let Some(a) = axes.iter().find(|a| a.setting == *n) {
                 return Err(SpecError {
                     file: self.file.into(),
@@ -633,7 +635,8 @@ impl<'a> Parser<'a> {
         };
         Ok(ExperimentSpec {
             name,
-            fixed: fixed.into_iter().map(|(n, v, _)| (n, v)).collect(),
+            fixed_at: fixed.iter().map(|f| (f.2, f.3.clone())).collect(),
+            fixed: fixed.into_iter().map(|(n, v, _, _)| (n, v)).collect(),
             axes,
             compares,
             line,
@@ -794,13 +797,8 @@ impl Spec {
                         message,
                     })
             };
-            for (n, v) in &e.fixed {
-                let line = find_line(&self.text, n, e.line);
-                check(
-                    vec![(n.clone(), v.clone())],
-                    line,
-                    &format!("{}fixed.{n}", e.path),
-                )?;
+            for ((n, v), (line, key)) in e.fixed.iter().zip(&e.fixed_at) {
+                check(vec![(n.clone(), v.clone())], *line, key)?;
             }
             for a in &e.axes {
                 for v in &a.values {
@@ -986,23 +984,6 @@ impl Spec {
         self.experiments.retain(|e| names.contains(&e.name));
         Ok(())
     }
-}
-
-/// The line of the first `name =` in `text` at or after `from` (for a fixed setting's
-/// error), else `from`.
-fn find_line(text: &str, name: &str, from: usize) -> usize {
-    let dashed = name.replace('_', "-");
-    text.lines()
-        .enumerate()
-        .skip(from.saturating_sub(1))
-        .find(|(_, l)| {
-            let t = l.trim_start();
-            [name, dashed.as_str()].iter().any(|n| {
-                t.strip_prefix(n)
-                    .is_some_and(|rest| rest.trim_start().starts_with('='))
-            })
-        })
-        .map_or(from, |(i, _)| i + 1)
 }
 
 /// Every combination of an experiment's axes (first outermost), each as its settings:

@@ -146,6 +146,7 @@ fn experiments_without_lines(spec: &Spec) -> Vec<ExperimentSpec> {
     let mut out = spec.experiments.clone();
     for e in &mut out {
         e.line = 0;
+        e.fixed_at.clear();
         for a in &mut e.axes {
             a.line = 0;
             for v in &mut a.values {
