@@ -48,10 +48,12 @@ pub struct StudyArgs {
     /// Skip figures and report (runs and stats only).
     #[arg(long)]
     pub no_figures: bool,
-    /// The missions' settings unless the spec sets them.
-    #[command(flatten)]
+    #[command(
+        flatten,
+        next_help_heading = "Mission settings (unless the spec sets them)"
+    )]
     pub planner: PlannerArgs,
-    #[command(flatten)]
+    #[command(flatten, next_help_heading = "How datasets load")]
     pub data: DatasetArgs,
 }
 
@@ -67,10 +69,12 @@ pub struct MergeArgs {
     /// Skip figures and report.
     #[arg(long)]
     pub no_figures: bool,
-    /// Shards of an older qipp (no spec in their study.json) only: their settings.
-    #[command(flatten)]
+    #[command(
+        flatten,
+        next_help_heading = "Mission settings of shards of an older qipp (others record theirs in study.json)"
+    )]
     pub planner: PlannerArgs,
-    #[command(flatten)]
+    #[command(flatten, next_help_heading = "How datasets load (for the figures)")]
     pub data: DatasetArgs,
 }
 
