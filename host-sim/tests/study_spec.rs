@@ -43,6 +43,27 @@ fn study(out: &Path, args: &[&str]) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// `qipp merge FLAGS --out MERGED SHARDS` succeeds with the runs and stats of `whole`.
+fn merge_gives_the_whole(merged: &Path, shards: &[&Path], flags: &[&str], whole: &Path) {
+    let o = qipp_command()
+        .arg("merge")
+        .args(flags)
+        .arg("--out")
+        .arg(merged)
+        .args(shards)
+        .output()
+        .expect("run qipp merge");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        runs_without_wall_time(merged),
+        runs_without_wall_time(whole)
+    );
+    assert_eq!(
+        text(&merged.join("stats.csv")),
+        text(&whole.join("stats.csv"))
+    );
+}
+
 fn text(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
@@ -147,22 +168,7 @@ fn shards_of_a_spec_merge_and_another_spec_is_refused() {
     study(&s1, &["--spec", spec, "--shard", "1/2", "--no-figures"]);
     study(&s2, &["--spec", spec, "--shard", "2/2", "--no-figures"]);
     let merged = tmp.path().join("merged");
-    let (code, _, err) = qipp(&[
-        "merge",
-        "--out",
-        merged.to_str().unwrap(),
-        s1.to_str().unwrap(),
-        s2.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{err}");
-    assert_eq!(
-        runs_without_wall_time(&merged),
-        runs_without_wall_time(&whole)
-    );
-    assert_eq!(
-        text(&merged.join("stats.csv")),
-        text(&whole.join("stats.csv"))
-    );
+    merge_gives_the_whole(&merged, &[&s1, &s2], &[], &whole);
     assert!(merged.join("report.md").exists());
 
     let other = write_spec(
@@ -453,4 +459,64 @@ pairs = [["random", "pomcpow"], ["lawnmower", "pomcpow"]]
         err.contains("bad.toml:18: experiment[2].compare.pairs: randomm is not on axis planner"),
         "{err}"
     );
+}
+
+/// Folders of a qipp before specs (study.json listing only Table I's experiments,
+/// datasets, quantile sets and seeds) resume under Table I's spec and merge as before.
+#[test]
+fn folders_of_a_qipp_before_specs_resume_and_merge() {
+    let small = [
+        "--experiment",
+        "budget-type",
+        "--datasets",
+        "synthetic-A",
+        "--quantiles",
+        "quartiles",
+        "--seeds",
+        "1",
+        "--queries",
+        "4",
+        "--no-figures",
+    ];
+    let old_manifest = r#"{"datasets":["synthetic-A"],"experiments":["budget-type"],"quantiles":["quartiles"],"seeds":1}"#;
+    let tmp = tempfile::tempdir().unwrap();
+    let whole = tmp.path().join("whole");
+    study(&whole, &small);
+    std::fs::write(whole.join("study.json"), old_manifest).unwrap();
+    let mut more = small.to_vec();
+    more[7] = "2";
+    more.extend(["--out", whole.to_str().unwrap()]);
+    let mut args = vec!["study"];
+    args.extend(more);
+    let (code, _, err) = qipp(&args);
+    assert!(
+        code == 1 && err.contains("another study (seeds differs)"),
+        "{err}"
+    );
+    let o = qipp_command()
+        .arg("study")
+        .args(small)
+        .arg("--out")
+        .arg(&whole)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success() && err.contains("8 already done, 0 to run"),
+        "{err}"
+    );
+
+    let mut shards = Vec::new();
+    for i in 1..=2 {
+        let dir = tmp.path().join(format!("s{i}"));
+        let shard = format!("{i}/2");
+        let mut args = small.to_vec();
+        args.extend(["--shard", &shard]);
+        study(&dir, &args);
+        std::fs::write(dir.join("study.json"), old_manifest).unwrap();
+        shards.push(dir);
+    }
+    let merged = tmp.path().join("merged");
+    let flags = ["--no-figures", "--queries", "4"];
+    merge_gives_the_whole(&merged, &[&shards[0], &shards[1]], &flags, &whole);
 }
