@@ -258,6 +258,9 @@ pub fn write(
     let _ = writeln!(s, "| settings that vary | {} |", plan.columns.join(", "));
     let _ = writeln!(s, "| tests | one-sided Wilcoxon signed-rank, H1: error under b < error under a, pairs share every other setting |\n");
     for c in &plan.compares {
+        if !rows.iter().any(|r| r.experiment == c.experiment) {
+            continue;
+        }
         let rs = rows_of(rows, c);
         let _ = writeln!(
             s,

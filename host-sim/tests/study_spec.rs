@@ -70,7 +70,8 @@ fn text(p: &Path) -> String {
 
 /// The paper's spec, built in or read from studies/, gives the rows and statistics that
 /// the hard-coded Table I enumeration gave (fixtures written by the binary before
-/// specs: `qipp study --datasets synthetic-A --quantiles extrema --seeds 1 --queries 4`).
+/// specs: `qipp study --datasets synthetic-A --quantiles extrema --seeds 1 --queries 4`,
+/// and with `--experiment budget-type`).
 #[test]
 fn paper_spec_gives_the_hard_coded_study_bit_for_bit() {
     let want_runs = text(&fixture("paper-spec/runs.csv"));
@@ -107,6 +108,15 @@ fn paper_spec_gives_the_hard_coded_study_bit_for_bit() {
             "stats.csv, spec {spec:?}"
         );
     }
+    // One experiment: stats.csv still lists every comparison (the others with no pairs).
+    let dir = tempfile::tempdir().unwrap();
+    let mut args = small.to_vec();
+    args.extend(["--experiment", "budget-type"]);
+    study(dir.path(), &args);
+    assert_eq!(
+        text(&dir.path().join("stats.csv")),
+        text(&fixture("paper-spec/stats-budget-type.csv"))
+    );
 }
 
 /// Rows are the same whatever the thread count, and after a study is cut short (the

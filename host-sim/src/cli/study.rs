@@ -193,6 +193,9 @@ fn plan_of(
     let catalog = Arc::new(RunCatalog::new(base.clone()));
     let mut spec = Spec::parse(file, text, catalog.as_ref())?;
     let columns = spec.columns(catalog.as_ref());
+    // Every comparison of the spec, also those of experiments left out (they find no
+    // rows), so that stats.csv lists the same rows whatever --experiment.
+    let compares = spec.comparisons();
     spec.select(ov.experiments.as_deref())
         .map_err(|e| CliError(format!("--experiment: {e}")))?;
     if let Some(d) = ov.datasets {
@@ -240,7 +243,7 @@ fn plan_of(
     let plan = StudyPlan {
         columns,
         rows,
-        compares: spec.comparisons(),
+        compares,
         axes: spec
             .experiments
             .iter()
