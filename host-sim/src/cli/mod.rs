@@ -20,6 +20,7 @@ mod compare;
 mod map;
 mod quantiles;
 mod run;
+mod settings;
 mod study;
 
 /// A one-line error for the user.
@@ -98,7 +99,7 @@ enum Command {
     Run(Box<run::RunArgs>),
     /// List the built-in datasets.
     Datasets,
-    /// Run the paper's study (or part of it) and write runs, stats, figures, report.
+    /// Run a study spec (default: the paper's Table I) and write runs, stats, figures, report.
     Study(Box<study::StudyArgs>),
     /// Join the outputs of study shards and write the stats, figures and report.
     Merge(study::MergeArgs),
