@@ -800,6 +800,16 @@ impl Spec {
             for ((n, v), (line, key)) in e.fixed.iter().zip(&e.fixed_at) {
                 check(vec![(n.clone(), v.clone())], *line, key)?;
             }
+            // Each value alone over the fixed settings first, so that a bad value is
+            // named at its own line and key, not at another axis checked with it.
+            for a in &e.axes {
+                for v in &a.values {
+                    let mut s = e.fixed.clone();
+                    s.push((a.setting.clone(), v.value.clone()));
+                    s.extend(v.carries.iter().cloned());
+                    check(s, v.line, &format!("{}axes.{}", e.path, a.setting))?;
+                }
+            }
             for a in &e.axes {
                 for v in &a.values {
                     let mut s = e.fixed.clone();

@@ -285,7 +285,7 @@ fn bad_specs_name_file_line_and_key_and_run_nothing() {
     let out = tmp.path().join("out");
     std::fs::create_dir(&out).unwrap();
     std::fs::write(out.join("keep.txt"), "mine").unwrap();
-    let cases: [(&str, &str, &str, &str); 9] = [
+    let cases: [(&str, &str, &str, &str); 10] = [
         (
             "unknown key",
             "seeds = 2",
@@ -321,6 +321,12 @@ fn bad_specs_name_file_line_and_key_and_run_nothing() {
             "robots = [1, 2]",
             "robots = [1, 20]",
             ":10: axes.robots: --robots 20: must be 1 to",
+        ),
+        (
+            "out of range, on the first value of a later axis",
+            "variance-weight = [0.001,",
+            "variance-weight = [-1, 0.001,",
+            ":11: axes.variance_weight: --variance-weight -1 must be finite and >= 0",
         ),
         (
             "axis with no values",
