@@ -2,7 +2,8 @@
 # Runs each fuzz target for a bounded time with libFuzzer on the stable toolchain
 # (cargo-fuzz needs nightly, which this project's machines cannot fetch): the same
 # SanitizerCoverage instrumentation cargo-fuzz enables, through RUSTFLAGS.
-# Usage: bash fuzz/run.sh [SECONDS per target, default 60]
+# Usage: bash fuzz/run.sh [SECONDS per target, default 60]; 600 is the 10-minute campaign
+# (frame_decode and log_recover pass 10^7 runs in about a minute each on this machine).
 set -euo pipefail
 cd "$(dirname "$0")"
 secs=${1:-60}
@@ -13,7 +14,7 @@ export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-target-fuzz}
 # An explicit --target keeps RUSTFLAGS off build scripts and proc macros.
 host=$(rustc -vV | sed -n 's/^host: //p')
 cargo build --release --bins --target "$host"
-for t in frame_decode drone_receive log_recover; do
+for t in frame_decode drone_receive log_recover dataset_decode; do
   mkdir -p "corpus/$t"
   [ "$t" = drone_receive ] && cp -n corpus/frame_decode/* corpus/drone_receive/ 2>/dev/null || true
   echo "== $t for ${secs}s"

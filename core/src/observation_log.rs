@@ -28,9 +28,10 @@
 //! CRC (or its magic, length or sequence number) then fails, and [`ObservationLog::open`]
 //! drops it, and everything after it in its sector; the records before it are kept.
 //! Appends go on at the start of the next sector, which the scan then reads on from (its
-//! first record must carry the next sequence number). An erase cut short leaves a
-//! sector past the log's end undefined: the scan stops before it, and the next append
-//! into it erases it first. So a power loss loses at most the record being written.
+//! first record must carry the next sequence number). `open` erases every sector past
+//! the one the log ends in that does not read erased (an erase cut short, stale records
+//! of an older log), so that nothing there can later pass for the log's continuation.
+//! So a power loss loses at most the record being written.
 //!
 //! # At capacity
 //! When a record does not fit in the flash that is left, [`ObservationLog::append`]
@@ -186,6 +187,18 @@ impl<F: NorFlash> ObservationLog<F> {
                 }
             }
         }
+        // Past the log's end the flash must hold nothing a later scan could take for
+        // its continuation (stale records of an older log, an erase cut short, data a
+        // torn record left): erase every sector after the one the log ends in that does
+        // not read erased. Until then the next append does not go into them.
+        let clean_from = end.div_ceil(sector) * sector;
+        let mut at = clean_from;
+        while at < cap {
+            if !Self::erased(&mut flash, at, at + sector, &mut buf)? {
+                flash.erase(at, at + sector).map_err(LogError::Flash)?;
+            }
+            at += sector;
+        }
         let recovery = Recovery {
             records: seq,
             dropped,
@@ -196,7 +209,9 @@ impl<F: NorFlash> ObservationLog<F> {
                 flash,
                 next: end,
                 seq,
-                sector_ready: end_ready && end % sector != 0,
+                // Mid-sector, the rest of the sector was read erased; at a boundary the
+                // sector was just cleaned.
+                sector_ready: end_ready || end % sector == 0,
             },
             recovery,
         ))
@@ -569,6 +584,25 @@ mod tests {
             (2, 1, (0..127).collect()),
         ];
         assert_eq!(got, three.to_vec());
+    }
+
+    /// The fuzzer's first find (`fuzz/corpus/log_recover/seed-crash-stale-continuation`):
+    /// a torn first record, then in the next sector a stale record carrying the sequence
+    /// number the new log's fourth record would have. Before `open` cleaned the sectors
+    /// past the end, three appends and a reopen took the stale record for the fourth.
+    #[test]
+    fn a_stale_record_past_the_end_is_no_continuation() {
+        let bytes = include_bytes!("../../fuzz/corpus/log_recover/seed-crash-stale-continuation");
+        let mut flash = RamFlash::<2048, 4, 512>::ERASED;
+        flash.bytes_mut()[..bytes.len()].copy_from_slice(bytes);
+        let (got, rec, mut log) = read_all(flash);
+        assert_eq!((got.len(), rec.dropped), (0, true));
+        for k in 0..3u8 {
+            assert_eq!(log.append(k, &[k; 40]), Ok(k as u32));
+        }
+        let (again, _, _) = read_all(log.into_flash());
+        let want: Vec<Owned> = (0..3u8).map(|k| (k as u32, k, std::vec![k; 40])).collect();
+        assert_eq!(again, want);
     }
 
     #[test]
