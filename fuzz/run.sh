@@ -18,5 +18,13 @@ for t in frame_decode drone_receive log_recover dataset_decode; do
   mkdir -p "corpus/$t"
   [ "$t" = drone_receive ] && cp -n corpus/frame_decode/* corpus/drone_receive/ 2>/dev/null || true
   echo "== $t for ${secs}s"
-  "$CARGO_TARGET_DIR/$host/release/$t" -max_total_time="$secs" -print_final_stats=1 "corpus/$t" 2>&1 | grep -E "stat::number_of_executed_units|Done|ERROR|panicked" || true
+  log="$CARGO_TARGET_DIR/$t.log"
+  status=0
+  "$CARGO_TARGET_DIR/$host/release/$t" -max_total_time="$secs" -print_final_stats=1 "corpus/$t" >"$log" 2>&1 || status=$?
+  grep -E "stat::number_of_executed_units|Done|ERROR|panicked" "$log" || true
+  if [ "$status" -ne 0 ]; then
+    echo "fuzz/run.sh: $t failed (exit $status); the input is in fuzz/crash-*; log: $log" >&2
+    failed=1
+  fi
 done
+exit "${failed:-0}"
