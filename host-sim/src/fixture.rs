@@ -371,7 +371,7 @@ pub fn encode_field(codes: &[u16]) -> Vec<u8> {
 
 /// Parses `field.bin`.
 pub fn decode_field(bytes: &[u8]) -> Result<Vec<u16>, String> {
-    if bytes.len() % 2 != 0 {
+    if !bytes.len().is_multiple_of(2) {
         return Err("field.bin: odd length".into());
     }
     Ok(bytes

@@ -140,7 +140,7 @@ fn bad_input_is_one_line_and_never_a_panic() {
         // A 2 x 2 float64 .npy of NaNs: an all-no-data raster.
         let mut b = b"\x93NUMPY\x01\x00".to_vec();
         let mut h = "{'descr': '<f8', 'fortran_order': False, 'shape': (2, 2), }".to_string();
-        while (10 + h.len() + 1) % 64 != 0 {
+        while !(10 + h.len() + 1).is_multiple_of(64) {
             h.push(' ');
         }
         h.push('\n');

@@ -110,7 +110,7 @@ fn npy_rejects_clearly() {
 /// A v1 .npy with this header text (padded) and data.
 fn npy_with(header: &str, data: &[u8]) -> Vec<u8> {
     let mut h = header.as_bytes().to_vec();
-    while (10 + h.len() + 1) % 64 != 0 {
+    while !(10 + h.len() + 1).is_multiple_of(64) {
         h.push(b' ');
     }
     h.push(b'\n');
