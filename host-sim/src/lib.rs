@@ -15,6 +15,7 @@ pub mod cpu_clock;
 pub mod dataset;
 pub mod figures;
 pub mod fixture;
+pub mod fly;
 pub mod mission;
 pub mod output;
 pub mod quantile_set;

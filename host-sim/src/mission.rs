@@ -139,7 +139,9 @@ impl CommKind {
 
 /// How the planner imagines the images of a simulated path (`--imagine`): the core's
 /// [`Imagine`] as flags, RUN.json and the study report spell it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum ImagineMode {
     /// Draw imagined images from the GP's predictive distribution.
@@ -319,6 +321,25 @@ pub struct MissionResult {
     pub robots: Vec<RobotLog>,
     /// Region of each cell (row-major), when partitioned.
     pub regions: Option<Vec<u8>>,
+}
+
+impl MissionResult {
+    /// RUN.json (`qipp run --out`, `qipp fly`): `settings` (the command's own), then
+    /// the result's fields.
+    pub fn run_json(&self, settings: serde_json::Value) -> serde_json::Value {
+        serde_json::json!({
+            "settings": settings,
+            "true_values": self.true_values,
+            "estimated_values": self.estimated_values,
+            "rmse": self.rmse,
+            "measurements": self.measurements,
+            "images": self.images,
+            "frames_sent": self.frames_sent,
+            "frames_delivered": self.frames_delivered,
+            "robots": self.robots,
+            "regions": self.regions,
+        })
+    }
 }
 
 /// Why a mission failed.
@@ -673,21 +694,8 @@ pub fn run_team<A: Agent>(
         ..
     } = flight;
     let true_values = true_quantiles(field, &cfg.drone.quantiles);
-    measured.sort_by(f64::total_cmp);
-    let estimated_values: Vec<f64> = cfg
-        .drone
-        .quantiles
-        .as_slice()
-        .iter()
-        .map(|&p| quantile_sorted(&measured, p).unwrap_or(f64::NAN))
-        .collect();
-    let rmse = (true_values
-        .iter()
-        .zip(&estimated_values)
-        .map(|(a, b)| (a - b).powi(2))
-        .sum::<f64>()
-        / true_values.len().max(1) as f64)
-        .sqrt();
+    let (estimated_values, rmse) =
+        pooled_estimate(&mut measured, &cfg.drone.quantiles, &true_values);
     Ok(MissionResult {
         true_values,
         estimated_values,
@@ -699,6 +707,30 @@ pub fn run_team<A: Agent>(
         robots: logs,
         regions,
     })
+}
+
+/// The team's estimate, the quantiles (numpy linear) of every measured value pooled
+/// (`measured` is sorted in place), and its RMSE over the quantiles against
+/// `true_values`.
+pub fn pooled_estimate(
+    measured: &mut [f64],
+    q: &QuantileSet,
+    true_values: &[f64],
+) -> (Vec<f64>, f64) {
+    measured.sort_by(f64::total_cmp);
+    let estimated: Vec<f64> = q
+        .as_slice()
+        .iter()
+        .map(|&p| quantile_sorted(measured, p).unwrap_or(f64::NAN))
+        .collect();
+    let rmse = (true_values
+        .iter()
+        .zip(&estimated)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        / true_values.len().max(1) as f64)
+        .sqrt();
+    (estimated, rmse)
 }
 
 /// Whether the channel carries a frame sent from `from` to a drone at `to`: never without

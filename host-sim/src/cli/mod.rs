@@ -17,6 +17,7 @@ use qipp_core::quantile::QuantileSet;
 
 mod bench;
 mod compare;
+mod fly;
 mod map;
 mod quantiles;
 mod run;
@@ -106,6 +107,9 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Fly the same missions with the bounded core and the exact reference and compare.
     CompareReference(Box<compare::CompareArgs>),
+    /// Fly one drone's mission over MAVLink 2 (a companion computer beside PX4 or
+    /// ArduPilot) and write RUN.json.
+    Fly(Box<fly::FlyArgs>),
 }
 
 /// The GP's settings as flags.
@@ -312,6 +316,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         Command::Merge(a) => study::merge_cmd(a),
         Command::Bench(a) => bench::bench_cmd(a),
         Command::CompareReference(a) => compare::compare_cmd(a),
+        Command::Fly(a) => fly::fly_cmd(a),
     };
     match res {
         Ok(()) => 0,

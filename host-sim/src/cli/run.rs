@@ -156,31 +156,21 @@ pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
     println!("rmse,{}", res.rmse);
     if let Some(out) = &a.out {
         let p = &a.planner_args;
-        let json = serde_json::json!({
-            "settings": {
-                "dataset": a.dataset, "field": field.name, "source": field.source,
-                "robots": a.robots, "budget": a.budget, "budget_type": a.budget_type,
-                "comm": a.comm, "spread": a.spread, "quantiles": q.as_slice(),
-                "planner": a.planner, "model": a.model, "profile": a.profile, "seed": a.seed,
-                "queries": p.queries, "depth": p.depth,
-                "discount": p.discount, "variance_weight": p.variance_weight,
-                "stride": p.stride, "imagine": p.imagine, "eager_rewards": p.eager_rewards,
-                "lengthscale": p.gp.lengthscale, "signal_var": p.gp.signal_var,
-                "noise": p.gp.noise, "prior_mean": p.gp.prior_mean,
-                "sensor_noise": p.sensor_noise,
-                "workspace_m": [ws.raster.width_m, ws.raster.height_m], "grid": [ws.cols, ws.rows],
-                "camera": [ws.cam_x, ws.cam_y], "raster": [ws.raster.nx, ws.raster.ny],
-            },
-            "true_values": res.true_values,
-            "estimated_values": res.estimated_values,
-            "rmse": res.rmse,
-            "measurements": res.measurements,
-            "images": res.images,
-            "frames_sent": res.frames_sent,
-            "frames_delivered": res.frames_delivered,
-            "robots": res.robots,
-            "regions": res.regions,
+        let settings = serde_json::json!({
+            "dataset": a.dataset, "field": field.name, "source": field.source,
+            "robots": a.robots, "budget": a.budget, "budget_type": a.budget_type,
+            "comm": a.comm, "spread": a.spread, "quantiles": q.as_slice(),
+            "planner": a.planner, "model": a.model, "profile": a.profile, "seed": a.seed,
+            "queries": p.queries, "depth": p.depth,
+            "discount": p.discount, "variance_weight": p.variance_weight,
+            "stride": p.stride, "imagine": p.imagine, "eager_rewards": p.eager_rewards,
+            "lengthscale": p.gp.lengthscale, "signal_var": p.gp.signal_var,
+            "noise": p.gp.noise, "prior_mean": p.gp.prior_mean,
+            "sensor_noise": p.sensor_noise,
+            "workspace_m": [ws.raster.width_m, ws.raster.height_m], "grid": [ws.cols, ws.rows],
+            "camera": [ws.cam_x, ws.cam_y], "raster": [ws.raster.nx, ws.raster.ny],
         });
+        let json = res.run_json(settings);
         let text = serde_json::to_string_pretty(&json).map_err(|e| CliError(e.to_string()))?;
         write_atomic(out, text.as_bytes())?;
     }

@@ -1,0 +1,273 @@
+//! `qipp fly`: one drone of a team mission flown over MAVLink 2 (see `crate::fly`);
+//! writes the same RUN.json as `qipp run`, plus a `flight` section.
+
+use super::{CliError, CliResult, GpArgs, PlannerArgs};
+use crate::dataset::{self, Field, LoadOptions};
+use crate::fly::camera::{Camera, FileCamera, SimCamera};
+use crate::fly::flight::{fly, FlightReport, FlySetup, Outcome};
+use crate::fly::link::{Endpoint, MavLink};
+use crate::fly::mission_file::{CameraSection, MissionFile};
+use crate::fly::radio::UdpRadio;
+use crate::mission::{
+    mission_key, planner_seed, pooled_estimate, team_layout, true_quantiles, CommKind,
+    MissionConfig, MissionResult, Planner,
+};
+use crate::output::{check_writable, write_atomic};
+use crate::quantile_set::parse_quantiles;
+use clap::Args;
+use qipp_core::geometry::Workspace;
+use std::path::PathBuf;
+
+/// `qipp fly`.
+#[derive(Args, Debug)]
+pub struct FlyArgs {
+    /// The autopilot link: udpin:HOST:PORT (listen; PX4 SITL's companion port is
+    /// udpin:0.0.0.0:14540) or udpout:HOST:PORT (send there).
+    #[arg(long, default_value = "udpin:0.0.0.0:14540")]
+    mavlink: String,
+    /// The mission file (TOML; see docs/mission-example.toml).
+    #[arg(long)]
+    mission: PathBuf,
+    /// Where to write RUN.json (also when the flight is given up).
+    #[arg(long, default_value = "RUN.json")]
+    out: PathBuf,
+}
+
+/// The mission's field: the simulated camera's dataset, or the file camera's mask
+/// dataset; `None` when there is none (all water, no truth).
+fn mission_field(m: &MissionFile, ws: &Workspace) -> CliResult<Option<Field>> {
+    let spec = match &m.camera {
+        CameraSection::Simulated { dataset, .. } => Some(dataset),
+        CameraSection::Files { mask_dataset, .. } => mask_dataset.as_ref(),
+    };
+    Ok(match spec {
+        Some(s) => Some(dataset::load(
+            s,
+            &LoadOptions::default(),
+            ws.raster.nx,
+            ws.raster.ny,
+        )?),
+        None => None,
+    })
+}
+
+pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
+    let endpoint: Endpoint = a.mavlink.parse().map_err(|e| format!("--mavlink {e}"))?;
+    let m = MissionFile::load(&a.mission).map_err(|e| CliError(e.to_string()))?;
+    let here = a.mission.display();
+    let q = parse_quantiles(&m.quantiles).map_err(|e| format!("{here}: quantiles {e}"))?;
+    let p = &m.planner;
+    let planner_args = PlannerArgs {
+        queries: p.queries,
+        depth: p.depth,
+        discount: p.discount,
+        variance_weight: p.variance_weight,
+        stride: p.stride,
+        imagine: p.imagine,
+        sensor_noise: match &m.camera {
+            CameraSection::Simulated { sensor_noise, .. } => *sensor_noise,
+            CameraSection::Files { .. } => 0.0,
+        },
+        eager_rewards: p.eager_rewards,
+        gp: GpArgs {
+            lengthscale: p.lengthscale,
+            signal_var: p.signal_var,
+            noise: p.noise,
+            prior_mean: p.prior_mean,
+        },
+    };
+    let settings = planner_args
+        .drone(q.clone())
+        .map_err(|e| format!("{here}: [planner]/[camera]: {e} (the flag's name is the field's)"))?;
+    let w = &m.workspace;
+    let ws = Workspace::new(
+        w.width_m,
+        w.height_m,
+        w.grid[0],
+        w.grid[1],
+        w.camera[0],
+        w.camera[1],
+    )
+    .map_err(|e| format!("{here}: [workspace]: {e:?}"))?;
+    let field = mission_field(&m, &ws)?;
+    let t = &m.team;
+    let cfg = MissionConfig {
+        robots: t.robots,
+        budget: t.budget,
+        budget_type: t.budget_type,
+        comm: t.comm.channel(),
+        spread: t.spread,
+        planner: Planner::Pomcpow,
+        seed: t.seed,
+        drone: settings,
+        noise_sd: planner_args.sensor_noise,
+        dropouts: vec![],
+        blackout: None,
+    };
+    let water = Field {
+        nx: ws.raster.nx,
+        ny: ws.raster.ny,
+        values: vec![0.0; ws.raster.nx * ws.raster.ny],
+        name: "none".into(),
+        source: "no dataset: all water, no truth".into(),
+    };
+    let layout_field = field.as_ref().unwrap_or(&water);
+    let layout =
+        team_layout(layout_field, &ws, &cfg).map_err(|e| format!("{here}: [team]: {e}"))?;
+    let k = m.drone as usize;
+    let mut drone = cfg.drone.clone();
+    drone.id = m.drone;
+    drone.budget = layout.budget[k];
+    drone.team = (1u32 << t.robots) - 1;
+    drone.key = Some(match m.key().map_err(|e| CliError(e.to_string()))? {
+        Some(key) => key,
+        // A lone drone sends no frame; `qipp run`'s key keeps it the same drone.
+        None => mission_key(t.seed),
+    });
+    let talk = t.robots > 1 && t.comm == CommKind::Full;
+    let setup = FlySetup {
+        drone,
+        ws,
+        mask: layout_field.mask(),
+        allowed: layout.allowed[k].clone(),
+        start: layout.starts[k],
+        planner_seed: planner_seed(t.seed, k, 0),
+        placement: m.placement(),
+        timing: m.timing,
+        team_budgets: layout.budget.clone(),
+        talk,
+        lockstep: t.lockstep,
+        setpoint_hz: m.mavlink.setpoint_hz,
+        heartbeat_hz: m.mavlink.heartbeat_hz,
+    };
+    check_writable(&a.out)?;
+    let mut camera: Box<dyn Camera> = match (&m.camera, &field) {
+        (CameraSection::Simulated { sensor_noise, .. }, Some(f)) => {
+            Box::new(SimCamera::new(f.clone(), ws, *sensor_noise, t.seed))
+        }
+        (CameraSection::Files { dir, .. }, _) => {
+            if !dir.is_dir() {
+                return Err(CliError(format!(
+                    "{here}: camera.dir {}: not a folder",
+                    dir.display()
+                )));
+            }
+            Box::new(FileCamera::new(dir, ws.image_pixels()))
+        }
+        (CameraSection::Simulated { .. }, None) => {
+            return Err(CliError(format!(
+                "{here}: the simulated camera has no dataset"
+            )))
+        }
+    };
+    let mut link = MavLink::open(endpoint, m.mavlink.system_id, m.mavlink.component_id)
+        .map_err(|e| format!("--mavlink {}: cannot open: {e}", a.mavlink))?;
+    let radio_settings = m.radio();
+    let mut radio = match (&radio_settings, talk) {
+        (Some(r), true) => Some(
+            UdpRadio::open(r, m.drone)
+                .map_err(|e| format!("{here}: radio.bind {}: cannot bind: {e}", r.bind))?,
+        ),
+        _ => None,
+    };
+    let c = setup.placement.corners(&ws);
+    eprintln!(
+        "qipp fly: workspace corners in local NED (set the geofence to these, with a margin): {}",
+        c.iter()
+            .map(|p| format!("({:.1}, {:.1})", p.n, p.e))
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    let t0 = std::time::Instant::now();
+    let mut say = |line: String| eprintln!("[{:8.2} s] {line}", t0.elapsed().as_secs_f64());
+    let report = fly(&setup, &mut link, radio.as_mut(), camera.as_mut(), &mut say)
+        .map_err(|e| format!("drone {}: {e}", m.drone))?;
+    let res = mission_result(&report, field.as_ref(), &cfg, &layout.regions);
+    let settings = serde_json::json!({
+        "command": "fly", "mission_file": a.mission, "mavlink": a.mavlink,
+        "dataset": match &m.camera { CameraSection::Simulated { dataset, .. } => Some(dataset), CameraSection::Files { mask_dataset, .. } => mask_dataset.as_ref() },
+        "field": field.as_ref().map(|f| &f.name), "source": field.as_ref().map(|f| &f.source),
+        "drone": m.drone, "robots": t.robots, "budget": t.budget, "budget_type": t.budget_type,
+        "comm": t.comm, "spread": t.spread, "quantiles": q.as_slice(),
+        "planner": Planner::Pomcpow, "model": "sparse", "profile": "host", "seed": t.seed,
+        "queries": p.queries, "depth": p.depth,
+        "discount": p.discount, "variance_weight": p.variance_weight,
+        "stride": p.stride, "imagine": p.imagine, "eager_rewards": p.eager_rewards,
+        "lengthscale": p.lengthscale, "signal_var": p.signal_var,
+        "noise": p.noise, "prior_mean": p.prior_mean,
+        "sensor_noise": planner_args.sensor_noise, "lockstep": t.lockstep,
+        "workspace_m": [ws.raster.width_m, ws.raster.height_m], "grid": [ws.cols, ws.rows],
+        "camera": [ws.cam_x, ws.cam_y], "raster": [ws.raster.nx, ws.raster.ny],
+        "placement": setup.placement, "timing": setup.timing,
+        "radio": radio_settings,
+    });
+    let mut json = res.run_json(settings);
+    json["flight"] = flight_json(&report);
+    let text = serde_json::to_string_pretty(&json).map_err(|e| CliError(e.to_string()))?;
+    write_atomic(&a.out, text.as_bytes())?;
+    println!("rmse,{}", res.rmse);
+    match &report.outcome {
+        Outcome::Done => Ok(()),
+        Outcome::GaveUp(why) => Err(CliError(format!(
+            "gave up: {why}; {} written with the {} images measured",
+            a.out.display(),
+            report.images
+        ))),
+        Outcome::Failed(why) => Err(CliError(format!(
+            "failed: {why}; {} written with the {} images measured",
+            a.out.display(),
+            report.images
+        ))),
+    }
+}
+
+/// The flight as `qipp run`'s result: the estimate is the quantiles of every value the
+/// drone holds (its own and its teammates' frames), scored against the field's when
+/// there is one (NaN, written null, when not).
+fn mission_result(
+    r: &FlightReport,
+    field: Option<&Field>,
+    cfg: &MissionConfig,
+    regions: &Option<Vec<u8>>,
+) -> MissionResult {
+    let q = &cfg.drone.quantiles;
+    let mut pooled: Vec<f64> = r.own_values.iter().chain(&r.team_values).copied().collect();
+    let true_values = match field {
+        Some(f) => true_quantiles(f, q),
+        None => vec![f64::NAN; q.len()],
+    };
+    let (estimated_values, rmse) = pooled_estimate(&mut pooled, q, &true_values);
+    MissionResult {
+        true_values,
+        estimated_values,
+        rmse,
+        measurements: pooled.len(),
+        images: r.images,
+        frames_sent: r.frames_sent,
+        frames_delivered: r.frames_delivered,
+        robots: vec![r.log.clone()],
+        regions: regions.clone(),
+    }
+}
+
+/// RUN.json's `flight` section: how it ended and every fault, counted.
+fn flight_json(r: &FlightReport) -> serde_json::Value {
+    let rx = &r.rx;
+    serde_json::json!({
+        "outcome": r.outcome,
+        "skipped": r.skipped,
+        "holds": r.holds,
+        "lockstep_timeouts": r.lockstep_timeouts,
+        "team_wait_timed_out": r.team_wait_timed_out,
+        "own_measurements": r.own_values.len(),
+        "mavlink": r.link,
+        "radio": r.radio,
+        "rx": {
+            "accepted": rx.accepted, "bad_crc": rx.bad_crc, "bad_version": rx.bad_version,
+            "malformed": rx.malformed, "unsigned": rx.unsigned, "unverifiable": rx.unverifiable,
+            "bad_mac": rx.bad_mac, "unknown_sender": rx.unknown_sender, "replayed": rx.replayed,
+            "too_old": rx.too_old, "wrong_camera": rx.wrong_camera,
+        },
+        "duration_s": r.duration_s,
+    })
+}

@@ -1,0 +1,474 @@
+//! The flight loop: one core drone flown over the MAVLink link. It feeds the link's
+//! events to the [`Pilot`], streams the pilot's setpoint and the companion's heartbeat,
+//! hands teammates' datagrams to the drone's authenticated receive path, and does what
+//! the pilot asks: trigger the camera and absorb the image (then broadcast its frame),
+//! plan the next cell and fly there, log a skipped cell, hold, give up.
+//!
+//! The drone takes its steps as `qipp run` does: an image at the start cell, then per
+//! step a plan, a move (one step of budget, also when the cell is then skipped: the
+//! vehicle flew), an image. With the simulated camera, the same seed and settings, and
+//! (in a team) every frame delivered in the simulator's order (`lockstep`), the path and
+//! estimate are `qipp run`'s bit for bit.
+
+use super::camera::{Camera, Shot};
+use super::link::{LinkCounters, LinkEvent, MavLink};
+use super::pilot::{Action, GiveUp, HoldRecord, Phase, Pilot, Resume, SkipReason, Timing};
+use super::placement::Placement;
+use super::radio::{RadioCounters, UdpRadio};
+use crate::mission::RobotLog;
+use qipp_core::capacity::Host;
+use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanTree};
+use qipp_core::geometry::{Cell, Mask, Workspace};
+use qipp_core::ipp::CellSet;
+use qipp_core::pomcpow::{SearchError, SearchTree};
+use qipp_core::wire::{ObservationFrame, MAX_FRAME_LEN};
+use std::collections::BTreeSet;
+use std::time::{Duration, Instant};
+
+/// Everything one drone's flight needs (the CLI builds it from the mission file).
+#[derive(Clone)]
+pub struct FlySetup {
+    /// The drone's settings: id, budget, key and team already set.
+    pub drone: DroneSettings,
+    /// The workspace.
+    pub ws: Workspace,
+    /// Its no-data (land) mask.
+    pub mask: Mask,
+    /// The cells this drone may enter.
+    pub allowed: CellSet,
+    /// Its start cell.
+    pub start: Cell,
+    /// Its planner's seed.
+    pub planner_seed: u64,
+    /// Where the workspace lies in local NED.
+    pub placement: Placement,
+    /// Tolerances and timeouts.
+    pub timing: Timing,
+    /// Every team member's budget, by id (this drone's too).
+    pub team_budgets: Vec<u16>,
+    /// Whether teammates exchange frames (comm full, a team).
+    pub talk: bool,
+    /// Plan only once the frames the simulator would have delivered are held.
+    pub lockstep: bool,
+    /// Setpoint rate, Hz.
+    pub setpoint_hz: f64,
+    /// Companion heartbeat rate, Hz.
+    pub heartbeat_hz: f64,
+}
+
+/// How the flight ended.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case", tag = "outcome", content = "reason")]
+pub enum Outcome {
+    /// Every step flown.
+    Done,
+    /// Abandoned by the pilot (link lost, vehicle never ready, ...).
+    GaveUp(GiveUp),
+    /// A drone call failed (a bug or a corrupt state): what it said.
+    Failed(String),
+}
+
+/// A cell that was not imaged.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SkipRecord {
+    /// The drone's step (moves made) when it was skipped.
+    pub step: u16,
+    /// The cell, `[col, row]`.
+    pub cell: [u8; 2],
+    /// Why.
+    pub reason: SkipReason,
+}
+
+/// What a flight did.
+#[derive(Debug, Clone)]
+pub struct FlightReport {
+    /// How it ended.
+    pub outcome: Outcome,
+    /// This drone's log, as in `qipp run`'s RUN.json.
+    pub log: RobotLog,
+    /// Values this drone measured (no-data excluded), as its frames carry them.
+    pub own_values: Vec<f64>,
+    /// Values in the teammates' frames it accepted.
+    pub team_values: Vec<f64>,
+    /// Own images taken.
+    pub images: usize,
+    /// Own frames sent, counted once per teammate (as `qipp run` counts).
+    pub frames_sent: usize,
+    /// Teammates' frames accepted.
+    pub frames_delivered: usize,
+    /// Cells not imaged.
+    pub skipped: Vec<SkipRecord>,
+    /// Holds.
+    pub holds: Vec<HoldRecord>,
+    /// Steps planned without every lockstep frame (the wait timed out).
+    pub lockstep_timeouts: Vec<u16>,
+    /// The end's wait for teammates' last frames timed out.
+    pub team_wait_timed_out: bool,
+    /// The MAVLink link's counters.
+    pub link: LinkCounters,
+    /// The radio's.
+    pub radio: Option<RadioCounters>,
+    /// The drone's receive path's (accepted and dropped frames by cause).
+    pub rx: qipp_core::wire::RxCounters,
+    /// Wall time of the flight, s.
+    pub duration_s: f64,
+}
+
+/// Why a flight could not start.
+#[derive(Debug)]
+pub struct SetupError(pub DroneError);
+
+impl std::fmt::Display for SetupError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0 {
+            DroneError::Capacity(c) => write!(
+                f,
+                "the settings do not fit the drone's capacity profile: {c} is too small"
+            ),
+            e => write!(f, "the drone refused its settings: {e:?}"),
+        }
+    }
+}
+
+impl std::error::Error for SetupError {}
+
+/// The frames (sender, step) a drone must hold before it plans step `round`, in the
+/// simulator's order: lower ids' images of this round, higher ids' of the round before
+/// (only those a teammate's budget lets it take).
+fn lockstep_needs(me: u8, round: u16, budgets: &[u16]) -> Vec<(u8, u16)> {
+    budgets
+        .iter()
+        .enumerate()
+        .filter(|&(j, _)| j != me as usize)
+        .filter_map(|(j, &b)| {
+            let step = if j < me as usize { round } else { round - 1 };
+            (b >= step).then_some((j as u8, step))
+        })
+        .collect()
+}
+
+/// Every frame the teammates will send: steps `0..=budget` of each.
+fn all_team_frames(me: u8, budgets: &[u16]) -> Vec<(u8, u16)> {
+    budgets
+        .iter()
+        .enumerate()
+        .filter(|&(j, _)| j != me as usize)
+        .flat_map(|(j, &b)| (0..=b).map(move |s| (j as u8, s)))
+        .collect()
+}
+
+/// The loop's own state besides the pilot and the drone.
+struct Crew<'a> {
+    setup: &'a FlySetup,
+    drone: Box<Drone<Host>>,
+    tree: Box<PlanTree<Host>>,
+    held: BTreeSet<(u8, u16)>,
+    report: FlightReport,
+    wait_since: Option<f64>,
+}
+
+impl Crew<'_> {
+    fn receive(&mut self, bytes: &[u8]) {
+        if self.drone.receive_bytes(bytes).is_err() {
+            return; // counted by the receive path
+        }
+        // Authenticated above; read its header and values.
+        if let Ok(f) = ObservationFrame::decode(bytes) {
+            self.held.insert((f.sender, f.step));
+            self.report.team_values.extend(f.values().flatten());
+            self.report.frames_delivered += 1;
+        }
+    }
+
+    fn shot(&self) -> Shot {
+        let cell = self.drone.cell();
+        Shot {
+            index: self.drone.images_own(),
+            drone: self.drone.id(),
+            step: self.drone.step(),
+            cell,
+            centre_m: self.setup.ws.cell_centre_m(cell),
+            ned: self.setup.placement.cell_target(&self.setup.ws, cell),
+        }
+    }
+
+    /// Absorbs an own image and broadcasts its frame.
+    fn image(&mut self, pixels: &[f64], radio: Option<&mut UdpRadio>) -> Result<(), String> {
+        let frame = self
+            .drone
+            .observe(pixels)
+            .map_err(|e| format!("the drone refused the image: {e:?}"))?;
+        self.report.own_values.extend(frame.values().flatten());
+        self.report.images += 1;
+        if let (true, Some(radio)) = (self.setup.talk, radio) {
+            let mut buf = [0u8; MAX_FRAME_LEN];
+            let n = self
+                .drone
+                .encode(&frame, &mut buf)
+                .map_err(|e| format!("cannot encode the frame: {e:?}"))?;
+            radio.send(&buf[..n]);
+            self.report.frames_sent += self.setup.team_budgets.len() - 1;
+        }
+        Ok(())
+    }
+
+    fn skip(&mut self, reason: SkipReason) {
+        let c = self.drone.cell();
+        self.report.skipped.push(SkipRecord {
+            step: self.drone.step(),
+            cell: [c.col, c.row],
+            reason,
+        });
+    }
+
+    /// Whether the frames needed now are held; times the wait out.
+    fn team_ready(&mut self, needs: &[(u8, u16)], now: f64) -> Result<(), ()> {
+        if needs.iter().all(|n| self.held.contains(n)) {
+            self.wait_since = None;
+            return Ok(());
+        }
+        let since = *self.wait_since.get_or_insert(now);
+        if now - since > self.setup.timing.team_timeout_s {
+            self.wait_since = None;
+            return Ok(());
+        }
+        Err(())
+    }
+}
+
+/// Flies the mission; `say` gets one line per event for the operator. Returns the
+/// report whatever the outcome (nothing measured is lost); errs only when the drone
+/// refuses its settings.
+pub fn fly(
+    setup: &FlySetup,
+    link: &mut MavLink,
+    mut radio: Option<&mut UdpRadio>,
+    camera: &mut dyn Camera,
+    say: &mut dyn FnMut(String),
+) -> Result<FlightReport, SetupError> {
+    let s = setup;
+    let mut drone: Box<Drone<Host>> = Box::new(Drone::EMPTY);
+    drone
+        .reset(
+            &s.drone,
+            &s.ws,
+            &s.mask,
+            &s.allowed,
+            s.start,
+            s.planner_seed,
+        )
+        .map_err(SetupError)?;
+    let me = drone.id();
+    let mut crew = Crew {
+        setup: s,
+        drone,
+        tree: Box::new(SearchTree::EMPTY),
+        held: BTreeSet::new(),
+        report: FlightReport {
+            outcome: Outcome::Done,
+            log: RobotLog {
+                id: me,
+                budget: s.drone.budget,
+                path: vec![[s.start.col, s.start.row]],
+                plan_ms: vec![],
+                tree_full_steps: 0,
+                received: vec![],
+                own_estimate: vec![],
+            },
+            own_values: vec![],
+            team_values: vec![],
+            images: 0,
+            frames_sent: 0,
+            frames_delivered: 0,
+            skipped: vec![],
+            holds: vec![],
+            lockstep_timeouts: vec![],
+            team_wait_timed_out: false,
+            link: LinkCounters::default(),
+            radio: None,
+            rx: Default::default(),
+            duration_s: 0.0,
+        },
+        wait_since: None,
+    };
+    let t0 = Instant::now();
+    let clock = || t0.elapsed().as_secs_f64();
+    let mut pilot = Pilot::new(s.timing, s.placement.cell_target(&s.ws, s.start), 0.0);
+    let (mut next_heartbeat, mut next_setpoint) = (0.0, 0.0);
+    let mut last_setpoint = None;
+    let mut said: Option<String> = None;
+    say(format!(
+        "drone {me}: start cell ({}, {}), budget {}, listening for the autopilot",
+        s.start.col, s.start.row, s.drone.budget
+    ));
+    loop {
+        let now = clock();
+        for e in link.poll() {
+            match e {
+                LinkEvent::Heartbeat(m) => pilot.heartbeat(now, m),
+                LinkEvent::Position(p) => pilot.position(now, p),
+            }
+        }
+        if let Some(r) = radio.as_deref_mut() {
+            for bytes in r.receive() {
+                crew.receive(&bytes);
+            }
+        }
+        // At the rate once the vehicle is known (the first as soon as it is).
+        if now >= next_heartbeat && link.send_heartbeat() {
+            next_heartbeat = now + 1.0 / s.heartbeat_hz;
+        }
+        // At the rate, and at once when the setpoint changes.
+        let setpoint = pilot.setpoint();
+        if now >= next_setpoint || setpoint != last_setpoint {
+            if let Some(sp) = setpoint {
+                link.send_setpoint(sp, (now * 1e3) as u32);
+            }
+            last_setpoint = setpoint;
+            next_setpoint = now + 1.0 / s.setpoint_hz;
+        }
+        let imaging = matches!(
+            pilot.phase(),
+            Phase::Imaging { .. }
+                | Phase::Holding {
+                    resume: Resume::Imaging,
+                    ..
+                }
+        );
+        if imaging {
+            let result = match camera.poll() {
+                Ok(None) => None,
+                Ok(Some(px)) => Some(crew.image(&px, radio.as_deref_mut()).err()),
+                Err(e) => Some(Some(format!("camera: {e}"))),
+            };
+            if let Some(failure) = result {
+                if let Some(Action::Skipped(r)) = pilot.imaged(failure) {
+                    say(format!("drone {me}: cell skipped: {r:?}"));
+                    crew.skip(r);
+                }
+            }
+        }
+        let waiting = matches!(pilot.phase(), Phase::Waiting | Phase::Holding { .. });
+        let w = if waiting {
+            pilot.waiting_for(now)
+        } else {
+            None
+        };
+        if w.is_some() && w != said {
+            say(format!("drone {me}: {}", w.clone().unwrap_or_default()));
+        }
+        said = w;
+        match pilot.tick(now) {
+            None => {}
+            Some(Action::Capture) => {
+                let shot = crew.shot();
+                if let Err(e) = camera.trigger(&shot) {
+                    if let Some(Action::Skipped(r)) = pilot.imaged(Some(format!("camera: {e}"))) {
+                        say(format!("drone {me}: cell skipped: {r:?}"));
+                        crew.skip(r);
+                    }
+                }
+            }
+            Some(Action::Skipped(r)) => {
+                say(format!("drone {me}: cell skipped: {r:?}"));
+                crew.skip(r);
+            }
+            Some(Action::Hold(c)) => say(format!("drone {me}: holding position ({c:?})")),
+            Some(Action::Resumed) => say(format!("drone {me}: link back, resuming")),
+            Some(Action::GiveUp(why)) => {
+                say(format!("drone {me}: giving up: {why}"));
+                crew.report.outcome = Outcome::GaveUp(why);
+                break;
+            }
+            Some(Action::Plan) => {
+                if crew.drone.budget_left() == 0 {
+                    let needs = if s.talk {
+                        all_team_frames(me, &s.team_budgets)
+                    } else {
+                        vec![]
+                    };
+                    let held_all = needs.iter().all(|n| crew.held.contains(n));
+                    if crew.team_ready(&needs, now).is_ok() {
+                        crew.report.team_wait_timed_out = !held_all;
+                        pilot.finish();
+                        say(format!("drone {me}: every step flown"));
+                        break;
+                    }
+                } else {
+                    let round = crew.drone.step() + 1;
+                    let needs = if s.lockstep {
+                        lockstep_needs(me, round, &s.team_budgets)
+                    } else {
+                        vec![]
+                    };
+                    let held_all = needs.iter().all(|n| crew.held.contains(n));
+                    if crew.team_ready(&needs, now).is_ok() {
+                        if !held_all {
+                            say(format!(
+                                "drone {me}: step {round} planned without every teammate frame (waited {} s)",
+                                s.timing.team_timeout_s
+                            ));
+                            crew.report.lockstep_timeouts.push(round);
+                        }
+                        let t = Instant::now();
+                        let plan = crew.drone.plan(&mut crew.tree);
+                        crew.report
+                            .log
+                            .plan_ms
+                            .push(t.elapsed().as_secs_f64() * 1e3);
+                        let next = match plan {
+                            Ok(p) => {
+                                if p.tree_full {
+                                    crew.report.log.tree_full_steps += 1;
+                                }
+                                p.next
+                            }
+                            Err(DroneError::Search(SearchError::NoActions)) => {
+                                pilot.finish();
+                                say(format!("drone {me}: no move left"));
+                                break;
+                            }
+                            Err(e) => {
+                                crew.report.outcome = Outcome::Failed(format!("plan: {e:?}"));
+                                break;
+                            }
+                        };
+                        if let Err(e) = crew.drone.move_to(next) {
+                            crew.report.outcome = Outcome::Failed(format!("move: {e:?}"));
+                            break;
+                        }
+                        crew.report.log.path.push([next.col, next.row]);
+                        pilot.go_to(s.placement.cell_target(&s.ws, next), now);
+                    }
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let mut est = [0.0; qipp_core::config::MAX_QUANTILES];
+    match crew.drone.estimate(&mut est) {
+        Ok(q) => crew.report.log.own_estimate = est[..q].to_vec(),
+        Err(e) => say(format!("drone {me}: no estimate of its own: {e:?}")),
+    }
+    crew.report.holds = pilot.holds().to_vec();
+    crew.report.link = link.counters();
+    crew.report.radio = radio.map(|r| r.counters());
+    crew.report.rx = *crew.drone.rx_counters();
+    crew.report.duration_s = clock();
+    Ok(crew.report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lockstep_needs_are_the_simulators_round_order() {
+        // Drone 1 of 3 planning round 4: drone 0's image of round 4, drone 2's of 3.
+        assert_eq!(lockstep_needs(1, 4, &[15, 15, 15]), vec![(0, 4), (2, 3)]);
+        // A teammate whose budget is spent sends nothing more.
+        assert_eq!(lockstep_needs(1, 4, &[3, 15, 2]), vec![]);
+        assert_eq!(lockstep_needs(0, 1, &[5, 5]), vec![(1, 0)]);
+        assert_eq!(all_team_frames(0, &[2, 1]), vec![(1, 0), (1, 1)]);
+    }
+}

@@ -1,0 +1,363 @@
+//! `qipp fly` end to end against a fake autopilot written with the `mavlink` crate
+//! (`support/vehicle.rs`) on loopback UDP: a flown mission equals `qipp run` bit for bit
+//! (alone, and a lockstep team of three), and each fault behaves as documented. The
+//! same against pymavlink: `fly_pymavlink.rs`.
+
+mod support;
+#[path = "support/vehicle.rs"]
+mod vehicle;
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use support::{qipp, qipp_command};
+use vehicle::{free_port, Script, Vehicle};
+
+/// The settings every test flies (small, so a mission takes about a second).
+const BUDGET: u16 = 8;
+const QUERIES: u32 = 30;
+const SEED: u64 = 3;
+
+/// Writes drone `drone`'s mission file in `dir`: a team of `robots` (radio on the given
+/// ports when more than one), test timings with `timing`'s `(field, value)` overrides.
+fn mission(
+    dir: &Path,
+    drone: usize,
+    robots: usize,
+    radio: &[u16],
+    lockstep: bool,
+    timing: &[(&str, &str)],
+) -> PathBuf {
+    let key = dir.join("team.key");
+    std::fs::write(&key, "5a".repeat(32)).unwrap();
+    let radio_section = if robots > 1 {
+        let to: Vec<String> = radio
+            .iter()
+            .enumerate()
+            .filter(|&(k, _)| k != drone)
+            .map(|(_, p)| format!("\"127.0.0.1:{p}\""))
+            .collect();
+        format!(
+            "[radio]\nbind = \"127.0.0.1:{}\"\nsend_to = [{}]\n",
+            radio[drone],
+            to.join(", ")
+        )
+    } else {
+        String::new()
+    };
+    let mut times = [
+        ("tolerance_m", "0.5"),
+        ("cell_timeout_s", "3.0"),
+        ("camera_timeout_s", "2.0"),
+        ("hold_after_s", "0.5"),
+        ("give_up_after_s", "3.0"),
+        ("ready_timeout_s", "20.0"),
+        ("team_timeout_s", "20.0"),
+    ];
+    for &(k, v) in timing {
+        if let Some(t) = times.iter_mut().find(|t| t.0 == k) {
+            t.1 = v;
+        }
+    }
+    let timing: String = times.iter().map(|(k, v)| format!("{k} = {v}\n")).collect();
+    let text = format!(
+        "drone = {drone}\n\
+         [team]\nrobots = {robots}\nbudget = {BUDGET}\ncomm = \"full\"\nseed = {SEED}\n\
+         key_file = \"team.key\"\nlockstep = {lockstep}\n\
+         [planner]\nqueries = {QUERIES}\n\
+         [camera]\nkind = \"simulated\"\ndataset = \"synthetic-A\"\n\
+         {radio_section}\
+         [timing]\n{timing}\
+         [mavlink]\nsetpoint_hz = 50.0\n"
+    );
+    let path = dir.join(format!("mission-{drone}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `qipp run` with the same settings: its RUN.json.
+fn qipp_run(dir: &Path, robots: usize) -> Value {
+    let out = dir.join(format!("run-{robots}.json"));
+    let (code, _, err) = qipp(&[
+        "run",
+        "--dataset",
+        "synthetic-A",
+        "--robots",
+        &robots.to_string(),
+        "--comm",
+        "full",
+        "--budget",
+        &BUDGET.to_string(),
+        "--queries",
+        &QUERIES.to_string(),
+        "--seed",
+        &SEED.to_string(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    read_json(&out)
+}
+
+fn read_json(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// Starts `qipp fly` for a mission file against the companion port `port`.
+fn spawn_fly(mission: &Path, port: u16, out: &Path) -> std::process::Child {
+    qipp_command()
+        .args([
+            "fly",
+            "--mavlink",
+            &format!("udpin:127.0.0.1:{port}"),
+            "--mission",
+            mission.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start qipp fly")
+}
+
+/// Flies one drone against a fake vehicle running `script`: exit code, stderr, RUN.json,
+/// what the vehicle saw.
+fn fly_one(
+    dir: &Path,
+    script: Script,
+    timing: &[(&str, &str)],
+) -> (i32, String, Value, vehicle::Seen) {
+    let m = mission(dir, 0, 1, &[], false, timing);
+    let port = free_port();
+    let v = Vehicle::start(format!("127.0.0.1:{port}").parse().unwrap(), script);
+    let out = dir.join("fly.json");
+    let child = spawn_fly(&m, port, &out);
+    let o = child.wait_with_output().unwrap();
+    let seen = v.stop();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    (o.status.code().unwrap_or(-1), err, read_json(&out), seen)
+}
+
+/// The fields a flown drone must share with `qipp run`'s drone `k`.
+fn assert_same_drone(fly: &Value, run: &Value, k: usize) {
+    let (f, r) = (&fly["robots"][0], &run["robots"][k]);
+    assert_eq!(f["id"], r["id"]);
+    assert_eq!(f["path"], r["path"], "path of drone {k}");
+    assert_eq!(
+        f["own_estimate"], r["own_estimate"],
+        "own estimate of drone {k}"
+    );
+}
+
+#[test]
+fn a_flown_mission_equals_qipp_run_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = qipp_run(dir.path(), 1);
+    let (code, err, fly, seen) = fly_one(dir.path(), Script::default(), &[]);
+    assert_eq!(code, 0, "{err}");
+    assert_same_drone(&fly, &run, 0);
+    for key in [
+        "true_values",
+        "estimated_values",
+        "rmse",
+        "measurements",
+        "images",
+    ] {
+        assert_eq!(fly[key], run[key], "{key}");
+    }
+    assert_eq!(fly["flight"]["outcome"]["outcome"], "done");
+    assert_eq!(fly["flight"]["skipped"], serde_json::json!([]));
+    // One setpoint per cell flown to (start included), each a cell centre at 10 m.
+    assert_eq!(
+        seen.targets.len(),
+        BUDGET as usize + 1,
+        "{:?}",
+        seen.targets
+    );
+    for (k, t) in seen.targets.iter().enumerate() {
+        let cell = &run["robots"][0]["path"][k];
+        let (col, row) = (cell[0].as_f64().unwrap(), cell[1].as_f64().unwrap());
+        // Heading 90: x east, y north; cells 3.2 m x 2.4 m.
+        assert!(
+            (t.1 as f64 - (col + 0.5) * 3.2).abs() < 1e-4,
+            "{t:?} {cell}"
+        );
+        assert!(
+            (t.0 as f64 - (row + 0.5) * 2.4).abs() < 1e-4,
+            "{t:?} {cell}"
+        );
+        assert_eq!(t.2, -10.0);
+    }
+    assert!(seen.companion_heartbeats >= 1, "{seen:?}");
+    assert!(err.contains("every step flown"), "{err}");
+}
+
+#[test]
+fn a_team_of_three_in_lockstep_equals_qipp_run_full_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = qipp_run(dir.path(), 3);
+    let radio: Vec<u16> = (0..3).map(|_| free_port()).collect();
+    let mut flights = vec![];
+    for k in 0..3 {
+        let m = mission(dir.path(), k, 3, &radio, true, &[]);
+        let port = free_port();
+        let v = Vehicle::start(
+            format!("127.0.0.1:{port}").parse().unwrap(),
+            Script::default(),
+        );
+        let out = dir.path().join(format!("fly-{k}.json"));
+        flights.push((spawn_fly(&m, port, &out), v, out));
+    }
+    for (k, (child, v, out)) in flights.into_iter().enumerate() {
+        let o = child.wait_with_output().unwrap();
+        v.stop();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(0), "drone {k}: {err}");
+        let fly = read_json(&out);
+        assert_same_drone(&fly, &run, k);
+        // Every drone holds every frame: the pooled estimate is the team's.
+        assert_eq!(
+            fly["estimated_values"], run["estimated_values"],
+            "drone {k}"
+        );
+        assert_eq!(fly["measurements"], run["measurements"], "drone {k}");
+        assert_eq!(
+            fly["frames_delivered"],
+            2 * (BUDGET as u64 + 1),
+            "drone {k}"
+        );
+        assert_eq!(fly["flight"]["lockstep_timeouts"], serde_json::json!([]));
+        assert_eq!(fly["flight"]["rx"]["accepted"], 2 * (BUDGET as u64 + 1));
+    }
+}
+
+#[test]
+fn a_lost_heartbeat_holds_keeps_the_belief_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = qipp_run(dir.path(), 1);
+    let script = Script {
+        silent: Some((2, 1.2)),
+        ..Script::default()
+    };
+    let (code, err, fly, _) = fly_one(dir.path(), script, &[]);
+    assert_eq!(code, 0, "{err}");
+    let holds = fly["flight"]["holds"].as_array().unwrap();
+    assert_eq!(holds.len(), 1, "{holds:?}");
+    assert_eq!(holds[0]["cause"], "link_lost");
+    assert!(holds[0]["to_s"].is_number(), "resumed: {holds:?}");
+    assert!(
+        err.contains("holding position") && err.contains("resuming"),
+        "{err}"
+    );
+    // The belief was kept: the same mission as without the fault.
+    assert_same_drone(&fly, &run, 0);
+    assert_eq!(fly["estimated_values"], run["estimated_values"]);
+}
+
+#[test]
+fn a_heartbeat_lost_for_good_gives_up_and_keeps_what_was_measured() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = qipp_run(dir.path(), 1);
+    let script = Script {
+        silent: Some((3, f64::INFINITY)),
+        ..Script::default()
+    };
+    let (code, err, fly, _) = fly_one(dir.path(), script, &[]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("gave up: no HEARTBEAT from the autopilot"),
+        "{err}"
+    );
+    let flight = &fly["flight"];
+    assert_eq!(flight["outcome"]["outcome"], "gave_up");
+    assert!(
+        flight["outcome"]["reason"]["link_lost"]["silent_s"]
+            .as_f64()
+            .unwrap()
+            > 3.0
+    );
+    // What was measured is all there: images so far, their pixels, the path's prefix.
+    // Silent from the setpoint of the third step on: the start and two steps imaged.
+    assert_eq!(fly["images"], 3);
+    assert_eq!(fly["flight"]["own_measurements"], fly["measurements"]);
+    assert!(fly["measurements"].as_u64().unwrap() > 0);
+    let path = fly["robots"][0]["path"].as_array().unwrap();
+    let run_path = run["robots"][0]["path"].as_array().unwrap();
+    assert_eq!(path.len(), 4);
+    assert_eq!(path[..], run_path[..4]);
+    // The same values as the run's first three images.
+    let pixels = fly["measurements"].as_u64().unwrap();
+    assert!(pixels > 0 && pixels <= 75, "{pixels}");
+}
+
+#[test]
+fn a_setpoint_not_reached_in_time_is_skipped_and_costs_its_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = Script {
+        refuse_target: Some(3),
+        ..Script::default()
+    };
+    let (code, err, fly, _) = fly_one(dir.path(), script, &[("cell_timeout_s", "0.4")]);
+    assert_eq!(code, 0, "{err}");
+    let skipped = fly["flight"]["skipped"].as_array().unwrap();
+    assert_eq!(skipped.len(), 1, "{skipped:?}");
+    assert_eq!(skipped[0]["step"], 3);
+    let reason = &skipped[0]["reason"]["not_reached"];
+    assert!(reason["miss_m"].as_f64().unwrap() > 0.5, "{reason}");
+    // The budget is honest: every step spent (the path is full length), one image short.
+    assert_eq!(
+        fly["robots"][0]["path"].as_array().unwrap().len(),
+        BUDGET as usize + 1
+    );
+    assert_eq!(fly["images"], BUDGET as u64);
+    assert_eq!(skipped[0]["cell"], fly["robots"][0]["path"][3]);
+    assert!(err.contains("cell skipped"), "{err}");
+}
+
+#[test]
+fn garbage_on_the_mavlink_port_is_ignored_and_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = qipp_run(dir.path(), 1);
+    let script = Script {
+        garbage: Some((3, 40)),
+        ..Script::default()
+    };
+    let (code, err, fly, seen) = fly_one(dir.path(), script, &[]);
+    assert_eq!(code, 0, "{err}");
+    assert_same_drone(&fly, &run, 0);
+    let link = &fly["flight"]["mavlink"];
+    let garbage = link["garbage_bytes"].as_u64().unwrap();
+    // Every garbage byte that arrived before the flight ended is counted, and only those.
+    assert!(
+        garbage > 0 && garbage <= seen.garbage_sent as u64,
+        "{garbage} {seen:?}"
+    );
+    assert_eq!(garbage % 40, 0, "{garbage}");
+    assert_eq!(link["garbage_datagrams"].as_u64().unwrap() * 40, garbage);
+}
+
+#[test]
+fn fly_refuses_bad_input_in_one_line_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = mission(dir.path(), 0, 1, &[], false, &[]);
+    let bad = |args: &[&str], want: &str| {
+        let (code, _, err) = qipp(args);
+        assert_ne!(code, 0, "{args:?}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(want), "{err} / {want}");
+    };
+    let ms = m.to_str().unwrap();
+    bad(
+        &["fly", "--mavlink", "tcp:1.2.3.4:5", "--mission", ms],
+        "udpin:",
+    );
+    bad(
+        &["fly", "--mission", "/nonexistent/m.toml"],
+        "/nonexistent/m.toml",
+    );
+    let text = std::fs::read_to_string(&m)
+        .unwrap()
+        .replace("queries = 30", "queries = 0");
+    std::fs::write(&m, text).unwrap();
+    bad(&["fly", "--mission", ms], "--queries");
+}
