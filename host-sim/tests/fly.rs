@@ -3,122 +3,17 @@
 //! (alone, and a lockstep team of three), and each fault behaves as documented. The
 //! same against pymavlink: `fly_pymavlink.rs`.
 
+#[path = "support/flying.rs"]
+mod flying;
 mod support;
 #[path = "support/vehicle.rs"]
 mod vehicle;
 
+use flying::{assert_same_drone, mission, qipp_run, read_json, spawn_fly, BUDGET};
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use support::{qipp, qipp_command};
+use std::path::Path;
+use support::qipp;
 use vehicle::{free_port, Script, Vehicle};
-
-/// The settings every test flies (small, so a mission takes about a second).
-const BUDGET: u16 = 8;
-const QUERIES: u32 = 30;
-const SEED: u64 = 3;
-
-/// Writes drone `drone`'s mission file in `dir`: a team of `robots` (radio on the given
-/// ports when more than one), test timings with `timing`'s `(field, value)` overrides.
-fn mission(
-    dir: &Path,
-    drone: usize,
-    robots: usize,
-    radio: &[u16],
-    lockstep: bool,
-    timing: &[(&str, &str)],
-) -> PathBuf {
-    let key = dir.join("team.key");
-    std::fs::write(&key, "5a".repeat(32)).unwrap();
-    let radio_section = if robots > 1 {
-        let to: Vec<String> = radio
-            .iter()
-            .enumerate()
-            .filter(|&(k, _)| k != drone)
-            .map(|(_, p)| format!("\"127.0.0.1:{p}\""))
-            .collect();
-        format!(
-            "[radio]\nbind = \"127.0.0.1:{}\"\nsend_to = [{}]\n",
-            radio[drone],
-            to.join(", ")
-        )
-    } else {
-        String::new()
-    };
-    let mut times = [
-        ("tolerance_m", "0.5"),
-        ("cell_timeout_s", "3.0"),
-        ("camera_timeout_s", "2.0"),
-        ("hold_after_s", "0.5"),
-        ("give_up_after_s", "3.0"),
-        ("ready_timeout_s", "20.0"),
-        ("team_timeout_s", "20.0"),
-    ];
-    for &(k, v) in timing {
-        if let Some(t) = times.iter_mut().find(|t| t.0 == k) {
-            t.1 = v;
-        }
-    }
-    let timing: String = times.iter().map(|(k, v)| format!("{k} = {v}\n")).collect();
-    let text = format!(
-        "drone = {drone}\n\
-         [team]\nrobots = {robots}\nbudget = {BUDGET}\ncomm = \"full\"\nseed = {SEED}\n\
-         key_file = \"team.key\"\nlockstep = {lockstep}\n\
-         [planner]\nqueries = {QUERIES}\n\
-         [camera]\nkind = \"simulated\"\ndataset = \"synthetic-A\"\n\
-         {radio_section}\
-         [timing]\n{timing}\
-         [mavlink]\nsetpoint_hz = 50.0\n"
-    );
-    let path = dir.join(format!("mission-{drone}.toml"));
-    std::fs::write(&path, text).unwrap();
-    path
-}
-
-/// `qipp run` with the same settings: its RUN.json.
-fn qipp_run(dir: &Path, robots: usize) -> Value {
-    let out = dir.join(format!("run-{robots}.json"));
-    let (code, _, err) = qipp(&[
-        "run",
-        "--dataset",
-        "synthetic-A",
-        "--robots",
-        &robots.to_string(),
-        "--comm",
-        "full",
-        "--budget",
-        &BUDGET.to_string(),
-        "--queries",
-        &QUERIES.to_string(),
-        "--seed",
-        &SEED.to_string(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{err}");
-    read_json(&out)
-}
-
-fn read_json(p: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
-}
-
-/// Starts `qipp fly` for a mission file against the companion port `port`.
-fn spawn_fly(mission: &Path, port: u16, out: &Path) -> std::process::Child {
-    qipp_command()
-        .args([
-            "fly",
-            "--mavlink",
-            &format!("udpin:127.0.0.1:{port}"),
-            "--mission",
-            mission.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("start qipp fly")
-}
 
 /// Flies one drone against a fake vehicle running `script`: exit code, stderr, RUN.json,
 /// what the vehicle saw.
@@ -136,17 +31,6 @@ fn fly_one(
     let seen = v.stop();
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
     (o.status.code().unwrap_or(-1), err, read_json(&out), seen)
-}
-
-/// The fields a flown drone must share with `qipp run`'s drone `k`.
-fn assert_same_drone(fly: &Value, run: &Value, k: usize) {
-    let (f, r) = (&fly["robots"][0], &run["robots"][k]);
-    assert_eq!(f["id"], r["id"]);
-    assert_eq!(f["path"], r["path"], "path of drone {k}");
-    assert_eq!(
-        f["own_estimate"], r["own_estimate"],
-        "own estimate of drone {k}"
-    );
 }
 
 #[test]
@@ -236,7 +120,7 @@ fn a_lost_heartbeat_holds_keeps_the_belief_and_resumes() {
     let dir = tempfile::tempdir().unwrap();
     let run = qipp_run(dir.path(), 1);
     let script = Script {
-        silent: Some((2, 1.2)),
+        silent: Some((2, 2.0)),
         ..Script::default()
     };
     let (code, err, fly, _) = fly_one(dir.path(), script, &[]);
@@ -274,7 +158,7 @@ fn a_heartbeat_lost_for_good_gives_up_and_keeps_what_was_measured() {
         flight["outcome"]["reason"]["link_lost"]["silent_s"]
             .as_f64()
             .unwrap()
-            > 3.0
+            > 4.0
     );
     // What was measured is all there: images so far, their pixels, the path's prefix.
     // Silent from the setpoint of the third step on: the start and two steps imaged.
@@ -297,7 +181,7 @@ fn a_setpoint_not_reached_in_time_is_skipped_and_costs_its_step() {
         refuse_target: Some(3),
         ..Script::default()
     };
-    let (code, err, fly, _) = fly_one(dir.path(), script, &[("cell_timeout_s", "0.4")]);
+    let (code, err, fly, _) = fly_one(dir.path(), script, &[("cell_timeout_s", "1.0")]);
     assert_eq!(code, 0, "{err}");
     let skipped = fly["flight"]["skipped"].as_array().unwrap();
     assert_eq!(skipped.len(), 1, "{skipped:?}");
