@@ -9,9 +9,9 @@ mod support;
 #[path = "support/vehicle.rs"]
 mod vehicle;
 
-use flying::{assert_same_drone, mission, qipp_run, read_json, spawn_fly, BUDGET};
+use flying::{assert_same_drone, mission, qipp_run, read_json, spawn_fly, BUDGET, SEED};
 use serde_json::Value;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use support::qipp;
 use vehicle::{free_port, Script, Vehicle};
 
@@ -244,4 +244,104 @@ fn fly_refuses_bad_input_in_one_line_naming_it() {
         .replace("queries = 30", "queries = 0");
     std::fs::write(&m, text).unwrap();
     bad(&["fly", "--mission", ms], "--queries");
+}
+
+/// Plays the external camera process: answers each `trigger-K.txt` in `dir` with
+/// `image-K.txt` holding what the simulated camera measures there (so the mission is
+/// `qipp run`'s), except image `bad`, written as garbage. Stops when `stop` is set.
+fn camera_process(
+    dir: PathBuf,
+    bad: Option<u32>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<()> {
+    use qipp_core::geometry::{Cell, Workspace};
+    std::thread::spawn(move || {
+        let field = qipp_sim::dataset::load("synthetic-A", &Default::default(), 125, 125).unwrap();
+        let ws = Workspace::paper();
+        let mut k = 0u32;
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            let trigger = dir.join(format!("trigger-{k:05}.txt"));
+            let Ok(line) = std::fs::read_to_string(&trigger) else {
+                std::thread::sleep(std::time::Duration::from_millis(2));
+                continue;
+            };
+            let f: Vec<u64> = line
+                .split_whitespace()
+                .take(4)
+                .map(|w| w.parse().unwrap())
+                .collect();
+            let (drone, step, cell) = (f[0] as u8, f[1] as u16, Cell::new(f[2] as u8, f[3] as u8));
+            let text = if bad == Some(k) {
+                "0.5 0.5 half 0.5\n".to_string()
+            } else {
+                let px =
+                    qipp_sim::mission::camera_image(&field, &ws, cell, 0.05, SEED, drone, step);
+                px.iter().map(|v| format!("{v}\n")).collect()
+            };
+            let tmp = dir.join(format!(".image-{k:05}.tmp"));
+            std::fs::write(&tmp, text).unwrap();
+            std::fs::rename(&tmp, dir.join(format!("image-{k:05}.txt"))).unwrap();
+            k += 1;
+        }
+    })
+}
+
+/// Flies drone 0 with the file camera, the camera process making image `bad` bad.
+fn fly_with_files(dir: &Path, bad: Option<u32>) -> (i32, String, Value) {
+    let m = mission(dir, 0, 1, &[], false, &[]);
+    let text = std::fs::read_to_string(&m).unwrap().replace(
+        "kind = \"simulated\"\ndataset = \"synthetic-A\"",
+        "kind = \"files\"\ndir = \"cam\"\nmask_dataset = \"synthetic-A\"",
+    );
+    std::fs::write(&m, text).unwrap();
+    let cam = dir.join("cam");
+    std::fs::create_dir(&cam).unwrap();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let camera = camera_process(cam, bad, stop.clone());
+    let port = free_port();
+    let v = Vehicle::start(
+        format!("127.0.0.1:{port}").parse().unwrap(),
+        Script::default(),
+    );
+    let out = dir.join("fly.json");
+    let o = spawn_fly(&m, port, &out).wait_with_output().unwrap();
+    v.stop();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    camera.join().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    (o.status.code().unwrap_or(-1), err, read_json(&out))
+}
+
+#[test]
+fn the_file_camera_flies_qipp_runs_mission() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = qipp_run(dir.path(), 1);
+    let (code, err, fly) = fly_with_files(dir.path(), None);
+    assert_eq!(code, 0, "{err}");
+    assert_same_drone(&fly, &run, 0);
+    for key in ["true_values", "estimated_values", "measurements", "images"] {
+        assert_eq!(fly[key], run[key], "{key}");
+    }
+}
+
+#[test]
+fn a_bad_camera_file_is_named_its_cell_skipped_and_nothing_else_lost() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, err, fly) = fly_with_files(dir.path(), Some(2));
+    assert_eq!(code, 0, "{err}");
+    let skipped = fly["flight"]["skipped"].as_array().unwrap();
+    assert_eq!(skipped.len(), 1, "{skipped:?}");
+    let why = skipped[0]["reason"]["camera"].as_str().unwrap();
+    assert!(
+        why.contains("image-00002.txt: line 1: 'half' is not a number"),
+        "{why}"
+    );
+    assert!(err.contains("image-00002.txt"), "{err}");
+    assert_eq!(skipped[0]["step"], 2);
+    // Every other image is in: the start and all steps but one.
+    assert_eq!(fly["images"], BUDGET as u64);
+    assert_eq!(
+        fly["robots"][0]["path"].as_array().unwrap().len(),
+        BUDGET as usize + 1
+    );
 }

@@ -5,7 +5,8 @@
 //! external process through files.
 //!
 //! # The file camera's protocol
-//! For its `k`-th image (`k` from 0, five digits) the companion writes
+//! For its `k`-th shot (`k` from 0, five digits; a failed shot's number is not used
+//! again) the companion writes
 //! `DIR/trigger-0000k.txt`, one line `drone step col row x_m y_m north east down`
 //! (the shot; metres), and waits for `DIR/image-0000k.txt`: `cam_x * cam_y` numbers
 //! (5 x 5 = 25 for the paper's camera) separated by spaces, tabs or newlines, in
@@ -25,7 +26,7 @@ use super::pilot::Ned;
 /// One shot: what the camera is asked to image.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Shot {
-    /// The drone's own image number, from 0.
+    /// The shot's number, from 0: one per trigger, a failed shot's not used again.
     pub index: u32,
     /// Drone id.
     pub drone: u8,

@@ -165,6 +165,8 @@ struct Crew<'a> {
     held: BTreeSet<(u8, u16)>,
     report: FlightReport,
     wait_since: Option<f64>,
+    /// Camera triggers so far (a skipped image's number is not used again).
+    shots: u32,
 }
 
 impl Crew<'_> {
@@ -180,10 +182,11 @@ impl Crew<'_> {
         }
     }
 
-    fn shot(&self) -> Shot {
+    fn shot(&mut self) -> Shot {
         let cell = self.drone.cell();
+        self.shots += 1;
         Shot {
-            index: self.drone.images_own(),
+            index: self.shots - 1,
             drone: self.drone.id(),
             step: self.drone.step(),
             cell,
@@ -290,6 +293,7 @@ pub fn fly(
             duration_s: 0.0,
         },
         wait_since: None,
+        shots: 0,
     };
     let t0 = Instant::now();
     let clock = || t0.elapsed().as_secs_f64();
