@@ -345,3 +345,47 @@ fn a_bad_camera_file_is_named_its_cell_skipped_and_nothing_else_lost() {
         BUDGET as usize + 1
     );
 }
+
+#[test]
+fn a_flight_killed_midway_keeps_every_image_in_its_journal() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = qipp_run(dir.path(), 1);
+    // Silent for good from the third step's setpoint, and no give-up for a minute: the
+    // flight holds until it is killed.
+    let m = mission(dir.path(), 0, 1, &[], false, &[("give_up_after_s", "60.0")]);
+    let port = free_port();
+    let script = Script {
+        silent: Some((3, f64::INFINITY)),
+        ..Script::default()
+    };
+    let v = Vehicle::start(format!("127.0.0.1:{port}").parse().unwrap(), script);
+    let out = dir.path().join("fly.json");
+    let mut child = spawn_fly(&m, port, &out);
+    let journal = dir.path().join("fly.json.frames");
+    let t0 = std::time::Instant::now();
+    let own = || {
+        qipp_sim::fly::journal::read(&journal)
+            .map(|j| j.len())
+            .unwrap_or(0)
+    };
+    while own() < 3 && t0.elapsed().as_secs() < 30 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    child.kill().unwrap(); // SIGKILL: no RUN.json
+    child.wait().unwrap();
+    v.stop();
+    assert!(!out.exists());
+    let frames = qipp_sim::fly::journal::read(&journal).unwrap();
+    assert_eq!(frames.len(), 3, "{frames:?}");
+    for (k, (whose, bytes)) in frames.iter().enumerate() {
+        assert_eq!(*whose, qipp_sim::fly::journal::Whose::Own);
+        let f = qipp_core::wire::ObservationFrame::decode(bytes).unwrap();
+        assert_eq!(f.step as usize, k);
+        let cell = &run["robots"][0]["path"][k];
+        assert_eq!(
+            [f.cell.col as u64, f.cell.row as u64],
+            [cell[0].as_u64().unwrap(), cell[1].as_u64().unwrap()]
+        );
+    }
+}

@@ -5,6 +5,7 @@ use super::{CliError, CliResult, GpArgs, PlannerArgs};
 use crate::dataset::{self, Field, LoadOptions};
 use crate::fly::camera::{Camera, FileCamera, SimCamera};
 use crate::fly::flight::{fly, FlightReport, FlySetup, Outcome};
+use crate::fly::journal::Journal;
 use crate::fly::link::{Endpoint, MavLink};
 use crate::fly::mission_file::{CameraSection, MissionFile};
 use crate::fly::radio::UdpRadio;
@@ -28,7 +29,8 @@ pub struct FlyArgs {
     /// The mission file (TOML; see docs/mission-example.toml).
     #[arg(long)]
     mission: PathBuf,
-    /// Where to write RUN.json (also when the flight is given up).
+    /// Where to write RUN.json (also when the flight is given up). Every frame is also
+    /// journalled to OUT.frames as it comes (`fly::journal`).
     #[arg(long, default_value = "RUN.json")]
     out: PathBuf,
 }
@@ -180,8 +182,18 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
     );
     let t0 = std::time::Instant::now();
     let mut say = |line: String| eprintln!("[{:8.2} s] {line}", t0.elapsed().as_secs_f64());
-    let report = fly(&setup, &mut link, radio.as_mut(), camera.as_mut(), &mut say)
-        .map_err(|e| format!("drone {}: {e}", m.drone))?;
+    let journal_path = PathBuf::from(format!("{}.frames", a.out.display()));
+    let mut journal = Journal::create(&journal_path)
+        .map_err(|e| format!("{}: cannot create: {e}", journal_path.display()))?;
+    let report = fly(
+        &setup,
+        &mut link,
+        radio.as_mut(),
+        camera.as_mut(),
+        Some(&mut journal),
+        &mut say,
+    )
+    .map_err(|e| format!("drone {}: {e}", m.drone))?;
     let res = mission_result(&report, field.as_ref(), &cfg, &layout.regions);
     let settings = serde_json::json!({
         "command": "fly", "mission_file": a.mission, "mavlink": a.mavlink,
@@ -269,5 +281,6 @@ fn flight_json(r: &FlightReport) -> serde_json::Value {
             "too_old": rx.too_old, "wrong_camera": rx.wrong_camera,
         },
         "duration_s": r.duration_s,
+        "journal_error": r.journal_error,
     })
 }

@@ -11,6 +11,7 @@
 //! estimate are `qipp run`'s bit for bit.
 
 use super::camera::{Camera, Shot};
+use super::journal::{Journal, Whose};
 use super::link::{LinkCounters, LinkEvent, MavLink};
 use super::pilot::{Action, GiveUp, HoldRecord, Phase, Pilot, Resume, SkipReason, Timing};
 use super::placement::Placement;
@@ -112,6 +113,8 @@ pub struct FlightReport {
     pub rx: qipp_core::wire::RxCounters,
     /// Wall time of the flight, s.
     pub duration_s: f64,
+    /// The journal failed (and was given up): its path and the error.
+    pub journal_error: Option<String>,
 }
 
 /// Why a flight could not start.
@@ -170,10 +173,11 @@ struct Crew<'a> {
 }
 
 impl Crew<'_> {
-    fn receive(&mut self, bytes: &[u8]) {
+    fn receive(&mut self, bytes: &[u8], journal: &mut Option<&mut Journal>) {
         if self.drone.receive_bytes(bytes).is_err() {
             return; // counted by the receive path
         }
+        self.journal(journal, Whose::Team, bytes);
         // Authenticated above; read its header and values.
         if let Ok(f) = ObservationFrame::decode(bytes) {
             self.held.insert((f.sender, f.step));
@@ -195,20 +199,37 @@ impl Crew<'_> {
         }
     }
 
-    /// Absorbs an own image and broadcasts its frame.
-    fn image(&mut self, pixels: &[f64], radio: Option<&mut UdpRadio>) -> Result<(), String> {
+    /// Journals a frame; a failing journal is reported once and the flight goes on
+    /// (RUN.json still gets everything).
+    fn journal(&mut self, journal: &mut Option<&mut Journal>, whose: Whose, bytes: &[u8]) {
+        if let Some(j) = journal.as_deref_mut() {
+            if let Err(e) = j.append(whose, bytes) {
+                self.report.journal_error = Some(format!("{}: {e}", j.path().display()));
+                *journal = None;
+            }
+        }
+    }
+
+    /// Absorbs an own image, journals and broadcasts its frame.
+    fn image(
+        &mut self,
+        pixels: &[f64],
+        radio: Option<&mut UdpRadio>,
+        journal: &mut Option<&mut Journal>,
+    ) -> Result<(), String> {
         let frame = self
             .drone
             .observe(pixels)
             .map_err(|e| format!("the drone refused the image: {e:?}"))?;
         self.report.own_values.extend(frame.values().flatten());
         self.report.images += 1;
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let n = self
+            .drone
+            .encode(&frame, &mut buf)
+            .map_err(|e| format!("cannot encode the frame: {e:?}"))?;
+        self.journal(journal, Whose::Own, &buf[..n]);
         if let (true, Some(radio)) = (self.setup.talk, radio) {
-            let mut buf = [0u8; MAX_FRAME_LEN];
-            let n = self
-                .drone
-                .encode(&frame, &mut buf)
-                .map_err(|e| format!("cannot encode the frame: {e:?}"))?;
             radio.send(&buf[..n]);
             self.report.frames_sent += self.setup.team_budgets.len() - 1;
         }
@@ -239,14 +260,15 @@ impl Crew<'_> {
     }
 }
 
-/// Flies the mission; `say` gets one line per event for the operator. Returns the
-/// report whatever the outcome (nothing measured is lost); errs only when the drone
-/// refuses its settings.
+/// Flies the mission; every frame held goes to `journal` as it comes; `say` gets one
+/// line per event for the operator. Returns the report whatever the outcome (nothing
+/// measured is lost); errs only when the drone refuses its settings.
 pub fn fly(
     setup: &FlySetup,
     link: &mut MavLink,
     mut radio: Option<&mut UdpRadio>,
     camera: &mut dyn Camera,
+    mut journal: Option<&mut Journal>,
     say: &mut dyn FnMut(String),
 ) -> Result<FlightReport, SetupError> {
     let s = setup;
@@ -291,6 +313,7 @@ pub fn fly(
             radio: None,
             rx: Default::default(),
             duration_s: 0.0,
+            journal_error: None,
         },
         wait_since: None,
         shots: 0,
@@ -315,7 +338,7 @@ pub fn fly(
         }
         if let Some(r) = radio.as_deref_mut() {
             for bytes in r.receive() {
-                crew.receive(&bytes);
+                crew.receive(&bytes, &mut journal);
             }
         }
         // At the rate once the vehicle is known (the first as soon as it is).
@@ -342,7 +365,7 @@ pub fn fly(
         if imaging {
             let result = match camera.poll() {
                 Ok(None) => None,
-                Ok(Some(px)) => Some(crew.image(&px, radio.as_deref_mut()).err()),
+                Ok(Some(px)) => Some(crew.image(&px, radio.as_deref_mut(), &mut journal).err()),
                 Err(e) => Some(Some(format!("camera: {e}"))),
             };
             if let Some(failure) = result {

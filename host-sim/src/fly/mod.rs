@@ -10,10 +10,12 @@
 //! * [`radio`]: teammates' signed frames over UDP;
 //! * [`link`]: the thin MAVLink 2 adapter (HEARTBEAT, LOCAL_POSITION_NED in;
 //!   HEARTBEAT, SET_POSITION_TARGET_LOCAL_NED out; garbage counted);
+//! * [`journal`]: every frame held, synced to disk as it comes (nothing measured lost);
 //! * [`flight`]: the loop that ties them to the core drone.
 
 pub mod camera;
 pub mod flight;
+pub mod journal;
 pub mod link;
 pub mod mission_file;
 pub mod pilot;
