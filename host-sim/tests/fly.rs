@@ -133,6 +133,13 @@ fn a_lost_heartbeat_holds_keeps_the_belief_and_resumes() {
         err.contains("holding position") && err.contains("resuming"),
         "{err}"
     );
+    // Said once in the hold, not once a loop.
+    assert_eq!(
+        err.matches("waiting for the autopilot's HEARTBEAT (none for over")
+            .count(),
+        1,
+        "{err}"
+    );
     // The belief was kept: the same mission as without the fault.
     assert_same_drone(&fly, &run, 0);
     assert_eq!(fly["estimated_values"], run["estimated_values"]);

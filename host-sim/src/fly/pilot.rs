@@ -296,13 +296,15 @@ impl Pilot {
     }
 
     /// What is missing before the flight can go on, in words (`None`: nothing): what the
-    /// companion waits for, for the operator.
+    /// companion waits for, for the operator. The same words while the same thing is
+    /// missing, so a log can print it once.
     pub fn waiting_for(&self, now: f64) -> Option<String> {
         let silent = self.last_heartbeat.map(|t| now - t);
         match (silent, self.mode) {
             (None, _) | (_, None) => Some("waiting for the autopilot's HEARTBEAT".into()),
             (Some(s), _) if s > self.timing.hold_after_s => Some(format!(
-                "waiting for the autopilot's HEARTBEAT (none for {s:.1} s)"
+                "waiting for the autopilot's HEARTBEAT (none for over {} s)",
+                self.timing.hold_after_s
             )),
             (_, Some(m)) if !m.armed => Some("waiting for the vehicle to be armed".into()),
             (_, Some(m)) if !m.guided => Some(
