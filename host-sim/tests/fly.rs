@@ -83,6 +83,11 @@ fn a_team_of_three_in_lockstep_equals_qipp_run_full_bit_for_bit() {
     let radio: Vec<u16> = (0..3).map(|_| free_port()).collect();
     let mut flights = vec![];
     for k in 0..3 {
+        if k == 2 {
+            // Drone 2 starts late: its teammates' first frames find no listener and
+            // reach it only because waiting drones send their frames again.
+            std::thread::sleep(std::time::Duration::from_millis(1500));
+        }
         let m = mission(dir.path(), k, 3, &radio, true, &[]);
         let port = free_port();
         let v = Vehicle::start(
@@ -111,6 +116,12 @@ fn a_team_of_three_in_lockstep_equals_qipp_run_full_bit_for_bit() {
             "drone {k}"
         );
         assert_eq!(fly["flight"]["lockstep_timeouts"], serde_json::json!([]));
+        if k < 2 {
+            assert!(
+                fly["flight"]["frames_resent"].as_u64().unwrap() > 0,
+                "drone {k}"
+            );
+        }
         assert_eq!(fly["flight"]["rx"]["accepted"], 2 * (BUDGET as u64 + 1));
     }
 }

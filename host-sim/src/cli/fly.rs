@@ -271,6 +271,7 @@ fn flight_json(r: &FlightReport) -> serde_json::Value {
         "holds": r.holds,
         "lockstep_timeouts": r.lockstep_timeouts,
         "team_wait_timed_out": r.team_wait_timed_out,
+        "frames_resent": r.frames_resent,
         "own_measurements": r.own_values.len(),
         "mavlink": r.link,
         "radio": r.radio,

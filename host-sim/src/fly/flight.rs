@@ -97,6 +97,8 @@ pub struct FlightReport {
     pub frames_sent: usize,
     /// Teammates' frames accepted.
     pub frames_delivered: usize,
+    /// Own frames sent again while waiting for teammates (each to every address).
+    pub frames_resent: usize,
     /// Cells not imaged.
     pub skipped: Vec<SkipRecord>,
     /// Holds.
@@ -170,7 +172,14 @@ struct Crew<'a> {
     wait_since: Option<f64>,
     /// Camera triggers so far (a skipped image's number is not used again).
     shots: u32,
+    /// Own frames as sent, for sending again while waiting for teammates.
+    sent: Vec<Vec<u8>>,
+    /// When own frames may next be sent again, s.
+    next_resend: f64,
 }
+
+/// How often a drone waiting for teammates sends its own frames again, s.
+pub const RESEND_S: f64 = 0.25;
 
 impl Crew<'_> {
     fn receive(&mut self, bytes: &[u8], journal: &mut Option<&mut Journal>) {
@@ -231,6 +240,7 @@ impl Crew<'_> {
         self.journal(journal, Whose::Own, &buf[..n]);
         if let (true, Some(radio)) = (self.setup.talk, radio) {
             radio.send(&buf[..n]);
+            self.sent.push(buf[..n].to_vec());
             self.report.frames_sent += self.setup.team_budgets.len() - 1;
         }
         Ok(())
@@ -245,18 +255,28 @@ impl Crew<'_> {
         });
     }
 
-    /// Whether the frames needed now are held; times the wait out.
-    fn team_ready(&mut self, needs: &[(u8, u16)], now: f64) -> Result<(), ()> {
+    /// Whether the frames needed now are held, or the wait timed out. While it waits it
+    /// sends its own frames again every [`RESEND_S`]: a teammate may be waiting for one
+    /// that was lost (sent before it listened, a dropped datagram); the copies are
+    /// dropped by the receivers' replay windows (counted `replayed`).
+    fn team_ready(&mut self, needs: &[(u8, u16)], now: f64, radio: Option<&mut UdpRadio>) -> bool {
         if needs.iter().all(|n| self.held.contains(n)) {
             self.wait_since = None;
-            return Ok(());
+            return true;
         }
         let since = *self.wait_since.get_or_insert(now);
         if now - since > self.setup.timing.team_timeout_s {
             self.wait_since = None;
-            return Ok(());
+            return true;
         }
-        Err(())
+        if let (Some(radio), true) = (radio, now >= self.next_resend) {
+            for f in &self.sent {
+                radio.send(f);
+            }
+            self.report.frames_resent += self.sent.len();
+            self.next_resend = now + RESEND_S;
+        }
+        false
     }
 }
 
@@ -305,6 +325,7 @@ pub fn fly(
             images: 0,
             frames_sent: 0,
             frames_delivered: 0,
+            frames_resent: 0,
             skipped: vec![],
             holds: vec![],
             lockstep_timeouts: vec![],
@@ -317,6 +338,8 @@ pub fn fly(
         },
         wait_since: None,
         shots: 0,
+        sent: vec![],
+        next_resend: 0.0,
     };
     let t0 = Instant::now();
     let clock = || t0.elapsed().as_secs_f64();
@@ -415,7 +438,7 @@ pub fn fly(
                         vec![]
                     };
                     let held_all = needs.iter().all(|n| crew.held.contains(n));
-                    if crew.team_ready(&needs, now).is_ok() {
+                    if crew.team_ready(&needs, now, radio.as_deref_mut()) {
                         crew.report.team_wait_timed_out = !held_all;
                         pilot.finish();
                         say(format!("drone {me}: every step flown"));
@@ -429,7 +452,7 @@ pub fn fly(
                         vec![]
                     };
                     let held_all = needs.iter().all(|n| crew.held.contains(n));
-                    if crew.team_ready(&needs, now).is_ok() {
+                    if crew.team_ready(&needs, now, radio.as_deref_mut()) {
                         if !held_all {
                             say(format!(
                                 "drone {me}: step {round} planned without every teammate frame (waited {} s)",
