@@ -407,3 +407,91 @@ fn a_flight_killed_midway_keeps_every_image_in_its_journal() {
         );
     }
 }
+
+#[test]
+fn a_workspace_placed_by_latitude_and_longitude_flies_from_the_ekf_origin() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = qipp_run(dir.path(), 1);
+    let m = mission(dir.path(), 0, 1, &[], false, &[]);
+    // The corner 0.0001 deg north and 0.0002 deg east of the vehicle's EKF origin.
+    let (lat0, lon0) = (47.3977419, 8.5455938);
+    let text = std::fs::read_to_string(&m).unwrap().replace(
+        "[camera]",
+        &format!(
+            "[workspace]\norigin_latlon = [{}, {}]\n[camera]",
+            lat0 + 0.0001,
+            lon0 + 0.0002
+        ),
+    );
+    std::fs::write(&m, text).unwrap();
+    let port = free_port();
+    let script = Script {
+        global_origin: Some((lat0, lon0)),
+        ..Script::default()
+    };
+    let v = Vehicle::start(format!("127.0.0.1:{port}").parse().unwrap(), script);
+    let out = dir.path().join("fly.json");
+    let o = spawn_fly(&m, port, &out).wait_with_output().unwrap();
+    let seen = v.stop();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(seen.origin_requests >= 1);
+    let fly = read_json(&out);
+    assert_same_drone(&fly, &run, 0);
+    // The origin as sent (1e-7 degrees): the corner lies 11.13 m north, 15.09 m east.
+    let m_per_deg = qipp_sim::fly::placement::M_PER_DEG;
+    let lat_sent = (lat0 * 1e7).round() * 1e-7;
+    let lon_sent = (lon0 * 1e7).round() * 1e-7;
+    let n0 = (lat0 + 0.0001 - lat_sent) * m_per_deg;
+    let e0 = (lon0 + 0.0002 - lon_sent) * m_per_deg * lat_sent.to_radians().cos();
+    let placed = &fly["settings"]["placement"];
+    assert!(
+        (placed["origin_n"].as_f64().unwrap() - n0).abs() < 1e-6,
+        "{placed}"
+    );
+    assert!(
+        (placed["origin_e"].as_f64().unwrap() - e0).abs() < 1e-6,
+        "{placed}"
+    );
+    for (k, t) in seen.targets.iter().enumerate() {
+        let cell = &run["robots"][0]["path"][k];
+        let (col, row) = (cell[0].as_f64().unwrap(), cell[1].as_f64().unwrap());
+        assert!(
+            (t.1 as f64 - e0 - (col + 0.5) * 3.2).abs() < 1e-4,
+            "{t:?} {cell}"
+        );
+        assert!(
+            (t.0 as f64 - n0 - (row + 0.5) * 2.4).abs() < 1e-4,
+            "{t:?} {cell}"
+        );
+    }
+}
+
+#[test]
+fn no_ekf_origin_gives_up_saying_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = mission(dir.path(), 0, 1, &[], false, &[("ready_timeout_s", "1.0")]);
+    let text = std::fs::read_to_string(&m).unwrap().replace(
+        "[camera]",
+        "[workspace]\norigin_latlon = [47.0, 8.0]\n[camera]",
+    );
+    std::fs::write(&m, text).unwrap();
+    let port = free_port();
+    let v = Vehicle::start(
+        format!("127.0.0.1:{port}").parse().unwrap(),
+        Script::default(),
+    );
+    let out = dir.path().join("fly.json");
+    let o = spawn_fly(&m, port, &out).wait_with_output().unwrap();
+    v.stop();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("GPS_GLOBAL_ORIGIN"), "{err}");
+    let fly = read_json(&out);
+    assert_eq!(fly["flight"]["outcome"]["outcome"], "gave_up");
+    assert_eq!(fly["images"], 0);
+}

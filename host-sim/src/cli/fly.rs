@@ -135,6 +135,7 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
         start: layout.starts[k],
         planner_seed: planner_seed(t.seed, k, 0),
         placement: m.placement(),
+        origin_latlon: m.workspace.origin_latlon.map(|[a, b]| (a, b)),
         timing: m.timing,
         team_budgets: layout.budget.clone(),
         talk,
@@ -172,14 +173,6 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
         ),
         _ => None,
     };
-    let c = setup.placement.corners(&ws);
-    eprintln!(
-        "qipp fly: workspace corners in local NED (set the geofence to these, with a margin): {}",
-        c.iter()
-            .map(|p| format!("({:.1}, {:.1})", p.n, p.e))
-            .collect::<Vec<_>>()
-            .join(" ")
-    );
     let t0 = std::time::Instant::now();
     let mut say = |line: String| eprintln!("[{:8.2} s] {line}", t0.elapsed().as_secs_f64());
     let journal_path = PathBuf::from(format!("{}.frames", a.out.display()));
@@ -210,7 +203,8 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
         "sensor_noise": planner_args.sensor_noise, "lockstep": t.lockstep,
         "workspace_m": [ws.raster.width_m, ws.raster.height_m], "grid": [ws.cols, ws.rows],
         "camera": [ws.cam_x, ws.cam_y], "raster": [ws.raster.nx, ws.raster.ny],
-        "placement": setup.placement, "timing": setup.timing,
+        "placement": report.placement, "origin_latlon": m.workspace.origin_latlon,
+        "timing": setup.timing,
         "radio": radio_settings,
     });
     let mut json = res.run_json(settings);

@@ -14,7 +14,7 @@ use super::camera::{Camera, Shot};
 use super::journal::{Journal, Whose};
 use super::link::{LinkCounters, LinkEvent, MavLink};
 use super::pilot::{Action, GiveUp, HoldRecord, Phase, Pilot, Resume, SkipReason, Timing};
-use super::placement::Placement;
+use super::placement::{ned_of_latlon, Placement};
 use super::radio::{RadioCounters, UdpRadio};
 use crate::mission::RobotLog;
 use qipp_core::capacity::Host;
@@ -41,8 +41,11 @@ pub struct FlySetup {
     pub start: Cell,
     /// Its planner's seed.
     pub planner_seed: u64,
-    /// Where the workspace lies in local NED.
+    /// Where the workspace lies in local NED (its origin replaced, when `origin_latlon`
+    /// is set, by that point's place from the autopilot's EKF origin).
     pub placement: Placement,
+    /// The workspace's `(0, 0)` corner as (latitude, longitude), degrees, if so given.
+    pub origin_latlon: Option<(f64, f64)>,
     /// Tolerances and timeouts.
     pub timing: Timing,
     /// Every team member's budget, by id (this drone's too).
@@ -117,6 +120,8 @@ pub struct FlightReport {
     pub duration_s: f64,
     /// The journal failed (and was given up): its path and the error.
     pub journal_error: Option<String>,
+    /// Where the workspace was placed (the origin found, for a latitude/longitude one).
+    pub placement: Placement,
 }
 
 /// Why a flight could not start.
@@ -204,7 +209,7 @@ impl Crew<'_> {
             step: self.drone.step(),
             cell,
             centre_m: self.setup.ws.cell_centre_m(cell),
-            ned: self.setup.placement.cell_target(&self.setup.ws, cell),
+            ned: self.report.placement.cell_target(&self.setup.ws, cell),
         }
     }
 
@@ -280,6 +285,37 @@ impl Crew<'_> {
     }
 }
 
+/// Waits for the autopilot's GPS_GLOBAL_ORIGIN, asking for it every second and sending
+/// the companion's heartbeat meanwhile; gives up after `ready_timeout_s`.
+fn wait_for_origin(
+    link: &mut MavLink,
+    s: &FlySetup,
+    clock: &dyn Fn() -> f64,
+) -> Result<(f64, f64), GiveUp> {
+    let (mut next_ask, mut next_heartbeat) = (0.0, 0.0);
+    loop {
+        let now = clock();
+        for e in link.poll() {
+            if let LinkEvent::GlobalOrigin(lat, lon) = e {
+                return Ok((lat, lon));
+            }
+        }
+        if now >= next_heartbeat && link.send_heartbeat() {
+            next_heartbeat = now + 1.0 / s.heartbeat_hz;
+        }
+        if now >= next_ask && link.request_global_origin() {
+            next_ask = now + 1.0;
+        }
+        if now > s.timing.ready_timeout_s {
+            return Err(GiveUp::NeverReady {
+                waited_s: now,
+                missing: "the autopilot's GPS_GLOBAL_ORIGIN (its EKF origin)".into(),
+            });
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
 /// Flies the mission; every frame held goes to `journal` as it comes; `say` gets one
 /// line per event for the operator. Returns the report whatever the outcome (nothing
 /// measured is lost); errs only when the drone refuses its settings.
@@ -335,6 +371,7 @@ pub fn fly(
             rx: Default::default(),
             duration_s: 0.0,
             journal_error: None,
+            placement: s.placement,
         },
         wait_since: None,
         shots: 0,
@@ -343,7 +380,39 @@ pub fn fly(
     };
     let t0 = Instant::now();
     let clock = || t0.elapsed().as_secs_f64();
-    let mut pilot = Pilot::new(s.timing, s.placement.cell_target(&s.ws, s.start), 0.0);
+    let mut flying = true;
+    if let Some(corner) = s.origin_latlon {
+        say(format!(
+            "drone {me}: waiting for the autopilot's GPS_GLOBAL_ORIGIN (its EKF origin) to place the workspace"
+        ));
+        match wait_for_origin(link, s, &clock) {
+            Ok(ekf) => {
+                let (n, e) = ned_of_latlon(ekf, corner);
+                crew.report.placement.origin_n = n;
+                crew.report.placement.origin_e = e;
+                say(format!(
+                    "drone {me}: EKF origin ({:.7}, {:.7}): the workspace corner is at ({n:.2}, {e:.2}) m NED",
+                    ekf.0, ekf.1
+                ));
+            }
+            Err(why) => {
+                say(format!("drone {me}: giving up: {why}"));
+                crew.report.outcome = Outcome::GaveUp(why);
+                flying = false;
+            }
+        }
+    }
+    let placement = crew.report.placement;
+    let corners: Vec<String> = placement
+        .corners(&s.ws)
+        .iter()
+        .map(|p| format!("({:.1}, {:.1})", p.n, p.e))
+        .collect();
+    say(format!(
+        "drone {me}: workspace corners in local NED, m (set the geofence to these, with a margin): {}",
+        corners.join(" ")
+    ));
+    let mut pilot = Pilot::new(s.timing, placement.cell_target(&s.ws, s.start), clock());
     let (mut next_heartbeat, mut next_setpoint) = (0.0, 0.0);
     let mut last_setpoint = None;
     let mut said: Option<String> = None;
@@ -351,149 +420,154 @@ pub fn fly(
         "drone {me}: start cell ({}, {}), budget {}, listening for the autopilot",
         s.start.col, s.start.row, s.drone.budget
     ));
-    loop {
-        let now = clock();
-        for e in link.poll() {
-            match e {
-                LinkEvent::Heartbeat(m) => pilot.heartbeat(now, m),
-                LinkEvent::Position(p) => pilot.position(now, p),
-            }
-        }
-        if let Some(r) = radio.as_deref_mut() {
-            for bytes in r.receive() {
-                crew.receive(&bytes, &mut journal);
-            }
-        }
-        // At the rate once the vehicle is known (the first as soon as it is).
-        if now >= next_heartbeat && link.send_heartbeat() {
-            next_heartbeat = now + 1.0 / s.heartbeat_hz;
-        }
-        // At the rate, and at once when the setpoint changes.
-        let setpoint = pilot.setpoint();
-        if now >= next_setpoint || setpoint != last_setpoint {
-            if let Some(sp) = setpoint {
-                link.send_setpoint(sp, (now * 1e3) as u32);
-            }
-            last_setpoint = setpoint;
-            next_setpoint = now + 1.0 / s.setpoint_hz;
-        }
-        let imaging = matches!(
-            pilot.phase(),
-            Phase::Imaging { .. }
-                | Phase::Holding {
-                    resume: Resume::Imaging,
-                    ..
-                }
-        );
-        if imaging {
-            let result = match camera.poll() {
-                Ok(None) => None,
-                Ok(Some(px)) => Some(crew.image(&px, radio.as_deref_mut(), &mut journal).err()),
-                Err(e) => Some(Some(format!("camera: {e}"))),
-            };
-            if let Some(failure) = result {
-                if let Some(Action::Skipped(r)) = pilot.imaged(failure) {
-                    say(format!("drone {me}: cell skipped: {r:?}"));
-                    crew.skip(r);
+    // Not flying: gave up before the first setpoint (no EKF origin).
+    if flying {
+        loop {
+            let now = clock();
+            for e in link.poll() {
+                match e {
+                    LinkEvent::Heartbeat(m) => pilot.heartbeat(now, m),
+                    LinkEvent::Position(p) => pilot.position(now, p),
+                    LinkEvent::GlobalOrigin(..) => {}
                 }
             }
-        }
-        let waiting = matches!(pilot.phase(), Phase::Waiting | Phase::Holding { .. });
-        let w = if waiting {
-            pilot.waiting_for(now)
-        } else {
-            None
-        };
-        if w.is_some() && w != said {
-            say(format!("drone {me}: {}", w.clone().unwrap_or_default()));
-        }
-        said = w;
-        match pilot.tick(now) {
-            None => {}
-            Some(Action::Capture) => {
-                let shot = crew.shot();
-                if let Err(e) = camera.trigger(&shot) {
-                    if let Some(Action::Skipped(r)) = pilot.imaged(Some(format!("camera: {e}"))) {
+            if let Some(r) = radio.as_deref_mut() {
+                for bytes in r.receive() {
+                    crew.receive(&bytes, &mut journal);
+                }
+            }
+            // At the rate once the vehicle is known (the first as soon as it is).
+            if now >= next_heartbeat && link.send_heartbeat() {
+                next_heartbeat = now + 1.0 / s.heartbeat_hz;
+            }
+            // At the rate, and at once when the setpoint changes.
+            let setpoint = pilot.setpoint();
+            if now >= next_setpoint || setpoint != last_setpoint {
+                if let Some(sp) = setpoint {
+                    link.send_setpoint(sp, (now * 1e3) as u32);
+                }
+                last_setpoint = setpoint;
+                next_setpoint = now + 1.0 / s.setpoint_hz;
+            }
+            let imaging = matches!(
+                pilot.phase(),
+                Phase::Imaging { .. }
+                    | Phase::Holding {
+                        resume: Resume::Imaging,
+                        ..
+                    }
+            );
+            if imaging {
+                let result = match camera.poll() {
+                    Ok(None) => None,
+                    Ok(Some(px)) => Some(crew.image(&px, radio.as_deref_mut(), &mut journal).err()),
+                    Err(e) => Some(Some(format!("camera: {e}"))),
+                };
+                if let Some(failure) = result {
+                    if let Some(Action::Skipped(r)) = pilot.imaged(failure) {
                         say(format!("drone {me}: cell skipped: {r:?}"));
                         crew.skip(r);
                     }
                 }
             }
-            Some(Action::Skipped(r)) => {
-                say(format!("drone {me}: cell skipped: {r:?}"));
-                crew.skip(r);
+            let waiting = matches!(pilot.phase(), Phase::Waiting | Phase::Holding { .. });
+            let w = if waiting {
+                pilot.waiting_for(now)
+            } else {
+                None
+            };
+            if w.is_some() && w != said {
+                say(format!("drone {me}: {}", w.clone().unwrap_or_default()));
             }
-            Some(Action::Hold(c)) => say(format!("drone {me}: holding position ({c:?})")),
-            Some(Action::Resumed) => say(format!("drone {me}: link back, resuming")),
-            Some(Action::GiveUp(why)) => {
-                say(format!("drone {me}: giving up: {why}"));
-                crew.report.outcome = Outcome::GaveUp(why);
-                break;
-            }
-            Some(Action::Plan) => {
-                if crew.drone.budget_left() == 0 {
-                    let needs = if s.talk {
-                        all_team_frames(me, &s.team_budgets)
-                    } else {
-                        vec![]
-                    };
-                    let held_all = needs.iter().all(|n| crew.held.contains(n));
-                    if crew.team_ready(&needs, now, radio.as_deref_mut()) {
-                        crew.report.team_wait_timed_out = !held_all;
-                        pilot.finish();
-                        say(format!("drone {me}: every step flown"));
-                        break;
+            said = w;
+            match pilot.tick(now) {
+                None => {}
+                Some(Action::Capture) => {
+                    let shot = crew.shot();
+                    if let Err(e) = camera.trigger(&shot) {
+                        if let Some(Action::Skipped(r)) = pilot.imaged(Some(format!("camera: {e}")))
+                        {
+                            say(format!("drone {me}: cell skipped: {r:?}"));
+                            crew.skip(r);
+                        }
                     }
-                } else {
-                    let round = crew.drone.step() + 1;
-                    let needs = if s.lockstep {
-                        lockstep_needs(me, round, &s.team_budgets)
+                }
+                Some(Action::Skipped(r)) => {
+                    say(format!("drone {me}: cell skipped: {r:?}"));
+                    crew.skip(r);
+                }
+                Some(Action::Hold(c)) => say(format!("drone {me}: holding position ({c:?})")),
+                Some(Action::Resumed) => say(format!("drone {me}: link back, resuming")),
+                Some(Action::GiveUp(why)) => {
+                    say(format!("drone {me}: giving up: {why}"));
+                    crew.report.outcome = Outcome::GaveUp(why);
+                    break;
+                }
+                Some(Action::Plan) => {
+                    if crew.drone.budget_left() == 0 {
+                        let needs = if s.talk {
+                            all_team_frames(me, &s.team_budgets)
+                        } else {
+                            vec![]
+                        };
+                        let held_all = needs.iter().all(|n| crew.held.contains(n));
+                        if crew.team_ready(&needs, now, radio.as_deref_mut()) {
+                            crew.report.team_wait_timed_out = !held_all;
+                            pilot.finish();
+                            say(format!("drone {me}: every step flown"));
+                            break;
+                        }
                     } else {
-                        vec![]
-                    };
-                    let held_all = needs.iter().all(|n| crew.held.contains(n));
-                    if crew.team_ready(&needs, now, radio.as_deref_mut()) {
-                        if !held_all {
-                            say(format!(
+                        let round = crew.drone.step() + 1;
+                        let needs = if s.lockstep {
+                            lockstep_needs(me, round, &s.team_budgets)
+                        } else {
+                            vec![]
+                        };
+                        let held_all = needs.iter().all(|n| crew.held.contains(n));
+                        if crew.team_ready(&needs, now, radio.as_deref_mut()) {
+                            if !held_all {
+                                say(format!(
                                 "drone {me}: step {round} planned without every teammate frame (waited {} s)",
                                 s.timing.team_timeout_s
                             ));
-                            crew.report.lockstep_timeouts.push(round);
-                        }
-                        let t = Instant::now();
-                        let plan = crew.drone.plan(&mut crew.tree);
-                        crew.report
-                            .log
-                            .plan_ms
-                            .push(t.elapsed().as_secs_f64() * 1e3);
-                        let next = match plan {
-                            Ok(p) => {
-                                if p.tree_full {
-                                    crew.report.log.tree_full_steps += 1;
+                                crew.report.lockstep_timeouts.push(round);
+                            }
+                            let t = Instant::now();
+                            let plan = crew.drone.plan(&mut crew.tree);
+                            crew.report
+                                .log
+                                .plan_ms
+                                .push(t.elapsed().as_secs_f64() * 1e3);
+                            let next = match plan {
+                                Ok(p) => {
+                                    if p.tree_full {
+                                        crew.report.log.tree_full_steps += 1;
+                                    }
+                                    p.next
                                 }
-                                p.next
-                            }
-                            Err(DroneError::Search(SearchError::NoActions)) => {
-                                pilot.finish();
-                                say(format!("drone {me}: no move left"));
+                                Err(DroneError::Search(SearchError::NoActions)) => {
+                                    pilot.finish();
+                                    say(format!("drone {me}: no move left"));
+                                    break;
+                                }
+                                Err(e) => {
+                                    crew.report.outcome = Outcome::Failed(format!("plan: {e:?}"));
+                                    break;
+                                }
+                            };
+                            if let Err(e) = crew.drone.move_to(next) {
+                                crew.report.outcome = Outcome::Failed(format!("move: {e:?}"));
                                 break;
                             }
-                            Err(e) => {
-                                crew.report.outcome = Outcome::Failed(format!("plan: {e:?}"));
-                                break;
-                            }
-                        };
-                        if let Err(e) = crew.drone.move_to(next) {
-                            crew.report.outcome = Outcome::Failed(format!("move: {e:?}"));
-                            break;
+                            crew.report.log.path.push([next.col, next.row]);
+                            pilot.go_to(placement.cell_target(&s.ws, next), now);
                         }
-                        crew.report.log.path.push([next.col, next.row]);
-                        pilot.go_to(s.placement.cell_target(&s.ws, next), now);
                     }
                 }
             }
+            std::thread::sleep(Duration::from_millis(2));
         }
-        std::thread::sleep(Duration::from_millis(2));
     }
     let mut est = [0.0; qipp_core::config::MAX_QUANTILES];
     match crew.drone.estimate(&mut est) {

@@ -2,7 +2,8 @@
 //! [`Pilot`](super::pilot::Pilot)'s inputs, with the `mavlink` crate's `common` dialect
 //! for the messages. It reads HEARTBEAT (arming and mode) and LOCAL_POSITION_NED from
 //! the autopilot and sends its own HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER) and
-//! SET_POSITION_TARGET_LOCAL_NED (position only, MAV_FRAME_LOCAL_NED).
+//! SET_POSITION_TARGET_LOCAL_NED (position only, MAV_FRAME_LOCAL_NED); for a workspace
+//! placed by latitude and longitude it asks for and reads GPS_GLOBAL_ORIGIN.
 //!
 //! Each datagram is split into MAVLink 2 packets here (not by the crate's reader, which
 //! skips bad bytes silently) so that bytes that are not part of a packet with a good
@@ -15,8 +16,8 @@
 
 use super::pilot::{Ned, VehicleMode};
 use mavlink::dialects::common::{
-    MavAutopilot, MavFrame, MavMessage, MavModeFlag, MavState, MavType, PositionTargetTypemask,
-    HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    MavAutopilot, MavCmd, MavFrame, MavMessage, MavModeFlag, MavState, MavType,
+    PositionTargetTypemask, COMMAND_LONG_DATA, HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message};
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
@@ -33,6 +34,8 @@ const PX4_MAIN_MODE_OFFBOARD: u32 = 6;
 const COPTER_GUIDED: u32 = 4;
 /// ArduPlane's, ArduRover's (and so boats') GUIDED mode number.
 const PLANE_ROVER_GUIDED: u32 = 15;
+/// GPS_GLOBAL_ORIGIN's message id.
+const GPS_GLOBAL_ORIGIN_ID: u32 = 49;
 /// MAV_COMP_ID_ONBOARD_COMPUTER.
 pub const COMP_ID_ONBOARD_COMPUTER: u8 = 191;
 
@@ -97,6 +100,8 @@ pub enum LinkEvent {
     Heartbeat(VehicleMode),
     /// Its LOCAL_POSITION_NED.
     Position(Ned),
+    /// Its EKF origin (GPS_GLOBAL_ORIGIN): latitude, longitude in degrees.
+    GlobalOrigin(f64, f64),
 }
 
 /// One packet of a datagram: the message, or the id of a message this dialect does not
@@ -289,8 +294,29 @@ impl MavLink {
                     d: f64::from(p.z),
                 }))
             }
+            MavMessage::GPS_GLOBAL_ORIGIN(o) if self.vehicle.is_some_and(|v| v.0 == from.0) => {
+                Some(LinkEvent::GlobalOrigin(
+                    f64::from(o.latitude) * 1e-7,
+                    f64::from(o.longitude) * 1e-7,
+                ))
+            }
             _ => None,
         }
+    }
+
+    /// Asks the autopilot for its GPS_GLOBAL_ORIGIN (MAV_CMD_REQUEST_MESSAGE); false
+    /// before its first HEARTBEAT.
+    pub fn request_global_origin(&mut self) -> bool {
+        let Some((system, component)) = self.vehicle else {
+            return false;
+        };
+        self.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: GPS_GLOBAL_ORIGIN_ID as f32,
+            command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            target_system: system,
+            target_component: component,
+            ..Default::default()
+        }))
     }
 
     /// Sends `msg`; false when there is no peer yet or the send failed.

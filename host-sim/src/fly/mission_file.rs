@@ -105,6 +105,9 @@ pub struct WorkspaceSection {
     /// North and east of the workspace's `(0, 0)` corner in the autopilot's local NED
     /// frame, m.
     pub origin_ned: [f64; 2],
+    /// Or its latitude and longitude, degrees: placed from the autopilot's EKF origin
+    /// (GPS_GLOBAL_ORIGIN, asked for at the start).
+    pub origin_latlon: Option<[f64; 2]>,
     /// Direction of the workspace's x axis, degrees clockwise from north.
     pub heading_deg: f64,
     /// Survey altitude above the local NED origin, m.
@@ -119,6 +122,7 @@ impl Default for WorkspaceSection {
             grid: [25, 25],
             camera: [5, 5],
             origin_ned: [0.0, 0.0],
+            origin_latlon: None,
             heading_deg: 90.0,
             altitude_m: 10.0,
         }
@@ -323,6 +327,16 @@ impl MissionFile {
         if !(w.heading_deg.is_finite() && w.origin_ned.iter().all(|v| v.is_finite())) {
             return Err("workspace.heading_deg and origin_ned must be finite".into());
         }
+        if let Some([lat, lon]) = w.origin_latlon {
+            if w.origin_ned != [0.0, 0.0] {
+                return Err("workspace: give origin_ned or origin_latlon, not both".into());
+            }
+            if !((-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon)) {
+                return Err(format!(
+                    "workspace.origin_latlon = [{lat}, {lon}]: want [latitude -90..90, longitude -180..180] degrees"
+                ));
+            }
+        }
         let s = &self.timing;
         for (name, v) in [
             ("tolerance_m", s.tolerance_m),
@@ -487,6 +501,16 @@ mod tests {
         bad(
             &format!("drone = 0\n[mavlink]\nsetpoint_hz = 1.0\n{cam}"),
             "setpoint_hz",
+        );
+        bad(
+            &format!("drone = 0\n[workspace]\norigin_latlon = [95.0, 8.0]\n{cam}"),
+            "latitude",
+        );
+        bad(
+            &format!(
+                "drone = 0\n[workspace]\norigin_ned = [1.0, 0.0]\norigin_latlon = [47.0, 8.0]\n{cam}"
+            ),
+            "not both",
         );
         bad("drone = 0\n", "camera");
     }

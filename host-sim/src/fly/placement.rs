@@ -10,6 +10,9 @@
 //! ```
 //!
 //! (heading 90: x east, y north).
+//!
+//! A corner given as latitude and longitude is placed from the autopilot's EKF origin
+//! (its GPS_GLOBAL_ORIGIN) by [`ned_of_latlon`].
 
 use super::pilot::Ned;
 use qipp_core::geometry::{Cell, Workspace};
@@ -58,9 +61,41 @@ impl Placement {
     }
 }
 
+/// Metres per degree of latitude: the WGS-84 equatorial radius, as ArduPilot scales
+/// (`LOCATION_SCALING_FACTOR`); PX4's 6,371 km sphere differs by 0.1 % (0.1 m over a
+/// 100 m workspace).
+pub const M_PER_DEG: f64 = 6_378_137.0 * std::f64::consts::PI / 180.0;
+
+/// North and east (m) of `point` from `origin`, both `(lat, lon)` in degrees:
+/// equirectangular about the origin's latitude (a lake's workspace is a few hundred
+/// metres; the error grows with the square of the distance).
+pub fn ned_of_latlon(origin: (f64, f64), point: (f64, f64)) -> (f64, f64) {
+    let n = (point.0 - origin.0) * M_PER_DEG;
+    let mut dlon = point.1 - origin.1;
+    if dlon > 180.0 {
+        dlon -= 360.0;
+    } else if dlon < -180.0 {
+        dlon += 360.0;
+    }
+    (n, dlon * M_PER_DEG * origin.0.to_radians().cos())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn latlon_offsets_are_metres_north_and_east() {
+        let (n, e) = ned_of_latlon((47.0, 8.0), (47.001, 8.001));
+        assert!((n - 111.3195).abs() < 1e-3, "{n}");
+        assert!(
+            (e - 111.3195 * 47f64.to_radians().cos()).abs() < 1e-3,
+            "{e}"
+        );
+        // Across the antimeridian.
+        let (_, e) = ned_of_latlon((0.0, 179.9995), (0.0, -179.9995));
+        assert!((e - 0.001 * M_PER_DEG).abs() < 1e-6, "{e}");
+    }
 
     fn close(a: Ned, b: Ned) -> bool {
         (a.n - b.n).abs() < 1e-9 && (a.e - b.e).abs() < 1e-9 && (a.d - b.d).abs() < 1e-9

@@ -3,8 +3,8 @@
 //! the last SET_POSITION_TARGET_LOCAL_NED at a set speed, and scripted faults.
 
 use mavlink::dialects::common::{
-    MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
-    LOCAL_POSITION_NED_DATA,
+    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavState, MavType, GPS_GLOBAL_ORIGIN_DATA,
+    HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
 };
 use mavlink::MavHeader;
 use std::net::{SocketAddr, UdpSocket};
@@ -23,6 +23,9 @@ pub struct Script {
     pub silent: Option<(usize, f64)>,
     /// The vehicle does not move toward its `k`-th distinct setpoint (0 = the start).
     pub refuse_target: Option<usize>,
+    /// The EKF origin (latitude, longitude, degrees) it answers a request for
+    /// GPS_GLOBAL_ORIGIN with; `None`: it does not answer.
+    pub global_origin: Option<(f64, f64)>,
     /// A datagram of `n` garbage bytes (no MAVLink start byte) after every `k`-th
     /// position report: `(k, n)`.
     pub garbage: Option<(usize, usize)>,
@@ -34,6 +37,7 @@ impl Default for Script {
             speed: 200.0,
             silent: None,
             refuse_target: None,
+            global_origin: None,
             garbage: None,
         }
     }
@@ -52,6 +56,8 @@ pub struct Seen {
     pub other: usize,
     /// Garbage bytes sent.
     pub garbage_sent: usize,
+    /// Requests for GPS_GLOBAL_ORIGIN received.
+    pub origin_requests: usize,
 }
 
 /// A running fake vehicle; [`Vehicle::stop`] ends it and returns what it saw.
@@ -111,6 +117,21 @@ impl Vehicle {
                                 let refused = script.refuse_target == Some(seen.targets.len() - 1);
                                 if !refused {
                                     target = Some([sp.x as f64, sp.y as f64, sp.z as f64]);
+                                }
+                            }
+                            MavMessage::COMMAND_LONG(c)
+                                if c.command == MavCmd::MAV_CMD_REQUEST_MESSAGE
+                                    && c.param1 == 49.0 =>
+                            {
+                                seen.origin_requests += 1;
+                                if let Some((lat, lon)) = script.global_origin {
+                                    let o = GPS_GLOBAL_ORIGIN_DATA {
+                                        latitude: (lat * 1e7).round() as i32,
+                                        longitude: (lon * 1e7).round() as i32,
+                                        altitude: 0,
+                                    };
+                                    let msg = MavMessage::GPS_GLOBAL_ORIGIN(o);
+                                    send(&sock, companion, &mut seq, &msg);
                                 }
                             }
                             MavMessage::HEARTBEAT(hb)
