@@ -76,34 +76,61 @@ fn a_flown_mission_equals_qipp_run_bit_for_bit() {
     assert!(err.contains("every step flown"), "{err}");
 }
 
-#[test]
-fn a_team_of_three_in_lockstep_equals_qipp_run_full_bit_for_bit() {
-    let dir = tempfile::tempdir().unwrap();
-    let run = qipp_run(dir.path(), 3);
+/// Flies a team of three `qipp fly`s against three fake vehicles, drone 2 started
+/// `late_ms` after the others; their RUN.json, each checked to have ended well.
+fn fly_team(dir: &Path, lockstep: bool, late_ms: u64) -> Vec<Value> {
     let radio: Vec<u16> = (0..3).map(|_| free_port()).collect();
     let mut flights = vec![];
     for k in 0..3 {
         if k == 2 {
-            // Drone 2 starts late: its teammates' first frames find no listener and
-            // reach it only because waiting drones send their frames again.
-            std::thread::sleep(std::time::Duration::from_millis(1500));
+            std::thread::sleep(std::time::Duration::from_millis(late_ms));
         }
-        let m = mission(dir.path(), k, 3, &radio, true, &[]);
+        let m = mission(dir, k, 3, &radio, lockstep, &[]);
         let port = free_port();
         let v = Vehicle::start(
             format!("127.0.0.1:{port}").parse().unwrap(),
             Script::default(),
         );
-        let out = dir.path().join(format!("fly-{k}.json"));
+        let out = dir.join(format!("fly-{k}.json"));
         flights.push((spawn_fly(&m, port, &out), v, out));
     }
+    let mut runs = vec![];
     for (k, (child, v, out)) in flights.into_iter().enumerate() {
         let o = child.wait_with_output().unwrap();
         v.stop();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(0), "drone {k}: {err}");
-        let fly = read_json(&out);
-        assert_same_drone(&fly, &run, k);
+        runs.push(read_json(&out));
+    }
+    runs
+}
+
+#[test]
+fn a_team_of_three_exchanges_every_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let flights = fly_team(dir.path(), false, 0);
+    for (k, fly) in flights.iter().enumerate() {
+        assert_eq!(
+            fly["frames_delivered"],
+            2 * (BUDGET as u64 + 1),
+            "drone {k}"
+        );
+        assert_eq!(fly["flight"]["team_wait_timed_out"], false, "drone {k}");
+        // Each holds the same frames: the same pooled estimate.
+        assert_eq!(fly["estimated_values"], flights[0]["estimated_values"]);
+        assert_eq!(fly["measurements"], flights[0]["measurements"]);
+    }
+}
+
+#[test]
+fn a_team_of_three_in_lockstep_equals_qipp_run_full_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = qipp_run(dir.path(), 3);
+    // Drone 2 starts late: its teammates' first frames find no listener and reach it
+    // only because waiting drones send their frames again.
+    let flights = fly_team(dir.path(), true, 1500);
+    for (k, fly) in flights.iter().enumerate() {
+        assert_same_drone(fly, &run, k);
         // Every drone holds every frame: the pooled estimate is the team's.
         assert_eq!(
             fly["estimated_values"], run["estimated_values"],
