@@ -494,6 +494,82 @@ mod tests {
     }
 
     #[test]
+    fn only_the_autopilot_is_heard_and_answered() {
+        let mut link = MavLink::open(
+            Endpoint::UdpIn("127.0.0.1:0".parse().unwrap()),
+            1,
+            COMP_ID_ONBOARD_COMPUTER,
+        )
+        .unwrap();
+        let to = link.local_addr().unwrap();
+        let peer = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let send = |sys: u32, msg: &MavMessage| {
+            let mut v = Vec::new();
+            let h = MavHeader {
+                system_id: sys,
+                component_id: 1,
+                sequence: 0,
+            };
+            mavlink::write_v2_msg(&mut v, h, msg).unwrap();
+            peer.send_to(&v, to).unwrap();
+        };
+        let poll = |link: &mut MavLink| {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            link.poll()
+        };
+        let position = MavMessage::LOCAL_POSITION_NED(Default::default());
+        // Nothing to answer yet; a GCS's heartbeat and a position before any autopilot
+        // are not the vehicle's.
+        assert!(!link.send_heartbeat());
+        let gcs = heartbeat(
+            MavAutopilot::MAV_AUTOPILOT_INVALID,
+            MavType::MAV_TYPE_GCS,
+            false,
+            0,
+        );
+        send(255, &MavMessage::HEARTBEAT(gcs));
+        send(1, &position);
+        assert_eq!(poll(&mut link), vec![]);
+        let ap = heartbeat(
+            MavAutopilot::MAV_AUTOPILOT_PX4,
+            MavType::MAV_TYPE_QUADROTOR,
+            true,
+            6 << 16,
+        );
+        send(1, &MavMessage::HEARTBEAT(ap.clone()));
+        send(1, &position);
+        // Another system's heartbeat and position are ignored.
+        send(2, &MavMessage::HEARTBEAT(ap));
+        send(2, &position);
+        let events = poll(&mut link);
+        assert_eq!(events.len(), 2, "{events:?}");
+        assert!(matches!(
+            events[0],
+            LinkEvent::Heartbeat(VehicleMode {
+                armed: true,
+                guided: true
+            })
+        ));
+        assert!(matches!(events[1], LinkEvent::Position(_)));
+        assert_eq!(link.vehicle(), Some((1, 1)));
+        // Now it answers, to where the autopilot spoke from.
+        assert!(link.send_heartbeat());
+        let mut buf = [0u8; 300];
+        peer.set_read_timeout(Some(std::time::Duration::from_secs(1)))
+            .unwrap();
+        let n = peer.recv(&mut buf).unwrap();
+        let (packets, garbage) = split_datagram(&buf[..n]);
+        assert_eq!(garbage, 0);
+        match &packets[..] {
+            [Ok((h, MavMessage::HEARTBEAT(hb)))] => {
+                assert_eq!(hb.mavtype, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+                assert_eq!(h.component_id, COMP_ID_ONBOARD_COMPUTER);
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
     fn endpoints_parse_and_refuse_with_an_example() {
         assert_eq!(
             "udpin:0.0.0.0:14540".parse::<Endpoint>(),
