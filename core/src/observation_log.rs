@@ -400,12 +400,13 @@ const fn max(a: usize, b: usize) -> usize {
     }
 }
 
-/// A NOR flash in RAM, `N` bytes of `E`-byte sectors written in `W`-byte words, that
-/// keeps the `NorFlash` rules (a word written once between erases, erased reads
-/// `0xFF`): the host's and the tests' log storage.
+/// A NOR flash in RAM: the bytes of `B` (an array `[u8; N]` on a chip, a `Vec<u8>` on
+/// the host) as `E`-byte sectors written in `W`-byte words, keeping the `NorFlash` rules
+/// (a word written once between erases, erased reads `0xFF`): the host's and the tests'
+/// log storage.
 #[derive(Clone)]
-pub struct RamFlash<const N: usize, const W: usize, const E: usize> {
-    bytes: [u8; N],
+pub struct RamFlash<B, const W: usize, const E: usize> {
+    bytes: B,
 }
 
 /// Why a [`RamFlash`] refused an operation.
@@ -431,53 +432,59 @@ impl embedded_storage::nor_flash::NorFlashError for RamFlashError {
     }
 }
 
-impl<const N: usize, const W: usize, const E: usize> RamFlash<N, W, E> {
+impl<const N: usize, const W: usize, const E: usize> RamFlash<[u8; N], W, E> {
     /// All erased.
     pub const ERASED: Self = Self { bytes: [ERASED; N] };
+}
+
+impl<B: AsRef<[u8]> + AsMut<[u8]>, const W: usize, const E: usize> RamFlash<B, W, E> {
+    /// `bytes` as a flash, as they are (`0xFF` reads erased).
+    pub fn new(bytes: B) -> Self {
+        Self { bytes }
+    }
 
     /// The raw bytes (to inspect, or to corrupt in a test).
-    pub fn bytes(&self) -> &[u8; N] {
-        &self.bytes
+    pub fn bytes(&self) -> &[u8] {
+        self.bytes.as_ref()
     }
 
     /// The raw bytes, writable: what a power cut or a worn cell leaves.
-    pub fn bytes_mut(&mut self) -> &mut [u8; N] {
-        &mut self.bytes
+    pub fn bytes_mut(&mut self) -> &mut [u8] {
+        self.bytes.as_mut()
     }
 
     fn range(&self, offset: u32, len: usize) -> Result<core::ops::Range<usize>, RamFlashError> {
         let start = offset as usize;
-        let end = start.checked_add(len).ok_or(RamFlashError::OutOfBounds)?;
-        if end > N {
-            return Err(RamFlashError::OutOfBounds);
+        match start.checked_add(len) {
+            Some(end) if end <= self.bytes.as_ref().len() => Ok(start..end),
+            _ => Err(RamFlashError::OutOfBounds),
         }
-        Ok(start..end)
     }
 }
 
-impl<const N: usize, const W: usize, const E: usize> embedded_storage::nor_flash::ErrorType
-    for RamFlash<N, W, E>
+impl<B, const W: usize, const E: usize> embedded_storage::nor_flash::ErrorType
+    for RamFlash<B, W, E>
 {
     type Error = RamFlashError;
 }
 
-impl<const N: usize, const W: usize, const E: usize> embedded_storage::nor_flash::ReadNorFlash
-    for RamFlash<N, W, E>
+impl<B: AsRef<[u8]> + AsMut<[u8]>, const W: usize, const E: usize>
+    embedded_storage::nor_flash::ReadNorFlash for RamFlash<B, W, E>
 {
     const READ_SIZE: usize = 1;
 
     fn read(&mut self, offset: u32, bytes: &mut [u8]) -> Result<(), Self::Error> {
         let r = self.range(offset, bytes.len())?;
-        bytes.copy_from_slice(&self.bytes[r]);
+        bytes.copy_from_slice(&self.bytes.as_ref()[r]);
         Ok(())
     }
 
     fn capacity(&self) -> usize {
-        N
+        self.bytes.as_ref().len()
     }
 }
 
-impl<const N: usize, const W: usize, const E: usize> NorFlash for RamFlash<N, W, E> {
+impl<B: AsRef<[u8]> + AsMut<[u8]>, const W: usize, const E: usize> NorFlash for RamFlash<B, W, E> {
     const WRITE_SIZE: usize = W;
     const ERASE_SIZE: usize = E;
 
@@ -486,7 +493,7 @@ impl<const N: usize, const W: usize, const E: usize> NorFlash for RamFlash<N, W,
             return Err(RamFlashError::NotAligned);
         }
         let r = self.range(from, (to - from) as usize)?;
-        self.bytes[r].fill(ERASED);
+        self.bytes.as_mut()[r].fill(ERASED);
         Ok(())
     }
 
@@ -495,7 +502,7 @@ impl<const N: usize, const W: usize, const E: usize> NorFlash for RamFlash<N, W,
             return Err(RamFlashError::NotAligned);
         }
         let r = self.range(offset, bytes.len())?;
-        let target = &mut self.bytes[r];
+        let target = &mut self.bytes.as_mut()[r];
         if target
             .chunks(W)
             .any(|word| word.iter().any(|&b| b != ERASED))
@@ -515,7 +522,7 @@ mod tests {
     extern crate std;
     use std::vec::Vec;
 
-    type Small = RamFlash<4096, 4, 512>;
+    type Small = RamFlash<[u8; 4096], 4, 512>;
 
     /// A payload of `len` bytes that tells its record apart.
     fn payload(i: usize, len: usize) -> Vec<u8> {
@@ -562,7 +569,7 @@ mod tests {
     #[test]
     fn logs_written_from_the_documented_format_read_back() {
         let open = |bytes: &[u8]| {
-            let mut flash = RamFlash::<2048, 4, 512>::ERASED;
+            let mut flash = RamFlash::<[u8; 2048], 4, 512>::ERASED;
             flash.bytes_mut().copy_from_slice(bytes);
             read_all(flash)
         };
@@ -593,7 +600,7 @@ mod tests {
     #[test]
     fn a_stale_record_past_the_end_is_no_continuation() {
         let bytes = include_bytes!("../../fuzz/corpus/log_recover/seed-crash-stale-continuation");
-        let mut flash = RamFlash::<2048, 4, 512>::ERASED;
+        let mut flash = RamFlash::<[u8; 2048], 4, 512>::ERASED;
         flash.bytes_mut()[..bytes.len()].copy_from_slice(bytes);
         let (got, rec, mut log) = read_all(flash);
         assert_eq!((got.len(), rec.dropped), (0, true));
@@ -603,6 +610,27 @@ mod tests {
         let (again, _, _) = read_all(log.into_flash());
         let want: Vec<Owned> = (0..3u8).map(|k| (k as u32, k, std::vec![k; 40])).collect();
         assert_eq!(again, want);
+    }
+
+    #[test]
+    fn ram_flash_keeps_the_nor_rules() {
+        let mut f = RamFlash::<[u8; 1024], 4, 512>::ERASED;
+        assert_eq!(f.capacity(), 1024);
+        f.write(4, &[1, 2, 3, 4]).unwrap();
+        assert_eq!(f.write(4, &[0; 4]), Err(RamFlashError::WrittenTwice));
+        assert_eq!(f.write(2, &[0; 4]), Err(RamFlashError::NotAligned));
+        assert_eq!(f.write(1024, &[0; 4]), Err(RamFlashError::OutOfBounds));
+        let mut b = [0u8; 8];
+        f.read(0, &mut b).unwrap();
+        assert_eq!(b, [0xFF, 0xFF, 0xFF, 0xFF, 1, 2, 3, 4]);
+        assert_eq!(f.erase(0, 100), Err(RamFlashError::NotAligned));
+        f.erase(0, 512).unwrap();
+        f.read(0, &mut b).unwrap();
+        assert_eq!(b, [0xFF; 8]);
+        // The same on a heap buffer.
+        let mut v = RamFlash::<_, 4, 512>::new(std::vec![0xFFu8; 1024]);
+        v.write(8, &[5; 4]).unwrap();
+        assert_eq!(v.write(8, &[5; 4]), Err(RamFlashError::WrittenTwice));
     }
 
     #[test]
@@ -661,15 +689,15 @@ mod tests {
     fn bad_geometry_and_payloads_are_refused() {
         // A 128-byte sector cannot hold the largest record.
         assert!(matches!(
-            ObservationLog::format(RamFlash::<1024, 4, 128>::ERASED),
+            ObservationLog::format(RamFlash::<[u8; 1024], 4, 128>::ERASED),
             Err(LogError::Geometry)
         ));
         assert!(matches!(
-            ObservationLog::format(RamFlash::<1024, 3, 512>::ERASED),
+            ObservationLog::format(RamFlash::<[u8; 1024], 3, 512>::ERASED),
             Err(LogError::Geometry)
         ));
         assert!(matches!(
-            ObservationLog::format(RamFlash::<1000, 4, 512>::ERASED),
+            ObservationLog::format(RamFlash::<[u8; 1000], 4, 512>::ERASED),
             Err(LogError::Geometry)
         ));
         let mut log = ObservationLog::format(Small::ERASED).unwrap();
@@ -684,10 +712,10 @@ mod tests {
 
     #[test]
     fn other_word_sizes_round_trip() {
-        let mut log = ObservationLog::format(RamFlash::<8192, 32, 1024>::ERASED).unwrap();
+        let mut log = ObservationLog::format(RamFlash::<[u8; 8192], 32, 1024>::ERASED).unwrap();
         fill(&mut log, 0, 20);
         assert_eq!(read_all(log.into_flash()).0, want(20));
-        let mut log = ObservationLog::format(RamFlash::<4096, 1, 512>::ERASED).unwrap();
+        let mut log = ObservationLog::format(RamFlash::<[u8; 4096], 1, 512>::ERASED).unwrap();
         fill(&mut log, 0, 20);
         assert_eq!(read_all(log.into_flash()).0, want(20));
     }

@@ -15,7 +15,7 @@ const SEED: u64 = 42;
 const START: Cell = Cell::new(12, 12);
 const BUDGET: u16 = 6;
 
-type Flash = RamFlash<16384, 4, 1024>;
+type Flash = RamFlash<[u8; 16384], 4, 1024>;
 
 fn mission() -> Mission {
     Mission {
@@ -200,7 +200,7 @@ fn a_full_log_stops_the_journal_not_the_drone() {
     // 1 KiB: the mission, an image and the first steps, then full.
     let mut d = fresh_drone();
     let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
-    let mut j = Journal::start(RamFlash::<1024, 4, 512>::ERASED, mission()).unwrap();
+    let mut j = Journal::start(RamFlash::<[u8; 1024], 4, 512>::ERASED, mission()).unwrap();
     j.observe(&mut d, &image(START)).unwrap();
     let mut k = 0;
     while d.budget_left() > 0 {

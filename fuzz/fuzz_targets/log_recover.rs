@@ -10,7 +10,7 @@ use libfuzzer_sys::fuzz_target;
 use qipp_core::observation_log::{LogError, ObservationLog, RamFlash, MAX_PAYLOAD};
 
 /// 4 sectors of 512 bytes, 4-byte words: small enough that inputs cover it.
-type Flash = RamFlash<2048, 4, 512>;
+type Flash = RamFlash<[u8; 2048], 4, 512>;
 
 fuzz_target!(|data: &[u8]| {
     let mut flash = Flash::ERASED;

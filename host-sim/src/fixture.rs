@@ -209,6 +209,7 @@ pub fn build(cfg: &FixtureConfig) -> Result<Fixture, String> {
         noise_sd: cfg.noise_sd,
         dropouts: vec![],
         blackout: None,
+        reboots: vec![],
     };
     // The whole team flies the firmware's profile (`Paper`, f32 hot loops), so that the
     // frames and the expected path are what the firmware must reproduce bit for bit.

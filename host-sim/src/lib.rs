@@ -16,6 +16,7 @@ pub mod cpu_clock;
 pub mod dataset;
 pub mod figures;
 pub mod fixture;
+pub mod flash;
 pub mod fly;
 pub mod mission;
 pub mod output;

@@ -10,11 +10,14 @@
 //! the field's data pixels over the whole raster.
 
 use crate::dataset::Field;
+use crate::flash::HeapFlash;
 use crate::team::{budgets, partitions, start_cells, BudgetType};
 use qipp_core::capacity::{Capacity, Host};
 use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanTree};
 use qipp_core::geometry::{Cell, Move, Workspace};
 use qipp_core::ipp::{CellSet, Imagine};
+use qipp_core::journal::{Journal, JournalError, Mission as JournalMission};
+use qipp_core::observation_log::RamFlashError;
 use qipp_core::pomcpow::SearchTree;
 use qipp_core::quantile::{quantile_sorted, QuantileSet};
 use qipp_core::rng::{standard_normal, uniform_f64, uniform_index};
@@ -204,6 +207,11 @@ pub struct MissionConfig {
     pub dropouts: Vec<(u8, u16)>,
     /// Rounds `[from, to]` (inclusive) in which no frame gets through.
     pub blackout: Option<(u16, u16)>,
+    /// Reboots: `(drone, round)`: at the start of its turn in that round the drone loses
+    /// its RAM and is rebuilt from its journal (`qipp_core::journal`, on a
+    /// [`crate::flash::HeapFlash`]); the mission goes on exactly as without the reboot.
+    /// Core drones only.
+    pub reboots: Vec<(u8, u16)>,
 }
 
 /// A mission setting out of range: what [`MissionConfig::validate`] finds.
@@ -226,6 +234,15 @@ pub enum ConfigError {
     },
     /// A blackout ends before it starts.
     Blackout(u16, u16),
+    /// A reboot names a drone outside the team.
+    RebootDrone {
+        /// The drone rebooted.
+        drone: u8,
+        /// In this round.
+        round: u16,
+        /// Team size.
+        robots: usize,
+    },
 }
 
 impl std::fmt::Display for ConfigError {
@@ -244,6 +261,14 @@ impl std::fmt::Display for ConfigError {
                 "dropout {drone}@{round}: drone {drone} is not in a team of {robots}"
             ),
             Self::Blackout(a, b) => write!(f, "blackout {a}-{b} ends before it starts"),
+            Self::RebootDrone {
+                drone,
+                round,
+                robots,
+            } => write!(
+                f,
+                "reboot {drone}@{round}: drone {drone} is not in a team of {robots}"
+            ),
         }
     }
 }
@@ -274,6 +299,13 @@ impl MissionConfig {
         }
         if let Some((a, b)) = self.blackout.filter(|(a, b)| a > b) {
             return Err(ConfigError::Blackout(a, b));
+        }
+        if let Some(&(drone, round)) = self.reboots.iter().find(|(d, _)| *d as usize >= n) {
+            return Err(ConfigError::RebootDrone {
+                drone,
+                round,
+                robots: n,
+            });
         }
         Ok(())
     }
@@ -545,6 +577,8 @@ pub trait Agent {
     fn receive(&mut self, msg: &Self::Message) -> Result<Option<(u16, Vec<u8>)>, Self::Error>;
     /// Its own quantile estimate (quantiles of its GP mean over the objective raster).
     fn estimate(&mut self) -> Result<Vec<f64>, Self::Error>;
+    /// Loses its RAM and rebuilds itself from what it kept (a reboot).
+    fn reboot(&mut self) -> Result<(), Self::Error>;
     /// The mission's error for drone `k`'s `e`.
     fn fail(k: usize, e: Self::Error) -> MissionError;
 }
@@ -555,6 +589,49 @@ pub struct CoreDrone<C: Capacity> {
     pub drone: Box<Drone<C>>,
     /// Its search tree (scratch for each plan).
     pub tree: Box<PlanTree<C>>,
+    /// Its journal, for a drone that reboots in the mission.
+    pub journal: Option<Box<Rebootable>>,
+}
+
+/// Sectors of a simulated drone's journal: 16 MiB, room for the longest mission (about
+/// 1 KiB a step for a team of 8).
+const JOURNAL_SECTORS: usize = 4096;
+
+/// What a drone keeps across a reboot: its journal, and what it is reset with (its
+/// mission settings, from its configuration, on a real drone).
+pub struct Rebootable {
+    /// `None` only while a reboot replays it.
+    journal: Option<Journal<HeapFlash>>,
+    mission: JournalMission,
+    settings: DroneSettings,
+    ws: Workspace,
+    mask: qipp_core::geometry::Mask,
+    allowed: CellSet,
+}
+
+impl<C: Capacity> CoreDrone<C> {
+    /// Calls `f` with the drone and, when it journals, its journal.
+    fn journaled<T>(
+        &mut self,
+        f: impl FnOnce(
+            &mut Drone<C>,
+            &mut PlanTree<C>,
+            Option<&mut Journal<HeapFlash>>,
+        ) -> Result<T, JournalError<RamFlashError>>,
+    ) -> Result<T, DroneError> {
+        let journal = self.journal.as_mut().and_then(|r| r.journal.as_mut());
+        f(&mut self.drone, &mut self.tree, journal).map_err(journal_error)
+    }
+}
+
+/// A journal's error as the drone's: a journal call fails only when the drone refuses.
+fn journal_error(e: JournalError<RamFlashError>) -> DroneError {
+    match e {
+        JournalError::Drone(e) => e,
+        // The journal's own failures (a resume that diverged, a log of another mission)
+        // are those of a drone that could not come back: its calls are refused.
+        _ => DroneError::NotReset,
+    }
 }
 
 impl<C: Capacity> Agent for CoreDrone<C> {
@@ -570,17 +647,27 @@ impl<C: Capacity> Agent for CoreDrone<C> {
         self.drone.step()
     }
     fn plan(&mut self) -> Result<Option<(Cell, bool)>, DroneError> {
-        match self.drone.plan(&mut self.tree) {
+        let planned = self.journaled(|d, t, j| match j {
+            Some(j) => j.plan(d, t),
+            None => Ok(d.plan(t)?),
+        });
+        match planned {
             Ok(p) => Ok(Some((p.next, p.tree_full))),
             Err(DroneError::Search(qipp_core::pomcpow::SearchError::NoActions)) => Ok(None),
             Err(e) => Err(e),
         }
     }
     fn move_to(&mut self, next: Cell) -> Result<(), DroneError> {
-        self.drone.move_to(next)
+        self.journaled(|d, _, j| match j {
+            Some(j) => j.move_to(d, next),
+            None => Ok(d.move_to(next)?),
+        })
     }
     fn observe(&mut self, pixels: &[f64]) -> Result<(ObservationFrame, Vec<u8>), DroneError> {
-        let frame = self.drone.observe(pixels)?;
+        let frame = self.journaled(|d, _, j| match j {
+            Some(j) => j.observe(d, pixels),
+            None => Ok(d.observe(pixels)?),
+        })?;
         let mut buf = [0u8; MAX_FRAME_LEN];
         let len = self.drone.encode(&frame, &mut buf)?;
         Ok((frame, buf[..len].to_vec()))
@@ -588,14 +675,36 @@ impl<C: Capacity> Agent for CoreDrone<C> {
     fn receive(&mut self, bytes: &Vec<u8>) -> Result<Option<(u16, Vec<u8>)>, DroneError> {
         // What a drone learns from another it learns by decoding and authenticating the
         // frame's bytes.
-        self.drone.receive_bytes(bytes)?;
+        self.journaled(|d, _, j| match j {
+            Some(j) => j.receive_bytes(d, bytes),
+            None => Ok(d.receive_bytes(bytes)?),
+        })?;
         let tag = u16::try_from(self.drone.images_own()).unwrap_or(u16::MAX);
         Ok(Some((tag, bytes.clone())))
     }
     fn estimate(&mut self) -> Result<Vec<f64>, DroneError> {
         let mut est = [0.0; qipp_core::config::MAX_QUANTILES];
-        let q = self.drone.estimate(&mut est)?;
+        let q = self.journaled(|d, _, j| match j {
+            Some(j) => j.estimate(d, &mut est),
+            None => Ok(d.estimate(&mut est)?),
+        })?;
         Ok(est[..q].to_vec())
+    }
+    fn reboot(&mut self) -> Result<(), DroneError> {
+        // A drone without a journal has nothing to come back from.
+        let r = self.journal.as_mut().ok_or(DroneError::NotReset)?;
+        let journal = r.journal.take().ok_or(DroneError::NotReset)?;
+        // The RAM is gone: a new drone and tree, reset as at power-on, then the journal.
+        *self.drone = Drone::EMPTY;
+        *self.tree = SearchTree::EMPTY;
+        let m = r.mission;
+        self.drone
+            .reset(&r.settings, &r.ws, &r.mask, &r.allowed, m.start, m.seed)?;
+        let (journal, _) =
+            Journal::resume(journal.into_flash(), m, &mut self.drone, &mut self.tree)
+                .map_err(journal_error)?;
+        r.journal = Some(journal);
+        Ok(())
     }
     fn fail(k: usize, e: DroneError) -> MissionError {
         MissionError::Drone(k as u8, e)
@@ -624,19 +733,34 @@ pub fn core_drone<'a, C: Capacity>(
         if s.key.is_none() {
             s.key = Some(mission_key(cfg.seed));
         }
+        let seed = planner_seed(cfg.seed, k, salt);
         let mut d: Box<Drone<C>> = Box::new(Drone::EMPTY);
-        d.reset(
-            &s,
-            ws,
-            field_mask,
-            allowed,
-            start,
-            planner_seed(cfg.seed, k, salt),
-        )
-        .map_err(|e| MissionError::Drone(k as u8, e))?;
+        d.reset(&s, ws, field_mask, allowed, start, seed)
+            .map_err(|e| MissionError::Drone(k as u8, e))?;
+        let journal = if cfg.reboots.iter().any(|&(r, _)| r as usize == k) {
+            let mission = JournalMission {
+                seed,
+                id: s.id,
+                start,
+                budget: s.budget,
+            };
+            let journal = Journal::start(crate::flash::erased(JOURNAL_SECTORS), mission)
+                .map_err(|e| MissionError::Config(format!("drone {k}'s journal: {e:?}")))?;
+            Some(Box::new(Rebootable {
+                journal: Some(journal),
+                mission,
+                settings: s.clone(),
+                ws: *ws,
+                mask: field_mask.clone(),
+                allowed: allowed.clone(),
+            }))
+        } else {
+            None
+        };
         Ok(CoreDrone {
             drone: d,
             tree: Box::new(SearchTree::EMPTY),
+            journal,
         })
     }
 }
@@ -693,10 +817,19 @@ pub fn run_team<A: Agent>(
             .iter()
             .any(|&(d, r)| d as usize == k && round >= r)
     };
+    let reboots = |k: usize, round: u16| {
+        cfg.reboots
+            .iter()
+            .filter(|&&(d, r)| d as usize == k && r == round)
+            .count()
+    };
     // Round 0: images at the start cells.
     for k in 0..n {
         alive[k] = !lost(k, 0);
         if alive[k] {
+            for _ in 0..reboots(k, 0) {
+                drones[k].reboot().map_err(|e| A::fail(k, e))?;
+            }
             flight.image_and_broadcast(&mut drones, &mut logs, &alive, round, k)?;
         }
     }
@@ -705,7 +838,13 @@ pub fn run_team<A: Agent>(
         let mut moved = false;
         for k in 0..n {
             alive[k] = alive[k] && !lost(k, round);
-            if !alive[k] || drones[k].budget_left() == 0 {
+            if !alive[k] {
+                continue;
+            }
+            for _ in 0..reboots(k, round) {
+                drones[k].reboot().map_err(|e| A::fail(k, e))?;
+            }
+            if drones[k].budget_left() == 0 {
                 continue;
             }
             let t0 = Instant::now();
@@ -962,6 +1101,7 @@ mod tests {
             noise_sd: 0.05,
             dropouts: vec![],
             blackout: None,
+            reboots: vec![],
         }
     }
 
@@ -1075,5 +1215,77 @@ mod tests {
         let part = run_mission(&field, &ws, &c).unwrap();
         // 2 drones x 7 images, each to 1 receiver, less rounds 2 and 3.
         assert_eq!(part.frames_delivered, 14 - 4);
+    }
+}
+
+#[cfg(test)]
+mod reboot_tests {
+    use super::*;
+    use crate::dataset::builtin;
+
+    /// A team of 4 on Lake St. Clair with `comm`, budget 6, 10 queries.
+    fn cfg(comm: Comm, reboots: Vec<(u8, u16)>) -> MissionConfig {
+        let drone = DroneSettings {
+            planner: qipp_core::pomcpow::PomcpowSettings {
+                tree_queries: 10,
+                ..qipp_core::pomcpow::PomcpowSettings::DEFAULT
+            },
+            ..DroneSettings::default()
+        };
+        MissionConfig {
+            robots: 4,
+            budget: 6,
+            budget_type: BudgetType::Complete,
+            comm,
+            spread: 0.66,
+            planner: Planner::Pomcpow,
+            seed: 11,
+            drone,
+            noise_sd: 0.05,
+            dropouts: vec![(3, 4)],
+            blackout: None,
+            reboots,
+        }
+    }
+
+    /// Reboots in the first round, mid-mission, twice in one round, after the drone's
+    /// budget is spent and of a drone that is lost: in every communication mode the
+    /// mission (paths, frames, estimates, RMSE) is the one without them, bit for bit.
+    #[test]
+    fn a_rebooted_drone_flies_the_mission_it_would_have_flown() {
+        let ws = Workspace::paper();
+        let field = builtin("st-clair", ws.raster.nx, ws.raster.ny).unwrap();
+        let stochastic = Comm::Stochastic { eta: 0.1, r: 30.0 };
+        for comm in [Comm::None, stochastic, Comm::Full, Comm::Partitioned] {
+            let plain = run_mission(&field, &ws, &cfg(comm, vec![])).unwrap();
+            let reboots = vec![(0, 0), (1, 1), (1, 3), (2, 3), (2, 3), (0, 6), (3, 5)];
+            let rebooted = run_mission(&field, &ws, &cfg(comm, reboots)).unwrap();
+            let json = |r: &MissionResult| {
+                serde_json::to_string(&r.run_json(serde_json::json!({}))).unwrap()
+            };
+            // Plan times differ from run to run; everything else must not.
+            let strip = |r: &MissionResult| {
+                let mut r = r.clone();
+                r.robots.iter_mut().for_each(|l| l.plan_ms.clear());
+                json(&r)
+            };
+            assert_eq!(strip(&rebooted), strip(&plain), "{comm:?}");
+            assert!(
+                plain.robots.iter().any(|l| !l.received.is_empty())
+                    || matches!(comm, Comm::None | Comm::Partitioned)
+            );
+        }
+    }
+
+    #[test]
+    fn a_reboot_of_a_drone_outside_the_team_is_refused() {
+        assert_eq!(
+            cfg(Comm::None, vec![(4, 2)]).validate(),
+            Err(ConfigError::RebootDrone {
+                drone: 4,
+                round: 2,
+                robots: 4
+            })
+        );
     }
 }

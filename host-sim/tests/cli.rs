@@ -180,6 +180,14 @@ fn bad_input_is_one_line_and_never_a_panic() {
         (vec!["run", "--dataset", &land, "--band", "2"], "band"),
         (vec!["run", "--comm", "telepathy"], "telepathy"),
         (vec!["run", "--dropout", "9@2"], "--dropout 9@2"),
+        (vec!["run", "--reboot", "9@2"], "--reboot 9@2"),
+        (vec!["run", "--reboot", "1-2"], "--reboot '1-2'"),
+        (
+            vec![
+                "run", "--robots", "2", "--reboot", "1@2", "--model", "exact",
+            ],
+            "--reboot needs --model sparse",
+        ),
         (vec!["run", "--blackout", "5-2"], "--blackout"),
         (vec!["run", "--depth", "99"], "--depth"),
         (vec!["run", "--queries", "0"], "--queries"),

@@ -105,6 +105,7 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
         noise_sd: planner_args.sensor_noise,
         dropouts: vec![],
         blackout: None,
+        reboots: vec![],
     };
     let water = Field {
         nx: ws.raster.nx,

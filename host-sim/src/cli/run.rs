@@ -55,6 +55,10 @@ pub struct RunArgs {
     /// Lose drone D from round S on (repeatable), e.g. --dropout 1@5.
     #[arg(long)]
     dropout: Vec<String>,
+    /// Drone D loses its RAM at the start of its turn in round R and is rebuilt from its
+    /// journal (repeatable), e.g. --reboot 1@5: the mission is the one without it.
+    #[arg(long)]
+    reboot: Vec<String>,
     /// No frame gets through in rounds A..=B, e.g. --blackout 3-8.
     #[arg(long)]
     blackout: Option<String>,
@@ -69,6 +73,12 @@ pub struct RunArgs {
 fn parse_dropout(s: &str) -> CliResult<(u8, u16)> {
     split_pair(s, '@')
         .ok_or_else(|| CliError(format!("--dropout '{s}': want DRONE@ROUND, e.g. 1@5")))
+}
+
+/// Parses `D@R` (drone D reboots in round R).
+fn parse_reboot(s: &str) -> CliResult<(u8, u16)> {
+    split_pair(s, '@')
+        .ok_or_else(|| CliError(format!("--reboot '{s}': want DRONE@ROUND, e.g. 1@5")))
 }
 
 /// Parses `A-B` (rounds A to B inclusive).
@@ -95,6 +105,11 @@ fn flag_error(e: &ConfigError) -> String {
             robots,
         } => format!("--dropout {drone}@{round}: drone {drone} is not in a team of {robots}"),
         ConfigError::Blackout(a, b) => format!("--blackout {a}-{b}: ends before it starts"),
+        ConfigError::RebootDrone {
+            drone,
+            round,
+            robots,
+        } => format!("--reboot {drone}@{round}: drone {drone} is not in a team of {robots}"),
     }
 }
 
@@ -120,6 +135,11 @@ impl RunArgs {
                 .map(|d| parse_dropout(d))
                 .collect::<CliResult<_>>()?,
             blackout: self.blackout.as_deref().map(parse_blackout).transpose()?,
+            reboots: self
+                .reboot
+                .iter()
+                .map(|r| parse_reboot(r))
+                .collect::<CliResult<_>>()?,
         };
         config.validate().map_err(|e| CliError(flag_error(&e)))?;
         Ok(MissionSetup {
@@ -153,6 +173,8 @@ pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
             "lengthscale": p.gp.lengthscale, "signal_var": p.gp.signal_var,
             "noise": p.gp.noise, "prior_mean": p.gp.prior_mean,
             "sensor_noise": p.sensor_noise,
+            "dropouts": setup.config.dropouts, "blackout": setup.config.blackout,
+            "reboots": setup.config.reboots,
             "workspace_m": [ws.raster.width_m, ws.raster.height_m], "grid": [ws.cols, ws.rows],
             "camera": [ws.cam_x, ws.cam_y], "raster": [ws.raster.nx, ws.raster.ny],
         });

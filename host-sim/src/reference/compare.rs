@@ -253,6 +253,7 @@ pub fn mission_config(spec: &CompareSpec, q: &QuantileSet, seed: u64) -> Mission
         noise_sd: spec.noise_sd,
         dropouts: vec![],
         blackout: None,
+        reboots: vec![],
     }
 }
 

@@ -257,6 +257,9 @@ impl Agent for RefDrone {
     fn estimate(&mut self) -> Result<Vec<f64>, String> {
         RefDrone::estimate(self)
     }
+    fn reboot(&mut self) -> Result<(), String> {
+        Err("the exact reference model keeps no journal: --reboot needs --model sparse".into())
+    }
     fn fail(k: usize, e: String) -> MissionError {
         MissionError::Config(format!("drone {k}: {e}"))
     }
@@ -279,6 +282,11 @@ pub fn run_reference_mission_salted(
     cfg: &MissionConfig,
     salt: u64,
 ) -> Result<MissionResult, MissionError> {
+    if !cfg.reboots.is_empty() {
+        return Err(MissionError::Config(
+            "--reboot needs --model sparse (the exact reference keeps no journal)".into(),
+        ));
+    }
     if cfg.planner != Planner::Pomcpow {
         return Err(MissionError::Config(
             "the reference model plans with POMCPOW only (random and lawnmower paths do \
@@ -339,6 +347,7 @@ mod tests {
             // Drone 1 is lost at round 3 (a team of one has no drone 1).
             dropouts: if robots > 1 { vec![(1, 3)] } else { vec![] },
             blackout: Some((2, 2)),
+            reboots: vec![],
         }
     }
 
