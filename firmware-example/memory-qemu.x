@@ -18,4 +18,16 @@ MEMORY
 {
   FLASH : ORIGIN = 0x00000000, LENGTH = 2M
   RAM   : ORIGIN = 0x20000000, LENGTH = 160K
+  /* mps2's PSRAM (16 MiB at 0x6000_0000): the drone's journal in feature `reboot`,
+   * standing in for an external NOR flash. Not in the ELF's loaded image, so a reset
+   * (which reloads the image) leaves it as it was. */
+  LOGFLASH : ORIGIN = 0x60000000, LENGTH = 64K
 }
+
+SECTIONS
+{
+  .logflash (NOLOAD) : ALIGN(4096)
+  {
+    *(.logflash .logflash.*);
+  } > LOGFLASH
+} INSERT BEFORE .bss;

@@ -279,17 +279,76 @@ fn firmware_on_an_stm32f405_equals_host_sim() {
     fly_and_check(&STM32F405);
 }
 
-fn fly_and_check(board: &Board) {
+/// False (after one line saying so) when QEMU or defmt-print is missing and
+/// QIPP_REQUIRE_FIRMWARE is not 1; a failure when it is.
+fn can_run() -> bool {
     let required = std::env::var("QIPP_REQUIRE_FIRMWARE").is_ok_and(|v| v == "1");
     let missing = missing_prerequisites();
-    if !missing.is_empty() {
-        let msg = format!("firmware_qemu: cannot run, missing: {}", missing.join("; "));
-        if required {
-            panic!("{msg}: QIPP_REQUIRE_FIRMWARE=1 makes that a failure");
-        }
-        say(&format!(
-            "{msg}: SKIPPED (set QIPP_REQUIRE_FIRMWARE=1 to fail instead)"
-        ));
+    if missing.is_empty() {
+        return true;
+    }
+    let msg = format!("firmware_qemu: cannot run, missing: {}", missing.join("; "));
+    if required {
+        panic!("{msg}: QIPP_REQUIRE_FIRMWARE=1 makes that a failure");
+    }
+    say(&format!(
+        "{msg}: SKIPPED (set QIPP_REQUIRE_FIRMWARE=1 to fail instead)"
+    ));
+    false
+}
+
+/// The M7 firmware with feature `reboot`: it journals every call to a log in memory a
+/// reset keeps, resets the chip by software after step 7, rebuilds itself from the log
+/// and flies on. Every step's Q (both lives), the second life's path and the estimate
+/// equal host-sim's mission without a reboot, bit for bit.
+#[test]
+fn firmware_reset_mid_mission_flies_on_from_its_journal() {
+    if !can_run() {
+        return;
+    }
+    let board = Board {
+        name: "mps2-an500 (Cortex-M7), reset after step 7",
+        target_subdir: "reboot",
+        features: "reboot",
+        ..CORTEX_M7
+    };
+    let fixture_dir = repo().join("firmware-example/fixtures");
+    let stored = fixture::read(&fixture_dir).expect("reading firmware-example/fixtures");
+    let host = fixture::replay_stored(&stored).expect("host replay of the fixture");
+    let log = run_firmware(&board);
+    let fw = parse_log(&log).unwrap_or_else(|e| panic!("{e}\n--- log\n{log}"));
+    assert!(fw.done, "the firmware did not finish\n--- log\n{log}");
+    for line in [
+        "@journal started",
+        "@reboot after step 7",
+        "@resumed records 29 images 7 frames 7 plans 7 moves 7 dropped false",
+    ] {
+        assert!(log.contains(line), "no `{line}` in the log\n--- log\n{log}");
+    }
+    assert_eq!(
+        fw.q_bits,
+        fixture::bits(&host.plan_q),
+        "per-step Q values over both lives: firmware vs host-sim"
+    );
+    let host_path: Vec<(u8, u8)> = host.path.iter().map(|c| (c.col, c.row)).collect();
+    assert_eq!(
+        fw.path,
+        host_path[7..],
+        "the second life's path: firmware vs host-sim"
+    );
+    assert_eq!(
+        fw.estimate_bits,
+        fixture::bits(&host.estimate),
+        "quantile estimate after the reset (f64 bits): firmware vs host-sim"
+    );
+    say(&format!(
+        "firmware_qemu {}: reset after step 7, rebuilt from its journal; every step's Q and the estimate equal host-sim bit for bit",
+        board.name
+    ));
+}
+
+fn fly_and_check(board: &Board) {
+    if !can_run() {
         return;
     }
 

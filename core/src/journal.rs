@@ -138,6 +138,21 @@ impl<F: NorFlash> Journal<F> {
         })
     }
 
+    /// Whether `flash` holds the journal of `mission` (its first record is this
+    /// mission's): after a reboot, [`resume`](Self::resume) it; at a first boot,
+    /// [`start`](Self::start) one. Opening the log erases what lies past its end.
+    pub fn holds(flash: &mut F, mission: Mission) -> Result<bool, JournalError<F::Error>> {
+        let want = mission.to_bytes();
+        let mut ours = false;
+        ObservationLog::open(&mut *flash, |r| {
+            if r.seq == 0 {
+                ours = r.kind == kind::MISSION && r.payload == want;
+            }
+        })
+        .map_err(JournalError::Log)?;
+        Ok(ours)
+    }
+
     /// Rebuilds `drone` from the journal on `flash`: `drone` must have been reset for
     /// `mission` (its settings, workspace, mask, cells, start and seed), and `tree` is
     /// the planner's tree. Replays every record (see the module) and returns the journal,

@@ -218,6 +218,43 @@ pub fn plan_tree() -> Option<&'static mut PlanTree<Paper>> {
     Some(tree)
 }
 
+/// Bytes of the journal's log region (feature `reboot`): 16 sectors of 4 KiB, about 14
+/// times what the fixture mission writes.
+#[cfg(feature = "reboot")]
+pub const LOG_BYTES: usize = 64 * 1024;
+
+/// The journal's log region (section `.logflash` in memory-qemu.x: mps2's PSRAM, which
+/// neither the reset nor the runtime's start-up touches), made once: `None` after the
+/// first call. What a previous life wrote is still there.
+#[cfg(feature = "reboot")]
+pub fn log_flash() -> Option<&'static mut [u8; LOG_BYTES]> {
+    use core::mem::MaybeUninit;
+    use core::sync::atomic::AtomicBool;
+    #[allow(unsafe_code)]
+    #[link_section = ".logflash"]
+    static mut LOG: MaybeUninit<[u8; LOG_BYTES]> = MaybeUninit::uninit();
+    static TAKEN: AtomicBool = AtomicBool::new(false);
+    if TAKEN.swap(true, Ordering::AcqRel) {
+        return None;
+    }
+    // SAFETY: `TAKEN` lets this line run once, so the one `&mut` to `LOG` ever made is
+    // the one returned. The section is NOLOAD, so the bytes are the memory's own: kept
+    // from before a reset, or what the memory held at power-on (zeros under QEMU). They
+    // are read as they are on purpose (that is what retained memory is for), and every
+    // bit pattern is a valid `u8`; the log treats bytes it did not write as foreign and
+    // erases them.
+    #[allow(unsafe_code)]
+    let log = unsafe { (*core::ptr::addr_of_mut!(LOG)).assume_init_mut() };
+    Some(log)
+}
+
+/// Resets the chip (SYSRESETREQ): the program starts again from its reset vector, the
+/// log region kept.
+#[cfg(feature = "reboot")]
+pub fn software_reset() -> ! {
+    cortex_m::peripheral::SCB::sys_reset()
+}
+
 /// A [`Probe`](qipp_core::probe::Probe) that adds up the counts spent in each
 /// [`Phase`](qipp_core::probe::Phase) of a planning step (feature `phases`; nested
 /// phases count in their parents too). Each enter / exit reads the counter (about 30

@@ -17,11 +17,135 @@ use qipp_core::drone::{DroneError, DroneSettings, PlanOutcome, PlanTree};
 use qipp_core::geometry::{Cell, Mask, Workspace};
 use qipp_core::gp::SparseGp;
 use qipp_core::ipp::{CellSet, IppProblem};
+use qipp_core::journal::Mission;
+#[cfg(feature = "reboot")]
+use qipp_core::journal::{Journal, JournalError, Resumed};
 use qipp_core::objective::Objective;
+#[cfg(feature = "reboot")]
+use qipp_core::observation_log::RamFlash;
 use qipp_core::rng::standard_normal;
 use qipp_core::wire::MissionKey;
 use qipp_firmware_example::{self as fw, fixture, memory, Counter};
 use rand_core::RngCore;
+
+#[cfg(all(feature = "reboot", feature = "phases"))]
+compile_error!(
+    "features `reboot` and `phases` do not go together (a probed plan is not journaled)"
+);
+
+/// The step after which the first life resets the chip (feature `reboot`).
+#[cfg(feature = "reboot")]
+const REBOOT_AFTER_STEP: u16 = 7;
+
+/// The journal (feature `reboot`): a log in the `.logflash` region, 4-byte words,
+/// 4 KiB sectors.
+#[cfg(feature = "reboot")]
+type Log = Journal<RamFlash<&'static mut [u8; fw::LOG_BYTES], 4, 4096>>;
+
+/// The calls that change the drone: to the drone, or in feature `reboot` through its
+/// journal, so that a reset loses nothing.
+struct Calls {
+    #[cfg(feature = "reboot")]
+    journal: Log,
+}
+
+/// A journal call's failure as the drone's: only the drone's own refusals come back;
+/// the journal writes what it can and never fails a call otherwise.
+#[cfg(feature = "reboot")]
+fn drone_error<E: defmt::Format>(e: JournalError<E>) -> DroneError {
+    match e {
+        JournalError::Drone(e) => e,
+        other => defmt::panic!("journal: {}", other),
+    }
+}
+
+impl Calls {
+    fn observe(&mut self, drone: &mut Drone, pixels: &[f64]) -> Result<(), DroneError> {
+        #[cfg(feature = "reboot")]
+        return self
+            .journal
+            .observe(drone, pixels)
+            .map(|_| ())
+            .map_err(drone_error);
+        #[cfg(not(feature = "reboot"))]
+        drone.observe(pixels).map(|_| ())
+    }
+
+    fn receive_bytes(&mut self, drone: &mut Drone, bytes: &[u8]) -> Result<(), DroneError> {
+        #[cfg(feature = "reboot")]
+        return self
+            .journal
+            .receive_bytes(drone, bytes)
+            .map_err(drone_error);
+        #[cfg(not(feature = "reboot"))]
+        drone.receive_bytes(bytes)
+    }
+
+    #[cfg(not(feature = "phases"))]
+    fn plan(
+        &mut self,
+        drone: &mut Drone,
+        tree: &mut PlanTree<Paper>,
+    ) -> Result<PlanOutcome, DroneError> {
+        #[cfg(feature = "reboot")]
+        return self.journal.plan(drone, tree).map_err(drone_error);
+        #[cfg(not(feature = "reboot"))]
+        drone.plan(tree)
+    }
+
+    fn move_to(&mut self, drone: &mut Drone, next: Cell) -> Result<(), DroneError> {
+        #[cfg(feature = "reboot")]
+        return self.journal.move_to(drone, next).map_err(drone_error);
+        #[cfg(not(feature = "reboot"))]
+        drone.move_to(next)
+    }
+
+    fn estimate(&mut self, drone: &mut Drone, out: &mut [f64]) -> Result<usize, DroneError> {
+        #[cfg(feature = "reboot")]
+        return self.journal.estimate(drone, out).map_err(drone_error);
+        #[cfg(not(feature = "reboot"))]
+        drone.estimate(out)
+    }
+}
+
+/// Feature `reboot`: resumes the journal the log region holds for this mission (a
+/// second life), or starts one (the first).
+#[cfg(feature = "reboot")]
+fn boot(
+    drone: &mut Drone,
+    tree: &mut PlanTree<Paper>,
+    mission: Mission,
+) -> (Calls, Option<Resumed>) {
+    let Some(bytes) = fw::log_flash() else {
+        defmt::panic!("log region taken twice")
+    };
+    let mut flash = RamFlash::<_, 4, 4096>::new(bytes);
+    match Journal::holds(&mut flash, mission) {
+        Ok(true) => match Journal::resume(flash, mission, drone, tree) {
+            Ok((journal, r)) => {
+                defmt::info!(
+                    "@resumed records {=u32} images {=u32} frames {=u32} plans {=u32} moves {=u32} dropped {=bool}",
+                    r.log.records,
+                    r.images,
+                    r.frames,
+                    r.plans,
+                    r.moves,
+                    r.log.dropped
+                );
+                (Calls { journal }, Some(r))
+            }
+            Err(e) => defmt::panic!("resume: {}", e),
+        },
+        Ok(false) => match Journal::start(flash, mission) {
+            Ok(journal) => {
+                defmt::info!("@journal started");
+                (Calls { journal }, None)
+            }
+            Err(e) => defmt::panic!("journal start: {}", e),
+        },
+        Err(e) => defmt::panic!("journal: {}", e),
+    }
+}
 
 /// The drone this firmware flies: sized exactly for the paper's settings
 /// (`qipp_core::capacity::Paper`); `Drone::reset` refuses settings that do not fit it.
@@ -79,19 +203,31 @@ fn main() -> ! {
         "@stack before reset: peak {=u32} bytes",
         memory::stack_use().peak
     );
-    setup(drone, &ws);
+    let mission = setup(drone, &ws);
     defmt::info!(
         "@stack after reset: peak {=u32} bytes",
         memory::stack_use().peak
     );
+    #[cfg(not(feature = "reboot"))]
+    let mut calls = {
+        let _ = mission;
+        Calls {}
+    };
+    #[cfg(not(feature = "reboot"))]
+    let mut images: u16 = 0;
+    #[cfg(feature = "reboot")]
+    let (mut calls, resumed) = boot(drone, tree, mission);
+    // A second life has taken the images and frames its journal holds.
+    #[cfg(feature = "reboot")]
+    let mut images: u16 = resumed.map_or(0, |r| r.images as u16);
 
     let mut frames = fw::frames().peekable();
+    while frames.next_if(|&(tag, _)| tag <= images).is_some() {}
 
     let mut path = [Cell::new(0, 0); MAX_PATH];
     let mut path_len = 0;
     let mut plan_counts = [0u64; MAX_PATH];
     let mut plans = 0;
-    let mut images: u16 = 0;
     let mut received = 0u32;
     loop {
         // Image the current cell, then take in whatever arrived since the last image.
@@ -100,7 +236,7 @@ fn main() -> ! {
             path[path_len] = cell;
             path_len += 1;
         }
-        image(drone, &ws);
+        image(drone, &ws, &mut calls);
         images += 1;
         while let Some(&(tag, bytes)) = frames.peek() {
             if tag > images {
@@ -109,7 +245,7 @@ fn main() -> ! {
             frames.next();
             // The radio path: decode, authenticate, admit, queue (absorbed in canonical
             // order before the next plan).
-            match drone.receive_bytes(bytes) {
+            match calls.receive_bytes(drone, bytes) {
                 Ok(()) => received += 1,
                 Err(e) => defmt::panic!("frame tagged {=u16} rejected: {}", tag, e),
             }
@@ -126,7 +262,7 @@ fn main() -> ! {
         }
         let t0 = counter.read();
         #[cfg(not(feature = "phases"))]
-        let outcome = plan(drone, tree);
+        let outcome = plan(drone, tree, &mut calls);
         #[cfg(feature = "phases")]
         let (outcome, phases) = {
             let mut clock = fw::PhaseClock::new(&mut counter);
@@ -162,8 +298,13 @@ fn main() -> ! {
             plan.particles
         );
         plans += 1;
-        if let Err(e) = drone.move_to(plan.next) {
+        if let Err(e) = calls.move_to(drone, plan.next) {
             defmt::panic!("move: {}", e);
+        }
+        #[cfg(feature = "reboot")]
+        if resumed.is_none() && drone.step() == REBOOT_AFTER_STEP {
+            defmt::info!("@reboot after step {=u16}", drone.step());
+            fw::software_reset();
         }
     }
     if frames.next().is_some() {
@@ -171,7 +312,7 @@ fn main() -> ! {
     }
 
     let mut est = [0.0; Paper::QUANTILES];
-    let q = match estimate(drone, &mut est) {
+    let q = match estimate(drone, &mut est, &mut calls) {
         Ok(q) => q,
         Err(e) => defmt::panic!("estimate: {}", e),
     };
@@ -261,7 +402,7 @@ fn main() -> ! {
 /// path checks MAC, team and replay window). Out of line, so that the mask and the
 /// settings are off the stack before the mission starts.
 #[inline(never)]
-fn setup(drone: &mut Drone, ws: &Workspace) {
+fn setup(drone: &mut Drone, ws: &Workspace) -> Mission {
     let settings = DroneSettings {
         id: fixture::DRONE,
         budget: fixture::BUDGET,
@@ -301,14 +442,24 @@ fn setup(drone: &mut Drone, ws: &Workspace) {
     if let Err(e) = drone.reset(&settings, ws, &mask, &CellSet::ALL, start, planner_seed) {
         defmt::panic!("reset: {}", e);
     }
+    Mission {
+        seed: planner_seed,
+        id: fixture::DRONE,
+        start,
+        budget: fixture::BUDGET,
+    }
 }
 
 /// One planning step. Out of line (as are [`image`] and [`estimate`]), so that the
 /// planner's stack frames do not merge with `main`'s: each phase's stack is its own.
 #[cfg(not(feature = "phases"))]
 #[inline(never)]
-fn plan(drone: &mut Drone, tree: &mut PlanTree<Paper>) -> Result<PlanOutcome, DroneError> {
-    drone.plan(tree)
+fn plan(
+    drone: &mut Drone,
+    tree: &mut PlanTree<Paper>,
+    calls: &mut Calls,
+) -> Result<PlanOutcome, DroneError> {
+    calls.plan(drone, tree)
 }
 
 /// [`plan`] with its phases counted by `clock` (feature `phases`).
@@ -340,17 +491,17 @@ fn log_phases(step: u16, (spent, calls): ([u64; 6], [u32; 6])) {
 
 /// The drone's quantile estimate into `out`; returns how many.
 #[inline(never)]
-fn estimate(drone: &mut Drone, out: &mut [f64]) -> Result<usize, DroneError> {
-    drone.estimate(out)
+fn estimate(drone: &mut Drone, out: &mut [f64], calls: &mut Calls) -> Result<usize, DroneError> {
+    calls.estimate(drone, out)
 }
 
 /// Takes the drone's own image at its cell and absorbs it (the frame it returns is what
 /// a real drone would broadcast). Out of line: the image is off the stack while planning.
 #[inline(never)]
-fn image(drone: &mut Drone, ws: &Workspace) {
+fn image(drone: &mut Drone, ws: &Workspace, calls: &mut Calls) {
     let mut pixels = [f64::NAN; MAX_IMAGE_PIXELS];
     let n = camera(ws, drone.cell(), drone.step(), &mut pixels);
-    if let Err(e) = drone.observe(&pixels[..n]) {
+    if let Err(e) = calls.observe(drone, &pixels[..n]) {
         defmt::panic!("observe: {}", e);
     }
 }
