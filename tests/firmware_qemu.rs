@@ -213,6 +213,12 @@ fn run_firmware(board: &Board) -> String {
     let dir = repo().join("firmware-example");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let target_dir = dir.join("target").join(board.target_subdir);
+    // Made here, before cargo runs: the boards' target directories nest in
+    // firmware-example/target, and a cargo that creates its own directory does so by
+    // renaming a fresh one into place, which on a new checkout could replace the
+    // (still empty) parent another board's cargo had just made, and its work in it.
+    std::fs::create_dir_all(&target_dir)
+        .unwrap_or_else(|e| panic!("creating {}: {e}", target_dir.display()));
     // Run from the crate's directory so its .cargo/config.toml (target, rustflags,
     // runner) applies; drop the host build's flags and target directory.
     let mut build = Command::new(&cargo);
