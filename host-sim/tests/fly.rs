@@ -9,7 +9,9 @@ mod support;
 #[path = "support/vehicle.rs"]
 mod vehicle;
 
-use flying::{assert_same_drone, mission, qipp_run, read_json, spawn_fly, BUDGET, SEED};
+use flying::{
+    assert_same_drone, assert_same_mission, mission, qipp_run, read_json, spawn_fly, BUDGET, SEED,
+};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use support::qipp;
@@ -39,16 +41,7 @@ fn a_flown_mission_equals_qipp_run_bit_for_bit() {
     let run = qipp_run(dir.path(), 1);
     let (code, err, fly, seen) = fly_one(dir.path(), Script::default(), &[]);
     assert_eq!(code, 0, "{err}");
-    assert_same_drone(&fly, &run, 0);
-    for key in [
-        "true_values",
-        "estimated_values",
-        "rmse",
-        "measurements",
-        "images",
-    ] {
-        assert_eq!(fly[key], run[key], "{key}");
-    }
+    assert_same_mission(&fly, &run);
     assert_eq!(fly["flight"]["outcome"]["outcome"], "done");
     assert_eq!(fly["flight"]["skipped"], serde_json::json!([]));
     // One setpoint per cell flown to (start included), each a cell centre at 10 m.

@@ -11,7 +11,9 @@
 mod flying;
 mod support;
 
-use flying::{assert_same_drone, mission, qipp_run, read_json, spawn_fly, BUDGET};
+use flying::{
+    assert_same_drone, assert_same_mission, mission, qipp_run, read_json, spawn_fly, BUDGET,
+};
 use serde_json::Value;
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
@@ -90,16 +92,7 @@ fn against_pymavlink_a_flown_mission_equals_qipp_run() {
     let run = qipp_run(dir.path(), 1);
     let (code, err, fly, lines) = fly_alone(&py, dir.path(), &[]);
     assert_eq!(code, 0, "{err}");
-    assert_same_drone(&fly, &run, 0);
-    for key in [
-        "true_values",
-        "estimated_values",
-        "rmse",
-        "measurements",
-        "images",
-    ] {
-        assert_eq!(fly[key], run[key], "{key}");
-    }
+    assert_same_mission(&fly, &run);
     let targets = lines.iter().filter(|l| l.starts_with("target ")).count();
     assert_eq!(targets, BUDGET as usize + 1, "{lines:?}");
     assert!(

@@ -128,3 +128,18 @@ pub fn assert_same_drone(fly: &Value, run: &Value, k: usize) {
         "own estimate of drone {k}"
     );
 }
+
+/// A one-drone flight is `qipp run`'s one-drone mission: the drone, and the mission's
+/// true values, estimate, RMSE and counts.
+pub fn assert_same_mission(fly: &Value, run: &Value) {
+    assert_same_drone(fly, run, 0);
+    for key in [
+        "true_values",
+        "estimated_values",
+        "rmse",
+        "measurements",
+        "images",
+    ] {
+        assert_eq!(fly[key], run[key], "{key}");
+    }
+}
