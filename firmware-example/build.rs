@@ -36,6 +36,27 @@ fn main() {
         println!("cargo:rerun-if-changed={}", fixtures.join(f).display());
     }
     fs::write(out.join("fixture.rs"), fixture_source(&fixtures)).expect("writing fixture.rs");
+
+    // The key is not compiled in: the firmware reads it from its key page. For the demo
+    // runs the fixture's (test) key page goes beside the binary
+    // (target/<triple>/<profile>/keypage-fixture.bin), where run-qemu.sh loads it into
+    // the KEYPAGE flash sector as a programmer would.
+    let key_hex = read_mission(&fixtures.join("mission.txt"))
+        .remove("key")
+        .unwrap_or_default();
+    let mut key = [0u8; qipp_core::wire::KEY_LEN];
+    assert!(
+        key_hex.len() == 2 * key.len() && key_hex.bytes().all(|b| b.is_ascii_hexdigit()),
+        "fixtures/mission.txt: key must be 64 hex digits"
+    );
+    for (k, b) in key.iter_mut().enumerate() {
+        *b = u8::from_str_radix(&key_hex[2 * k..2 * k + 2], 16).expect("hex digits");
+    }
+    let page = qipp_core::wire::encode_key_page(&key);
+    fs::write(out.join("keypage-fixture.bin"), page).expect("writing the key page");
+    if let Some(profile_dir) = out.ancestors().nth(3) {
+        fs::write(profile_dir.join("keypage-fixture.bin"), page).expect("writing the key page");
+    }
 }
 
 /// `key = value` lines of `fixtures/mission.txt` (`#` starts a comment).
@@ -123,16 +144,6 @@ fn fixture_source(dir: &Path) -> String {
         let _ = writeln!(s, "/// {doc}");
         let _ = writeln!(s, "pub const {name}: {ty} = {};", int(k));
     }
-    let key = get("key");
-    assert!(
-        key.len() == 64 && key.bytes().all(|b| b.is_ascii_hexdigit()),
-        "fixtures/mission.txt: key must be 64 hex digits"
-    );
-    let bytes: Vec<String> = (0..32)
-        .map(|k| format!("0x{}", &key[2 * k..2 * k + 2]))
-        .collect();
-    let _ = writeln!(s, "/// The team's mission key (frames carry its HMAC-SHA256 tag); provisioned at mission upload.");
-    let _ = writeln!(s, "pub const KEY: [u8; 32] = [{}];", bytes.join(", "));
     let _ = writeln!(s, "/// Camera noise standard deviation (exact bits).");
     let _ = writeln!(
         s,

@@ -11,7 +11,12 @@
  */
 MEMORY
 {
-  FLASH  : ORIGIN = 0x08000000, LENGTH = 1024K
+  FLASH  : ORIGIN = 0x08000000, LENGTH = 896K
+  /* The key page (qipp_core::wire::key_page): sector 11 of the flash the mission key is
+   * provisioned into at flash time (README: Provisioning the mission key), apart from
+   * the program so that reflashing the firmware keeps it. The firmware reads it at
+   * __keypage and refuses to fly without a valid key. */
+  KEYPAGE : ORIGIN = 0x080E0000, LENGTH = 128K
   RAM    : ORIGIN = 0x20000000, LENGTH = 128K
   CCMRAM : ORIGIN = 0x20020000, LENGTH = 64K
 }
@@ -19,6 +24,8 @@ MEMORY
 /* Not zeroed by cortex-m-rt: src/lib.rs writes the tree before it hands it out.
  * Before .bss (not after .uninit): cortex-m-rt takes the end of the statics from the
  * location counter after .uninit, which must stay in RAM. */
+__keypage = ORIGIN(KEYPAGE);
+
 SECTIONS
 {
   .ccmram (NOLOAD) : ALIGN(8)

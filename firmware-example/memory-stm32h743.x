@@ -6,6 +6,13 @@
  */
 MEMORY
 {
-  FLASH : ORIGIN = 0x08000000, LENGTH = 2M
+  FLASH : ORIGIN = 0x08000000, LENGTH = 1920K
+  /* The key page (qipp_core::wire::key_page): the flash sector the mission key is
+   * provisioned into at flash time (README: Provisioning the mission key), apart from
+   * the program so that reflashing the firmware keeps it. The firmware reads it at
+   * __keypage and refuses to fly without a valid key. */
+  KEYPAGE : ORIGIN = 0x081E0000, LENGTH = 128K
   RAM   : ORIGIN = 0x24000000, LENGTH = 512K
 }
+
+__keypage = ORIGIN(KEYPAGE);

@@ -6,20 +6,13 @@ starts from whole logs, a torn record and a log that goes on in the next sector.
     python3 fuzz/make_log_seeds.py   # writes fuzz/corpus/log_recover/seed-*
 """
 import os
+import pathlib
+import sys
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "core" / "tests" / "vectors"))
+from make_wire_vectors import crc32c  # noqa: E402  (bitwise, checked against "123456789")
 
 SECTOR, ALIGN, SIZE = 512, 4, 2048
-
-
-def crc32c(data: bytes) -> int:
-    crc = 0xFFFFFFFF
-    for b in data:
-        crc ^= b
-        for _ in range(8):
-            crc = (crc >> 1) ^ (0x82F63B78 if crc & 1 else 0)
-    return crc ^ 0xFFFFFFFF
-
-
-assert crc32c(b"123456789") == 0xE3069283  # the catalogue's check value
 
 
 def record(seq: int, kind: int, payload: bytes) -> bytes:

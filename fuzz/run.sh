@@ -2,11 +2,14 @@
 # Runs each fuzz target for a bounded time with libFuzzer on the stable toolchain
 # (cargo-fuzz needs nightly, which this project's machines cannot fetch): the same
 # SanitizerCoverage instrumentation cargo-fuzz enables, through RUSTFLAGS.
-# Usage: bash fuzz/run.sh [SECONDS per target, default 60]; 600 is the 10-minute campaign
+# Usage: bash fuzz/run.sh [SECONDS per target, default 60] [TARGET...] (default: all four);
+# 600 is the 10-minute campaign
 # (frame_decode and log_recover pass 10^7 runs in about a minute each on this machine).
 set -euo pipefail
 cd "$(dirname "$0")"
 secs=${1:-60}
+shift $(( $# > 0 ? 1 : 0 ))
+targets=${*:-frame_decode drone_receive log_recover dataset_decode}
 export RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
  -Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \
  -Cllvm-args=-sanitizer-coverage-trace-compares -Cdebug-assertions -Coverflow-checks"
@@ -14,7 +17,7 @@ export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-target-fuzz}
 # An explicit --target keeps RUSTFLAGS off build scripts and proc macros.
 host=$(rustc -vV | sed -n 's/^host: //p')
 cargo build --release --bins --target "$host"
-for t in frame_decode drone_receive log_recover dataset_decode; do
+for t in $targets; do
   mkdir -p "corpus/$t"
   [ "$t" = drone_receive ] && cp -n corpus/frame_decode/* corpus/drone_receive/ 2>/dev/null || true
   echo "== $t for ${secs}s"

@@ -208,8 +208,39 @@ const STM32F405: Board = Board {
     sram_ccm: Some((128 * 1024, 64 * 1024)),
 };
 
-/// Builds the firmware for `board` and runs it under QEMU; returns the decoded log.
+/// Builds the firmware for `board` and runs it under QEMU with the fixture's key
+/// provisioned in its key page; returns the decoded log (the run must succeed).
 fn run_firmware(board: &Board) -> String {
+    let out = run_firmware_with(board, KeyPage::Fixture);
+    let log = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "the firmware exited with {:?} under QEMU {}\n--- log\n{log}\n--- stderr\n{}",
+        out.status.code(),
+        board.name,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    log
+}
+
+/// What the key page of a run holds.
+enum KeyPage {
+    /// The fixture's mission key, in a page this test writes (host-sim's encoder).
+    Fixture,
+    /// Nothing: the flash sector is left erased.
+    None,
+}
+
+/// The ELF built for `board`.
+fn elf_of(board: &Board) -> PathBuf {
+    repo()
+        .join("firmware-example/target")
+        .join(board.target_subdir)
+        .join("thumbv7em-none-eabihf/release/mission")
+}
+
+/// Builds the firmware for `board` and runs it under QEMU; returns QEMU's output.
+fn run_firmware_with(board: &Board, key_page: KeyPage) -> std::process::Output {
     let dir = repo().join("firmware-example");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let target_dir = dir.join("target").join(board.target_subdir);
@@ -247,23 +278,59 @@ fn run_firmware(board: &Board) -> String {
         "building firmware-example for {} failed",
         board.name
     );
-    let elf = target_dir.join("thumbv7em-none-eabihf/release/mission");
-    let out = Command::new(dir.join("run-qemu.sh"))
+    let elf = elf_of(board);
+    let page = match key_page {
+        KeyPage::Fixture => {
+            let stored = fixture::read(&dir.join("fixtures")).expect("reading the fixture");
+            let path = target_dir.join("keypage-test.bin");
+            qipp_sim::mission_key::write_key_page(&path, &stored.key).expect("key page");
+            path.display().to_string()
+        }
+        KeyPage::None => String::new(),
+    };
+    Command::new(dir.join("run-qemu.sh"))
         .arg(&elf)
         .current_dir(&dir)
         .env("QIPP_QEMU_MACHINE", board.machine)
         .env("QIPP_QEMU_CPU", board.cpu)
+        .env("QIPP_KEY_PAGE", page)
         .output()
-        .expect("running run-qemu.sh");
+        .expect("running run-qemu.sh")
+}
+
+/// The mission key is not in the program: the ELF holds no 8 bytes of it in a row,
+/// and with its key page erased the firmware refuses to fly (no plan, exit 1).
+#[test]
+fn firmware_without_a_provisioned_key_refuses_to_fly() {
+    if !can_run() {
+        return;
+    }
+    let board = Board {
+        name: "mps2-an500 (Cortex-M7), no key page",
+        target_subdir: "nokey",
+        ..CORTEX_M7
+    };
+    let out = run_firmware_with(&board, KeyPage::None);
     let log = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert_eq!(out.status.code(), Some(1), "--- log\n{log}");
     assert!(
-        out.status.success(),
-        "the firmware exited with {:?} under QEMU {}\n--- log\n{log}\n--- stderr\n{}",
-        out.status.code(),
-        board.name,
-        String::from_utf8_lossy(&out.stderr)
+        log.contains(
+            "@key missing: NotProvisioned (key page at 0x1e0000); refusing to fly unsigned"
+        ),
+        "--- log\n{log}"
     );
-    log
+    assert!(
+        !log.contains("@step"),
+        "it planned without a key\n--- log\n{log}"
+    );
+    let stored = fixture::read(&repo().join("firmware-example/fixtures")).unwrap();
+    let elf = std::fs::read(elf_of(&board)).expect("reading the ELF");
+    for piece in stored.key.windows(8) {
+        assert!(
+            !elf.windows(8).any(|w| w == piece),
+            "8 bytes of the mission key are in the ELF"
+        );
+    }
 }
 
 #[test]
@@ -327,7 +394,7 @@ fn firmware_reset_mid_mission_flies_on_from_its_journal() {
     for line in [
         "@journal started",
         "@reboot after step 7",
-        "@resumed records 29 images 7 frames 7 plans 7 moves 7 dropped false",
+        "@resumed records 29 images 7 frames 7 plans 7 moves 7 dropped false boot 1",
     ] {
         assert!(log.contains(line), "no `{line}` in the log\n--- log\n{log}");
     }

@@ -18,7 +18,7 @@
 //! against the mission key, its sender checked against the team and its sequence number
 //! against a replay window ([`crate::wire::Receiver`]); every drop is counted and none
 //! touches the belief. Accepted frames wait in a small queue and are absorbed, in the
-//! canonical order (step, sender, seq) and without duplicates, before the next plan or
+//! canonical order (step, sender, boot, seq) and without duplicates, before the next plan or
 //! estimate. So frames that arrive twice or out of order between two plans change the
 //! belief exactly as one in-order delivery does, bit for bit. A full queue
 //! ([`Capacity::PENDING`] frames) is absorbed at once before the next frame joins it.
@@ -192,6 +192,8 @@ pub struct Drone<C: Capacity = Host> {
     problem: IppProblem<C>,
     cell: Cell,
     budget_left: u16,
+    /// Boot epoch its frames carry (0 until a journal says otherwise).
+    boot: u16,
     seq: u32,
     step: u16,
     base_stale: bool,
@@ -249,6 +251,7 @@ impl<C: Capacity> Drone<C> {
         problem: IppProblem::EMPTY,
         cell: Cell::new(0, 0),
         budget_left: 0,
+        boot: 0,
         seq: 0,
         step: 0,
         base_stale: false,
@@ -303,6 +306,7 @@ impl<C: Capacity> Drone<C> {
         self.mask = mask.clone();
         self.cell = start;
         self.budget_left = settings.budget;
+        self.boot = 0;
         self.seq = 0;
         self.step = 0;
         self.base_stale = false;
@@ -382,6 +386,21 @@ impl<C: Capacity> Drone<C> {
         self.images
     }
 
+    /// The boot epoch its frames carry: how often it has booted in this mission, as
+    /// its persistent storage counts (see `journal`). 0 after [`Drone::reset`].
+    pub fn boot(&self) -> u16 {
+        self.boot
+    }
+
+    /// Sets the boot epoch its next frames carry. Only a journal, which keeps the count
+    /// on persistent storage, should call it: an epoch that goes back or repeats makes
+    /// teammates drop this drone's frames as [`WireError::OldBoot`] or replays.
+    ///
+    /// [`WireError::OldBoot`]: crate::wire::WireError::OldBoot
+    pub fn set_boot(&mut self, boot: u16) {
+        self.boot = boot;
+    }
+
     /// Its own images taken so far (the frames it has sent).
     pub fn images_own(&self) -> u32 {
         self.seq
@@ -411,7 +430,8 @@ impl<C: Capacity> Drone<C> {
             self.ws.cam_x as u8,
             self.ws.cam_y as u8,
             pixels,
-        )?;
+        )?
+        .with_boot(self.boot);
         self.absorb_frame(&frame)?;
         self.seq = self.seq.wrapping_add(1);
         Ok(frame)
@@ -436,7 +456,7 @@ impl<C: Capacity> Drone<C> {
 
     /// Queues a teammate's already-authenticated frame for absorption before the next
     /// plan or estimate. A frame whose camera or cell does not fit the workspace is
-    /// refused; one already queued (same sender and seq) is ignored.
+    /// refused; one already queued (same sender, boot and seq) is ignored.
     pub fn receive(&mut self, frame: &ObservationFrame) -> Result<(), DroneError> {
         if frame.cam_x() as usize != self.ws.cam_x
             || frame.cam_y() as usize != self.ws.cam_y
@@ -447,7 +467,7 @@ impl<C: Capacity> Drone<C> {
         if self
             .pending_frames()
             .iter()
-            .any(|p| p.sender == frame.sender && p.seq == frame.seq)
+            .any(|p| p.sender == frame.sender && p.boot == frame.boot && p.seq == frame.seq)
         {
             return Ok(());
         }
@@ -478,11 +498,11 @@ impl<C: Capacity> Drone<C> {
         self.n_pending
     }
 
-    /// Absorbs the queued frames in the canonical order (step, sender, seq).
+    /// Absorbs the queued frames in the canonical order (step, sender, boot, seq).
     fn flush_pending(&mut self) -> Result<(), DroneError> {
         let n = self.n_pending;
         if let Some(queued) = self.pending.as_mut_slice().get_mut(..n) {
-            queued.sort_unstable_by_key(|f| (f.step, f.sender, f.seq));
+            queued.sort_unstable_by_key(|f| (f.step, f.sender, f.boot, f.seq));
         }
         self.n_pending = 0;
         let mut result = Ok(());

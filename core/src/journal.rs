@@ -16,9 +16,24 @@
 //! What is not journaled: frames the drone rejected (they change only its counters, so
 //! [`Drone::rx_counters`] restart at zero) and the search tree (scratch of each plan).
 //!
+//! # Boot epochs
+//! Each [`Journal::resume`] is a new boot of the drone: it appends a boot record with
+//! the next epoch (1 at the first reboot) and sets it on the drone
+//! ([`Drone::set_boot`]), so the frames the drone sends from then on carry it and its
+//! teammates take them as newer than every frame of its earlier lives, whatever their
+//! `seq` (`docs/wire-format.md`). Replay sets each logged epoch again, so an own image
+//! replayed gives the frame first sent, epoch included.
+//!
+//! # At capacity
 //! When the log is full, or an append fails, the journal stops writing (a record after
 //! a gap would replay out of order) and the drone goes on from RAM: a reboot then
-//! rebuilds it as it was at the last record ([`Journal::stopped`] tells).
+//! rebuilds it as it was at the last record ([`Journal::stopped`] tells). The log's
+//! last bytes are kept for [`BOOT_RESERVE_RECORDS`] boot records, so the epoch still moves on
+//! at each of at least [`BOOT_RESERVE_RECORDS`] reboots after the log filled. Past them
+//! (or past epoch `u16::MAX`) the drone still resumes and flies, in an epoch it cannot
+//! store: a later reboot comes back in that same epoch, at the `seq` of its last
+//! journaled image, and its teammates drop its frames as replays until its `seq`
+//! passes the ones they saw. Never a brick; re-key the team to clear it.
 
 use crate::capacity::Capacity;
 use crate::drone::{Drone, DroneError, PlanOutcome, PlanTree};
@@ -43,7 +58,15 @@ mod kind {
     pub const MOVED: u8 = 6;
     /// An estimate (it absorbs the queued frames, so it is replayed too).
     pub const ESTIMATED: u8 = 7;
+    /// A boot of the drone after the first: its new epoch, `u16` LE.
+    pub const BOOT: u8 = 8;
 }
+
+/// Boot records the log's last bytes are kept for: the log's end that only boot
+/// records may use is this many records of a 2-byte payload
+/// ([`ObservationLog::record_bytes`]`(2)`: 16 bytes on a 4-byte-word flash, 32 on the
+/// STM32H7's 32-byte flash word).
+pub const BOOT_RESERVE_RECORDS: u32 = 16;
 
 /// What identifies a mission's journal: a log of another mission is refused.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -118,6 +141,8 @@ pub struct Resumed {
     pub plans: u32,
     /// Moves replayed.
     pub moves: u32,
+    /// The boot epoch the drone flies in now (its frames carry it).
+    pub boot: u16,
 }
 
 /// A drone's journal on a flash `F`.
@@ -174,6 +199,7 @@ impl<F: NorFlash> Journal<F> {
             frames: 0,
             plans: 0,
             moves: 0,
+            boot: 0,
         };
         let want = mission.to_bytes();
         let (log, recovery) = ObservationLog::open(flash, |r| {
@@ -200,13 +226,21 @@ impl<F: NorFlash> Journal<F> {
             None => return Err(JournalError::OtherMission),
         }
         done.log = recovery;
-        Ok((
-            Self {
-                log,
-                stopped: false,
-            },
-            done,
-        ))
+        let mut journal = Self {
+            log,
+            stopped: false,
+        };
+        // This boot's epoch. At u16::MAX it cannot move on: the drone flies in it
+        // unstored, as when the reserve is used up (see the module).
+        match drone.boot().checked_add(1) {
+            Some(boot) => {
+                drone.set_boot(boot);
+                journal.append_reserved(kind::BOOT, &boot.to_le_bytes());
+            }
+            None => journal.stopped = true,
+        }
+        done.boot = drone.boot();
+        Ok((journal, done))
     }
 
     /// [`Drone::observe`], journaled.
@@ -300,7 +334,25 @@ impl<F: NorFlash> Journal<F> {
     }
 
     fn append(&mut self, kind: u8, payload: &[u8]) {
-        if !self.stopped && self.log.append(kind, payload).is_err() {
+        if !self.stopped
+            && self
+                .log
+                .append_leaving(kind, payload, Self::boot_reserve())
+                .is_err()
+        {
+            self.stopped = true;
+        }
+    }
+
+    /// Bytes at the log's end kept for boot records.
+    const fn boot_reserve() -> u32 {
+        BOOT_RESERVE_RECORDS.saturating_mul(ObservationLog::<F>::record_bytes(2))
+    }
+
+    /// A boot record (at resume, so the journal has not stopped): it may go into the
+    /// reserve.
+    fn append_reserved(&mut self, kind: u8, payload: &[u8]) {
+        if self.log.append(kind, payload).is_err() {
             self.stopped = true;
         }
     }
@@ -357,6 +409,16 @@ fn replay<C: Capacity, E>(
         kind::MOVED => {
             drone.move_to(cell(payload)?).map_err(diverged)?;
             done.moves += 1;
+        }
+        kind::BOOT => {
+            let boot = match payload {
+                [lo, hi] => u16::from_le_bytes([*lo, *hi]),
+                _ => return Err(corrupt()),
+            };
+            if Some(boot) != drone.boot().checked_add(1) {
+                return Err(corrupt());
+            }
+            drone.set_boot(boot);
         }
         kind::ESTIMATED => {
             let mut out = [0.0; crate::config::MAX_QUANTILES];

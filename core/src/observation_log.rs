@@ -220,13 +220,26 @@ impl<F: NorFlash> ObservationLog<F> {
     /// Appends one record; returns its sequence number. [`LogError::Full`] when it does
     /// not fit (nothing written); [`LogError::PayloadTooLarge`] past [`MAX_PAYLOAD`].
     pub fn append(&mut self, kind: u8, payload: &[u8]) -> Result<u32, LogError<F::Error>> {
+        self.append_leaving(kind, payload, 0)
+    }
+
+    /// Appends one record as [`append`](Self::append) does, but only if at least
+    /// `reserve` bytes of the flash stay free after it ([`LogError::Full`] otherwise):
+    /// so a caller keeps the flash's last bytes for records that must get in when the
+    /// rest is full (a journal's boot records).
+    pub fn append_leaving(
+        &mut self,
+        kind: u8,
+        payload: &[u8],
+        reserve: u32,
+    ) -> Result<u32, LogError<F::Error>> {
         let len = payload.len();
         if len > MAX_PAYLOAD {
             return Err(LogError::PayloadTooLarge { len });
         }
         let size = record_size(len, Self::ALIGN) as u32;
         let sector = F::ERASE_SIZE as u32;
-        let cap = self.flash.capacity() as u32;
+        let cap = (self.flash.capacity() as u32).saturating_sub(reserve);
         let mut at = self.next;
         if at % sector + size > sector {
             at = (at / sector + 1) * sector;
@@ -263,6 +276,12 @@ impl<F: NorFlash> ObservationLog<F> {
         self.sector_ready = true;
         self.seq = seq.wrapping_add(1);
         Ok(seq)
+    }
+
+    /// Bytes a record with `payload_len` bytes of payload takes on this flash, padding
+    /// included (saturates past [`MAX_PAYLOAD`]).
+    pub const fn record_bytes(payload_len: usize) -> u32 {
+        record_size(payload_len, Self::ALIGN) as u32
     }
 
     /// Records in the log.

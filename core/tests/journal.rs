@@ -5,10 +5,10 @@
 use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanTree};
 use qipp_core::geometry::{Cell, Mask, Workspace};
 use qipp_core::ipp::CellSet;
-use qipp_core::journal::{Journal, JournalError, Mission};
+use qipp_core::journal::{Journal, JournalError, Mission, BOOT_RESERVE_RECORDS};
 use qipp_core::observation_log::RamFlash;
 use qipp_core::pomcpow::SearchTree;
-use qipp_core::wire::{MissionKey, ObservationFrame, MAX_FRAME_LEN};
+use qipp_core::wire::{MissionKey, ObservationFrame, Policy, Receiver, MAX_FRAME_LEN};
 
 const KEY: MissionKey = MissionKey::new([7; 32]);
 const SEED: u64 = 42;
@@ -67,15 +67,14 @@ fn teammate_frame(sender: u8, k: usize) -> Vec<u8> {
     buf[..n].to_vec()
 }
 
-/// What one step saw: the plan's cell and Q bits.
-type StepLog = Vec<(Cell, u64)>;
+/// What one step saw: the plan's cell and Q bits, and the frame the drone sent.
+type StepLog = Vec<(Cell, u64, ObservationFrame)>;
 
 /// One step of the mission: a plan, a move, two teammates' frames, every third step an
 /// estimate (which absorbs the frames before the drone's own image, where otherwise the
 /// next plan absorbs them after it), and an image.
 fn step(j: &mut Journal<Flash>, d: &mut Drone, tree: &mut PlanTree, k: usize, log: &mut StepLog) {
     let p = j.plan(d, tree).unwrap();
-    log.push((p.next, p.q.to_bits()));
     j.move_to(d, p.next).unwrap();
     for sender in [1, 2] {
         j.receive_bytes(d, &teammate_frame(sender, k)).unwrap();
@@ -84,7 +83,15 @@ fn step(j: &mut Journal<Flash>, d: &mut Drone, tree: &mut PlanTree, k: usize, lo
         let mut out = [0.0; 8];
         j.estimate(d, &mut out).unwrap();
     }
-    j.observe(d, &image(p.next)).unwrap();
+    let frame = j.observe(d, &image(p.next)).unwrap();
+    log.push((p.next, p.q.to_bits(), frame));
+}
+
+/// Signed bytes of the drone's frame, as its teammates receive them.
+fn signed(frame: &ObservationFrame) -> Vec<u8> {
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    let n = frame.encode_signed(&KEY, &mut buf).unwrap();
+    buf[..n].to_vec()
 }
 
 /// Estimate and belief bits.
@@ -131,6 +138,12 @@ fn a_rebuilt_drone_plans_as_the_one_that_never_rebooted() {
             (r as u32 + 1, 2 * r as u32)
         );
         assert!(!resumed.log.dropped);
+        // Its second life: boot epoch 1, in the drone and in its frames.
+        assert_eq!(
+            (resumed.boot, again.boot()),
+            (1, 1),
+            "reboot after step {r}"
+        );
         // A frame it took before the reboot is still a replay.
         if r > 0 {
             assert_eq!(
@@ -142,9 +155,54 @@ fn a_rebuilt_drone_plans_as_the_one_that_never_rebooted() {
         for k in r..BUDGET as usize {
             step(&mut j, &mut again, &mut tree, k, &mut tail);
         }
-        assert_eq!(tail, plans[r..], "reboot after step {r}");
+        // The same plans and frames as without the reboot, but for the epoch.
+        for (got, want) in tail.iter().zip(&plans[r..]) {
+            assert_eq!(got.2.boot, 1, "reboot after step {r}");
+            assert_eq!((got.0, got.1), (want.0, want.1), "reboot after step {r}");
+            assert_eq!(got.2.clone().with_boot(0), want.2, "reboot after step {r}");
+        }
+        assert_eq!(tail.len(), plans.len() - r);
         assert_eq!(fingerprint(&mut again), want, "reboot after step {r}");
+
+        // A teammate that heard the first life takes every frame of the second, and
+        // refuses a replay of any frame of the first.
+        let mut mate = Receiver::new(Some(KEY), Policy::RequireSigned, 0b1);
+        for (_, _, f) in &plans[..r] {
+            mate.receive(&signed(f)).unwrap();
+        }
+        for (_, _, f) in &tail {
+            mate.receive(&signed(f)).unwrap();
+        }
+        if r < plans.len() {
+            for (_, _, f) in &plans {
+                assert!(mate.receive(&signed(f)).is_err(), "reboot after step {r}");
+            }
+            assert_eq!(mate.counters().old_boot as usize, plans.len());
+        }
     }
+}
+
+/// Each reboot moves the epoch on by one, stored in the log: three reboots in a row
+/// give epochs 1, 2, 3, and replaying the log sets each one again (the own images of
+/// every life replay to the frames first sent).
+#[test]
+fn each_reboot_is_a_new_boot_epoch() {
+    let mut d = fresh_drone();
+    let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
+    let mut j = Journal::start(Flash::ERASED, mission()).unwrap();
+    j.observe(&mut d, &image(START)).unwrap();
+    let mut plans = StepLog::new();
+    let mut flash = j.into_flash();
+    for life in 1..=3u16 {
+        let mut again = fresh_drone();
+        let (mut j, resumed) = Journal::resume(flash, mission(), &mut again, &mut tree).unwrap();
+        assert_eq!((resumed.boot, again.boot()), (life, life));
+        step(&mut j, &mut again, &mut tree, life as usize - 1, &mut plans);
+        assert_eq!(plans.last().unwrap().2.boot, life);
+        flash = j.into_flash();
+    }
+    let epochs: Vec<u16> = plans.iter().map(|p| p.2.boot).collect();
+    assert_eq!(epochs, [1, 2, 3]);
 }
 
 #[test]
@@ -217,8 +275,29 @@ fn a_full_log_stops_the_journal_not_the_drone() {
     // The rebuild replays what the log holds, and no more.
     let mut again = fresh_drone();
     let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
-    let (_, resumed) = Journal::resume(j.into_flash(), mission(), &mut again, &mut tree).unwrap();
+    let full = j.into_flash();
+    let (_, resumed) = Journal::resume(full.clone(), mission(), &mut again, &mut tree).unwrap();
     assert_eq!(resumed.log.records, records);
     assert!(resumed.moves < BUDGET as u32);
     assert_eq!(again.budget_left(), BUDGET - resumed.moves as u16);
+
+    // The reserve at the log's end keeps the epoch moving at each of at least
+    // BOOT_RESERVE_RECORDS reboots after the log filled; then it stays where it is,
+    // and the drone still resumes.
+    let mut flash = full;
+    let mut epochs = Vec::new();
+    for _ in 0..60 {
+        let mut again = fresh_drone();
+        let (j, resumed) = Journal::resume(flash, mission(), &mut again, &mut tree).unwrap();
+        assert_eq!(again.budget_left(), BUDGET - resumed.moves as u16);
+        epochs.push(resumed.boot);
+        flash = j.into_flash();
+    }
+    let moving = BOOT_RESERVE_RECORDS as usize + 1;
+    assert_eq!(
+        epochs[..moving],
+        (1..=moving as u16).collect::<Vec<_>>()[..]
+    );
+    assert!(epochs.windows(2).all(|w| w[1] == w[0] || w[1] == w[0] + 1));
+    assert_eq!(epochs[58], epochs[59], "the reserve ran out: {epochs:?}");
 }

@@ -15,15 +15,17 @@ use qipp_core::wire::{
 const KEY: MissionKey = MissionKey::new([0x5a; 32]);
 const OTHER_KEY: MissionKey = MissionKey::new([0xa5; 32]);
 
-/// The reference 25-pixel frame: drone 2, seq 7, step 3, cell (4, 1), codes
-/// 0, 1000, ..., 23000 and a no-data last pixel.
+/// The reference 25-pixel frame: drone 2, boot epoch 1, seq 7, step 3, cell (4, 1),
+/// codes 0, 1000, ..., 23000 and a no-data last pixel.
 fn paper_frame() -> ObservationFrame {
     let mut codes = [0u16; 25];
     for (k, c) in codes.iter_mut().enumerate() {
         *c = k as u16 * 1000;
     }
     codes[24] = NO_DATA;
-    ObservationFrame::new(2, 7, 3, Cell::new(4, 1), 5, 5, &codes).unwrap()
+    ObservationFrame::new(2, 7, 3, Cell::new(4, 1), 5, 5, &codes)
+        .unwrap()
+        .with_boot(1)
 }
 
 fn encode(frame: &ObservationFrame, key: Option<&MissionKey>) -> Vec<u8> {
@@ -59,17 +61,17 @@ fn hex(bytes: &[u8]) -> String {
 
 #[test]
 fn sizes_are_as_documented() {
-    assert_eq!(MAX_FRAME_LEN, 153);
-    assert_eq!(MIN_FRAME_LEN, 20);
-    assert_eq!(PAPER_FRAME_LEN, 68);
-    assert_eq!(PAPER_SIGNED_FRAME_LEN, 74);
+    assert_eq!(MAX_FRAME_LEN, 155);
+    assert_eq!(MIN_FRAME_LEN, 22);
+    assert_eq!(PAPER_FRAME_LEN, 70);
+    assert_eq!(PAPER_SIGNED_FRAME_LEN, 76);
     // An IEEE 802.15.4 payload is 127 bytes; leave room for a MAC header.
     const { assert!(PAPER_SIGNED_FRAME_LEN <= 127 && PAPER_SIGNED_FRAME_LEN < 100) };
     let f = paper_frame();
-    assert_eq!(encode(&f, None).len(), 68);
-    assert_eq!(encode(&f, Some(&KEY)).len(), 74);
-    assert_eq!(f.encoded_len(false), 68);
-    assert_eq!(f.encoded_len(true), 74);
+    assert_eq!(encode(&f, None).len(), 70);
+    assert_eq!(encode(&f, Some(&KEY)).len(), 76);
+    assert_eq!(f.encoded_len(false), 70);
+    assert_eq!(f.encoded_len(true), 76);
 }
 
 #[test]
@@ -107,23 +109,24 @@ fn fields_sit_where_the_spec_says() {
         assert_eq!(b[field::VERSION], VERSION);
         assert_eq!(b[field::FLAGS], key.is_some() as u8);
         assert_eq!(b[field::SENDER], 2);
+        assert_eq!(b[field::BOOT], 1u16.to_le_bytes());
         assert_eq!(b[field::SEQ], 7u32.to_le_bytes());
         assert_eq!(b[field::STEP], 3u16.to_le_bytes());
         assert_eq!((b[field::CELL_COL], b[field::CELL_ROW]), (4, 1));
         assert_eq!((b[field::CAM_X], b[field::CAM_Y]), (5, 5));
         assert_eq!(b[field::PIXEL_LEN], 50);
-        assert_eq!(&b[14..16], &0u16.to_le_bytes());
-        assert_eq!(&b[16..18], &1000u16.to_le_bytes());
-        assert_eq!(&b[62..64], &NO_DATA.to_le_bytes());
+        assert_eq!(&b[16..18], &0u16.to_le_bytes());
+        assert_eq!(&b[18..20], &1000u16.to_le_bytes());
+        assert_eq!(&b[64..66], &NO_DATA.to_le_bytes());
         let frame = Frame::new_checked(&b).unwrap();
-        assert_eq!(frame.body().len(), 64);
+        assert_eq!(frame.body().len(), 66);
         assert_eq!(frame.mac().map(<[u8]>::len), key.map(|_| MAC_LEN));
         assert_eq!(frame.crc(), crc32c(&b[..b.len() - 4]));
     }
     // 64 pixels: the byte count 128 takes a two-byte varint.
     let big = ObservationFrame::new(0, 0, 0, Cell::new(0, 0), 8, 8, &[0; 64]).unwrap();
     let b = encode(&big, None);
-    assert_eq!(&b[13..15], &[0x80, 0x01]);
+    assert_eq!(&b[15..17], &[0x80, 0x01]);
 }
 
 /// The 25-pixel frames byte for byte (`docs/wire-format.md` shows the same bytes). A
@@ -132,26 +135,34 @@ fn fields_sit_where_the_spec_says() {
 #[test]
 fn golden_paper_frames() {
     let f = paper_frame();
-    assert_eq!(hex(&encode(&f, None)), GOLDEN_UNSIGNED);
-    assert_eq!(hex(&encode(&f, Some(&KEY))), GOLDEN_SIGNED);
+    assert_eq!(hex(&encode(&f, None)), golden("unsigned"));
+    assert_eq!(hex(&encode(&f, Some(&KEY))), golden("signed"));
     assert_eq!(
-        ObservationFrame::decode(&unhex(GOLDEN_UNSIGNED)),
+        ObservationFrame::decode(&unhex(&golden("unsigned"))),
         Ok(f.clone())
     );
     assert_eq!(
-        ObservationFrame::decode_verified(&unhex(GOLDEN_SIGNED), Some(&KEY), Policy::RequireSigned),
+        ObservationFrame::decode_verified(
+            &unhex(&golden("signed")),
+            Some(&KEY),
+            Policy::RequireSigned,
+        ),
         Ok(f)
     );
 }
 
-/// Header `01 00 02 07000000 0300 04 01 05 05`, byte count `32`, 25 codes, CRC `b97537d9`.
-const GOLDEN_UNSIGNED: &str = "01000207000000030004010505320000e803d007b80ba00f88137017581b401f\
-                               28231027f82ae02ec832b036983a803e68425046384a204e0852f055d859ffff\
-                               b97537d9";
-/// Flags `01`, the same body, MAC `f01579a12c0b` (key `5a` x 32), CRC `9c8c7e91`.
-const GOLDEN_SIGNED: &str = "01010207000000030004010505320000e803d007b80ba00f88137017581b401f\
-                             28231027f82ae02ec832b036983a803e68425046384a204e0852f055d859ffff\
-                             f01579a12c0b9c8c7e91";
+/// The golden frames, as `core/tests/vectors/make_wire_vectors.py` computes them
+/// without qipp (Python `hmac`, a bitwise CRC-32C) into `vectors/wire_v2.txt`: header
+/// `02 00 02 0100 07000000 0300 04 01 05 05`, byte count `32`, 25 codes, CRC; the signed
+/// one with flags `01` and the MAC (key `5a` x 32) before its CRC.
+fn golden(which: &str) -> String {
+    let text = include_str!("vectors/wire_v2.txt");
+    let line = text
+        .lines()
+        .find(|l| l.split_whitespace().next() == Some(which))
+        .unwrap();
+    line.split_whitespace().nth(2).unwrap().to_string()
+}
 
 fn unhex(s: &str) -> Vec<u8> {
     (0..s.len())
@@ -404,9 +415,9 @@ fn oversized_and_trailing_bytes_are_rejected() {
 fn non_canonical_varint_is_rejected() {
     let good = encode(&paper_frame(), None);
     // 50 as an over-long two-byte varint: 0xb2 0x00.
-    let mut b = good[..13].to_vec();
+    let mut b = good[..field::PIXEL_LEN].to_vec();
     b.extend_from_slice(&[0xb2, 0x00]);
-    b.extend_from_slice(&good[14..]);
+    b.extend_from_slice(&good[field::PIXEL_LEN + 1..]);
     fix_crc(&mut b);
     assert_eq!(ObservationFrame::decode(&b), Err(WireError::Malformed));
 }
@@ -421,7 +432,8 @@ fn header_checks() {
         ObservationFrame::decode(&b)
     };
     assert_eq!(edit(field::VERSION, 0), Err(WireError::UnknownVersion));
-    assert_eq!(edit(field::VERSION, 2), Err(WireError::UnknownVersion));
+    assert_eq!(edit(field::VERSION, 1), Err(WireError::UnknownVersion)); // v1: no epoch
+    assert_eq!(edit(field::VERSION, 3), Err(WireError::UnknownVersion));
     assert_eq!(edit(field::FLAGS, 0x02), Err(WireError::UnknownFlags));
     assert_eq!(edit(field::FLAGS, 0x80), Err(WireError::UnknownFlags));
     assert_eq!(
@@ -583,7 +595,7 @@ fn replayed_frame_is_rejected() {
     assert_eq!(rx.receive(&b), Err(WireError::Replayed));
     assert_eq!(rx.counters().accepted, 1);
     assert_eq!(rx.counters().replayed, 2);
-    assert_eq!(rx.guard().highest(3), Some(10));
+    assert_eq!(rx.guard().highest(3), Some((0, 10)));
 }
 
 #[test]
@@ -644,20 +656,23 @@ fn reordering_within_the_window_is_accepted_once_each() {
 fn guard_windows_are_per_sender() {
     let mut g = ReplayGuard::new();
     for s in 0..MAX_DRONES as u8 {
-        assert_eq!(g.check_and_record(s, 5), Ok(()));
+        assert_eq!(g.check_and_record(s, 0, 5), Ok(()));
     }
     for s in 0..MAX_DRONES as u8 {
-        assert_eq!(g.check_and_record(s, 5), Err(WireError::Replayed));
+        assert_eq!(g.check_and_record(s, 0, 5), Err(WireError::Replayed));
     }
     assert_eq!(
-        g.check_and_record(MAX_DRONES as u8, 5),
+        g.check_and_record(MAX_DRONES as u8, 0, 5),
         Err(WireError::UnknownSender)
     );
-    assert_eq!(g.check_and_record(255, 5), Err(WireError::UnknownSender));
+    assert_eq!(g.check_and_record(255, 0, 5), Err(WireError::UnknownSender));
     // A jump of more than the window clears it.
-    assert_eq!(g.check_and_record(0, u32::MAX), Ok(()));
-    assert_eq!(g.check_and_record(0, u32::MAX - 63), Ok(()));
-    assert_eq!(g.check_and_record(0, u32::MAX - 64), Err(WireError::TooOld));
+    assert_eq!(g.check_and_record(0, 0, u32::MAX), Ok(()));
+    assert_eq!(g.check_and_record(0, 0, u32::MAX - 63), Ok(()));
+    assert_eq!(
+        g.check_and_record(0, 0, u32::MAX - 64),
+        Err(WireError::TooOld)
+    );
 }
 
 #[test]
@@ -704,16 +719,18 @@ fn receiver_counts_every_drop() {
     version[0] = 9;
     fix_crc(&mut version);
     let inputs: Vec<Vec<u8>> = vec![
-        good.clone(),                                // accepted
-        good.clone(),                                // replayed
-        corrupt,                                     // bad_crc
-        version,                                     // bad_version
-        vec![1, 2, 3],                               // malformed (truncated)
-        encode(&frame_with(1, 3), None),             // unsigned
-        encode(&frame_with(1, 4), Some(&OTHER_KEY)), // bad_mac
-        encode(&frame_with(3, 1), Some(&KEY)),       // unknown_sender
-        encode(&frame_with(2, 100), Some(&KEY)),     // accepted
-        encode(&frame_with(2, 36), Some(&KEY)),      // too_old
+        good.clone(),                                       // accepted
+        good.clone(),                                       // replayed
+        corrupt,                                            // bad_crc
+        version,                                            // bad_version
+        vec![1, 2, 3],                                      // malformed (truncated)
+        encode(&frame_with(1, 3), None),                    // unsigned
+        encode(&frame_with(1, 4), Some(&OTHER_KEY)),        // bad_mac
+        encode(&frame_with(3, 1), Some(&KEY)),              // unknown_sender
+        encode(&frame_with(2, 100), Some(&KEY)),            // accepted
+        encode(&frame_with(2, 36), Some(&KEY)),             // too_old
+        encode(&frame_with(2, 0).with_boot(1), Some(&KEY)), // accepted: rebooted
+        encode(&frame_with(2, 101), Some(&KEY)),            // old_boot
     ];
     for b in &inputs {
         let _ = rx.receive(b);
@@ -722,7 +739,7 @@ fn receiver_counts_every_drop() {
     assert_eq!(
         c,
         RxCounters {
-            accepted: 2,
+            accepted: 3,
             bad_crc: 1,
             bad_version: 1,
             malformed: 1,
@@ -732,6 +749,7 @@ fn receiver_counts_every_drop() {
             unknown_sender: 1,
             replayed: 1,
             too_old: 1,
+            old_boot: 1,
             wrong_camera: 0,
         }
     );
@@ -754,15 +772,66 @@ fn rebooted_sender_can_be_forgotten() {
     assert!(rx.receive(&restarted).is_ok());
 }
 
+/// A sender that rebooted and restarted its `seq` in a new boot epoch: its new frames
+/// are accepted, and a replay of any frame from before the reboot is rejected, at the
+/// highest seq or below it, inside the old window or past it.
+#[test]
+fn rebooted_sender_is_accepted_in_its_new_epoch_and_its_old_frames_are_not() {
+    let mut rx = Receiver::new(Some(KEY), Policy::RequireSigned, ALL_DRONES);
+    let before: Vec<Vec<u8>> = (0..40)
+        .map(|seq| encode(&frame_with(1, seq), Some(&KEY)))
+        .collect();
+    for b in &before {
+        rx.receive(b).unwrap();
+    }
+    // Reboot without a journal: seq starts again at 0, in epoch 1.
+    for seq in 0..5 {
+        let after = encode(&frame_with(1, seq).with_boot(1), Some(&KEY));
+        assert!(rx.receive(&after).is_ok(), "seq {seq} of epoch 1");
+        assert_eq!(rx.receive(&after), Err(WireError::Replayed));
+    }
+    for b in &before {
+        assert_eq!(rx.receive(b), Err(WireError::OldBoot));
+    }
+    // A seq beyond all the old ones, in the old epoch, is as stale.
+    let late = encode(&frame_with(1, 10_000), Some(&KEY));
+    assert_eq!(rx.receive(&late), Err(WireError::OldBoot));
+    assert_eq!(rx.guard().highest(1), Some((1, 4)));
+    assert_eq!(rx.counters().old_boot, 41);
+}
+
+/// A forger without the key who sets a higher epoch (re-CRCed, old MAC or garbage MAC)
+/// is dropped at the MAC, before the window: the sender's real frames still pass.
+#[test]
+fn forged_epoch_cannot_push_the_window() {
+    let mut rx = Receiver::new(Some(KEY), Policy::RequireSigned, ALL_DRONES);
+    rx.receive(&encode(&frame_with(1, 7), Some(&KEY))).unwrap();
+    let mut forged = encode(&frame_with(1, 8), Some(&KEY));
+    forged[field::BOOT.start] = 0xff;
+    forged[field::BOOT.start + 1] = 0xff;
+    fix_crc(&mut forged);
+    assert_eq!(rx.receive(&forged), Err(WireError::BadMac));
+    let mut other = encode(&frame_with(1, 8).with_boot(u16::MAX), Some(&OTHER_KEY));
+    fix_crc(&mut other);
+    assert_eq!(rx.receive(&other), Err(WireError::BadMac));
+    assert_eq!(rx.guard().highest(1), Some((0, 7)));
+    assert!(rx.receive(&encode(&frame_with(1, 8), Some(&KEY))).is_ok());
+    // A key holder can, of course (one shared team key): the documented limit.
+    let mut holder = encode(&frame_with(1, 9), Some(&KEY));
+    holder[field::BOOT.start] = 5;
+    fix_mac_and_crc(&mut holder, &KEY);
+    assert!(rx.receive(&holder).is_ok());
+}
+
 #[test]
 fn state_sizes_are_documented() {
-    assert_eq!(std::mem::size_of::<ReplayGuard>(), 192);
-    assert_eq!(std::mem::size_of::<RxCounters>(), 44);
+    assert_eq!(std::mem::size_of::<ReplayGuard>(), 224);
+    assert_eq!(std::mem::size_of::<RxCounters>(), 48);
     assert_eq!(std::mem::size_of::<Receiver>(), RECEIVER_BYTES);
 }
 
-/// `Receiver`: key 33 + policy 1 + camera 3 + team 4 + counters 44 + guard 192, padded.
-const RECEIVER_BYTES: usize = 280;
+/// `Receiver`: key 33 + policy 1 + camera 3 + team 4 + counters 48 + guard 224, padded.
+const RECEIVER_BYTES: usize = 320;
 
 #[test]
 fn errors_display_and_key_debug_hides_bytes() {
@@ -770,4 +839,33 @@ fn errors_display_and_key_debug_hides_bytes() {
     assert_eq!(format!("{KEY:?}"), "MissionKey(..)");
     let json = serde_json::to_string(&paper_frame().cell).unwrap();
     assert_eq!(json, r#"{"col":4,"row":1}"#);
+}
+
+/// The fuzzers' committed seed frames (`fuzz/make_frame_seeds.py`, an encoder apart
+/// from qipp's) decode as the frames they say they are, so the campaigns start from
+/// frames that reach past the version and CRC checks.
+#[test]
+fn fuzz_seed_frames_are_valid_version_2_frames() {
+    let seed = |name: &str| {
+        let path = format!(
+            "{}/../fuzz/corpus/frame_decode/{name}",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        std::fs::read(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+    };
+    assert_eq!(hex(&seed("seed-paper-unsigned")), golden("unsigned"));
+    assert_eq!(hex(&seed("seed-paper-signed")), golden("signed"));
+    let f = ObservationFrame::decode(&seed("seed-max-signed")).unwrap();
+    assert_eq!(
+        (f.sender, f.boot, f.seq, f.pixels().len()),
+        (15, u16::MAX, u32::MAX, 64)
+    );
+    let mut rx = Receiver::new(Some(KEY), Policy::RequireSigned, 0b10);
+    let before = rx.receive(&seed("seed-teammate-boot0")).unwrap();
+    let after = rx.receive(&seed("seed-teammate-boot1")).unwrap();
+    assert_eq!((before.boot, after.boot, after.seq), (0, 1, 0));
+    assert_eq!(
+        rx.receive(&seed("seed-teammate-boot0")),
+        Err(WireError::OldBoot)
+    );
 }

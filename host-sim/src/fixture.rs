@@ -558,18 +558,7 @@ pub fn read(dir: &Path) -> Result<StoredFixture, String> {
 
 /// The 32 key bytes from 64 hex digits.
 pub fn parse_key(hex: &str) -> Result<[u8; KEY_LEN], String> {
-    let mut key = [0u8; KEY_LEN];
-    if hex.len() != 2 * KEY_LEN {
-        return Err(format!(
-            "mission.txt: key must be {} hex digits",
-            2 * KEY_LEN
-        ));
-    }
-    for (k, b) in key.iter_mut().enumerate() {
-        *b = u8::from_str_radix(&hex[2 * k..2 * k + 2], 16)
-            .map_err(|e| format!("mission.txt: key: {e}"))?;
-    }
-    Ok(key)
+    crate::mission_key::parse_key_hex(hex).map_err(|e| format!("mission.txt: key: {e}"))
 }
 
 /// Replays a stored fixture (what the firmware must reproduce).

@@ -19,6 +19,7 @@ pub mod fixture;
 pub mod flash;
 pub mod fly;
 pub mod mission;
+pub mod mission_key;
 pub mod output;
 pub mod quantile_set;
 pub mod reference;

@@ -1256,10 +1256,10 @@ mod reboot_tests {
         let ws = Workspace::paper();
         let field = builtin("st-clair", ws.raster.nx, ws.raster.ny).unwrap();
         let stochastic = Comm::Stochastic { eta: 0.1, r: 30.0 };
+        let reboots = vec![(0, 0), (1, 1), (1, 3), (2, 3), (2, 3), (0, 6), (3, 5)];
         for comm in [Comm::None, stochastic, Comm::Full, Comm::Partitioned] {
             let plain = run_mission(&field, &ws, &cfg(comm, vec![])).unwrap();
-            let reboots = vec![(0, 0), (1, 1), (1, 3), (2, 3), (2, 3), (0, 6), (3, 5)];
-            let rebooted = run_mission(&field, &ws, &cfg(comm, reboots)).unwrap();
+            let rebooted = run_mission(&field, &ws, &cfg(comm, reboots.clone())).unwrap();
             let json = |r: &MissionResult| {
                 serde_json::to_string(&r.run_json(serde_json::json!({}))).unwrap()
             };
@@ -1274,6 +1274,22 @@ mod reboot_tests {
                 plain.robots.iter().any(|l| !l.received.is_empty())
                     || matches!(comm, Comm::None | Comm::Partitioned)
             );
+            // The frames received are those of the run without reboots but for the
+            // sender's boot epoch, which counts its reboots so far.
+            let mut newer = 0;
+            for (p, r) in plain.robots.iter().zip(&rebooted.robots) {
+                assert_eq!(p.received.len(), r.received.len(), "{comm:?}");
+                for ((_, pb), (_, rb)) in p.received.iter().zip(&r.received) {
+                    let pf = qipp_core::wire::ObservationFrame::decode(pb).unwrap();
+                    let rf = qipp_core::wire::ObservationFrame::decode(rb).unwrap();
+                    assert_eq!(pf.boot, 0);
+                    let of_sender = reboots.iter().filter(|(d, _)| *d == rf.sender).count();
+                    assert!(rf.boot as usize <= of_sender, "{comm:?}: {rf:?}");
+                    newer += (rf.boot > 0) as usize;
+                    assert_eq!(rf.with_boot(0), pf, "{comm:?}");
+                }
+            }
+            assert!(newer > 0 || matches!(comm, Comm::None | Comm::Partitioned));
         }
     }
 

@@ -10,11 +10,12 @@
 //! | 0 | version ([`VERSION`]) |
 //! | 1 | flags (bit 0: [`FLAG_SIGNED`]; others must be 0) |
 //! | 2 | sender drone id (`< MAX_DRONES`) |
-//! | 3..7 | sequence number, `u32` LE |
-//! | 7..9 | mission step, `u16` LE |
-//! | 9, 10 | cell column, row (`< MAX_GRID_SIDE`) |
-//! | 11, 12 | camera `cam_x`, `cam_y` (1..=`MAX_CAMERA_SIDE`) |
-//! | 13.. | pixel byte count `2 n` (postcard varint: 1 byte up to 63 pixels, 2 for 64), then `n` codes, `u16` LE, row-major |
+//! | 3..5 | sender's boot epoch, `u16` LE |
+//! | 5..9 | sequence number, `u32` LE |
+//! | 9..11 | mission step, `u16` LE |
+//! | 11, 12 | cell column, row (`< MAX_GRID_SIDE`) |
+//! | 13, 14 | camera `cam_x`, `cam_y` (1..=`MAX_CAMERA_SIDE`) |
+//! | 15.. | pixel byte count `2 n` (postcard varint: 1 byte up to 63 pixels, 2 for 64), then `n` codes, `u16` LE, row-major |
 //! | then | MAC, 6 bytes, signed frames only |
 //! | last 4 | CRC-32C of all bytes before it, `u32` LE |
 
@@ -31,7 +32,7 @@ use super::WireError;
 
 /// Layout version, byte 0 of every frame. Any change to the layout, the CRC, the MAC
 /// or the meaning of a field bumps it; decoders reject every other version.
-pub const VERSION: u8 = 1;
+pub const VERSION: u8 = 2;
 
 /// Flags bit: the frame carries a MAC before its CRC.
 pub const FLAG_SIGNED: u8 = 0x01;
@@ -53,20 +54,22 @@ pub mod field {
     pub const FLAGS: usize = 1;
     /// Sender drone id.
     pub const SENDER: usize = 2;
-    /// Per-sender sequence number, `u32` LE.
-    pub const SEQ: Field = 3..7;
+    /// Sender's boot epoch, `u16` LE.
+    pub const BOOT: Field = 3..5;
+    /// Per-sender sequence number (within a boot epoch), `u32` LE.
+    pub const SEQ: Field = 5..9;
     /// Mission step, `u16` LE.
-    pub const STEP: Field = 7..9;
+    pub const STEP: Field = 9..11;
     /// Cell column.
-    pub const CELL_COL: usize = 9;
+    pub const CELL_COL: usize = 11;
     /// Cell row.
-    pub const CELL_ROW: usize = 10;
+    pub const CELL_ROW: usize = 12;
     /// Camera pixels along x.
-    pub const CAM_X: usize = 11;
+    pub const CAM_X: usize = 13;
     /// Camera pixels along y.
-    pub const CAM_Y: usize = 12;
+    pub const CAM_Y: usize = 14;
     /// First byte of the pixel byte-count varint.
-    pub const PIXEL_LEN: usize = 13;
+    pub const PIXEL_LEN: usize = 15;
 }
 
 /// Bytes before the pixel byte count: version to `cam_y`.
@@ -95,18 +98,18 @@ const fn varint_len(mut n: usize) -> usize {
     len
 }
 
-/// Bytes of the largest frame: [`MAX_IMAGE_PIXELS`] (64) pixels, signed: 153.
+/// Bytes of the largest frame: [`MAX_IMAGE_PIXELS`] (64) pixels, signed: 155.
 /// A receive buffer of this size holds any valid frame.
 pub const MAX_FRAME_LEN: usize = frame_len(MAX_IMAGE_PIXELS, true);
 
-/// Bytes of the smallest frame: one pixel, unsigned: 20.
+/// Bytes of the smallest frame: one pixel, unsigned: 22.
 pub const MIN_FRAME_LEN: usize = frame_len(1, false);
 
-/// Bytes of the paper's frame (5 x 5 pixels), unsigned: 68.
+/// Bytes of the paper's frame (5 x 5 pixels), unsigned: 70.
 pub const PAPER_FRAME_LEN: usize = frame_len(25, false);
 
-/// Bytes of the paper's frame (5 x 5 pixels), signed: 74 (fits an IEEE 802.15.4
-/// payload of 127 bytes with 53 to spare for its MAC header).
+/// Bytes of the paper's frame (5 x 5 pixels), signed: 76 (fits an IEEE 802.15.4
+/// payload of 127 bytes with 51 to spare for its MAC header).
 pub const PAPER_SIGNED_FRAME_LEN: usize = frame_len(25, true);
 
 /// What a receiver does with frames that carry no MAC.
@@ -220,8 +223,13 @@ impl<'a> Frame<'a> {
 pub struct ObservationFrame {
     /// Sending drone's id, `< MAX_DRONES`.
     pub sender: u8,
+    /// Sender's boot epoch: counts its reboots within the mission, kept on its
+    /// persistent storage (`journal`), so that its frames after a reboot are newer than
+    /// all before it whatever their `seq`. The constructors set 0 (first boot).
+    pub boot: u16,
     /// Sender's frame counter: increases by at least one per frame and never repeats
-    /// under one mission key (the replay window keys on it).
+    /// within one boot epoch under one mission key (the replay window keys on
+    /// `(boot, seq)`).
     pub seq: u32,
     /// Mission step (planning step) at which the image was taken.
     pub step: u16,
@@ -239,6 +247,8 @@ struct Body<'a> {
     version: u8,
     flags: u8,
     sender: u8,
+    #[serde(with = "le_u16")]
+    boot: u16,
     #[serde(with = "le_u32")]
     seq: u32,
     #[serde(with = "le_u16")]
@@ -297,6 +307,7 @@ impl crate::capacity::Zeroed for ObservationFrame {
     /// A placeholder for queue storage: no pixels (never sent or absorbed).
     const ZERO: Self = Self {
         sender: 0,
+        boot: 0,
         seq: 0,
         step: 0,
         cell: Cell::new(0, 0),
@@ -326,6 +337,7 @@ impl ObservationFrame {
         let pixels = Vec::from_slice(pixels).map_err(|_| WireError::BadShape)?;
         Ok(Self {
             sender,
+            boot: 0,
             seq,
             step,
             cell,
@@ -354,6 +366,7 @@ impl ObservationFrame {
         }
         Ok(Self {
             sender,
+            boot: 0,
             seq,
             step,
             cell,
@@ -361,6 +374,12 @@ impl ObservationFrame {
             cam_y,
             pixels,
         })
+    }
+
+    /// The same frame from boot epoch `boot` of its sender.
+    pub fn with_boot(mut self, boot: u16) -> Self {
+        self.boot = boot;
+        self
     }
 
     /// Camera pixels along x (receivers compare it with their own camera).
@@ -425,6 +444,7 @@ impl ObservationFrame {
             version: VERSION,
             flags: if signed { FLAG_SIGNED } else { 0 },
             sender: self.sender,
+            boot: self.boot,
             seq: self.seq,
             step: self.step,
             cell: self.cell,
@@ -505,6 +525,7 @@ impl ObservationFrame {
         }
         Ok(Self {
             sender: body.sender,
+            boot: body.boot,
             seq: body.seq,
             step: body.step,
             cell: body.cell,

@@ -1,11 +1,11 @@
 //! Observation frames: what one drone tells its team after taking an image, over a
 //! lossy, open radio link.
 //!
-//! A frame is a postcard body (version, flags, sender, sequence number, mission step,
-//! cell, camera shape, pixel codes), an optional 48-bit HMAC-SHA256 tag under the
-//! team's [`MissionKey`], and a CRC-32C. The paper's 5 x 5 image is a 68-byte frame,
-//! 74 signed ([`PAPER_FRAME_LEN`], [`PAPER_SIGNED_FRAME_LEN`]); no frame exceeds
-//! [`MAX_FRAME_LEN`] (153). `docs/wire-format.md` is the byte-level spec and its
+//! A frame is a postcard body (version, flags, sender, boot epoch, sequence number,
+//! mission step, cell, camera shape, pixel codes), an optional 48-bit HMAC-SHA256 tag
+//! under the team's [`MissionKey`], and a CRC-32C. The paper's 5 x 5 image is a 70-byte
+//! frame, 76 signed ([`PAPER_FRAME_LEN`], [`PAPER_SIGNED_FRAME_LEN`]); no frame exceeds
+//! [`MAX_FRAME_LEN`] (155). `docs/wire-format.md` is the byte-level spec and its
 //! stability rule.
 //!
 //! | module | concept |
@@ -14,7 +14,8 @@
 //! | [`quant`] | pixel values as 16-bit fixed point with a no-data code |
 //! | [`crc`] | the CRC-32C trailer |
 //! | [`mac`] | [`MissionKey`] and the truncated HMAC tag |
-//! | [`replay`] | [`ReplayGuard`], the per-sender 64-frame anti-replay window |
+//! | [`key_page`] | the key page that provisions a drone's [`MissionKey`] at flash time |
+//! | [`replay`] | [`ReplayGuard`], the per-sender boot epoch and 64-frame anti-replay window |
 //! | [`rx`] | [`Receiver`] and its [`RxCounters`] |
 //!
 //! Send and receive (the buffers are the caller's; nothing here allocates or panics):
@@ -33,7 +34,7 @@
 //!
 //! let mut buf = [0u8; MAX_FRAME_LEN];
 //! let n = frame.encode_signed(&key, &mut buf)?;
-//! assert_eq!(n, 74);
+//! assert_eq!(n, 76);
 //! let bytes = buf.get(..n).ok_or(WireError::BufferTooSmall)?;
 //!
 //! // The receiving drone (id 0) admits drones 1..=3 and checks the camera.
@@ -49,6 +50,7 @@
 
 pub mod crc;
 pub mod frame;
+pub mod key_page;
 pub mod mac;
 pub mod quant;
 pub mod replay;
@@ -59,6 +61,7 @@ pub use frame::{
     frame_len, Frame, ObservationFrame, Policy, FLAG_SIGNED, HEADER_LEN, MAX_FRAME_LEN,
     MIN_FRAME_LEN, PAPER_FRAME_LEN, PAPER_SIGNED_FRAME_LEN, VERSION,
 };
+pub use key_page::{encode_key_page, read_key_page, KeyPageError, KEY_PAGE_LEN};
 pub use mac::{MissionKey, KEY_LEN, MAC_LEN};
 pub use quant::{dequantize, quantize, MAX_CODE, NO_DATA, VALUE_MAX, VALUE_MIN, VALUE_STEP};
 pub use replay::{ReplayGuard, REPLAY_WINDOW};
@@ -102,6 +105,9 @@ pub enum WireError {
     Replayed,
     /// This sender's sequence number is below its replay window.
     TooOld,
+    /// From a boot epoch of its sender before the newest one accepted: sent before the
+    /// sender rebooted.
+    OldBoot,
     /// The frame's camera shape differs from the receiver's.
     CameraMismatch,
 }
@@ -126,6 +132,7 @@ impl core::fmt::Display for WireError {
             WireError::UnknownSender => "sender not in the team",
             WireError::Replayed => "sequence number already seen",
             WireError::TooOld => "sequence number below the replay window",
+            WireError::OldBoot => "frame from before its sender's last reboot",
             WireError::CameraMismatch => "camera shape differs from the receiver's",
         };
         f.write_str(s)

@@ -19,7 +19,7 @@ pub const ALL_DRONES: u32 = if MAX_DRONES == 32 {
 };
 
 /// Frames received, by outcome. Each counter saturates at `u32::MAX` instead of
-/// wrapping. 44 bytes.
+/// wrapping. 48 bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct RxCounters {
@@ -44,6 +44,8 @@ pub struct RxCounters {
     pub replayed: u32,
     /// Sequence number below the replay window.
     pub too_old: u32,
+    /// From a boot epoch before its sender's newest (sent before a reboot).
+    pub old_boot: u32,
     /// Camera shape differs from the one this receiver expects.
     pub wrong_camera: u32,
 }
@@ -62,6 +64,7 @@ impl RxCounters {
             unknown_sender: 0,
             replayed: 0,
             too_old: 0,
+            old_boot: 0,
             wrong_camera: 0,
         }
     }
@@ -79,6 +82,7 @@ impl RxCounters {
                 WireError::UnknownSender => &mut self.unknown_sender,
                 WireError::Replayed => &mut self.replayed,
                 WireError::TooOld => &mut self.too_old,
+                WireError::OldBoot => &mut self.old_boot,
                 WireError::CameraMismatch => &mut self.wrong_camera,
                 WireError::BufferTooSmall
                 | WireError::Truncated
@@ -106,6 +110,7 @@ impl RxCounters {
             self.unknown_sender,
             self.replayed,
             self.too_old,
+            self.old_boot,
             self.wrong_camera,
         ]
         .iter()
@@ -114,7 +119,7 @@ impl RxCounters {
 }
 
 /// One drone's receive path: key, policy, team, replay windows and counters, in a
-/// fixed 280 bytes (can live in a `static`).
+/// fixed 320 bytes (can live in a `static`).
 #[derive(Debug, Clone)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct Receiver {
@@ -170,7 +175,8 @@ impl Receiver {
                 return Err(WireError::CameraMismatch);
             }
         }
-        self.guard.check_and_record(frame.sender, frame.seq)?;
+        self.guard
+            .check_and_record(frame.sender, frame.boot, frame.seq)?;
         Ok(frame)
     }
 

@@ -124,13 +124,14 @@ fn boot(
         Ok(true) => match Journal::resume(flash, mission, drone, tree) {
             Ok((journal, r)) => {
                 defmt::info!(
-                    "@resumed records {=u32} images {=u32} frames {=u32} plans {=u32} moves {=u32} dropped {=bool}",
+                    "@resumed records {=u32} images {=u32} frames {=u32} plans {=u32} moves {=u32} dropped {=bool} boot {=u16}",
                     r.log.records,
                     r.images,
                     r.frames,
                     r.plans,
                     r.moves,
-                    r.log.dropped
+                    r.log.dropped,
+                    r.boot
                 );
                 (Calls { journal }, Some(r))
             }
@@ -198,12 +199,29 @@ fn main() -> ! {
         defmt::panic!("tree taken twice")
     };
 
+    // The mission key comes from the key page written at flash time, never from the
+    // program: without one the drone does not fly (it would send unsigned frames).
+    let key = match fw::provisioned_key() {
+        (at, Ok(key)) => {
+            defmt::info!("@key provisioned (key page at {=usize:#x})", at);
+            key
+        }
+        (at, Err(e)) => {
+            defmt::error!(
+                "@key missing: {} (key page at {=usize:#x}); refusing to fly unsigned",
+                e,
+                at
+            );
+            fw::fail()
+        }
+    };
+
     let ws = Workspace::paper();
     defmt::info!(
         "@stack before reset: peak {=u32} bytes",
         memory::stack_use().peak
     );
-    let mission = setup(drone, &ws);
+    let mission = setup(drone, &ws, key);
     defmt::info!(
         "@stack after reset: peak {=u32} bytes",
         memory::stack_use().peak
@@ -247,7 +265,14 @@ fn main() -> ! {
             // order before the next plan).
             match calls.receive_bytes(drone, bytes) {
                 Ok(()) => received += 1,
-                Err(e) => defmt::panic!("frame tagged {=u16} rejected: {}", tag, e),
+                // A drone drops what its receive path refuses (counted) and flies on.
+                // Here every recorded frame was accepted in host-sim, so a drop means
+                // another key was provisioned than the one the frames were signed with.
+                Err(e) => defmt::warn!(
+                    "@dropped frame tagged {=u16}: {} (provisioned key is not the fixture's?)",
+                    tag,
+                    e
+                ),
             }
         }
         if drone.budget_left() == 0 {
@@ -402,11 +427,11 @@ fn main() -> ! {
 /// path checks MAC, team and replay window). Out of line, so that the mask and the
 /// settings are off the stack before the mission starts.
 #[inline(never)]
-fn setup(drone: &mut Drone, ws: &Workspace) -> Mission {
+fn setup(drone: &mut Drone, ws: &Workspace, key: MissionKey) -> Mission {
     let settings = DroneSettings {
         id: fixture::DRONE,
         budget: fixture::BUDGET,
-        key: Some(MissionKey::new(fixture::KEY)),
+        key: Some(key),
         team: (1u32 << fixture::TEAM) - 1,
         ..DroneSettings::default()
     };

@@ -274,7 +274,7 @@ fn flight_json(r: &FlightReport) -> serde_json::Value {
             "accepted": rx.accepted, "bad_crc": rx.bad_crc, "bad_version": rx.bad_version,
             "malformed": rx.malformed, "unsigned": rx.unsigned, "unverifiable": rx.unverifiable,
             "bad_mac": rx.bad_mac, "unknown_sender": rx.unknown_sender, "replayed": rx.replayed,
-            "too_old": rx.too_old, "wrong_camera": rx.wrong_camera,
+            "too_old": rx.too_old, "old_boot": rx.old_boot, "wrong_camera": rx.wrong_camera,
         },
         "duration_s": r.duration_s,
         "journal_error": r.journal_error,

@@ -18,6 +18,7 @@ use qipp_core::quantile::QuantileSet;
 mod bench;
 mod compare;
 mod fly;
+mod key_page;
 mod map;
 mod quantiles;
 mod run;
@@ -111,6 +112,8 @@ enum Command {
     /// Fly one drone's mission over MAVLink 2 (a companion computer beside PX4 or
     /// ArduPilot) and write RUN.json.
     Fly(Box<fly::FlyArgs>),
+    /// Write the key page that provisions a drone's flash with the mission key.
+    KeyPage(key_page::KeyPageArgs),
 }
 
 /// The GP's settings as flags.
@@ -318,6 +321,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         Command::Bench(a) => bench::bench_cmd(a),
         Command::CompareReference(a) => compare::compare_cmd(a),
         Command::Fly(a) => fly::fly_cmd(a),
+        Command::KeyPage(a) => key_page::key_page_cmd(a),
     };
     match res {
         Ok(()) => 0,

@@ -10,7 +10,7 @@ use super::placement::Placement;
 use super::radio::RadioSettings;
 use crate::mission::{CommKind, ImagineMode};
 use crate::team::BudgetType;
-use qipp_core::wire::{MissionKey, KEY_LEN};
+use qipp_core::wire::MissionKey;
 use serde::Deserialize;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -428,17 +428,7 @@ fn resolve_dataset(dir: &Path, spec: &str) -> String {
 
 /// A mission key from 64 hex digits.
 pub fn parse_key(hex: &str) -> Result<MissionKey, String> {
-    if hex.len() != 2 * KEY_LEN || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
-        return Err(format!(
-            "want the {KEY_LEN}-byte mission key as {} hex digits on one line",
-            2 * KEY_LEN
-        ));
-    }
-    let mut key = [0u8; KEY_LEN];
-    for (k, b) in key.iter_mut().enumerate() {
-        *b = u8::from_str_radix(&hex[2 * k..2 * k + 2], 16).map_err(|e| e.to_string())?;
-    }
-    Ok(MissionKey::new(key))
+    crate::mission_key::parse_key_hex(hex).map(MissionKey::new)
 }
 
 #[cfg(test)]
