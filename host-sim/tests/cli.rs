@@ -130,6 +130,7 @@ fn bad_input_is_one_line_and_never_a_panic() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let obs_bad = write(d, "bad.csv", "x,y,value\n1,2,3\n4,five,6\n");
+    let short_key = write(d, "short.key", "abcd\n");
     let obs_header = write(d, "hdr.csv", "a,b,c\n1,2,3\n");
     let obs_outside = write(d, "out.csv", "x,y,value\n100,2,3\n");
     let empty = write(d, "empty.txt", "");
@@ -194,6 +195,11 @@ fn bad_input_is_one_line_and_never_a_panic() {
         (vec!["run", "--normalise", "sqrt"], "sqrt"),
         (vec!["run", "--out", unwritable], "nonexistent-dir"),
         (vec!["run", "--no-such-flag"], "--no-such-flag"),
+        (
+            vec!["key-page", "--key-file", &short_key, "--out", out],
+            "short.key: want the 32-byte mission key as 64 hex digits",
+        ),
+        (vec!["key-page", "--out", out], "give --key-file FILE or --random"),
         (vec!["map", "--obs", &obs_bad, "--out", out], "bad.csv:3"),
         (vec!["map", "--obs", &obs_header, "--out", out], "hdr.csv:1"),
         (
