@@ -144,6 +144,11 @@ fn fixture_source(dir: &Path) -> String {
         let _ = writeln!(s, "/// {doc}");
         let _ = writeln!(s, "pub const {name}: {ty} = {};", int(k));
     }
+    let _ = writeln!(
+        s,
+        "/// Image the start cell before the first move (else after each move only, the paper's rule)."
+    );
+    let _ = writeln!(s, "pub const START_IMAGE: bool = {};", int("start_image") != 0);
     let _ = writeln!(s, "/// Camera noise standard deviation (exact bits).");
     let _ = writeln!(
         s,

@@ -3,8 +3,12 @@
 # (cargo-fuzz needs nightly, which this project's machines cannot fetch): the same
 # SanitizerCoverage instrumentation cargo-fuzz enables, through RUSTFLAGS.
 # Usage: bash fuzz/run.sh [SECONDS per target, default 60] [TARGET...] (default: all four);
-# 600 is the 10-minute campaign
-# (frame_decode and log_recover pass 10^7 runs in about a minute each on this machine).
+# 600 is the 10-minute campaign. Measured on a shared 2-core machine, 600 s each:
+# frame_decode 361.8 M runs, drone_receive 34.5 M, log_recover 74.1 M, dataset_decode
+# 10.9 M, no crash. To keep what a campaign found (the committed min-* files), from fuzz/:
+#   B=target-fuzz/$(rustc -vV | sed -n 's/^host: //p')/release; mkdir /tmp/m
+#   $B/frame_decode -merge=1 /tmp/m corpus/frame_decode; for f in /tmp/m/*; do
+#     cp "$f" corpus/frame_decode/min-$(basename "$f"); done
 set -euo pipefail
 cd "$(dirname "$0")"
 secs=${1:-60}

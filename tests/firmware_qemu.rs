@@ -394,7 +394,7 @@ fn firmware_reset_mid_mission_flies_on_from_its_journal() {
     for line in [
         "@journal started",
         "@reboot after step 7",
-        "@resumed records 29 images 7 frames 7 plans 7 moves 7 dropped false boot 1",
+        "@resumed records 26 images 6 frames 5 plans 7 moves 7 dropped false boot 1",
     ] {
         assert!(log.contains(line), "no `{line}` in the log\n--- log\n{log}");
     }

@@ -58,7 +58,9 @@ pub struct DroneSettings {
     pub gp: GpSettings,
     /// The objective's settings.
     pub objective: ObjectiveSettings,
-    /// The planner's settings.
+    /// Which solver plans each step. [`Solver::Pomcpow`] (the paper's) unless set.
+    pub solver: Solver,
+    /// The planner's settings (POMCPOW's; the greedy solver uses `tree_queries`).
     pub planner: PomcpowSettings,
     /// Discount of the planning problem. Paper: 0.8.
     pub discount: f64,
@@ -83,6 +85,7 @@ impl Default for DroneSettings {
             id: 0,
             gp: GpSettings::default(),
             objective: ObjectiveSettings::default(),
+            solver: Solver::Pomcpow,
             planner: PomcpowSettings::DEFAULT,
             discount: 0.8,
             imagine: Imagine::Sample,
@@ -93,6 +96,20 @@ impl Default for DroneSettings {
             team: ALL_DRONES,
         }
     }
+}
+
+/// Which solver plans a drone's steps, on the same planning problem (the same imagined
+/// images and reward).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Solver {
+    /// POMCPOW ([`crate::pomcpow`]) with [`DroneSettings::planner`]: the paper's.
+    #[default]
+    Pomcpow,
+    /// One-step lookahead ([`crate::greedy`]): the move whose next image scores best,
+    /// each move's score the mean reward of `planner.tree_queries / moves` imagined
+    /// images (at least one). Needs no tree.
+    Greedy,
 }
 
 /// Why a drone call failed. Nothing the drone holds is changed by a failed call.
@@ -235,6 +252,7 @@ impl<C: Capacity> Drone<C> {
                 variance_weight: 0.0,
                 stride: 0,
             },
+            solver: Solver::Pomcpow,
             planner: PomcpowSettings::ZERO,
             discount: 0.0,
             imagine: Imagine::Sample,
@@ -580,7 +598,15 @@ impl<C: Capacity> Drone<C> {
         };
         let rng = self.rng.as_mut().ok_or(DroneError::NotReset)?;
         view.probe.enter(Phase::Search);
-        let plan = tree.plan(self.settings.planner, &mut view, &[root], rng);
+        let plan = match self.settings.solver {
+            Solver::Pomcpow => tree.plan(self.settings.planner, &mut view, &[root], rng),
+            Solver::Greedy => crate::greedy::plan_greedy(
+                &mut view,
+                &root,
+                self.settings.planner.tree_queries,
+                rng,
+            ),
+        };
         view.probe.exit(Phase::Search);
         let plan = plan?;
         Ok(PlanOutcome {

@@ -21,6 +21,7 @@
 //! | [`rng`] | seeded streams, uniforms, indices and normals: one copy for planner, simulator and firmware |
 //! | [`objective`] | the paper's quantile standard-error objective |
 //! | [`pomcpow`] | a bounded POMCPOW solver behind a small generative problem interface |
+//! | [`greedy`] | the one-step-lookahead solver on the same interface (a baseline) |
 //! | [`probe`] | phases of a planning step, for a profiler (`Drone::plan_with`) |
 //! | [`ipp`] | informative path planning: the lake problem on the solver's interface |
 //! | [`observation_log`] | a power-fail-safe, fixed-capacity log of records on NOR flash (`embedded-storage`) |
@@ -40,6 +41,7 @@ pub mod config;
 pub mod drone;
 pub mod geometry;
 pub mod gp;
+pub mod greedy;
 pub mod ipp;
 pub mod journal;
 pub mod objective;

@@ -45,6 +45,8 @@ pub struct Comparison {
     pub experiment: String,
     /// Pooled (`None`) or only the rows where a `by` axis has a value.
     pub scope: Option<(String, String)>,
+    /// All datasets and quantile sets (`None`), or one cell: `(dataset, quantile set)`.
+    pub cell: Option<(String, String)>,
     /// Setting whose error is expected higher.
     pub a: String,
     /// Setting whose error is tested lower.
@@ -103,13 +105,17 @@ pub fn rows_of<'a>(rows: &'a [Row], c: &CompareSpec) -> Vec<&'a Row> {
         .collect()
 }
 
-/// The stats.csv scope columns of a study: every `by` axis, in order of first use.
+/// The stats.csv scope columns of a study: every `by` axis, in order of first use, then
+/// `dataset` and `quantiles` when a comparison is made per cell.
 pub fn scope_columns(specs: &[CompareSpec]) -> Vec<String> {
     let mut out: Vec<String> = Vec::new();
     for (b, _) in specs.iter().flat_map(|c| &c.by) {
         if !out.contains(b) {
             out.push(b.clone());
         }
+    }
+    if specs.iter().any(|c| c.cells) {
+        out.extend(["dataset".to_string(), "quantiles".to_string()]);
     }
     out
 }
@@ -120,17 +126,32 @@ pub fn compare(rows: &[Row], specs: &[CompareSpec]) -> Vec<Comparison> {
     let mut out = Vec::new();
     for c in specs {
         let rs = rows_of(rows, c);
-        let mut scopes: Vec<Option<(String, String)>> = vec![None];
+        let mut by_scopes: Vec<Option<(String, String)>> = vec![None];
         for (b, vals) in &c.by {
-            scopes.extend(vals.iter().map(|v| Some((b.clone(), v.0.clone()))));
+            by_scopes.extend(vals.iter().map(|v| Some((b.clone(), v.0.clone()))));
         }
-        for scope in scopes {
+        let mut cells: Vec<Option<(String, String)>> = vec![None];
+        if c.cells {
+            for r in &rs {
+                let cell = Some((r.key.dataset.clone(), r.key.quantiles.name().to_string()));
+                if !cells.contains(&cell) {
+                    cells.push(cell);
+                }
+            }
+        }
+        let scopes = cells
+            .iter()
+            .flat_map(|cell| by_scopes.iter().map(move |s| (cell.clone(), s.clone())));
+        for (cell, scope) in scopes {
             for (a, b) in &c.pairs {
                 let mut by_pair: BTreeMap<Key, (Option<f64>, Option<f64>)> = BTreeMap::new();
                 let in_scope = |r: &&&Row| {
                     scope
                         .as_ref()
                         .is_none_or(|(n, v)| r.key.get(n) == Some(v.as_str()))
+                        && cell
+                            .as_ref()
+                            .is_none_or(|(d, q)| r.key.dataset == *d && r.key.quantiles.name() == q)
                 };
                 for r in rs.iter().filter(in_scope) {
                     let s = r.key.get(&c.axis);
@@ -152,6 +173,7 @@ pub fn compare(rows: &[Row], specs: &[CompareSpec]) -> Vec<Comparison> {
                 out.push(Comparison {
                     experiment: c.name.clone(),
                     scope: scope.clone(),
+                    cell: cell.clone(),
                     a: a.0.clone(),
                     b: b.0.clone(),
                     n,
@@ -187,8 +209,10 @@ pub fn stats_csv(cs: &[Comparison], scope_columns: &[String]) -> String {
     };
     for c in cs {
         let mut fields = vec![c.experiment.clone()];
-        fields.extend(scope_columns.iter().map(|col| match &c.scope {
-            Some((n, v)) if n == col => v.clone(),
+        fields.extend(scope_columns.iter().map(|col| match (&c.scope, &c.cell) {
+            (Some((n, v)), _) if n == col => v.clone(),
+            (_, Some((d, _))) if col == "dataset" => d.clone(),
+            (_, Some((_, q))) if col == "quantiles" => q.clone(),
             _ => "all".to_string(),
         }));
         fields.extend([
@@ -227,8 +251,9 @@ fn find<'a>(
     a: &str,
     b: &str,
 ) -> Option<&'a Comparison> {
-    cs.iter()
-        .find(|c| c.experiment == exp && c.scope_label() == robots && c.a == a && c.b == b)
+    cs.iter().find(|c| {
+        c.experiment == exp && c.cell.is_none() && c.scope_label() == robots && c.a == a && c.b == b
+    })
 }
 
 /// A box-plot group of the paper's figures: one of Table I's comparisons, with what
@@ -350,7 +375,12 @@ pub fn figures(
             .collect();
         spec.brackets = cs
             .iter()
-            .filter(|c| c.experiment == g.name && c.scope.is_none() && bracket_pair(&g, &c.a, &c.b))
+            .filter(|c| {
+                c.experiment == g.name
+                    && c.scope.is_none()
+                    && c.cell.is_none()
+                    && bracket_pair(&g, &c.a, &c.b)
+            })
             .map(|c| (c.a.clone(), c.b.clone(), None, c.stars.to_string()))
             .collect();
         box_plot(&dir.join(format!("{stem}-all")), &spec).map_err(fig_err)?;

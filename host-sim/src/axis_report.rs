@@ -50,7 +50,9 @@ fn comparison_figures(
     let mine = |scope_axis: Option<&str>| -> Vec<&Comparison> {
         cs.iter()
             .filter(|x| {
-                x.experiment == c.name && x.scope.as_ref().map(|(n, _)| n.as_str()) == scope_axis
+                x.experiment == c.name
+                    && x.cell.is_none()
+                    && x.scope.as_ref().map(|(n, _)| n.as_str()) == scope_axis
             })
             .collect()
     };
@@ -122,6 +124,28 @@ fn fmt_stat(x: f64, digits: usize) -> String {
     }
 }
 
+/// A box summary's median, 4 decimals (`-` when none).
+fn median_text(b: &Option<crate::stats::BoxStats>) -> String {
+    b.as_ref()
+        .map_or("-".into(), |b| format!("{:.4}", b.median))
+}
+
+/// A p-value, 2 significant digits (`-` when no test).
+fn p_text(p: f64) -> String {
+    if p.is_nan() {
+        "-".to_string()
+    } else {
+        format!("{p:.2e}")
+    }
+}
+
+/// The scope of a comparison row: `pooled` or `axis = value`.
+fn scope_text(x: &Comparison) -> String {
+    x.scope
+        .as_ref()
+        .map_or("pooled".to_string(), |(n, v)| format!("{n} = {v}"))
+}
+
 /// The comparison table of one comparison.
 fn comparison_table(c: &CompareSpec, cs: &[Comparison]) -> String {
     let mut s = String::new();
@@ -129,31 +153,49 @@ fn comparison_table(c: &CompareSpec, cs: &[Comparison]) -> String {
         s,
         "| scope | a | b | pairs | n | T | p | | median a | median b |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
     );
-    for x in cs.iter().filter(|x| x.experiment == c.name) {
-        let scope = x
-            .scope
-            .as_ref()
-            .map_or("pooled".to_string(), |(n, v)| format!("{n} = {v}"));
-        let med = |b: &Option<crate::stats::BoxStats>| {
-            b.as_ref()
-                .map_or("-".into(), |b| format!("{:.4}", b.median))
-        };
-        let p = if x.p_value.is_nan() {
-            "-".to_string()
-        } else {
-            format!("{:.2e}", x.p_value)
-        };
+    for x in cs
+        .iter()
+        .filter(|x| x.experiment == c.name && x.cell.is_none())
+    {
         let _ = writeln!(
             s,
-            "| {scope} | {} | {} | {} | {} | {} | {p} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            scope_text(x),
             x.a,
             x.b,
             x.pairs,
             x.n,
             fmt_stat(x.statistic, 1),
+            p_text(x.p_value),
             x.stars,
-            med(&x.box_a),
-            med(&x.box_b)
+            median_text(&x.box_a),
+            median_text(&x.box_b)
+        );
+    }
+    s
+}
+
+/// The per-cell table of a comparison made per dataset x quantile set: one row per
+/// cell, `by` value (and pooled) and pair, with both medians and the p-value.
+fn cells_table(c: &CompareSpec, cs: &[Comparison]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "| dataset | quantiles | scope | a | b | pairs | median a | median b | p | |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    );
+    for x in cs.iter().filter(|x| x.experiment == c.name) {
+        let Some((d, q)) = &x.cell else { continue };
+        let _ = writeln!(
+            s,
+            "| {d} | {q} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            scope_text(x),
+            x.a,
+            x.b,
+            x.pairs,
+            median_text(&x.box_a),
+            median_text(&x.box_b),
+            p_text(x.p_value),
+            x.stars
         );
     }
     s
@@ -279,6 +321,11 @@ pub fn write(
         }
         s.push_str(&comparison_table(c, cs));
         s.push('\n');
+        if c.cells {
+            let _ = writeln!(s, "### {}: per dataset and quantile set\n", c.name);
+            s.push_str(&cells_table(c, cs));
+            s.push('\n');
+        }
     }
     s.push_str(&uncompared_figures(&dir, plan, rows)?);
     let _ = writeln!(

@@ -65,6 +65,9 @@ pub struct FixtureConfig {
     pub noise_sd: f64,
     /// The drone whose mission the firmware runs.
     pub drone: u8,
+    /// Image the start cell before the first move (`qipp run --start-image`); off: the
+    /// paper's rule.
+    pub start_image: bool,
 }
 
 impl Default for FixtureConfig {
@@ -78,6 +81,7 @@ impl Default for FixtureConfig {
             comm: Comm::PAPER_STOCHASTIC,
             noise_sd: 0.05,
             drone: 0,
+            start_image: false,
         }
     }
 }
@@ -210,6 +214,7 @@ pub fn build(cfg: &FixtureConfig) -> Result<Fixture, String> {
         dropouts: vec![],
         blackout: None,
         reboots: vec![],
+        start_image: cfg.start_image,
     };
     // The whole team flies the firmware's profile (`Paper`, f32 hot loops), so that the
     // frames and the expected path are what the firmware must reproduce bit for bit.
@@ -254,9 +259,9 @@ pub fn build(cfg: &FixtureConfig) -> Result<Fixture, String> {
     })
 }
 
-/// Drone `cfg.drone` alone: reset at `start`; image; ingest the frames tagged with the
-/// number of images taken so far; then plan, move, image, ingest until the budget is
-/// spent; estimate. This is exactly what the firmware does.
+/// Drone `cfg.drone` alone: reset at `start`; image (with `start_image`); ingest the
+/// frames tagged with the number of images taken so far; then plan, move, image, ingest
+/// until the budget is spent; estimate. This is exactly what the firmware does.
 pub fn replay(
     field: &Field,
     ws: &Workspace,
@@ -287,17 +292,19 @@ pub fn replay(
     let mut next_frame = 0;
     let mut images: u16 = 0;
     loop {
-        let pixels = camera_image(
-            field,
-            ws,
-            d.cell(),
-            cfg.noise_sd,
-            cfg.seed,
-            cfg.drone,
-            d.step(),
-        );
-        d.observe(&pixels).map_err(|e| err("observe", e))?;
-        images += 1;
+        if cfg.start_image || d.step() > 0 {
+            let pixels = camera_image(
+                field,
+                ws,
+                d.cell(),
+                cfg.noise_sd,
+                cfg.seed,
+                cfg.drone,
+                d.step(),
+            );
+            d.observe(&pixels).map_err(|e| err("observe", e))?;
+            images += 1;
+        }
         while let Some((tag, bytes)) = frames.get(next_frame) {
             if *tag > images {
                 break;
@@ -398,6 +405,11 @@ pub fn mission_text(fx: &Fixture) -> String {
     let _ = writeln!(s, "team = {}", c.robots);
     let _ = writeln!(s, "drone = {}", c.drone);
     let _ = writeln!(s, "budget = {}", c.budget);
+    let _ = writeln!(
+        s,
+        "start_image = {}  # 1: image the start cell too; 0: after each move only (the paper)",
+        u8::from(c.start_image)
+    );
     let _ = writeln!(s, "start_col = {}", fx.start.col);
     let _ = writeln!(s, "start_row = {}", fx.start.row);
     let _ = writeln!(s, "planner_seed = {:#018x}", fx.planner_seed);
@@ -446,6 +458,7 @@ pub fn expected_json(fx: &Fixture) -> serde_json::Value {
         "seed": c.seed,
         "team": c.robots,
         "budget": c.budget,
+        "start_image": c.start_image,
         "spread": c.spread,
         "comm": { "kind": c.comm.name(), "eta": eta, "r": r },
         "noise_sd": c.noise_sd,
@@ -544,6 +557,7 @@ pub fn read(dir: &Path) -> Result<StoredFixture, String> {
         budget: int("budget")? as u16,
         noise_sd: f64::from_bits(int("noise_sd_bits")?),
         drone: int("drone")? as u8,
+        start_image: int("start_image")? != 0,
         ..FixtureConfig::default()
     };
     Ok(StoredFixture {

@@ -38,9 +38,25 @@ pub enum Planner {
     /// A random walk (uniform over allowed neighbours).
     #[value(help = None)]
     Random,
-    /// A boustrophedon sweep: along x to the edge, one row in y, back.
+    /// A boustrophedon sweep: along a row (or column) to the edge or to land, one step
+    /// across, back; its orientation and first directions drawn from the seed.
     #[value(help = None)]
     Lawnmower,
+    /// One-step lookahead on the same objective (`qipp_core::greedy`): the move whose
+    /// next imagined image scores best.
+    #[value(help = None)]
+    Greedy,
+}
+
+impl Planner {
+    /// The core solver a drone plans with under this planner (the baselines that do not
+    /// plan keep the default).
+    pub fn solver(self) -> qipp_core::drone::Solver {
+        match self {
+            Planner::Greedy => qipp_core::drone::Solver::Greedy,
+            _ => qipp_core::drone::Solver::Pomcpow,
+        }
+    }
 }
 
 /// Inter-drone communication.
@@ -212,6 +228,9 @@ pub struct MissionConfig {
     /// [`crate::flash::HeapFlash`]); the mission goes on exactly as without the reboot.
     /// Core drones only.
     pub reboots: Vec<(u8, u16)>,
+    /// Also image the start cells before the first move. Off by default: the paper
+    /// images after each move, so a budget of `B` steps gives `B` images.
+    pub start_image: bool,
 }
 
 /// A mission setting out of range: what [`MissionConfig::validate`] finds.
@@ -766,7 +785,8 @@ pub fn core_drone<'a, C: Capacity>(
 }
 
 /// The team loop, over any [`Agent`]; `make(k, settings, allowed, start)` builds drone
-/// `k` (its id and budget are set in `settings`). Round 0 images the start cells; each
+/// `k` (its id and budget are set in `settings`). Round 0 images the start cells if
+/// `cfg.start_image`; each
 /// round every drone still alive and with budget plans (by `cfg.planner`), moves,
 /// images and broadcasts; the loop ends when no drone moves.
 pub fn run_team<A: Agent>(
@@ -796,6 +816,7 @@ pub fn run_team<A: Agent>(
         let mut s = cfg.drone.clone();
         s.id = k as u8;
         s.budget = budget[k];
+        s.solver = cfg.planner.solver();
         drones.push(make(k, &s, &allowed[k], starts[k])?);
     }
     let mut logs: Vec<RobotLog> = (0..n)
@@ -809,7 +830,10 @@ pub fn run_team<A: Agent>(
             own_estimate: vec![],
         })
         .collect();
-    let mut sweep: Vec<(i8, i8)> = vec![(1, 1); n];
+    // Each drone's sweep, drawn in id order from its own stream (6).
+    let mut sweeps = stream(cfg.seed, 6);
+    let mut sweep: Vec<Sweep> = (0..n).map(|_| Sweep::draw(&mut sweeps)).collect();
+    let water = |c: Cell| ws.footprint(c).any(|(i, j)| field.value(i, j).is_some());
     let mut round: u16 = 0;
     let mut alive = vec![true; n];
     let lost = |k: usize, round: u16| {
@@ -823,14 +847,16 @@ pub fn run_team<A: Agent>(
             .filter(|&&(d, r)| d as usize == k && r == round)
             .count()
     };
-    // Round 0: images at the start cells.
+    // Round 0: the start cells (imaged only with `start_image`).
     for k in 0..n {
         alive[k] = !lost(k, 0);
         if alive[k] {
             for _ in 0..reboots(k, 0) {
                 drones[k].reboot().map_err(|e| A::fail(k, e))?;
             }
-            flight.image_and_broadcast(&mut drones, &mut logs, &alive, round, k)?;
+            if cfg.start_image {
+                flight.image_and_broadcast(&mut drones, &mut logs, &alive, round, k)?;
+            }
         }
     }
     loop {
@@ -849,18 +875,20 @@ pub fn run_team<A: Agent>(
             }
             let t0 = Instant::now();
             let next = match cfg.planner {
-                Planner::Pomcpow => match drones[k].plan().map_err(|e| A::fail(k, e))? {
-                    Some((next, full)) => {
-                        if full {
-                            logs[k].tree_full_steps += 1;
+                Planner::Pomcpow | Planner::Greedy => {
+                    match drones[k].plan().map_err(|e| A::fail(k, e))? {
+                        Some((next, full)) => {
+                            if full {
+                                logs[k].tree_full_steps += 1;
+                            }
+                            Some(next)
                         }
-                        Some(next)
+                        None => None,
                     }
-                    None => None,
-                },
+                }
                 Planner::Random => random_neighbour(ws, &allowed[k], drones[k].cell(), &mut walk),
                 Planner::Lawnmower => {
-                    lawnmower_next(ws, &allowed[k], drones[k].cell(), &mut sweep[k])
+                    lawnmower_next(ws, &allowed[k], &water, drones[k].cell(), &mut sweep[k])
                 }
             };
             logs[k].plan_ms.push(t0.elapsed().as_secs_f64() * 1e3);
@@ -1057,29 +1085,81 @@ fn random_neighbour(
     Some(options[uniform_index(rng, options.len())])
 }
 
-/// Boustrophedon: keep going along x in the sweep direction; at an edge (or the region's
-/// edge) step one row in y and turn; at a y edge reverse the y direction.
+/// A boustrophedon sweep's state: the axis it sweeps along and its directions along and
+/// across it (each +1 or -1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sweep {
+    /// Rows along x (else columns along y).
+    pub along_x: bool,
+    /// Direction along the sweep axis.
+    pub along: i8,
+    /// Direction across it (where the next row goes).
+    pub across: i8,
+}
+
+impl Sweep {
+    /// Drawn from `rng`: each of the 8 orientations and first directions equally likely,
+    /// so that a lawnmower's score is the method's, not the luck of one fixed path.
+    pub fn draw(rng: &mut Xoshiro256PlusPlus) -> Self {
+        let b = uniform_index(rng, 8);
+        let sign = |bit: usize| if b & bit == 0 { 1 } else { -1 };
+        Sweep {
+            along_x: b & 1 == 0,
+            along: sign(2),
+            across: sign(4),
+        }
+    }
+
+    fn mv(along_x: bool, d: i8) -> Move {
+        match (along_x, d > 0) {
+            (true, true) => Move::PlusX,
+            (true, false) => Move::MinusX,
+            (false, true) => Move::PlusY,
+            (false, false) => Move::MinusY,
+        }
+    }
+}
+
+/// The lawnmower's next cell: on along its row while the next cell is open (in the grid,
+/// allowed, and its footprint holds data); at an edge or at land one step across and turn
+/// back; at the last row the across direction turns around. Boxed in by land, it takes
+/// any allowed neighbour in the order along, across, back, so it never stops while it can
+/// move.
 fn lawnmower_next(
     ws: &Workspace,
     allowed: &CellSet,
+    water: &impl Fn(Cell) -> bool,
     cell: Cell,
-    dir: &mut (i8, i8),
+    sweep: &mut Sweep,
 ) -> Option<Cell> {
-    let ok = |c: Option<Cell>| c.filter(|c| allowed.contains(*c));
-    let along = |d: i8| if d > 0 { Move::PlusX } else { Move::MinusX };
-    let across = |d: i8| if d > 0 { Move::PlusY } else { Move::MinusY };
-    if let Some(c) = ok(ws.step(cell, along(dir.0))) {
+    let step = |along_x: bool, d: i8| {
+        ws.step(cell, Sweep::mv(along_x, d))
+            .filter(|c| allowed.contains(*c))
+    };
+    let open = |c: Option<Cell>| c.filter(|c| water(*c));
+    if let Some(c) = open(step(sweep.along_x, sweep.along)) {
         return Some(c);
     }
     for _ in 0..2 {
-        if let Some(c) = ok(ws.step(cell, across(dir.1))) {
-            dir.0 = -dir.0;
+        if let Some(c) = open(step(!sweep.along_x, sweep.across)) {
+            sweep.along = -sweep.along;
             return Some(c);
         }
-        dir.1 = -dir.1;
+        sweep.across = -sweep.across;
     }
-    dir.0 = -dir.0;
-    ok(ws.step(cell, along(dir.0)))
+    sweep.along = -sweep.along;
+    if let Some(c) = open(step(sweep.along_x, sweep.along)) {
+        return Some(c);
+    }
+    [
+        step(sweep.along_x, sweep.along),
+        step(!sweep.along_x, sweep.across),
+        step(!sweep.along_x, -sweep.across),
+        step(sweep.along_x, -sweep.along),
+    ]
+    .into_iter()
+    .flatten()
+    .next()
 }
 
 #[cfg(test)]
@@ -1102,6 +1182,7 @@ mod tests {
             dropouts: vec![],
             blackout: None,
             reboots: vec![],
+            start_image: false,
         }
     }
 
@@ -1125,6 +1206,7 @@ mod tests {
             (Planner::Pomcpow, "pomcpow"),
             (Planner::Random, "random"),
             (Planner::Lawnmower, "lawnmower"),
+            (Planner::Greedy, "greedy"),
         ] {
             assert_eq!(flag(p.to_possible_value().unwrap()), name);
             assert_eq!(serde_json::to_value(p).unwrap(), name);
@@ -1179,6 +1261,98 @@ mod tests {
         );
     }
 
+    /// Every orientation and first direction is as likely: 8,000 draws put 1,000 +- 15 %
+    /// in each of the 8 (a bias of 1.5 times that has p < 1e-6 under the uniform).
+    #[test]
+    fn a_sweep_orientation_is_drawn_uniformly() {
+        let mut rng = stream(9, 6);
+        let mut counts = std::collections::HashMap::new();
+        for _ in 0..8000 {
+            let s = Sweep::draw(&mut rng);
+            *counts.entry((s.along_x, s.along, s.across)).or_insert(0) += 1;
+        }
+        assert_eq!(counts.len(), 8);
+        for (k, n) in &counts {
+            assert!((850..=1150).contains(n), "{k:?}: {n}");
+        }
+    }
+
+    /// On open water the sweep runs its row to the edge, steps across and turns back; at
+    /// land it turns as at an edge; boxed in by land it still moves.
+    #[test]
+    fn the_lawnmower_turns_at_the_edge_and_at_land() {
+        let ws = Workspace::paper();
+        let all = CellSet::ALL;
+        let mut sweep = Sweep {
+            along_x: true,
+            along: 1,
+            across: 1,
+        };
+        let water = |_: Cell| true;
+        let mut cell = Cell::new(22, 3);
+        let mut path = vec![];
+        for _ in 0..5 {
+            cell = lawnmower_next(&ws, &all, &water, cell, &mut sweep).unwrap();
+            path.push((cell.col, cell.row));
+        }
+        assert_eq!(path, [(23, 3), (24, 3), (24, 4), (23, 4), (22, 4)]);
+        // Land from column 20 on: the sweep along +x turns at column 19.
+        let land = |c: Cell| c.col < 20;
+        let mut sweep = Sweep {
+            along_x: true,
+            along: 1,
+            across: -1,
+        };
+        let mut cell = Cell::new(18, 10);
+        let mut path = vec![];
+        for _ in 0..4 {
+            cell = lawnmower_next(&ws, &all, &land, cell, &mut sweep).unwrap();
+            path.push((cell.col, cell.row));
+        }
+        assert_eq!(path, [(19, 10), (19, 9), (18, 9), (17, 9)]);
+        // Along y: columns instead of rows; at the bottom edge the across turns.
+        let mut sweep = Sweep {
+            along_x: false,
+            along: -1,
+            across: 1,
+        };
+        let mut cell = Cell::new(5, 1);
+        let mut path = vec![];
+        for _ in 0..3 {
+            cell = lawnmower_next(&ws, &all, &water, cell, &mut sweep).unwrap();
+            path.push((cell.col, cell.row));
+        }
+        assert_eq!(path, [(5, 0), (6, 0), (6, 1)]);
+        // An island cell of water in land: it still moves (onto land).
+        let island = |c: Cell| c == Cell::new(12, 12);
+        let mut cell = Cell::new(12, 12);
+        let next = lawnmower_next(&ws, &all, &island, cell, &mut sweep).unwrap();
+        assert_eq!(next.manhattan(cell), 1);
+        cell = next;
+        assert!(lawnmower_next(&ws, &all, &island, cell, &mut sweep).is_some());
+    }
+
+    /// The greedy planner flies the budget, the same path for the same seed, another than
+    /// POMCPOW's, and the exact reference plans greedy too.
+    #[test]
+    fn the_greedy_planner_flies_deterministically() {
+        let ws = Workspace::paper();
+        let field = crate::dataset::builtin("st-clair", ws.raster.nx, ws.raster.ny).unwrap();
+        let greedy = MissionConfig {
+            planner: Planner::Greedy,
+            ..cfg(1)
+        };
+        let a = run_mission(&field, &ws, &greedy).unwrap();
+        let b = run_mission(&field, &ws, &greedy).unwrap();
+        assert_eq!(a.robots[0].path, b.robots[0].path);
+        assert_eq!(a.rmse.to_bits(), b.rmse.to_bits());
+        assert_eq!(a.robots[0].path.len(), 1 + greedy.budget as usize);
+        let pomcpow = run_mission(&field, &ws, &cfg(1)).unwrap();
+        assert_ne!(a.robots[0].path, pomcpow.robots[0].path);
+        let exact = crate::reference::mission::run_reference_mission(&field, &ws, &greedy);
+        assert_eq!(exact.unwrap().robots[0].path.len(), a.robots[0].path.len());
+    }
+
     #[test]
     fn a_lost_drone_stops_but_its_measurements_count() {
         let ws = Workspace::paper();
@@ -1187,19 +1361,20 @@ mod tests {
         let mut c = cfg(3);
         c.dropouts = vec![(1, 2)];
         let lost = run_mission(&field, &ws, &c).unwrap();
-        // Drone 1 imaged its start and round 1, then was lost at round 2.
+        // Drone 1 moved and imaged in round 1 (no start image: the paper's rule), then
+        // was lost at round 2.
         assert_eq!(lost.robots[1].path.len(), 2);
         assert_eq!(lost.robots[0].path.len(), 7);
         assert_eq!(lost.images, full.images - 5);
         assert!(lost.rmse.is_finite());
-        // Full communication: the others received its two images.
-        assert!(
+        // Full communication: the others received its one image.
+        assert_eq!(
             lost.robots[0]
                 .received
                 .iter()
                 .filter(|(_, f)| f[2] == 1)
-                .count()
-                == 2
+                .count(),
+            1
         );
     }
 
@@ -1213,8 +1388,9 @@ mod tests {
         assert_eq!(dark.frames_delivered, 0);
         c.blackout = Some((2, 3));
         let part = run_mission(&field, &ws, &c).unwrap();
-        // 2 drones x 7 images, each to 1 receiver, less rounds 2 and 3.
-        assert_eq!(part.frames_delivered, 14 - 4);
+        // 2 drones x 6 images (one a move, none at the start), each to 1 receiver, less
+        // rounds 2 and 3.
+        assert_eq!(part.frames_delivered, 12 - 4);
     }
 }
 
@@ -1245,6 +1421,7 @@ mod reboot_tests {
             dropouts: vec![(3, 4)],
             blackout: None,
             reboots,
+            start_image: false,
         }
     }
 

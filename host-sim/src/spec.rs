@@ -119,6 +119,9 @@ pub struct CompareTable {
     pub pairs: Vec<(String, String)>,
     /// Axes also compared per value.
     pub by: Vec<String>,
+    /// Also compared in each dataset x quantile-set cell (pooled over `by`, and per
+    /// value of each `by` axis within the cell).
+    pub cells: bool,
     /// Only rows whose axes have these values.
     pub filter: Vec<(String, Vec<String>)>,
 }
@@ -472,6 +475,7 @@ impl<'a> Parser<'a> {
         let mut axis: Option<&Axis> = None;
         let mut pairs = Vec::new();
         let mut by = Vec::new();
+        let mut cells = false;
         let mut filter = Vec::new();
         let mut pairs_at = None;
         for (k, v) in t.iter() {
@@ -484,6 +488,12 @@ impl<'a> Parser<'a> {
                     for b in self.array(v, &kk)? {
                         by.push(find(b, &kk)?.setting.clone());
                     }
+                }
+                "cells" => {
+                    cells = v
+                        .get_ref()
+                        .as_bool()
+                        .ok_or_else(|| self.error(v.span(), &kk, "want true or false"))?
                 }
                 "where" => {
                     for (wk, wv) in self.table(v, &kk)?.iter() {
@@ -510,7 +520,9 @@ impl<'a> Parser<'a> {
                     return Err(self.error(
                         k.span(),
                         &kk,
-                        format!("unknown key {other} (a compare has name, axis, pairs, by, where)"),
+                        format!(
+                        "unknown key {other} (a compare has name, axis, pairs, by, cells, where)"
+                    ),
                     ))
                 }
             }
@@ -552,6 +564,7 @@ impl<'a> Parser<'a> {
             axis: axis.setting.clone(),
             pairs,
             by,
+            cells,
             filter,
         })
     }
@@ -963,6 +976,7 @@ impl Spec {
                         .map(|(a, b)| (SettingValue(a.clone()), SettingValue(b.clone())))
                         .collect(),
                     by,
+                    cells: c.cells,
                     filter: c
                         .filter
                         .iter()

@@ -329,6 +329,9 @@ pub struct CompareSpec {
     pub pairs: Vec<(SettingValue, SettingValue)>,
     /// Axes also tested per value, with the values they take (after `filter`).
     pub by: Vec<(String, Vec<SettingValue>)>,
+    /// Also tested in each dataset x quantile-set cell (pooled over `by`, and per value
+    /// of each `by` axis within the cell).
+    pub cells: bool,
     /// Only rows whose settings have one of these values.
     pub filter: Vec<(String, Vec<SettingValue>)>,
     /// Settings left out of the pairing: the axis and what its values carry.

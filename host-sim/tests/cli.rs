@@ -86,7 +86,7 @@ fn map_command_writes_one_row_per_pixel() {
 fn run_writes_the_documented_json() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run.json");
-    for planner in ["pomcpow", "random", "lawnmower"] {
+    for planner in ["pomcpow", "random", "lawnmower", "greedy"] {
         let (code, stdout, err) = qipp(&[
             "run",
             "--budget",
@@ -199,7 +199,10 @@ fn bad_input_is_one_line_and_never_a_panic() {
             vec!["key-page", "--key-file", &short_key, "--out", out],
             "short.key: want the 32-byte mission key as 64 hex digits",
         ),
-        (vec!["key-page", "--out", out], "give --key-file FILE or --random"),
+        (
+            vec!["key-page", "--out", out],
+            "give --key-file FILE or --random",
+        ),
         (vec!["map", "--obs", &obs_bad, "--out", out], "bad.csv:3"),
         (vec!["map", "--obs", &obs_header, "--out", out], "hdr.csv:1"),
         (
@@ -345,7 +348,11 @@ fn eager_rewards_flag_is_recorded() {
     let (deferred, eager) = (run(false), run(true));
     assert_eq!(deferred["settings"]["eager_rewards"], false);
     assert_eq!(eager["settings"]["eager_rewards"], true);
-    assert_eq!(deferred["measurements"], eager["measurements"]);
+    // Two drones, 5 steps, an image after each move; the paths (and so the land their
+    // images see) may differ.
+    assert_eq!(deferred["images"], 10);
+    assert_eq!(eager["images"], 10);
+    assert_eq!(deferred["settings"]["start_image"], false);
     for (v, again) in [(&deferred, run(false)), (&eager, run(true))] {
         assert_eq!(v["rmse"], again["rmse"]);
     }

@@ -103,11 +103,8 @@ fn a_team_of_three_exchanges_every_frame() {
     let dir = tempfile::tempdir().unwrap();
     let flights = fly_team(dir.path(), false, 0);
     for (k, fly) in flights.iter().enumerate() {
-        assert_eq!(
-            fly["frames_delivered"],
-            2 * (BUDGET as u64 + 1),
-            "drone {k}"
-        );
+        // Two teammates, an image after each of their BUDGET moves.
+        assert_eq!(fly["frames_delivered"], 2 * BUDGET as u64, "drone {k}");
         assert_eq!(fly["flight"]["team_wait_timed_out"], false, "drone {k}");
         // Each holds the same frames: the same pooled estimate.
         assert_eq!(fly["estimated_values"], flights[0]["estimated_values"]);
@@ -130,11 +127,8 @@ fn a_team_of_three_in_lockstep_equals_qipp_run_full_bit_for_bit() {
             "drone {k}"
         );
         assert_eq!(fly["measurements"], run["measurements"], "drone {k}");
-        assert_eq!(
-            fly["frames_delivered"],
-            2 * (BUDGET as u64 + 1),
-            "drone {k}"
-        );
+        // Two teammates, an image after each of their BUDGET moves.
+        assert_eq!(fly["frames_delivered"], 2 * BUDGET as u64, "drone {k}");
         assert_eq!(fly["flight"]["lockstep_timeouts"], serde_json::json!([]));
         if k < 2 {
             assert!(
@@ -142,7 +136,7 @@ fn a_team_of_three_in_lockstep_equals_qipp_run_full_bit_for_bit() {
                 "drone {k}"
             );
         }
-        assert_eq!(fly["flight"]["rx"]["accepted"], 2 * (BUDGET as u64 + 1));
+        assert_eq!(fly["flight"]["rx"]["accepted"], 2 * BUDGET as u64);
     }
 }
 
@@ -199,17 +193,17 @@ fn a_heartbeat_lost_for_good_gives_up_and_keeps_what_was_measured() {
             > 4.0
     );
     // What was measured is all there: images so far, their pixels, the path's prefix.
-    // Silent from the setpoint of the third step on: the start and two steps imaged.
-    assert_eq!(fly["images"], 3);
+    // Silent from the setpoint of the third step on: two steps imaged (no start image).
+    assert_eq!(fly["images"], 2);
     assert_eq!(fly["flight"]["own_measurements"], fly["measurements"]);
     assert!(fly["measurements"].as_u64().unwrap() > 0);
     let path = fly["robots"][0]["path"].as_array().unwrap();
     let run_path = run["robots"][0]["path"].as_array().unwrap();
     assert_eq!(path.len(), 4);
     assert_eq!(path[..], run_path[..4]);
-    // The same values as the run's first three images.
+    // The same values as the run's first two images.
     let pixels = fly["measurements"].as_u64().unwrap();
-    assert!(pixels > 0 && pixels <= 75, "{pixels}");
+    assert!(pixels > 0 && pixels <= 50, "{pixels}");
 }
 
 #[test]
@@ -231,7 +225,7 @@ fn a_setpoint_not_reached_in_time_is_skipped_and_costs_its_step() {
         fly["robots"][0]["path"].as_array().unwrap().len(),
         BUDGET as usize + 1
     );
-    assert_eq!(fly["images"], BUDGET as u64);
+    assert_eq!(fly["images"], BUDGET as u64 - 1);
     assert_eq!(skipped[0]["cell"], fly["robots"][0]["path"][3]);
     assert!(err.contains("cell skipped"), "{err}");
 }
@@ -375,9 +369,10 @@ fn a_bad_camera_file_is_named_its_cell_skipped_and_nothing_else_lost() {
         "{why}"
     );
     assert!(err.contains("image-00002.txt"), "{err}");
-    assert_eq!(skipped[0]["step"], 2);
-    // Every other image is in: the start and all steps but one.
-    assert_eq!(fly["images"], BUDGET as u64);
+    // The third trigger (index 2) is step 3's: no start image.
+    assert_eq!(skipped[0]["step"], 3);
+    // Every other image is in: all steps but one.
+    assert_eq!(fly["images"], BUDGET as u64 - 1);
     assert_eq!(
         fly["robots"][0]["path"].as_array().unwrap().len(),
         BUDGET as usize + 1
@@ -406,7 +401,7 @@ fn a_flight_killed_midway_keeps_every_image_in_its_journal() {
             .map(|j| j.len())
             .unwrap_or(0)
     };
-    while own() < 3 && t0.elapsed().as_secs() < 30 {
+    while own() < 2 && t0.elapsed().as_secs() < 30 {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     std::thread::sleep(std::time::Duration::from_millis(200));
@@ -415,12 +410,13 @@ fn a_flight_killed_midway_keeps_every_image_in_its_journal() {
     v.stop();
     assert!(!out.exists());
     let frames = qipp_sim::fly::journal::read(&journal).unwrap();
-    assert_eq!(frames.len(), 3, "{frames:?}");
+    // Steps 1 and 2 imaged (no start image), then silence.
+    assert_eq!(frames.len(), 2, "{frames:?}");
     for (k, (whose, bytes)) in frames.iter().enumerate() {
         assert_eq!(*whose, qipp_sim::fly::journal::Whose::Own);
         let f = qipp_core::wire::ObservationFrame::decode(bytes).unwrap();
-        assert_eq!(f.step as usize, k);
-        let cell = &run["robots"][0]["path"][k];
+        assert_eq!(f.step as usize, k + 1);
+        let cell = &run["robots"][0]["path"][k + 1];
         assert_eq!(
             [f.cell.col as u64, f.cell.row as u64],
             [cell[0].as_u64().unwrap(), cell[1].as_u64().unwrap()]

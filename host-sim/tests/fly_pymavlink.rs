@@ -128,11 +128,8 @@ fn against_pymavlink_a_lockstep_team_of_three_equals_qipp_run_full() {
             fly["estimated_values"], run["estimated_values"],
             "drone {k}"
         );
-        assert_eq!(
-            fly["frames_delivered"],
-            2 * (BUDGET as u64 + 1),
-            "drone {k}"
-        );
+        // Two teammates, an image after each of their BUDGET moves.
+        assert_eq!(fly["frames_delivered"], 2 * BUDGET as u64, "drone {k}");
     }
 }
 

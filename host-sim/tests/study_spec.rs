@@ -363,25 +363,11 @@ fn bad_specs_name_file_line_and_key_and_run_nothing() {
         let entries: Vec<_> = std::fs::read_dir(&out).unwrap().collect();
         assert_eq!(entries.len(), 1, "{what}: the output folder was touched");
     }
-    let fresh = tmp.path().join("fresh");
-    let spec = write_spec(
-        tmp.path(),
-        "bad.toml",
-        &SMALL_SPEC.replace("budget = 4", "budget = 0"),
-    );
-    let (code, _, err) = qipp(&[
-        "study",
-        "--spec",
-        spec.to_str().unwrap(),
-        "--out",
-        fresh.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 1);
+    let err = study_error(tmp.path(), &SMALL_SPEC.replace("budget = 4", "budget = 0"));
     assert!(
         err.contains("bad.toml:6: fixed.budget: --budget 0"),
         "{err}"
     );
-    assert!(!fresh.exists(), "an output folder was made for a bad spec");
 }
 
 /// The README's table of settings is `qipp study --list-settings`, which reads
@@ -475,6 +461,86 @@ pairs = [["random", "pomcpow"], ["lawnmower", "pomcpow"]]
         err.contains("bad.toml:18: experiment[2].compare.pairs: randomm is not on axis planner"),
         "{err}"
     );
+}
+
+/// `cells = true` tests each pair in every dataset x quantile-set cell too, pooled over
+/// the `by` axis and per value of it: stats.csv gets dataset and quantiles columns, each
+/// cell's test uses that cell's runs only (the pair count says so), and the report has
+/// the per-cell table. `cells` takes a boolean.
+#[test]
+fn a_comparison_per_cell() {
+    let spec = r#"name = "cells"
+seeds = 3
+datasets = ["synthetic-B", "st-clair"]
+quantiles = ["quartiles", "extrema"]
+[fixed]
+budget = 3
+queries = 4
+[axes]
+robots = [1, 2]
+planner = ["pomcpow", "greedy", "lawnmower"]
+[[compare]]
+axis = "planner"
+pairs = [["lawnmower", "pomcpow"], ["lawnmower", "greedy"]]
+by = ["robots"]
+cells = true
+"#;
+    let tmp = tempfile::tempdir().unwrap();
+    let path = write_spec(tmp.path(), "cells.toml", spec);
+    let out = tmp.path().join("out");
+    study(&out, &["--spec", path.to_str().unwrap()]);
+    let stats = text(&out.join("stats.csv"));
+    let lines: Vec<&str> = stats.lines().collect();
+    assert!(lines[0].starts_with("experiment,robots,dataset,quantiles,a,b,n,"));
+    // (pooled + 4 cells) x (pooled + 2 team sizes) x 2 pairs.
+    assert_eq!(lines.len(), 1 + 5 * 3 * 2, "{stats}");
+    let pairs_of = |prefix: &str| -> Vec<usize> {
+        lines
+            .iter()
+            .filter(|l| l.starts_with(prefix))
+            .map(|l| l.split(',').nth(10).unwrap().parse().unwrap())
+            .collect()
+    };
+    // 2 datasets x 2 sets x 2 sizes x 3 seeds pooled; one cell: 2 sizes x 3 seeds;
+    // one cell and size: 3 seeds.
+    assert_eq!(pairs_of("cells,all,all,all,lawnmower,pomcpow,"), [24]);
+    assert_eq!(
+        pairs_of("cells,all,st-clair,extrema,lawnmower,pomcpow,"),
+        [6]
+    );
+    assert_eq!(
+        pairs_of("cells,2,synthetic-B,quartiles,lawnmower,greedy,"),
+        [3]
+    );
+    let report = text(&out.join("report.md"));
+    assert!(
+        report.contains("### cells: per dataset and quantile set"),
+        "{report}"
+    );
+    assert!(report.contains("| st-clair | extrema | robots = 1 | lawnmower | greedy | 3 |"));
+
+    let err = study_error(tmp.path(), &spec.replace("cells = true", "cells = 1"));
+    assert!(
+        err.contains("bad.toml:15: compare.cells: want true or false"),
+        "{err}"
+    );
+}
+
+/// `qipp study` on `text` (written as `bad.toml`) into a fresh folder: it must fail
+/// with exit 1 and make no folder; returns its stderr.
+fn study_error(dir: &Path, text: &str) -> String {
+    let spec = write_spec(dir, "bad.toml", text);
+    let fresh = dir.join("fresh-for-a-bad-spec");
+    let (code, _, err) = qipp(&[
+        "study",
+        "--spec",
+        spec.to_str().unwrap(),
+        "--out",
+        fresh.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert!(!fresh.exists(), "an output folder was made for a bad spec");
+    err
 }
 
 /// Folders of a qipp before specs (study.json listing only Table I's experiments,

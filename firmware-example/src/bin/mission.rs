@@ -248,14 +248,17 @@ fn main() -> ! {
     let mut plans = 0;
     let mut received = 0u32;
     loop {
-        // Image the current cell, then take in whatever arrived since the last image.
+        // Image the current cell (the start cell only with START_IMAGE: the paper images
+        // after each move), then take in whatever arrived since the last image.
         let cell = drone.cell();
         if path_len < MAX_PATH {
             path[path_len] = cell;
             path_len += 1;
         }
-        image(drone, &ws, &mut calls);
-        images += 1;
+        if fixture::START_IMAGE || drone.step() > 0 {
+            image(drone, &ws, &mut calls);
+            images += 1;
+        }
         while let Some(&(tag, bytes)) = frames.peek() {
             if tag > images {
                 break;

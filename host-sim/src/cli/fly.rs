@@ -106,6 +106,7 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
         dropouts: vec![],
         blackout: None,
         reboots: vec![],
+        start_image: t.start_image,
     };
     let water = Field {
         nx: ws.raster.nx,
@@ -141,6 +142,7 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
         team_budgets: layout.budget.clone(),
         talk,
         lockstep: t.lockstep,
+        start_image: t.start_image,
         setpoint_hz: m.mavlink.setpoint_hz,
         heartbeat_hz: m.mavlink.heartbeat_hz,
     };
@@ -202,6 +204,7 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
         "lengthscale": p.lengthscale, "signal_var": p.signal_var,
         "noise": p.noise, "prior_mean": p.prior_mean,
         "sensor_noise": planner_args.sensor_noise, "lockstep": t.lockstep,
+        "start_image": t.start_image,
         "workspace_m": [ws.raster.width_m, ws.raster.height_m], "grid": [ws.cols, ws.rows],
         "camera": [ws.cam_x, ws.cam_y], "raster": [ws.raster.nx, ws.raster.ny],
         "placement": report.placement, "origin_latlon": m.workspace.origin_latlon,

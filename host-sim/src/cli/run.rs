@@ -38,7 +38,7 @@ pub struct RunArgs {
     /// quartiles | extrema | 0.1,0.5,...
     #[arg(long, default_value = "quartiles")]
     quantiles: String,
-    /// pomcpow | random | lawnmower.
+    /// pomcpow | random | lawnmower | greedy.
     #[arg(long, default_value = "pomcpow")]
     planner: Planner,
     /// sparse (the bounded core) | exact (reference: dense GP, a search tree that never fills).
@@ -62,6 +62,10 @@ pub struct RunArgs {
     /// No frame gets through in rounds A..=B, e.g. --blackout 3-8.
     #[arg(long)]
     blackout: Option<String>,
+    /// Also image each start cell before the first move (B steps give B + 1 images); the
+    /// paper images after each move only (README: Images per budget).
+    #[arg(long = "start-image")]
+    start_image: bool,
     #[command(flatten)]
     planner_args: PlannerArgs,
     /// Write the whole run as JSON here.
@@ -140,6 +144,7 @@ impl RunArgs {
                 .iter()
                 .map(|r| parse_reboot(r))
                 .collect::<CliResult<_>>()?,
+            start_image: self.start_image,
         };
         config.validate().map_err(|e| CliError(flag_error(&e)))?;
         Ok(MissionSetup {
@@ -167,6 +172,7 @@ pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
             "robots": a.robots, "budget": a.budget, "budget_type": a.budget_type,
             "comm": a.comm, "spread": a.spread, "quantiles": q.as_slice(),
             "planner": a.planner, "model": a.model, "profile": a.profile, "seed": a.seed,
+            "start_image": a.start_image,
             "queries": p.queries, "depth": p.depth,
             "discount": p.discount, "variance_weight": p.variance_weight,
             "stride": p.stride, "imagine": p.imagine, "eager_rewards": p.eager_rewards,

@@ -4,8 +4,8 @@
 //! the pilot asks: trigger the camera and absorb the image (then broadcast its frame),
 //! plan the next cell and fly there, log a skipped cell, hold, give up.
 //!
-//! The drone takes its steps as `qipp run` does: an image at the start cell, then per
-//! step a plan, a move (one step of budget, also when the cell is then skipped: the
+//! The drone takes its steps as `qipp run` does: an image at the start cell only with
+//! `start_image` (the paper images after each move), then per step a plan, a move (one step of budget, also when the cell is then skipped: the
 //! vehicle flew), an image. With the simulated camera, the same seed and settings, and
 //! (in a team) every frame delivered in the simulator's order (`lockstep`), the path and
 //! estimate are `qipp run`'s bit for bit.
@@ -54,6 +54,8 @@ pub struct FlySetup {
     pub talk: bool,
     /// Plan only once the frames the simulator would have delivered are held.
     pub lockstep: bool,
+    /// Image the start cell too (`qipp run --start-image`); off: after each move only.
+    pub start_image: bool,
     /// Setpoint rate, Hz.
     pub setpoint_hz: f64,
     /// Companion heartbeat rate, Hz.
@@ -144,26 +146,29 @@ impl std::error::Error for SetupError {}
 
 /// The frames (sender, step) a drone must hold before it plans step `round`, in the
 /// simulator's order: lower ids' images of this round, higher ids' of the round before
-/// (only those a teammate's budget lets it take).
-fn lockstep_needs(me: u8, round: u16, budgets: &[u16]) -> Vec<(u8, u16)> {
+/// (only those a teammate's budget lets it take; step 0, the start cell, only with
+/// `start_image`).
+fn lockstep_needs(me: u8, round: u16, budgets: &[u16], start_image: bool) -> Vec<(u8, u16)> {
     budgets
         .iter()
         .enumerate()
         .filter(|&(j, _)| j != me as usize)
         .filter_map(|(j, &b)| {
             let step = if j < me as usize { round } else { round - 1 };
-            (b >= step).then_some((j as u8, step))
+            (b >= step && (step > 0 || start_image)).then_some((j as u8, step))
         })
         .collect()
 }
 
-/// Every frame the teammates will send: steps `0..=budget` of each.
-fn all_team_frames(me: u8, budgets: &[u16]) -> Vec<(u8, u16)> {
+/// Every frame the teammates will send: steps `1..=budget` of each (and 0 with
+/// `start_image`).
+fn all_team_frames(me: u8, budgets: &[u16], start_image: bool) -> Vec<(u8, u16)> {
+    let first = u16::from(!start_image);
     budgets
         .iter()
         .enumerate()
         .filter(|&(j, _)| j != me as usize)
-        .flat_map(|(j, &b)| (0..=b).map(move |s| (j as u8, s)))
+        .flat_map(move |(j, &b)| (first..=b).map(move |s| (j as u8, s)))
         .collect()
 }
 
@@ -413,6 +418,9 @@ pub fn fly(
         corners.join(" ")
     ));
     let mut pilot = Pilot::new(s.timing, placement.cell_target(&s.ws, s.start), clock());
+    if !s.start_image {
+        pilot = pilot.without_start_image();
+    }
     let (mut next_heartbeat, mut next_setpoint) = (0.0, 0.0);
     let mut last_setpoint = None;
     let mut said: Option<String> = None;
@@ -506,7 +514,7 @@ pub fn fly(
                 Some(Action::Plan) => {
                     if crew.drone.budget_left() == 0 {
                         let needs = if s.talk {
-                            all_team_frames(me, &s.team_budgets)
+                            all_team_frames(me, &s.team_budgets, s.start_image)
                         } else {
                             vec![]
                         };
@@ -520,7 +528,7 @@ pub fn fly(
                     } else {
                         let round = crew.drone.step() + 1;
                         let needs = if s.lockstep {
-                            lockstep_needs(me, round, &s.team_budgets)
+                            lockstep_needs(me, round, &s.team_budgets, s.start_image)
                         } else {
                             vec![]
                         };
@@ -589,10 +597,16 @@ mod tests {
     #[test]
     fn lockstep_needs_are_the_simulators_round_order() {
         // Drone 1 of 3 planning round 4: drone 0's image of round 4, drone 2's of 3.
-        assert_eq!(lockstep_needs(1, 4, &[15, 15, 15]), vec![(0, 4), (2, 3)]);
+        assert_eq!(
+            lockstep_needs(1, 4, &[15, 15, 15], false),
+            vec![(0, 4), (2, 3)]
+        );
         // A teammate whose budget is spent sends nothing more.
-        assert_eq!(lockstep_needs(1, 4, &[3, 15, 2]), vec![]);
-        assert_eq!(lockstep_needs(0, 1, &[5, 5]), vec![(1, 0)]);
-        assert_eq!(all_team_frames(0, &[2, 1]), vec![(1, 0), (1, 1)]);
+        assert_eq!(lockstep_needs(1, 4, &[3, 15, 2], false), vec![]);
+        // Start images (step 0) only with start_image.
+        assert_eq!(lockstep_needs(0, 1, &[5, 5], true), vec![(1, 0)]);
+        assert_eq!(lockstep_needs(0, 1, &[5, 5], false), vec![]);
+        assert_eq!(all_team_frames(0, &[2, 1], true), vec![(1, 0), (1, 1)]);
+        assert_eq!(all_team_frames(0, &[2, 1], false), vec![(1, 1)]);
     }
 }

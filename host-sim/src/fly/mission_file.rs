@@ -73,6 +73,9 @@ pub struct TeamSection {
     /// have delivered by then is held (teammates with lower ids this round, higher ids
     /// the round before), waiting at most `timing.team_timeout_s`.
     pub lockstep: bool,
+    /// Also image the start cell (`qipp run --start-image`); off (the default): after
+    /// each move only, as the paper.
+    pub start_image: bool,
 }
 
 impl Default for TeamSection {
@@ -86,6 +89,7 @@ impl Default for TeamSection {
             seed: 0,
             key_file: None,
             lockstep: false,
+            start_image: false,
         }
     }
 }

@@ -235,6 +235,8 @@ pub struct Pilot {
     position: Option<(f64, Ned)>,
     hold_at: Option<Ned>,
     holds: Vec<HoldRecord>,
+    /// The next arrival is not imaged (the start cell under the paper's rule).
+    skip_next_image: bool,
 }
 
 impl Pilot {
@@ -251,7 +253,15 @@ impl Pilot {
             position: None,
             hold_at: None,
             holds: Vec::new(),
+            skip_next_image: false,
         }
+    }
+
+    /// The same flight, but arriving at `start` it plans at once instead of imaging
+    /// (the paper images after each move only).
+    pub fn without_start_image(mut self) -> Self {
+        self.skip_next_image = true;
+        self
     }
 
     /// The phase.
@@ -414,6 +424,11 @@ impl Pilot {
                     return Some(Action::Hold(cause));
                 }
                 match phase {
+                    Phase::Going { .. } if self.arrived() && self.skip_next_image => {
+                        self.skip_next_image = false;
+                        self.phase = Phase::Planning;
+                        Some(Action::Plan)
+                    }
                     Phase::Going { deadline } => {
                         if self.arrived() {
                             self.phase = Phase::Imaging {

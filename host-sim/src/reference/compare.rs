@@ -254,6 +254,7 @@ pub fn mission_config(spec: &CompareSpec, q: &QuantileSet, seed: u64) -> Mission
         dropouts: vec![],
         blackout: None,
         reboots: vec![],
+        start_image: false,
     }
 }
 

@@ -14,8 +14,8 @@
 //! Differences: frames go to teammates as decoded frames (no bytes, MAC or replay
 //! window; the core drone queues and absorbs them in the same canonical order as after
 //! its receive path), so [`crate::mission::RobotLog::received`] stays empty, and only
-//! the POMCPOW planner is offered (random and lawnmower paths do not depend on the
-//! model: fly them with `run_mission`).
+//! the POMCPOW and greedy planners are offered (random and lawnmower paths do not depend
+//! on the model: fly them with `run_mission`).
 
 use super::exact_gp::{ExactGp, ExactGpSettings};
 use super::ipp::{RefIppProblem, RefState};
@@ -24,8 +24,9 @@ use crate::mission::{
     core_drone, planner_seed, run_team, Agent, MissionConfig, MissionError, MissionResult, Planner,
 };
 use qipp_core::capacity::Host;
-use qipp_core::drone::DroneSettings;
+use qipp_core::drone::{DroneSettings, Solver};
 use qipp_core::geometry::{Cell, Mask, Workspace};
+use qipp_core::greedy::plan_greedy;
 use qipp_core::ipp::CellSet;
 use qipp_core::pomcpow::{Plan, SearchError, SearchTree};
 use qipp_core::quantile::quantile_sorted;
@@ -184,10 +185,18 @@ impl RefDrone {
             .map_err(|e| e.to_string())?;
         let root = self.problem.root_state(self.cell, self.budget_left);
         let planner = self.settings.planner;
-        match self
-            .tree
-            .plan(planner, &mut self.problem, &[root], &mut self.rng)
-        {
+        let plan = match self.settings.solver {
+            Solver::Pomcpow => self
+                .tree
+                .plan(planner, &mut self.problem, &[root], &mut self.rng),
+            Solver::Greedy => plan_greedy(
+                &mut self.problem,
+                &root,
+                planner.tree_queries,
+                &mut self.rng,
+            ),
+        };
+        match plan {
             Ok(p) => Ok(Some(p)),
             Err(SearchError::NoActions) => Ok(None),
             Err(e) => Err(e.to_string()),
@@ -287,10 +296,10 @@ pub fn run_reference_mission_salted(
             "--reboot needs --model sparse (the exact reference keeps no journal)".into(),
         ));
     }
-    if cfg.planner != Planner::Pomcpow {
+    if !matches!(cfg.planner, Planner::Pomcpow | Planner::Greedy) {
         return Err(MissionError::Config(
-            "the reference model plans with POMCPOW only (random and lawnmower paths do \
-             not use the model: fly them with the sparse model)"
+            "the reference model plans with POMCPOW or greedy only (random and lawnmower \
+             paths do not use the model: fly them with the sparse model)"
                 .into(),
         ));
     }
@@ -348,6 +357,7 @@ mod tests {
             dropouts: if robots > 1 { vec![(1, 3)] } else { vec![] },
             blackout: Some((2, 2)),
             reboots: vec![],
+            start_image: false,
         }
     }
 
@@ -358,9 +368,10 @@ mod tests {
         let cfg = config(2, Comm::Full, 1);
         let r = run_reference_mission(&field, &ws, &cfg).unwrap();
         assert!(r.rmse.is_finite());
-        // Drone 1 is lost from round 3: start + 2 moves; drone 0 flies all 4.
+        // Drone 1 is lost from round 3: start + 2 moves; drone 0 flies all 4. An image
+        // after each move (none at the start): 4 + 2.
         assert_eq!((r.robots[0].path.len(), r.robots[1].path.len()), (5, 3));
-        assert_eq!(r.images, 8);
+        assert_eq!(r.images, 6);
         let salted = run_reference_mission_salted(&field, &ws, &cfg, 1).unwrap();
         assert_eq!(salted.robots[0].path[0], r.robots[0].path[0]);
     }
