@@ -5,7 +5,9 @@
 use crate::dataset::Field;
 use crate::figures::{box_plot, path_plot, BoxPlotSpec, FigureError, PathPlotSpec, RegionGrid};
 use crate::mission::{ImagineMode, MissionError};
-use crate::stats::{box_stats, lower_error_test, stars, BoxStats};
+use crate::stats::{
+    box_stats, lower_error_test, stars, wilcoxon_signed_rank, Alternative, BoxStats,
+};
 use crate::study::{csv_line, CompareSpec, FlightSettings, Key, Row, SettingValue, StudyPlan};
 use qipp_core::geometry::Workspace;
 use std::collections::BTreeMap;
@@ -98,6 +100,32 @@ fn kept(k: &Key, filter: &[(String, Vec<SettingValue>)]) -> bool {
         .all(|(n, vals)| vals.iter().any(|v| k.get(n) == Some(v.0.as_str())))
 }
 
+/// The errors of the rows whose `axis` is `a`, and of their partners whose `axis` is
+/// `b` (sharing every other setting but `ignore`, dataset, quantile set and seed), in
+/// the pairs' order.
+fn paired_errors(
+    rows: &[&Row],
+    axis: &str,
+    a: &str,
+    b: &str,
+    ignore: &[String],
+) -> (Vec<f64>, Vec<f64>) {
+    let mut by_pair: BTreeMap<Key, (Option<f64>, Option<f64>)> = BTreeMap::new();
+    for r in rows {
+        let s = r.key.get(axis);
+        let e = by_pair.entry(pair_key(&r.key, ignore)).or_default();
+        if s == Some(a) {
+            e.0 = Some(r.outcome.rmse);
+        } else if s == Some(b) {
+            e.1 = Some(r.outcome.rmse);
+        }
+    }
+    by_pair
+        .values()
+        .filter_map(|&(x, y)| Some((x?, y?)))
+        .unzip()
+}
+
 /// The rows a comparison reads.
 pub fn rows_of<'a>(rows: &'a [Row], c: &CompareSpec) -> Vec<&'a Row> {
     rows.iter()
@@ -144,7 +172,6 @@ pub fn compare(rows: &[Row], specs: &[CompareSpec]) -> Vec<Comparison> {
             .flat_map(|cell| by_scopes.iter().map(move |s| (cell.clone(), s.clone())));
         for (cell, scope) in scopes {
             for (a, b) in &c.pairs {
-                let mut by_pair: BTreeMap<Key, (Option<f64>, Option<f64>)> = BTreeMap::new();
                 let in_scope = |r: &&&Row| {
                     scope
                         .as_ref()
@@ -153,19 +180,8 @@ pub fn compare(rows: &[Row], specs: &[CompareSpec]) -> Vec<Comparison> {
                             .as_ref()
                             .is_none_or(|(d, q)| r.key.dataset == *d && r.key.quantiles.name() == q)
                 };
-                for r in rs.iter().filter(in_scope) {
-                    let s = r.key.get(&c.axis);
-                    let e = by_pair.entry(pair_key(&r.key, &c.ignore)).or_default();
-                    if s == Some(a.0.as_str()) {
-                        e.0 = Some(r.outcome.rmse);
-                    } else if s == Some(b.0.as_str()) {
-                        e.1 = Some(r.outcome.rmse);
-                    }
-                }
-                let (xa, xb): (Vec<f64>, Vec<f64>) = by_pair
-                    .values()
-                    .filter_map(|&(x, y)| Some((x?, y?)))
-                    .unzip();
+                let scoped: Vec<&Row> = rs.iter().filter(in_scope).copied().collect();
+                let (xa, xb) = paired_errors(&scoped, &c.axis, &a.0, &b.0, &c.ignore);
                 let (n, statistic, p) = match lower_error_test(&xa, &xb) {
                     Ok(w) => (w.n, w.statistic, w.p_value),
                     Err(_) => (0, f64::NAN, f64::NAN),
@@ -655,6 +671,9 @@ fn finding_1(rows: &[Row], cs: &[Comparison]) -> String {
     let f1_all = find(cs, "spread/none", "all", "0.33", "0.66");
     let f1_2 = find(cs, "spread/none", "2", "0.33", "0.66");
     let f1_4 = find(cs, "spread/none", "4", "0.33", "0.66");
+    // With stochastic communication the paper finds the drop significant at N = 8 only
+    // (T = 33, p <= 0.05), not pooled.
+    let f1_st8 = find(cs, "spread/stochastic", "8", "0.33", "0.66");
     let monotone = meds
         .windows(2)
         .all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b <= a));
@@ -662,42 +681,64 @@ fn finding_1(rows: &[Row], cs: &[Comparison]) -> String {
         (Some(a), Some(b), Some(c)) => (b - c) < (a - b),
         _ => false,
     };
-    let hits = [monotone, diminishing, sig(f1_all), sig(f1_2), sig(f1_4)]
-        .iter()
-        .filter(|x| **x)
-        .count();
+    let hits = [
+        monotone,
+        diminishing,
+        sig(f1_all),
+        sig(f1_2),
+        sig(f1_4),
+        sig(f1_st8),
+    ]
+    .iter()
+    .filter(|x| **x)
+    .count();
     let _ = writeln!(
         s,
-        "| 1 | Error falls as alpha grows, with diminishing returns; without communication the drop from alpha 0.33 to 0.66 is significant (T = 266, p <= 0.001), also within N = 2 and 4 | medians (none) by alpha 0/0.33/0.66/1: {}; monotone: {monotone}; diminishing: {diminishing}; 0.33 vs 0.66 all N: {}; N = 2: {}; N = 4: {} | {} |",
+        "| 1 | Error falls as alpha grows, with diminishing returns; without communication the drop from alpha 0.33 to 0.66 is significant (T = 266, p <= 0.001), also within N = 2 and 4; with stochastic communication at N = 8 (T = 33, p <= 0.05) | medians (none) by alpha 0/0.33/0.66/1: {}; monotone: {monotone}; diminishing: {diminishing}; 0.33 vs 0.66 all N: {}; N = 2: {}; N = 4: {}; stochastic, N = 8: {} | {} |",
         fmt_meds(&meds),
         fmt_p(f1_all),
         fmt_p(f1_2),
         fmt_p(f1_4),
-        verdict(hits, 5)
+        fmt_p(f1_st8),
+        verdict(hits, 6)
     );
     s
 }
 
-/// Finding 2: the larger the team, the more alpha matters without communication.
+/// Finding 2: the larger the team, the more alpha matters without communication, as
+/// the paper reads it off the maximum error (the medians are reported beside it).
 fn finding_2(rows: &[Row]) -> String {
     let mut s = String::new();
-    let effect: Vec<Option<f64>> = [2usize, 4, 8]
-        .iter()
-        .map(|&n| {
-            Some(
-                spread_median(rows, "none", 0.0, Some(n))?
-                    - spread_median(rows, "none", 1.0, Some(n))?,
-            )
+    let spread_max = |a: f64, n: usize| {
+        stat_of(rows, |r| {
+            r.experiment == "spread"
+                && r.key.get("comm") == Some("none")
+                && r.key.number("spread").to_bits() == a.to_bits()
+                && robots(&r.key) == n
         })
-        .collect();
-    let growing = effect
-        .windows(2)
-        .all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b >= a));
+        .map(|b| b.max)
+    };
+    let by_n = |f: &dyn Fn(usize) -> Option<f64>| -> Vec<Option<f64>> {
+        [2usize, 4, 8].iter().map(|&n| f(n)).collect()
+    };
+    let max_effect = by_n(&|n| Some(spread_max(0.0, n)? - spread_max(1.0, n)?));
+    let median_effect = by_n(&|n| {
+        Some(
+            spread_median(rows, "none", 0.0, Some(n))? - spread_median(rows, "none", 1.0, Some(n))?,
+        )
+    });
+    let growing = |e: &[Option<f64>]| {
+        e.windows(2)
+            .all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b >= a))
+    };
+    let (max_grows, median_grows) = (growing(&max_effect), growing(&median_effect));
+    let end_to_end = max_effect.last().copied().flatten() > max_effect.first().copied().flatten();
     let _ = writeln!(
         s,
-        "| 2 | The larger the team, the more alpha matters without communication | median(alpha 0) - median(alpha 1), none, N = 2/4/8: {}; grows with N: {growing} | {} |",
-        fmt_meds(&effect),
-        if growing { "yes" } else if effect.last().copied().flatten() > effect.first().copied().flatten() { "partly (N = 8 > N = 2)" } else { "no" }
+        "| 2 | The larger the team, the more alpha matters without communication (the paper: the maximum error falls more) | max(alpha 0) - max(alpha 1), none, N = 2/4/8: {}; grows with N: {max_grows}; the same for medians: {}; grows: {median_grows} | {} |",
+        fmt_meds(&max_effect),
+        fmt_meds(&median_effect),
+        if max_grows { "yes" } else if end_to_end { "partly (N = 8 > N = 2)" } else { "no" }
     );
     s
 }
@@ -744,13 +785,27 @@ fn finding_3(rows: &[Row], cs: &[Comparison]) -> String {
     s
 }
 
-/// Finding 4: shared and complete budgets give similar medians.
+/// Finding 4: shared and complete budgets give similar medians, tested: a two-sided
+/// Wilcoxon signed-rank test on the paired runs (N = 2, 4, 8) finds no difference at
+/// the 5 % level.
 fn finding_4(rows: &[Row], cs: &[Comparison]) -> String {
     let mut s = String::new();
     let f4 = find(cs, "budget-type", "all", "shared", "complete");
-    let similar = f4.is_some_and(|c| match (&c.box_a, &c.box_b) {
-        (Some(a), Some(b)) => (a.median - b.median).abs() <= 0.25 * b.median.max(1e-12),
-        _ => false,
+    let teams: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.experiment == "budget-type" && [2, 4, 8].contains(&robots(&r.key)))
+        .collect();
+    let (xs, xc) = paired_errors(
+        &teams,
+        "budget_type",
+        "shared",
+        "complete",
+        &["budget_type".to_string()],
+    );
+    let two_sided = wilcoxon_signed_rank(&xs, &xc, Alternative::TwoSided).ok();
+    let similar = two_sided.as_ref().is_some_and(|w| w.p_value > 0.05);
+    let two_sided_text = two_sided.as_ref().map_or("no test".to_string(), |w| {
+        format!("T = {}, p = {:.2e}, n = {}", w.statistic, w.p_value, w.n)
     });
     let shared8 = stat_of(rows, |r| {
         r.experiment == "budget-type"
@@ -763,7 +818,7 @@ fn finding_4(rows: &[Row], cs: &[Comparison]) -> String {
     let max_lower = matches!((&shared8, &single), (Some(a), Some(b)) if a.max < b.max);
     let _ = writeln!(
         s,
-        "| 4 | Shared and complete budgets give similar medians; more robots lowers maximum error even at a fixed total path length (N = 8 with 2 steps each) | shared vs complete: {}, medians {} vs {}; max error shared N = 8: {} vs N = 1: {} | {} |",
+        "| 4 | Shared and complete budgets give similar medians; more robots lowers maximum error even at a fixed total path length (N = 8 with 2 steps each) | shared vs complete, two-sided (similar if p > 0.05): {two_sided_text}, similar: {similar}; one-sided (complete lower): {}, medians {} vs {}; max error shared N = 8: {} vs N = 1: {} | {} |",
         fmt_p(f4),
         f4.and_then(|c| c.box_a.as_ref()).map_or("-".into(), |b| format!("{:.4}", b.median)),
         f4.and_then(|c| c.box_b.as_ref()).map_or("-".into(), |b| format!("{:.4}", b.median)),
@@ -867,4 +922,60 @@ fn fmt_meds(v: &[Option<f64>]) -> String {
         .map(|m| m.map_or("-".into(), |m| format!("{m:.4}")))
         .collect::<Vec<_>>()
         .join(" / ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::quantile_set::NamedQuantiles;
+    use crate::study::Outcome;
+
+    fn row(budget_type: &str, robots: usize, seed: u64, rmse: f64) -> Row {
+        Row {
+            experiment: "budget-type".into(),
+            key: Key {
+                dataset: "synthetic-A".into(),
+                quantiles: NamedQuantiles::parse("quartiles").unwrap(),
+                settings: vec![
+                    ("robots".into(), SettingValue(robots.to_string())),
+                    ("budget_type".into(), SettingValue(budget_type.into())),
+                ],
+                seed,
+            },
+            outcome: Outcome {
+                rmse,
+                measurements: 1,
+                plan_ms_median: 0.0,
+            },
+        }
+    }
+
+    /// Finding 4 is judged by a two-sided Wilcoxon test on the pairs of teams of 2 to 8
+    /// (team size 1 left out): a shift in every pair is "not similar", noise around
+    /// equal errors is "similar".
+    #[test]
+    fn finding_4_tests_similar_medians_two_sided() {
+        let rows_with = |shift: f64| -> Vec<Row> {
+            let mut rows = Vec::new();
+            for seed in 0..12u64 {
+                for n in [1usize, 2, 4, 8] {
+                    let base = 0.1 + 0.01 * seed as f64 + 0.001 * n as f64;
+                    // Alternating noise: half the pairs one way, half the other.
+                    let noise = if (seed + n as u64).is_multiple_of(2) {
+                        1e-3
+                    } else {
+                        -1e-3
+                    };
+                    rows.push(row("complete", n, seed, base));
+                    rows.push(row("shared", n, seed, base + shift + noise));
+                }
+            }
+            rows
+        };
+        let similar = finding_4(&rows_with(0.0), &[]);
+        assert!(similar.contains("similar: true"), "{similar}");
+        assert!(similar.contains("n = 36"), "{similar}");
+        let shifted = finding_4(&rows_with(0.02), &[]);
+        assert!(shifted.contains("similar: false"), "{shifted}");
+    }
 }

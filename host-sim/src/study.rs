@@ -472,29 +472,18 @@ pub fn read_manifest(dir: &Path) -> Result<serde_json::Value, StudyError> {
 
 /// The manifest field by which two differ (`spec_file`, where the spec was read
 /// from, aside), or `None` if they describe the same study. A study.json of a qipp
-/// before specs lists only Table I's experiments, datasets, quantile sets and seeds:
-/// against one, those are compared, and the other must be Table I's.
+/// before specs (no `spec` field) is always another study: that qipp imaged the start
+/// cells, so its rows are not this qipp's (`start_image` is what differs).
 pub fn manifest_difference(a: &serde_json::Value, b: &serde_json::Value) -> Option<String> {
     let legacy = |m: &serde_json::Value| m.get("spec").is_none();
-    let keep: Option<&[&str]> = if legacy(a) || legacy(b) {
-        let name =
-            |m: &serde_json::Value| m.get("name").and_then(|n| n.as_str()).map(str::to_string);
-        if [a, b]
-            .iter()
-            .any(|m| !legacy(m) && name(m).as_deref() != Some("paper-table-1"))
-        {
-            return Some("name".into());
-        }
-        Some(&["experiments", "datasets", "quantiles", "seeds"])
-    } else {
-        None
-    };
+    if legacy(a) != legacy(b) {
+        return Some("start_image (a folder of a qipp before specs imaged the start cells)".into());
+    }
     let fields = |m: &serde_json::Value| -> BTreeMap<String, serde_json::Value> {
         m.as_object()
             .map(|o| {
                 o.iter()
                     .filter(|(k, _)| k.as_str() != "spec_file")
-                    .filter(|(k, _)| keep.is_none_or(|keep| keep.contains(&k.as_str())))
                     .map(|(k, v)| (k.clone(), v.clone()))
                     .collect()
             })

@@ -544,7 +544,9 @@ fn study_error(dir: &Path, text: &str) -> String {
 }
 
 /// Folders of a qipp before specs (study.json listing only Table I's experiments,
-/// datasets, quantile sets and seeds) resume under Table I's spec and merge as before.
+/// datasets, quantile sets and seeds) were made with a start image at every start cell:
+/// their rows are not this qipp's, so they do not resume, nor merge with this qipp's
+/// shards, and the error says why.
 #[test]
 fn folders_of_a_qipp_before_specs_resume_and_merge() {
     let small = [
@@ -565,16 +567,6 @@ fn folders_of_a_qipp_before_specs_resume_and_merge() {
     let whole = tmp.path().join("whole");
     study(&whole, &small);
     std::fs::write(whole.join("study.json"), old_manifest).unwrap();
-    let mut more = small.to_vec();
-    more[7] = "2";
-    more.extend(["--out", whole.to_str().unwrap()]);
-    let mut args = vec!["study"];
-    args.extend(more);
-    let (code, _, err) = qipp(&args);
-    assert!(
-        code == 1 && err.contains("another study (seeds differs)"),
-        "{err}"
-    );
     let o = qipp_command()
         .arg("study")
         .args(small)
@@ -584,7 +576,8 @@ fn folders_of_a_qipp_before_specs_resume_and_merge() {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        o.status.success() && err.contains("8 already done, 0 to run"),
+        o.status.code() == Some(1)
+            && err.contains("another study (start_image (a folder of a qipp before specs imaged the start cells) differs)"),
         "{err}"
     );
 
@@ -595,10 +588,20 @@ fn folders_of_a_qipp_before_specs_resume_and_merge() {
         let mut args = small.to_vec();
         args.extend(["--shard", &shard]);
         study(&dir, &args);
-        std::fs::write(dir.join("study.json"), old_manifest).unwrap();
         shards.push(dir);
     }
+    std::fs::write(shards[0].join("study.json"), old_manifest).unwrap();
     let merged = tmp.path().join("merged");
-    let flags = ["--no-figures", "--queries", "4"];
-    merge_gives_the_whole(&merged, &[&shards[0], &shards[1]], &flags, &whole);
+    let (code, _, err) = qipp(&[
+        "merge",
+        "--out",
+        merged.to_str().unwrap(),
+        shards[0].to_str().unwrap(),
+        shards[1].to_str().unwrap(),
+    ]);
+    assert!(
+        code == 1
+            && err.contains("shards of an older qipp (no spec in study.json) and of this one"),
+        "{err}"
+    );
 }
