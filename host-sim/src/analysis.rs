@@ -945,6 +945,7 @@ mod tests {
             outcome: Outcome {
                 rmse,
                 measurements: 1,
+                gp_rmse: 0.0,
                 plan_ms_median: 0.0,
             },
         }

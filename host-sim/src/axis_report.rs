@@ -207,24 +207,29 @@ fn medians_table(plan: &StudyPlan, rows: &[Row]) -> String {
     let _ = writeln!(s, "## Median RMSE by setting\n");
     let _ = writeln!(
         s,
-        "| experiment | {} | runs | median | Q3 | max |\n| --- |{} --- | --- | --- | --- |",
+        "RMSE of the pooled measured values' quantiles (the paper's estimate, the score), and of the second estimate: each drone's quantiles of its GP mean over the objective raster, averaged over the team (`gp_rmse` in runs.csv).\n"
+    );
+    let _ = writeln!(
+        s,
+        "| experiment | {} | runs | median | Q3 | max | GP-mean estimate: median |\n| --- |{} --- | --- | --- | --- | --- |",
         plan.columns.join(" | "),
         " --- |".repeat(plan.columns.len())
     );
-    let mut table: BTreeMap<(&str, Vec<&crate::study::SettingValue>), Vec<f64>> = BTreeMap::new();
+    type Scores = (Vec<f64>, Vec<f64>);
+    let mut table: BTreeMap<(&str, Vec<&crate::study::SettingValue>), Scores> = BTreeMap::new();
     for r in rows {
         let values = r.key.settings.iter().map(|(_, v)| v).collect();
-        table
-            .entry((r.experiment.as_str(), values))
-            .or_default()
-            .push(r.outcome.rmse);
+        let e = table.entry((r.experiment.as_str(), values)).or_default();
+        e.0.push(r.outcome.rmse);
+        e.1.push(r.outcome.gp_rmse);
     }
-    for ((e, values), v) in &table {
+    for ((e, values), (v, gp)) in &table {
         if let Some(b) = box_stats(v) {
             let values: Vec<String> = values.iter().map(|v| v.0.clone()).collect();
+            let gp = crate::stats::median(gp).map_or("-".into(), |m| format!("{m:.4}"));
             let _ = writeln!(
                 s,
-                "| {e} | {} | {} | {:.4} | {:.4} | {:.4} |",
+                "| {e} | {} | {} | {:.4} | {:.4} | {:.4} | {gp} |",
                 values.join(" | "),
                 b.n,
                 b.median,

@@ -375,6 +375,24 @@ pub struct MissionResult {
 }
 
 impl MissionResult {
+    /// Each drone's second estimate scored: the RMSE of its own estimate (the
+    /// quantiles of its GP mean over the objective raster, the paper's
+    /// `quantiles(mu(X#))`) to the true quantiles, by id.
+    pub fn own_rmse(&self) -> Vec<f64> {
+        self.robots
+            .iter()
+            .map(|r| rmse_of(&r.own_estimate, &self.true_values))
+            .collect()
+    }
+
+    /// The GP-mean estimate's score for the team: the mean of [`Self::own_rmse`] over
+    /// the drones (what one drone's GP-mean estimate scores, on average). The mission's
+    /// score stays [`Self::rmse`], the pooled measured values' (the paper's).
+    pub fn gp_rmse(&self) -> f64 {
+        let own = self.own_rmse();
+        own.iter().sum::<f64>() / own.len().max(1) as f64
+    }
+
     /// RUN.json (`qipp run --out`, `qipp fly`): `settings` (the command's own), then
     /// the result's fields.
     pub fn run_json(&self, settings: serde_json::Value) -> serde_json::Value {
@@ -383,6 +401,8 @@ impl MissionResult {
             "true_values": self.true_values,
             "estimated_values": self.estimated_values,
             "rmse": self.rmse,
+            "gp_rmse": self.gp_rmse(),
+            "own_rmse": self.own_rmse(),
             "measurements": self.measurements,
             "images": self.images,
             "frames_sent": self.frames_sent,
@@ -942,14 +962,22 @@ pub fn pooled_estimate(
         .iter()
         .map(|&p| quantile_sorted(measured, p).unwrap_or(f64::NAN))
         .collect();
-    let rmse = (true_values
+    let rmse = rmse_of(&estimated, true_values);
+    (estimated, rmse)
+}
+
+/// Root mean squared difference of two quantile vectors (NaN when `estimated` has none).
+pub fn rmse_of(estimated: &[f64], true_values: &[f64]) -> f64 {
+    if estimated.len() != true_values.len() {
+        return f64::NAN;
+    }
+    (true_values
         .iter()
-        .zip(&estimated)
+        .zip(estimated)
         .map(|(a, b)| (a - b).powi(2))
         .sum::<f64>()
         / true_values.len().max(1) as f64)
-        .sqrt();
-    (estimated, rmse)
+        .sqrt()
 }
 
 /// Whether the channel carries a frame sent from `from` to a drone at `to`: never without

@@ -345,6 +345,9 @@ pub struct Outcome {
     pub rmse: f64,
     /// Pixels measured.
     pub measurements: usize,
+    /// The second estimate's score: the mean over the drones of the RMSE of each one's
+    /// GP-mean quantiles ([`crate::mission::MissionResult::gp_rmse`]).
+    pub gp_rmse: f64,
     /// Median planning wall time, ms (not deterministic).
     pub plan_ms_median: f64,
 }
@@ -365,7 +368,7 @@ pub struct Row {
 pub fn runs_header(columns: &[String]) -> String {
     let mut fields = vec!["experiment", "dataset", "quantiles"];
     fields.extend(columns.iter().map(String::as_str));
-    fields.extend(["seed", "rmse", "measurements", "plan_ms_median"]);
+    fields.extend(["seed", "rmse", "measurements", "gp_rmse", "plan_ms_median"]);
     csv_line(fields)
 }
 
@@ -400,6 +403,7 @@ fn mission_csv(key: &Key, o: &Outcome) -> Vec<String> {
         key.seed.to_string(),
         format!("{:.17e}", o.rmse),
         o.measurements.to_string(),
+        format!("{:.17e}", o.gp_rmse),
         format!("{:.3}", o.plan_ms_median),
     ]);
     out
@@ -423,7 +427,7 @@ impl Row {
 fn parse_mission(line: &str, columns: &[String]) -> Option<(Key, Outcome)> {
     let f = split_csv(line)?;
     let n = columns.len();
-    if f.len() != n + 7 {
+    if f.len() != n + 8 {
         return None;
     }
     let key = Key {
@@ -439,7 +443,8 @@ fn parse_mission(line: &str, columns: &[String]) -> Option<(Key, Outcome)> {
     let outcome = Outcome {
         rmse: f[4 + n].parse().ok()?,
         measurements: f[5 + n].parse().ok()?,
-        plan_ms_median: f[6 + n].parse().ok()?,
+        gp_rmse: f[6 + n].parse().ok()?,
+        plan_ms_median: f[7 + n].parse().ok()?,
     };
     Some((key, outcome))
 }
@@ -655,6 +660,7 @@ fn run_missions(
                     Ok(Outcome {
                         rmse: r.rmse,
                         measurements: r.measurements,
+                        gp_rmse: r.gp_rmse(),
                         plan_ms_median: med,
                     })
                 })();

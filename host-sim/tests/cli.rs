@@ -119,9 +119,26 @@ fn run_writes_the_documented_json() {
         assert_eq!(v["robots"][0]["plan_ms"].as_array().unwrap().len(), 4);
         let m = v["measurements"].as_u64().unwrap();
         assert!(
-            m > 0 && m <= 5 * 25,
-            "{planner}: {m} measurements from 5 images"
+            m > 0 && m <= 4 * 25,
+            "{planner}: {m} measurements from 4 images (one after each move)"
         );
+        // The second estimate: the drone's GP-mean quantiles, scored against the truth
+        // as the RMSE over them (recomputed here from RUN.json's own numbers).
+        let truth: Vec<f64> = serde_json::from_value(v["true_values"].clone()).unwrap();
+        let own: Vec<f64> = serde_json::from_value(v["robots"][0]["own_estimate"].clone()).unwrap();
+        let want = (truth
+            .iter()
+            .zip(&own)
+            .map(|(t, o)| (t - o).powi(2))
+            .sum::<f64>()
+            / truth.len() as f64)
+            .sqrt();
+        let got = v["gp_rmse"].as_f64().unwrap();
+        assert!(
+            (got - want).abs() <= 1e-15,
+            "{planner}: gp_rmse {got} vs {want}"
+        );
+        assert_eq!(v["own_rmse"][0].as_f64(), Some(got));
     }
 }
 

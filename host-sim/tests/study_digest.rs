@@ -48,7 +48,7 @@ fn check(name: &str, args: &[&str]) {
             .collect();
         panic!(
             "{name}: runs differ from {} ({} rows vs {}):\n{}\nregenerate: qipp study {} --seeds 1 \
-             --no-figures --out DIR, then `cut -d, -f1-11 DIR/runs.csv > {}`",
+             --no-figures --out DIR, then `cut -d, -f1-12 DIR/runs.csv > {}`",
             path.display(),
             got.lines().count(),
             want.lines().count(),
