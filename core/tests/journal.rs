@@ -216,7 +216,7 @@ fn a_torn_last_record_is_dropped_and_the_drone_goes_on() {
     let records = j.log().records();
     let end = j.log().used_bytes() as usize;
     let mut flash = j.into_flash();
-    // The last record is the step's own image (80 bytes): power lost in its write.
+    // The last record is the step's own image (84 bytes): power lost in its write.
     flash.bytes_mut()[end - 20..end].fill(0xFF);
     let mut again = fresh_drone();
     let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
@@ -300,4 +300,32 @@ fn a_full_log_stops_the_journal_not_the_drone() {
     );
     assert!(epochs.windows(2).all(|w| w[1] == w[0] || w[1] == w[0] + 1));
     assert_eq!(epochs[58], epochs[59], "the reserve ran out: {epochs:?}");
+}
+
+/// The record sizes core/README.md gives: the mission 28 bytes, an own 25-pixel image
+/// 84, a signed teammate's frame 88, a plan and a move 16 each, a boot 16.
+#[test]
+fn record_sizes_are_as_documented() {
+    let mut d = fresh_drone();
+    let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
+    let mut j = Journal::start(Flash::ERASED, mission()).unwrap();
+    let mut used = j.log().used_bytes();
+    assert_eq!(used, 28);
+    let mut grew = |j: &Journal<Flash>| {
+        let now = j.log().used_bytes();
+        let d = now - used;
+        used = now;
+        d
+    };
+    j.observe(&mut d, &image(START)).unwrap();
+    assert_eq!(grew(&j), 84);
+    j.receive_bytes(&mut d, &teammate_frame(1, 0)).unwrap();
+    assert_eq!(grew(&j), 88);
+    let p = j.plan(&mut d, &mut tree).unwrap();
+    assert_eq!(grew(&j), 16);
+    j.move_to(&mut d, p.next).unwrap();
+    assert_eq!(grew(&j), 16);
+    let mut again = fresh_drone();
+    let (j, _) = Journal::resume(j.into_flash(), mission(), &mut again, &mut tree).unwrap();
+    assert_eq!(grew(&j), 16);
 }
