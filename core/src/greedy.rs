@@ -96,19 +96,21 @@ mod tests {
         }
     }
 
+    /// A fresh bandit and the test's RNG.
+    fn bandit(terminal: bool) -> (Bandit, Xoshiro256PlusPlus) {
+        let p = Bandit { terminal, steps: 0 };
+        (p, Xoshiro256PlusPlus::seed_from_u64(3))
+    }
+
     #[test]
     fn picks_the_best_mean_and_counts_its_steps() {
-        let mut p = Bandit {
-            terminal: false,
-            steps: 0,
-        };
-        let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+        let (mut p, mut rng) = bandit(false);
         let plan = plan_greedy(&mut p, &0, 100, &mut rng).unwrap();
         assert_eq!(plan.action, 2);
         assert!(plan.q >= 2.0 && plan.q < 2.5);
         assert_eq!((plan.visits, plan.queries_run, p.steps), (25, 100, 100));
         // Deterministic: the same RNG state, the same plan.
-        let mut again = Xoshiro256PlusPlus::seed_from_u64(3);
+        let (_, mut again) = bandit(false);
         assert_eq!(plan_greedy(&mut p, &0, 100, &mut again), Ok(plan));
         // Fewer queries than actions: one draw each.
         assert_eq!(
@@ -119,11 +121,7 @@ mod tests {
 
     #[test]
     fn a_terminal_root_has_no_plan() {
-        let mut p = Bandit {
-            terminal: true,
-            steps: 0,
-        };
-        let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+        let (mut p, mut rng) = bandit(true);
         assert_eq!(
             plan_greedy(&mut p, &0, 5, &mut rng),
             Err(SearchError::NoActions)

@@ -6,7 +6,7 @@ use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanTree};
 use qipp_core::geometry::{Cell, Mask, Workspace};
 use qipp_core::ipp::CellSet;
 use qipp_core::journal::{Journal, JournalError, Mission, BOOT_RESERVE_RECORDS};
-use qipp_core::observation_log::RamFlash;
+use qipp_core::observation_log::{ObservationLog, RamFlash};
 use qipp_core::pomcpow::SearchTree;
 use qipp_core::wire::{MissionKey, ObservationFrame, Policy, Receiver, MAX_FRAME_LEN};
 
@@ -328,4 +328,27 @@ fn record_sizes_are_as_documented() {
     let mut again = fresh_drone();
     let (j, _) = Journal::resume(j.into_flash(), mission(), &mut again, &mut tree).unwrap();
     assert_eq!(grew(&j), 16);
+}
+
+/// At epoch `u16::MAX` the epoch cannot move on: the drone resumes in it, the journal
+/// says it stopped (as when the reserve is used up), and a later resume stays there.
+#[test]
+fn the_last_boot_epoch_is_kept_and_the_drone_still_resumes() {
+    type Big = RamFlash<Vec<u8>, 4, 4096>;
+    let j = Journal::start(Big::new(vec![0xFF; 1 << 21]), mission()).unwrap();
+    // The log as 65,535 reboots leave it: boot records (the journal's kind 8, the
+    // epoch as u16 LE) 1 to u16::MAX after the mission.
+    let (mut log, _) = ObservationLog::open(j.into_flash(), |_| {}).unwrap();
+    for epoch in 1..=u16::MAX {
+        log.append(8, &epoch.to_le_bytes()).unwrap();
+    }
+    let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
+    let mut flash = log.into_flash();
+    for _ in 0..2 {
+        let mut d = fresh_drone();
+        let (j, resumed) = Journal::resume(flash, mission(), &mut d, &mut tree).unwrap();
+        assert_eq!((resumed.boot, d.boot()), (u16::MAX, u16::MAX));
+        assert!(j.stopped());
+        flash = j.into_flash();
+    }
 }
