@@ -188,7 +188,7 @@ const CORTEX_M4F: Board = Board {
     features: "",
     memory_x: None,
     max_instructions: 100_000_000,
-    median_enforced: false,
+    median_enforced: true,
     sram_ccm: None,
 };
 
@@ -204,7 +204,7 @@ const STM32F405: Board = Board {
     features: "ccm",
     memory_x: Some("memory-netduinoplus2.x"),
     max_instructions: 100_000_000,
-    median_enforced: false,
+    median_enforced: true,
     sram_ccm: Some((128 * 1024, 64 * 1024)),
 };
 
@@ -391,11 +391,15 @@ fn firmware_reset_mid_mission_flies_on_from_its_journal() {
     let log = run_firmware(&board);
     let fw = parse_log(&log).unwrap_or_else(|e| panic!("{e}\n--- log\n{log}"));
     assert!(fw.done, "the firmware did not finish\n--- log\n{log}");
-    for line in [
-        "@journal started",
-        "@reboot after step 7",
-        "@resumed records 26 images 6 frames 5 plans 7 moves 7 dropped false boot 1",
-    ] {
+    // Before the reset after step 7: 6 own images, the frames that came before the 7th
+    // (a frame's tag is the own images before it), 7 plans and 7 moves, after the
+    // mission record.
+    let frames = stored.frames.iter().filter(|(tag, _)| *tag < 7).count();
+    let resumed = format!(
+        "@resumed records {} images 6 frames {frames} plans 7 moves 7 dropped false boot 1",
+        1 + 6 + frames + 7 + 7
+    );
+    for line in ["@journal started", "@reboot after step 7", resumed.as_str()] {
         assert!(log.contains(line), "no `{line}` in the log\n--- log\n{log}");
     }
     assert_eq!(

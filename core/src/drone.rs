@@ -30,7 +30,6 @@
 //! [`DroneError::Capacity`].
 
 use crate::capacity::{Capacity, CapacityError, Host, Storage};
-use crate::config::MAX_IMAGE_PIXELS;
 use crate::geometry::{Cell, Mask, Workspace};
 use crate::gp::{GpError, GpSettings, SparseGp};
 use crate::ipp::{CellSet, Imagine, IppError, IppProblem, IppView};
@@ -542,26 +541,21 @@ impl<C: Capacity> Drone<C> {
         {
             return Err(DroneError::BadImage);
         }
-        let mut points = [(0.0, 0.0, f64::NAN); MAX_IMAGE_PIXELS];
-        let raster = self.ws.raster;
-        for (((i, j), v), p) in self
+        let (raster, mask) = (self.ws.raster, &self.mask);
+        let points = self
             .ws
             .footprint(frame.cell)
             .zip(frame.values())
-            .zip(points.iter_mut())
-        {
-            let masked = self.mask.is_no_data(raster.index(i, j));
-            *p = (
-                raster.x_m(i),
-                raster.y_m(j),
-                if masked {
+            .map(move |((i, j), v)| {
+                let value = if mask.is_no_data(raster.index(i, j)) {
                     f64::NAN
                 } else {
                     v.unwrap_or(f64::NAN)
-                },
-            );
-        }
-        let n = self.gp.absorb_points(&points[..self.ws.image_pixels()])?;
+                };
+                (raster.x_m(i), raster.y_m(j), value)
+            })
+            .take(self.ws.image_pixels());
+        let n = self.gp.absorb_iter(points)?;
         self.images += 1;
         self.base_stale = true;
         Ok(n)

@@ -277,7 +277,7 @@ impl Workspace {
 
     /// The pixels `(i, j)` of the image taken over `cell`, row by row from its lower-left
     /// corner; `k`-th pixel is `(c cam_x + k % cam_x, r cam_y + k / cam_x)`.
-    pub fn footprint(&self, cell: Cell) -> impl Iterator<Item = (usize, usize)> + '_ {
+    pub fn footprint(&self, cell: Cell) -> impl Iterator<Item = (usize, usize)> + Clone + '_ {
         let i0 = cell.col as usize * self.cam_x;
         let j0 = cell.row as usize * self.cam_y;
         (0..self.image_pixels()).map(move |k| (i0 + k % self.cam_x, j0 + k / self.cam_x))

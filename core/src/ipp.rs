@@ -42,11 +42,11 @@ use crate::capacity::{Capacity, CapacityError, Host, Storage, Zeroed};
 use crate::config::{MAX_GRID_SIDE, MAX_QUANTILES};
 use crate::geometry::{Cell, Mask, Move, Workspace};
 use crate::gp::{AxisTable, SparseGp, MAX_AXIS};
-use crate::objective::{objective_value, Objective, ObjectiveError};
+use crate::objective::{objective_value_in, transpose_weights, Objective, ObjectiveError};
 use crate::pomcpow::Problem;
 use crate::probe::{within, NoProbe, Phase, Probe};
 use crate::real::Real;
-use crate::rng::standard_normal;
+use crate::rng::standard_normal_in;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// How imagined images are drawn.
@@ -134,6 +134,11 @@ pub struct IppProblem<C: Capacity = Host> {
     variance_weight: f64,
     discount: f64,
     noise_var: f64,
+    /// The GP's prior signal standard deviation (the imagined draws' scale).
+    signal_sd: f64,
+    /// The cell cache's weight vectors are stored transposed: the objective evaluates
+    /// by columns ([`Objective::evaluates_by_columns`]).
+    transposed: bool,
     /// Per-cell mean axis features over the footprint's columns / rows.
     cell_fx: AxisTable<C::GridAxis, C::Real>,
     cell_fy: AxisTable<C::GridAxis, C::Real>,
@@ -185,6 +190,8 @@ impl<C: Capacity> IppProblem<C> {
         variance_weight: 0.0,
         discount: 0.0,
         noise_var: 0.0,
+        signal_sd: 0.0,
+        transposed: false,
         cell_fx: AxisTable::EMPTY,
         cell_fy: AxisTable::EMPTY,
         root: Cell::new(0, 0),
@@ -219,6 +226,8 @@ impl<C: Capacity> IppProblem<C> {
         self.discount = discount;
         let sd = gp.settings().noise_sd;
         self.noise_var = sd * sd;
+        self.signal_sd = libm::sqrt(gp.settings().signal_var);
+        self.transposed = Objective::<C>::evaluates_by_columns(gp);
         // Footprint-mean axis features: average the pixel features over a cell's columns.
         let r = ws.raster;
         let mean_axis = |axis: &crate::gp::AxisFactor,
@@ -331,8 +340,24 @@ impl<C: Capacity> IppProblem<C> {
             .cache_g
             .as_mut_slice()
             .get_mut(i * stride..i * stride + d)?;
-        for (s, v) in stored.iter_mut().zip(g.iter()) {
-            *s = v.to_f32();
+        if self.transposed {
+            // In the objective's transposed order (`transpose_weights`), so that an
+            // imagined weight change is summed straight into it; `a` too (into `g`'s
+            // place), for the Gram row below.
+            let (dx, dy) = (gp.axis_x().len(), gp.axis_y().len());
+            for (a, row) in g.chunks_exact(dy.max(1)).take(dx).enumerate() {
+                for (b, v) in row.iter().enumerate() {
+                    if let Some(s) = stored.get_mut(b * dx + a) {
+                        *s = v.to_f32();
+                    }
+                }
+            }
+            transpose_weights(a, dx, dy, g);
+            a[..d].copy_from_slice(&g[..d]);
+        } else {
+            for (s, v) in stored.iter_mut().zip(g.iter()) {
+                *s = v.to_f32();
+            }
         }
         // Row i of G against every cached cell, itself included: a_i^T g_j, with the
         // stored (rounded) g_j, so G is the covariance the conditioning works with.
@@ -358,12 +383,9 @@ impl<C: Capacity> IppProblem<C> {
     }
 
     /// `G_ij` of cache slots `i` and `j`.
-    fn gram_at(&self, i: u8, j: u8) -> Option<f64> {
+    fn gram_at(&self, i: u8, j: u8) -> Option<C::Real> {
         let (i, j) = (i.max(j) as usize, i.min(j) as usize);
-        self.gram
-            .as_slice()
-            .get(i * (i + 1) / 2 + j)
-            .map(|g| g.to_f64())
+        self.gram.as_slice().get(i * (i + 1) / 2 + j).copied()
     }
 
     /// The standard-normal draw of one imagined image (0 for `Imagine::Mean`), rounded
@@ -372,7 +394,7 @@ impl<C: Capacity> IppProblem<C> {
     fn draw(&self, rng: &mut Xoshiro256PlusPlus) -> f32 {
         match self.imagine {
             Imagine::Mean => 0.0,
-            Imagine::Sample => standard_normal(rng) as f32,
+            Imagine::Sample => standard_normal_in::<C::Real>(rng).to_f32(),
         }
     }
 
@@ -397,20 +419,23 @@ impl<C: Capacity> IppProblem<C> {
         let stride = C::FEATURES;
         let depth = (s.depth as usize).min(C::DEPTH);
         let new_slot = self.slot(cell, gp, mask, probe)?;
-        // The images of the path, then the new one: cache slots and draws.
+        // The images of the path, then the new one: cache slots and draws. The path's
+        // algebra is in the profile's `Real` (`f32` on a chip: it is a few hundred
+        // operations per image, software calls where `f64` is not in the FPU).
+        let zero = C::Real::ZERO;
         let mut slots = [0u8; MAX_PATH];
-        let mut zs = [0.0f64; MAX_PATH];
+        let mut zs = [zero; MAX_PATH];
         for ((slot, z), (&s_in, &z_in)) in slots
             .iter_mut()
             .zip(zs.iter_mut())
             .zip(s.slots.as_slice().iter().zip(s.draws.as_slice()))
         {
-            (*slot, *z) = (s_in, z_in as f64);
+            (*slot, *z) = (s_in, C::Real::from_f32(z_in));
         }
         *slots.get_mut(depth)? = new_slot;
         let k = depth + 1;
         // G between the path's cells.
-        let mut g_path = [[0.0f64; MAX_PATH]; MAX_PATH];
+        let mut g_path = [[zero; MAX_PATH]; MAX_PATH];
         for i in 0..k {
             for j in 0..=i {
                 let v = self.gram_at(slots[i], slots[j])?;
@@ -425,25 +450,29 @@ impl<C: Capacity> IppProblem<C> {
         //   r_i = c_i / sqrt(var_i + sigma^2 / n_i);
         // `var_i` is the posterior variance of image i's footprint mean. The mean weight
         // change is sig * sum_i z_i u_i. All-land footprints carry no information.
-        let mut r = [[0.0f64; MAX_PATH]; MAX_PATH];
-        let mut beta = [0.0f64; MAX_PATH];
+        let mut r = [[zero; MAX_PATH]; MAX_PATH];
+        let mut beta = [zero; MAX_PATH];
         let cache_n = self.cache_n.as_slice();
-        let mut last = (0.0, 0u16);
+        let mut last = (zero, 0u16);
         for i in 0..k {
             let n = *cache_n.get(slots[i] as usize)?;
             if n == 0 {
                 continue;
             }
-            let mut c = [0.0f64; MAX_PATH];
-            c[i] = 1.0;
+            let mut c = [zero; MAX_PATH];
+            c[i] = C::Real::ONE;
             for l in 0..i {
-                let proj: f64 = (0..=l).map(|j| r[l][j] * g_path[j][i]).sum();
+                let proj: C::Real = (0..=l).map(|j| r[l][j] * g_path[j][i]).sum();
                 for j in 0..=l {
                     c[j] -= proj * r[l][j];
                 }
             }
-            let var_i = (0..=i).map(|j| c[j] * g_path[j][i]).sum::<f64>().max(0.0);
-            let inv = 1.0 / libm::sqrt(var_i + self.noise_var / n as f64);
+            let var_i = (0..=i)
+                .map(|j| c[j] * g_path[j][i])
+                .sum::<C::Real>()
+                .max(zero);
+            let noise = C::Real::from_f64(self.noise_var) / C::Real::from_f64(n as f64);
+            let inv = C::Real::ONE / (var_i + noise).sqrt();
             for j in 0..=i {
                 r[i][j] = c[j] * inv;
             }
@@ -455,16 +484,17 @@ impl<C: Capacity> IppProblem<C> {
                 last = (var_i, n);
             }
         }
-        let z = z as f64;
+        let z = C::Real::from_f32(z);
         for j in 0..k {
             beta[j] += z * r[depth][j];
         }
-        let sig = libm::sqrt(gp.settings().signal_var);
+        let sig = C::Real::from_f64(self.signal_sd);
         let mut delta = C::Features::ZERO;
         let delta = &mut delta.as_mut_slice()[..d];
+        // delta = sig sum_j beta_j g_j, in the objective's order (the cache's).
         let cache_g = self.cache_g.as_slice();
         for j in 0..k {
-            let b = C::Real::from_f64(sig * beta[j]);
+            let b = sig * beta[j];
             let start = slots[j] as usize * stride;
             let gj = cache_g.get(start..start + d)?;
             for (dl, x) in delta.iter_mut().zip(gj) {
@@ -482,10 +512,10 @@ impl<C: Capacity> IppProblem<C> {
             *b = *s as f64;
         }
         let (var_mean, n) = last;
-        let reward = objective_value(
+        let reward = objective_value_in::<C::Real>(
             &before[..q],
             &se_after[..q],
-            n as f64 * var_mean,
+            n as f64 * var_mean.to_f64(),
             variance_weight,
         );
         Some((reward, new_slot))

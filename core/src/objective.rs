@@ -35,7 +35,7 @@
 use crate::capacity::{Capacity, CapacityError, Host, Storage, Zeroed};
 use crate::config::MAX_QUANTILES;
 use crate::geometry::{Mask, Raster};
-use crate::gp::{AxisTable, GpError, SparseGp, GRID_BLOCK};
+use crate::gp::{AxisTable, GpError, GridOrder, SparseGp, GRID_BLOCK};
 use crate::quantile::{quantile_sorted, MjWindow, QuantileError, QuantileSet};
 use crate::real::Real;
 
@@ -96,13 +96,24 @@ pub const DEFAULT_VARIANCE_WEIGHT: f64 = 1e-2;
 
 /// `d / |Q| + c * var_sum`: the paper's objective from its two parts.
 pub fn objective_value(se_before: &[f64], se_after: &[f64], variance_sum: f64, c: f64) -> f64 {
-    let q = se_before.len().max(1) as f64;
-    let d: f64 = se_before
+    objective_value_in::<f64>(se_before, se_after, variance_sum, c)
+}
+
+/// [`objective_value`] computed in `R` (the inputs rounded to it): a profile's
+/// precision (`f64`: exactly `objective_value`).
+pub fn objective_value_in<R: Real>(
+    se_before: &[f64],
+    se_after: &[f64],
+    variance_sum: f64,
+    c: f64,
+) -> f64 {
+    let q = R::from_f64(se_before.len().max(1) as f64);
+    let d: R = se_before
         .iter()
         .zip(se_after)
-        .map(|(a, b)| libm::fabs(a - b))
+        .map(|(&a, &b)| (R::from_f64(a) - R::from_f64(b)).abs())
         .sum();
-    d / q + c * variance_sum
+    (d / q + R::from_f64(c) * R::from_f64(variance_sum)).to_f64()
 }
 
 /// The strided raster of GP means on which standard errors are taken, with its sorted
@@ -132,6 +143,8 @@ pub struct Objective<C: Capacity = Host> {
     /// The ranks (0-based, half-open) that the standard errors read: the union of the
     /// quantiles' weight windows.
     ranks: (usize, usize),
+    /// The raster is evaluated and stored column by column ([`Capacity::OBJECTIVE_BY_COLUMNS`]).
+    by_columns: bool,
     quantiles: QuantileSet,
     weights: C::MjWindows,
     se_base: C::QuantilesF64,
@@ -151,6 +164,7 @@ impl<C: Capacity> Objective<C> {
         keys: C::PointsKey::ZERO,
         spare: C::PointsKey::ZERO,
         ranks: (0, 0),
+        by_columns: false,
         quantiles: QuantileSet::EMPTY,
         weights: C::MjWindows::ZERO,
         se_base: C::QuantilesF64::ZERO,
@@ -190,14 +204,19 @@ impl<C: Capacity> Objective<C> {
             .fill(gp.axis_y(), (0..ny).map(|b| raster.y_m(off + b * stride)))?;
         self.n_data = 0;
         self.ranks = (0, 0);
+        // The grid is stored row by row (`j * nx + i`), or column by column (`i * ny +
+        // j`) when evaluated so; `rows` holds the blocks of each row (or column).
+        self.by_columns = Self::evaluates_by_columns(gp);
+        let (outer, inner) = if self.by_columns { (nx, ny) } else { (ny, nx) };
         let data = self.data.as_mut_slice();
-        for (b, row) in self.rows.as_mut_slice().iter_mut().enumerate().take(ny) {
+        for (o, row) in self.rows.as_mut_slice().iter_mut().enumerate().take(outer) {
             *row = 0;
-            for a in 0..nx {
+            for i in 0..inner {
+                let (a, b) = if self.by_columns { (o, i) } else { (i, o) };
                 if !mask.is_no_data(raster.index(off + a * stride, off + b * stride)) {
-                    data[self.n_data] = (b * nx + a) as u16;
+                    data[self.n_data] = (o * inner + i) as u16;
                     self.n_data += 1;
-                    *row |= 1 << (a / GRID_BLOCK).min(31);
+                    *row |= 1 << (i / GRID_BLOCK).min(31);
                 }
             }
         }
@@ -248,16 +267,16 @@ impl<C: Capacity> Objective<C> {
     /// Call after every real change of the belief.
     pub fn set_base(&mut self, gp: &SparseGp<C>) -> Result<(), ObjectiveError> {
         let n = self.n_data;
+        let mut wt = C::Features::ZERO;
+        let w = if self.by_columns {
+            let wt = wt.as_mut_slice();
+            transpose_weights(gp.mean_weights(), gp.axis_x().len(), gp.axis_y().len(), wt);
+            &wt[..]
+        } else {
+            gp.mean_weights()
+        };
+        self.eval_grid(gp, w, C::Real::from_f64(gp.settings().prior_mean))?;
         let grid = self.grid.as_mut_slice();
-        let rows = self.rows.as_slice();
-        gp.eval_grid_blocks(
-            gp.mean_weights(),
-            C::Real::from_f64(gp.settings().prior_mean),
-            &self.tx,
-            &self.ty,
-            |j| rows.get(j).copied().unwrap_or(0),
-            grid,
-        )?;
         let base = self.base.as_mut_slice();
         for (b, &g) in base[..n].iter_mut().zip(&self.data.as_slice()[..n]) {
             *b = grid[g as usize];
@@ -278,7 +297,9 @@ impl<C: Capacity> Objective<C> {
     }
 
     /// Standard errors of the mean changed by the weight change `delta_w`
-    /// (`mu + (fx (x) fy)^T delta_w`), into `se_out[..|Q|]`.
+    /// (`mu + (fx (x) fy)^T delta_w`), into `se_out[..|Q|]`. `delta_w` is transposed
+    /// (`[b * Dx + a]`, see [`transpose_weights`]) when [`Objective::by_columns`]: the
+    /// caller builds it so, and no copy is made on the step's hottest path.
     pub fn se_with_delta(
         &mut self,
         gp: &SparseGp<C>,
@@ -286,16 +307,8 @@ impl<C: Capacity> Objective<C> {
         se_out: &mut [f64],
     ) -> Result<(), ObjectiveError> {
         let n = self.n_data;
+        self.eval_grid(gp, delta_w, C::Real::ZERO)?;
         let grid = self.grid.as_mut_slice();
-        let rows = self.rows.as_slice();
-        gp.eval_grid_blocks(
-            delta_w,
-            C::Real::ZERO,
-            &self.tx,
-            &self.ty,
-            |j| rows.get(j).copied().unwrap_or(0),
-            grid,
-        )?;
         let keys = &mut self.keys.as_mut_slice()[..n];
         for ((k, &b), &g) in keys
             .iter_mut()
@@ -310,6 +323,40 @@ impl<C: Capacity> Objective<C> {
             *s = C::Real::from_order_key(k);
         }
         self.se_of_sorted(se_out)
+    }
+
+    /// True when an objective for `gp` evaluates its raster column by column
+    /// ([`Capacity::OBJECTIVE_BY_COLUMNS`] and more x features than y ones).
+    pub fn evaluates_by_columns(gp: &SparseGp<C>) -> bool {
+        C::OBJECTIVE_BY_COLUMNS && gp.axis_x().len() > gp.axis_y().len()
+    }
+
+    /// True when the objective takes weight changes transposed
+    /// ([`Objective::se_with_delta`]): it evaluates and stores its raster column by
+    /// column ([`Capacity::OBJECTIVE_BY_COLUMNS`]).
+    pub fn by_columns(&self) -> bool {
+        self.by_columns
+    }
+
+    /// The mean of weights `w` (offset `base`; transposed, `w[b * Dx + a]`, when
+    /// evaluated by columns) over the blocks of the raster that hold data, into `grid`
+    /// (row by row, or column by column: see [`Objective::reset`]).
+    fn eval_grid(
+        &mut self,
+        gp: &SparseGp<C>,
+        w: &[C::Real],
+        base: C::Real,
+    ) -> Result<(), ObjectiveError> {
+        let grid = self.grid.as_mut_slice();
+        let rows = self.rows.as_slice();
+        let blocks = |j: usize| rows.get(j).copied().unwrap_or(0);
+        let order = if self.by_columns {
+            GridOrder::Columns
+        } else {
+            GridOrder::Rows
+        };
+        gp.eval_grid_blocks(order, w, base, &self.tx, &self.ty, blocks, grid)?;
+        Ok(())
     }
 
     fn se_of_sorted(&self, se_out: &mut [f64]) -> Result<(), ObjectiveError> {
@@ -335,6 +382,17 @@ impl<C: Capacity> Objective<C> {
             *o = quantile_sorted(&sorted_base[..n], p)?;
         }
         Ok(())
+    }
+}
+
+/// `wt[b dx + a] = w[a dy + b]`: weights of `dx x dy` features (x-major) made y-major.
+pub fn transpose_weights<R: Real>(w: &[R], dx: usize, dy: usize, wt: &mut [R]) {
+    for (a, row) in w.chunks_exact(dy.max(1)).take(dx).enumerate() {
+        for (b, &v) in row.iter().enumerate() {
+            if let Some(t) = wt.get_mut(b * dx + a) {
+                *t = v;
+            }
+        }
     }
 }
 

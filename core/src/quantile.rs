@@ -244,7 +244,13 @@ impl<const W: usize, R: Real> MjWeights<W, R> {
                     let d = x - c;
                     (s1 + w * d, s2 + w * d * d)
                 });
-        se_from_sums(s1.to_f64(), s2.to_f64())
+        // In `R`, as the sums are (for `f64` exactly `se_from_sums`).
+        let v = s2 - s1 * s1;
+        if v.is_finite() {
+            Ok(v.max(R::ZERO).sqrt().to_f64())
+        } else {
+            Err(QuantileError::NotFinite)
+        }
     }
 
     /// Number of data the weights are for.

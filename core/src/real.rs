@@ -51,8 +51,10 @@ pub trait Real:
     fn from_f32(x: f32) -> Self;
     /// Rounds to `f32` (the identity for `f32`).
     fn to_f32(self) -> f32;
-    /// Square root (libm).
+    /// Square root (libm; the FPU's on hard-float ARM for `f32`).
     fn sqrt(self) -> Self;
+    /// Absolute value (libm's `fabs`: clears the sign bit).
+    fn abs(self) -> Self;
     /// True unless infinite or NaN.
     fn is_finite(self) -> bool;
     /// True for NaN.
@@ -72,10 +74,11 @@ pub trait Real:
     fn key_span_bits(lo: Self::Key, hi: Self::Key) -> u32;
 }
 
-/// `impl Real` for a float `$t` with key `$key` of `$bits` bits and libm's `$sqrt`. The
+/// `impl Real` for a float `$t` with key `$key` of `$bits` bits, square root `$sqrt` and
+/// absolute value `$abs`. The
 /// casts are the identity where the types agree.
 macro_rules! impl_real {
-    ($t:ty, $key:ty, $bits:expr, $sqrt:path) => {
+    ($t:ty, $key:ty, $bits:expr, $sqrt:path, $abs:path) => {
         impl Real for $t {
             type Key = $key;
             const BITS: u32 = $bits;
@@ -100,6 +103,10 @@ macro_rules! impl_real {
             #[inline]
             fn sqrt(self) -> Self {
                 $sqrt(self)
+            }
+            #[inline]
+            fn abs(self) -> Self {
+                $abs(self)
             }
             #[inline]
             fn is_finite(self) -> bool {
@@ -142,8 +149,55 @@ macro_rules! impl_real {
     };
 }
 
-impl_real!(f64, u64, 64, libm::sqrt);
-impl_real!(f32, u32, 32, libm::sqrtf);
+impl_real!(f64, u64, 64, libm::sqrt, libm::fabs);
+impl_real!(f32, u32, 32, sqrt_f32, libm::fabsf);
+
+/// `f32` square root: the FPU's `vsqrt.f32` on hard-float ARM, libm's `sqrtf`
+/// elsewhere. Both are the IEEE-754 square root, correctly rounded, so they agree bit
+/// for bit. libm has no ARM routine: its `sqrtf` is integer code of over 100
+/// instructions on a Cortex-M (measured: about 120 a call), where the FPU takes one (the belief's rank-1 updates take
+/// one root per feature: 3,850 per absorbed image).
+#[inline]
+pub fn sqrt_f32(x: f32) -> f32 {
+    #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+    {
+        // SAFETY: `qipp_vsqrt_f32` (below) is a leaf function that follows the
+        // AAPCS-VFP calling convention of every `eabihf` target (the argument and the
+        // result in s0); it reads and writes nothing else, no memory, no stack. Every
+        // `eabihf` ARM core has the single-precision VFP unit that executes it.
+        #[allow(unsafe_code)]
+        unsafe {
+            vsqrt::qipp_vsqrt_f32(x)
+        }
+    }
+    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+    {
+        libm::sqrtf(x)
+    }
+}
+
+// A function, not inline `asm!`: Rust's `sreg` operands need the double-precision
+// `vfp2` feature, which a Cortex-M4F (single precision only) does not have.
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+#[allow(unsafe_code)]
+mod vsqrt {
+    core::arch::global_asm!(
+        // The assembler's own FPU choice: the smallest one of an eabihf Cortex-M.
+        ".fpu fpv4-sp-d16",
+        ".section .text.qipp_vsqrt_f32,\"ax\",%progbits",
+        ".global qipp_vsqrt_f32",
+        ".type qipp_vsqrt_f32,%function",
+        ".thumb_func",
+        "qipp_vsqrt_f32:",
+        "vsqrt.f32 s0, s0",
+        "bx lr",
+        ".size qipp_vsqrt_f32, . - qipp_vsqrt_f32",
+    );
+
+    extern "C" {
+        pub fn qipp_vsqrt_f32(x: f32) -> f32;
+    }
+}
 
 #[cfg(test)]
 mod tests {

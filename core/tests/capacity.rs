@@ -176,7 +176,7 @@ fn field(i: usize, j: usize) -> f64 {
 
 /// Flies `steps` planning steps from the same start with the same seed; returns every
 /// plan's next cell and Q bits, and the final estimate's bits.
-fn fly<C: Capacity>(settings: &DroneSettings, steps: usize) -> Vec<u64> {
+fn fly<C: Capacity>(settings: &DroneSettings, steps: usize, seed: u64) -> Vec<u64> {
     let ws = Workspace::paper();
     // A shoreline: the left 10 raster columns are land.
     let mut mask = Mask::all_data(ws.raster.len());
@@ -186,7 +186,7 @@ fn fly<C: Capacity>(settings: &DroneSettings, steps: usize) -> Vec<u64> {
         }
     }
     let mut d: Box<Drone<C>> = Box::new(Drone::EMPTY);
-    d.reset(settings, &ws, &mask, &CellSet::ALL, Cell::new(2, 12), 9)
+    d.reset(settings, &ws, &mask, &CellSet::ALL, Cell::new(2, 12), seed)
         .unwrap();
     let image = |c: Cell| -> Vec<f64> { ws.footprint(c).map(|(i, j)| field(i, j)).collect() };
     let mut out = Vec::new();
@@ -212,24 +212,39 @@ fn a_mission_that_fits_two_profiles_of_one_scalar_is_the_same_in_both() {
             quantiles,
             ..DroneSettings::default()
         };
-        assert_eq!(fly::<PaperF64>(&s, 6), fly::<Host>(&s, 6));
+        assert_eq!(fly::<PaperF64>(&s, 6, 9), fly::<Host>(&s, 6, 9));
     }
 }
 
-/// The paper profile computes in `f32`: its first plan's Q is the `f64` one to within
-/// the rounding (the same belief, the same seed), and the search fits its tree.
+/// The paper profile computes in `f32`: its first plan's Q is the `f64` one's to within
+/// the search's Monte Carlo noise, and the search fits its tree. The imagined images'
+/// draws are `f32` ones (the polar method), not the `f64` draws rounded, so the two
+/// searches imagine different images from the same seed, and a single root Q moves by
+/// its noise (measured over seeds 0..40: up to 39 %, 10 % typical). Their mean over the
+/// 40 seeds is within 6 % (measured: +1.4 % for the quartiles, +3.5 % for the extrema);
+/// whether that costs the estimate anything is `docs/results/paper-profile`'s question.
 #[test]
-fn the_f32_paper_profile_plans_as_the_f64_one_to_rounding() {
+fn the_f32_paper_profile_plans_as_the_f64_one_to_monte_carlo_noise() {
     for quantiles in [QuantileSet::quartiles(), QuantileSet::extrema()] {
         let s = DroneSettings {
             quantiles,
             ..DroneSettings::default()
         };
-        let (f32_run, f64_run) = (fly::<Paper>(&s, 1), fly::<PaperF64>(&s, 1));
-        let (q32, q64) = (f64::from_bits(f32_run[2]), f64::from_bits(f64_run[2]));
+        let (mut sum32, mut sum64) = (0.0, 0.0);
+        for seed in 0..40 {
+            let (f32_run, f64_run) = (fly::<Paper>(&s, 1, seed), fly::<PaperF64>(&s, 1, seed));
+            let (q32, q64) = (f64::from_bits(f32_run[2]), f64::from_bits(f64_run[2]));
+            assert!(
+                q32 > 0.0 && (q32 - q64).abs() <= 0.5 * q64.abs(),
+                "seed {seed}: Q f32 {q32} vs f64 {q64}"
+            );
+            (sum32, sum64) = (sum32 + q32, sum64 + q64);
+        }
         assert!(
-            (q32 - q64).abs() <= 1e-3 * q64.abs(),
-            "Q f32 {q32} vs f64 {q64}"
+            (sum32 - sum64).abs() <= 0.06 * sum64,
+            "mean Q f32 {} vs f64 {}",
+            sum32 / 40.0,
+            sum64 / 40.0
         );
     }
 }

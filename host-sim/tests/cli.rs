@@ -274,7 +274,7 @@ fn bad_input_is_one_line_and_never_a_panic() {
 }
 
 /// `--profile paper` flies the firmware's drone (f32 hot loops: the host profile's mission
-/// to rounding, itself bit for bit), and settings it cannot hold are refused in one line
+/// to rounding and Monte Carlo noise, itself bit for bit), and settings it cannot hold are refused in one line
 /// naming the capacity.
 #[test]
 fn paper_profile_flies_and_refuses_what_does_not_fit() {
@@ -301,9 +301,10 @@ fn paper_profile_flies_and_refuses_what_does_not_fit() {
     };
     let (host, paper) = (run("host"), run("paper"));
     assert_eq!(paper["settings"]["profile"], "paper");
-    // The paper profile computes in f32: the same mission to rounding, so the same
-    // budget and images, not necessarily the same path (core/README.md).
-    assert_eq!(host["measurements"], paper["measurements"], "measurements");
+    // The paper profile computes in f32 (and draws its imagined images in f32): the
+    // same budget and images, not necessarily the same path, so not the same count of
+    // measured (non-land) pixels (core/README.md).
+    assert_eq!(host["images"], paper["images"], "images");
     let est = |v: &serde_json::Value| v["estimated_values"].as_array().unwrap().len();
     assert_eq!(est(&host), est(&paper));
     let rmse = paper["rmse"].as_f64().unwrap();

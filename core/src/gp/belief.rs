@@ -1,8 +1,8 @@
 //! The sparse GP belief: information-form posterior over the inducing-feature weights.
 
 use super::features::{AxisFactor, MAX_AXIS};
-use super::{GpError, GpSettings, PackedCholesky};
-use crate::capacity::{Capacity, Host, Storage, Zeroed};
+use super::{GpError, GpSettings, PackedCholesky, RANK_BLOCK};
+use crate::capacity::{Capacity, Host, Storage};
 use crate::real::Real;
 use core::marker::PhantomData;
 
@@ -334,13 +334,22 @@ impl<C: Capacity> SparseGp<C> {
     /// Returns how many were absorbed. A non-finite coordinate or infinite value is an
     /// error, and then nothing of this call is absorbed.
     pub fn absorb_points(&mut self, points: &[(f64, f64, f64)]) -> Result<usize, GpError> {
+        self.absorb_iter(points.iter().copied())
+    }
+
+    /// [`SparseGp::absorb_points`] of the points an iterator yields (it is walked twice:
+    /// checked whole, then absorbed), so that a caller builds no array of them.
+    pub fn absorb_iter<I>(&mut self, points: I) -> Result<usize, GpError>
+    where
+        I: Iterator<Item = (f64, f64, f64)> + Clone,
+    {
         if points
-            .iter()
-            .any(|&(x, y, v)| !x.is_finite() || !y.is_finite() || v.is_infinite())
+            .clone()
+            .any(|(x, y, v)| !x.is_finite() || !y.is_finite() || v.is_infinite())
         {
             return Err(GpError::NotFinite);
         }
-        if points.iter().any(|&(x, y, v)| {
+        if points.clone().any(|(x, y, v)| {
             x.abs() > MAX_ABS_INPUT || y.abs() > MAX_ABS_INPUT || v.abs() > MAX_ABS_INPUT
         }) {
             return Err(GpError::OutOfRange);
@@ -351,28 +360,41 @@ impl<C: Capacity> SparseGp<C> {
             self.settings.noise_sd * self.settings.noise_sd,
         );
         let inv_sd = C::Real::from_f64(1.0 / self.settings.noise_sd);
-        let mut phi = C::Features::ZERO;
-        let phi = phi
-            .as_mut_slice()
-            .get_mut(..d)
-            .ok_or(GpError::BufferTooSmall)?;
+        // The points' feature vectors, RANK_BLOCK at a time into one block update of
+        // the factor (the same result as one rank-1 update each, in order).
+        let mut phis: [C::Features; RANK_BLOCK] = core::array::from_fn(|_| C::Features::ZERO);
+        if d > C::Features::LEN {
+            return Err(GpError::BufferTooSmall);
+        }
         let s = C::Real::from_f64(libm::sqrt(self.settings.signal_var));
         let (dx, dy) = (self.ax.len(), self.ay.len());
         let mut memo = (AxisMemo::EMPTY, AxisMemo::EMPTY);
         let mut n = 0;
-        for &(x, y, v) in points {
+        let mut filled = 0;
+        for (x, y, v) in points {
             if v.is_nan() {
                 continue;
             }
             let (fx, fy) = self.axis_features_memo(&mut memo, x, y);
+            let Some(phi) = phis.get_mut(filled).map(|p| &mut p.as_mut_slice()[..d]) else {
+                return Err(GpError::BufferTooSmall);
+            };
             outer(&fx[..dx], &fy[..dy], s, phi);
             let r = C::Real::from_f64((v - m0) / var_n);
-            for (bj, pj) in self.b.as_mut_slice()[..d].iter_mut().zip(&phi[..d]) {
+            for (bj, pj) in self.b.as_mut_slice()[..d].iter_mut().zip(phi.iter()) {
                 *bj += *pj * r;
             }
-            phi[..d].iter_mut().for_each(|p| *p *= inv_sd);
-            self.chol.rank1_update(phi);
+            phi.iter_mut().for_each(|p| *p *= inv_sd);
+            filled += 1;
+            if filled == RANK_BLOCK {
+                self.chol
+                    .rank_block_update(phis.each_mut().map(|p| p.as_mut_slice()));
+                filled = 0;
+            }
             n += 1;
+        }
+        for phi in &mut phis[..filled] {
+            self.chol.rank1_update(phi.as_mut_slice());
         }
         if n > 0 {
             self.absorbed += n as u64;
@@ -442,15 +464,20 @@ impl<C: Capacity> SparseGp<C> {
         ty: &AxisTable<TY, C::Real>,
         out: &mut [C::Real],
     ) -> Result<(), GpError> {
-        self.eval_grid_blocks(weights, base, tx, ty, |_| u32::MAX, out)
+        self.eval_grid_blocks(GridOrder::Rows, weights, base, tx, ty, |_| u32::MAX, out)
     }
 
-    /// [`SparseGp::eval_grid`] on part of the grid: in row `j`, only the blocks of
-    /// [`GRID_BLOCK`] outputs whose bit is set in `blocks(j)` (bit `b` for outputs
-    /// `b GRID_BLOCK ..`; the partial last block is bit `nx / GRID_BLOCK`); the other
-    /// outputs are left as they were. Each output computed is exactly `eval_grid`'s.
+    /// [`SparseGp::eval_grid`] on part of the grid, in either [`GridOrder`]. By rows: in
+    /// row `j`, only the blocks of [`GRID_BLOCK`] outputs whose bit is set in
+    /// `blocks(j)` (bit `b` for outputs `b GRID_BLOCK ..`; the partial last block is bit
+    /// `nx / GRID_BLOCK`); the other outputs are left as they were, and each output
+    /// computed is exactly `eval_grid`'s. By columns: the same, transposed (`out[i * ny
+    /// + j]`, the weights transposed, `blocks(i)` the blocks of outputs `j` of column
+    /// `i`).
+    #[allow(clippy::too_many_arguments)]
     pub fn eval_grid_blocks<TX: Storage<C::Real>, TY: Storage<C::Real>>(
         &self,
+        order: GridOrder,
         weights: &[C::Real],
         base: C::Real,
         tx: &AxisTable<TX, C::Real>,
@@ -458,58 +485,89 @@ impl<C: Capacity> SparseGp<C> {
         blocks: impl Fn(usize) -> u32,
         out: &mut [C::Real],
     ) -> Result<(), GpError> {
-        let (dx, dy) = (self.ax.len(), self.ay.len());
-        let (nx, ny) = (tx.len(), ty.len());
-        let weights = weights.get(..dx * dy).ok_or(GpError::BufferTooSmall)?;
-        let out = out.get_mut(..nx * ny).ok_or(GpError::BufferTooSmall)?;
-        let cols: [&[C::Real]; MAX_AXIS] = core::array::from_fn(|a| tx.column(a));
-        let cols = &cols[..dx];
-        let ycols: [&[C::Real]; MAX_AXIS] = core::array::from_fn(|b| ty.column(b));
-        let ycols = &ycols[..dy];
-        const BLOCK: usize = GRID_BLOCK;
-        // Rows in blocks of BLOCK: first the block's contractions with the weights,
-        // t_a(j) = sum_b W_ab fy_b(j) (`contract_rows`), then its rows two at a time
-        // where both have outputs to compute: each feature column value read once
-        // serves both rows (16 accumulators), the step's hottest loop.
-        let mut j0 = 0;
-        while j0 < ny {
-            let nb = (ny - j0).min(BLOCK);
-            if (j0..j0 + nb).all(|j| blocks(j) == 0) {
-                j0 += nb;
+        let d = (self.ax.len(), self.ay.len());
+        match order {
+            GridOrder::Rows => eval_blocks(d, weights, base, tx, ty, blocks, out),
+            GridOrder::Columns => eval_blocks((d.1, d.0), weights, base, ty, tx, blocks, out),
+        }
+    }
+}
+
+/// The order in which a grid of means is evaluated and stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GridOrder {
+    /// Row by row (`out[j * nx + i]`): the y features contracted first, the x features
+    /// summed last; cost `ny Dx Dy + nx ny Dx`.
+    Rows,
+    /// Column by column (`out[i * ny + j]`), from transposed weights (`w[b * Dx + a]`
+    /// the weight of x-feature `a` and y-feature `b`): the x features contracted first,
+    /// the y features summed last; cost `nx Dx Dy + nx ny Dy`, fewer multiply-adds when
+    /// `Dx > Dy` (the paper's 14 x 11: 15 % fewer). The same sums in another order, so
+    /// an output can differ from the row order's in the last bits.
+    Columns,
+}
+
+/// [`SparseGp::eval_grid_blocks`] for `d = (Dx, Dy)` features along the axes of `tx`
+/// (the outputs of a row) and `ty` (the rows).
+fn eval_blocks<R: Real, TX: Storage<R>, TY: Storage<R>>(
+    (dx, dy): (usize, usize),
+    weights: &[R],
+    base: R,
+    tx: &AxisTable<TX, R>,
+    ty: &AxisTable<TY, R>,
+    blocks: impl Fn(usize) -> u32,
+    out: &mut [R],
+) -> Result<(), GpError> {
+    let (nx, ny) = (tx.len(), ty.len());
+    let weights = weights.get(..dx * dy).ok_or(GpError::BufferTooSmall)?;
+    let out = out.get_mut(..nx * ny).ok_or(GpError::BufferTooSmall)?;
+    let cols: [&[R]; MAX_AXIS] = core::array::from_fn(|a| tx.column(a));
+    let cols = &cols[..dx];
+    let ycols: [&[R]; MAX_AXIS] = core::array::from_fn(|b| ty.column(b));
+    let ycols = &ycols[..dy];
+    const BLOCK: usize = GRID_BLOCK;
+    // Rows in blocks of BLOCK: first the block's contractions with the weights,
+    // t_a(j) = sum_b W_ab fy_b(j) (`contract_rows`), then its rows two at a time
+    // where both have outputs to compute: each feature column value read once
+    // serves both rows (16 accumulators), the step's hottest loop.
+    let mut j0 = 0;
+    while j0 < ny {
+        let nb = (ny - j0).min(BLOCK);
+        if (j0..j0 + nb).all(|j| blocks(j) == 0) {
+            j0 += nb;
+            continue;
+        }
+        let mut t = [[R::ZERO; BLOCK]; MAX_AXIS];
+        contract_rows(weights, dy, ycols, j0, nb, &mut t[..dx]);
+        let t_of = |k: usize| -> [R; MAX_AXIS] {
+            core::array::from_fn(|a| t.get(a).map_or(R::ZERO, |r| r[k % BLOCK]))
+        };
+        let mut k = 0;
+        while k < nb {
+            let j = j0 + k;
+            let m0 = blocks(j);
+            let m1 = if k + 1 < nb { blocks(j + 1) } else { 0 };
+            if m0 == 0 {
+                k += 1;
                 continue;
             }
-            let mut t = [[C::Real::ZERO; BLOCK]; MAX_AXIS];
-            contract_rows(weights, dy, ycols, j0, nb, &mut t[..dx]);
-            let t_of = |k: usize| -> [C::Real; MAX_AXIS] {
-                core::array::from_fn(|a| t.get(a).map_or(C::Real::ZERO, |r| r[k % BLOCK]))
-            };
-            let mut k = 0;
-            while k < nb {
-                let j = j0 + k;
-                let m0 = blocks(j);
-                let m1 = if k + 1 < nb { blocks(j + 1) } else { 0 };
-                if m0 == 0 {
-                    k += 1;
-                    continue;
-                }
-                let t0 = t_of(k);
-                let rows = out.get_mut(j * nx..).unwrap_or(&mut []);
-                if m1 == 0 {
-                    let row0 = rows.get_mut(..nx).unwrap_or(&mut []);
-                    grid_row_pair(&t0[..dx], None, cols, base, (m0, 0), row0, &mut []);
-                    k += 1;
-                    continue;
-                }
-                let t1 = t_of(k + 1);
-                let (row0, row1) = rows.split_at_mut(nx.min(rows.len()));
-                let row1 = row1.get_mut(..nx).unwrap_or(&mut []);
-                grid_row_pair(&t0[..dx], Some(&t1[..dx]), cols, base, (m0, m1), row0, row1);
-                k += 2;
+            let t0 = t_of(k);
+            let rows = out.get_mut(j * nx..).unwrap_or(&mut []);
+            if m1 == 0 {
+                let row0 = rows.get_mut(..nx).unwrap_or(&mut []);
+                grid_row_pair(&t0[..dx], None, cols, base, (m0, 0), row0, &mut []);
+                k += 1;
+                continue;
             }
-            j0 += nb;
+            let t1 = t_of(k + 1);
+            let (row0, row1) = rows.split_at_mut(nx.min(rows.len()));
+            let row1 = row1.get_mut(..nx).unwrap_or(&mut []);
+            grid_row_pair(&t0[..dx], Some(&t1[..dx]), cols, base, (m0, m1), row0, row1);
+            k += 2;
         }
-        Ok(())
+        j0 += nb;
     }
+    Ok(())
 }
 
 /// The contractions of rows `j0 .. j0 + nb` (`nb <= GRID_BLOCK`) with the weights `w`
@@ -667,7 +725,7 @@ pub(crate) fn bilinear<R: Real>(w: &[R], fx: &[R], fy: &[R]) -> R {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::capacity::{Host, Paper};
+    use crate::capacity::{Host, Paper, Zeroed};
     extern crate std;
     use std::boxed::Box;
     use std::vec::Vec;
@@ -760,7 +818,7 @@ mod tests {
         };
         let sentinel = C::Real::from_f64(-7.0);
         let mut out = std::vec![sentinel; nx * ny];
-        gp.eval_grid_blocks(&w, base, &tx, &ty, mask, &mut out)
+        gp.eval_grid_blocks(GridOrder::Rows, &w, base, &tx, &ty, mask, &mut out)
             .unwrap();
         for j in 0..ny {
             let fy = ty.row(j);
@@ -780,6 +838,29 @@ mod tests {
                 };
                 let got = out[j * nx + i];
                 assert!(got == want, "({i}, {j}): {got:?} != {want:?}");
+            }
+        }
+        // By columns, from the transposed weights: the same grid, transposed, to the
+        // rounding of the other summation order (with every block on).
+        let mut wt = std::vec![C::Real::ZERO; dx * dy];
+        crate::objective::transpose_weights(&w, dx, dy, &mut wt);
+        let (mut rows, mut cols) = (std::vec![sentinel; nx * ny], std::vec![sentinel; nx * ny]);
+        gp.eval_grid(&w, base, &tx, &ty, &mut rows).unwrap();
+        gp.eval_grid_blocks(
+            GridOrder::Columns,
+            &wt,
+            base,
+            &tx,
+            &ty,
+            |_| u32::MAX,
+            &mut cols,
+        )
+        .unwrap();
+        let eps = if C::Real::BITS == 32 { 1e-5 } else { 1e-13 };
+        for j in 0..ny {
+            for i in 0..nx {
+                let (r, c) = (rows[j * nx + i].to_f64(), cols[i * ny + j].to_f64());
+                assert!((r - c).abs() <= eps, "({i}, {j}): rows {r} columns {c}");
             }
         }
     }

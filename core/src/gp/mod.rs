@@ -42,8 +42,8 @@ mod cholesky;
 mod features;
 
 pub use belief::{outer, GRID_BLOCK, MAX_ABS_INPUT};
-pub use belief::{AxisTable, SparseGp};
-pub use cholesky::PackedCholesky;
+pub use belief::{AxisTable, GridOrder, SparseGp};
+pub use cholesky::{PackedCholesky, RANK_BLOCK};
 pub use features::{AxisFactor, MAX_AXIS};
 
 /// Why a GP could not be built or updated.

@@ -398,7 +398,7 @@ impl ObservationFrame {
     }
 
     /// The pixel values, `None` for no-data ([`dequantize`] of each code).
-    pub fn values(&self) -> impl Iterator<Item = Option<f64>> + '_ {
+    pub fn values(&self) -> impl Iterator<Item = Option<f64>> + Clone + '_ {
         self.pixels.iter().map(|&q| dequantize(q))
     }
 

@@ -64,7 +64,10 @@ def command(qipp: str, data_dir: Path, day: str, q: str, planner: str, seed: int
     """The exact `qipp run` argv of one mission (the settings of docs/results)."""
     argv = [qipp, "run", "--dataset", str(data_dir / field_file(day)),
             "--robots", "1", "--budget", "15", "--quantiles", q,
-            "--planner", planner, "--seed", str(seed), "--profile", profile]
+            "--planner", planner, "--seed", str(seed), "--profile", profile,
+            # The stored results were flown before the paper's image rule became the
+            # default: they image the start cell too.
+            "--start-image"]
     if out is not None:
         argv += ["--out", out]
     return argv
@@ -189,6 +192,7 @@ def main() -> int:
     ap.add_argument("--results-dir", type=Path, default=Path("/work/main/docs/results"))
     ap.add_argument("--out-dir", type=Path, default=Path(__file__).resolve().parent)
     ap.add_argument("--jobs", type=int, default=2, help="missions flown at once (at most 2)")
+    ap.add_argument("--built-from", default="", help="what the binary was built from, for the report")
     ap.add_argument("--seeds", type=int, default=80,
                     help="reference rule: seeds 0..SEEDS-1 of each group (80 = all)")
     a = ap.parse_args()
@@ -253,12 +257,14 @@ def main() -> int:
     L = []  # report lines
     w = L.append
     w("# The f32 `--profile paper` against the committed Baltic results\n")
-    w(f"Binary `{a.qipp}`; scipy {scipy.__version__}, numpy {np.__version__}. "
+    built = f" ({a.built_from})" if a.built_from else ""
+    w(f"Binary `{a.qipp}`{built}; scipy {scipy.__version__}, numpy {np.__version__}. "
       "One-sided Wilcoxon signed-rank tests, `scipy.stats.wilcoxon(x, y, "
       "alternative=\"greater\")` on x - y (zero differences dropped, scipy's default). "
       "Every mission: `qipp run --dataset DIR/chl-2021-04-DD.npy --robots 1 --budget 15 "
-      "--quantiles Q --planner P --seed S --profile PROFILE` (all other flags at their "
-      "defaults, as in docs/results).\n")
+      "--quantiles Q --planner P --seed S --profile PROFILE --start-image` (all other "
+      "flags at their defaults; `--start-image` because the stored results were flown "
+      "before the paper's image rule became the default).\n")
     w("## Sanity check\n")
     w(f"With `--profile host`, all {len(host_keys)} re-flown missions reproduce the stored "
       f"RMSE bit for bit: the {len(ref_seeds) * 8} bounded runs of reference-compare-80 "

@@ -45,8 +45,8 @@ pub struct RunArgs {
     #[arg(long, default_value = "sparse")]
     model: Model,
     /// The core drones' capacity profile: host (roomy, f64) | paper (the firmware's, sized
-    /// exactly for the paper's settings, its hot loops in f32: the same mission to
-    /// rounding, not bit for bit).
+    /// exactly for the paper's settings, its hot loops and imagined draws in f32: the same
+    /// mission to rounding and Monte Carlo noise, not bit for bit).
     #[arg(long, default_value = "host")]
     profile: Profile,
     /// Mission seed.
