@@ -1,30 +1,26 @@
 #!/usr/bin/env python3
-"""Does the f32 `--profile paper` change the committed Baltic results?
+"""Does the f32 `--profile paper` (the firmware's drone) estimate as well as f64?
 
-The paper capacity profile computes the GP / objective hot loops in f32 instead of
-f64. This script flies, with a given `qipp` binary,
+Flies, with one `qipp` binary and its defaults (the paper's image rule, one drone,
+budget 15), on the four Baltic days x {quartiles, extrema} x seeds 0..SEEDS-1:
 
-* every bounded mission of docs/results/reference-compare-80.json.gz (4 Baltic days x
-  {quartiles, extrema} x seeds 0-79, one drone, budget 15, the `run` defaults that
-  `compare-reference` also uses) with `--profile paper`, and pairs each RMSE with the
-  stored exact-reference RMSE and with the stored (f64, host) bounded RMSE;
-* every POMCPOW row of docs/results/planners-baltic.csv (4 days x 2 quantile sets x
-  seeds 1-20; the same missions as the bounded runs of seeds 1-20 above) with
-  `--profile paper`, and redoes the one-sided POMCPOW-vs-random and
-  POMCPOW-vs-lawnmower tests with the stored random / lawnmower RMSEs.
+* POMCPOW with `--profile host` (f64) and with `--profile paper` (f32);
+* the exact reference (`--model exact`: a dense GP, a tree that never fills);
+* the random walk and the seeded lawnmower (they do not plan: one run each).
 
-Sanity checks, flown first: with `--profile host` every stored bounded RMSE of
-reference-compare-80 and every stored random / lawnmower RMSE of planners-baltic.csv
-must come out bit for bit (otherwise the settings do not match and the script stops).
-Also flown: random and lawnmower with `--profile paper`, to show whether the stored
-baselines stand for the paper profile too.
+and reports
 
-Every flight is cached in the runs CSV (key: field, quantiles, planner, seed,
-profile), so a re-run only flies what is missing. All tests are scipy's
-`wilcoxon(x, y, alternative="greater")` on x - y (zero differences dropped, scipy's
-default `zero_method="wilcox"`).
+1. the `compare-reference` rule for each profile: bounded not significantly worse than
+   the exact reference (one-sided Wilcoxon, pooled and per group with Holm);
+2. paper against host on the same missions (both one-sided tests, how many identical);
+3. the planner against each baseline, per cell and pooled, for each profile.
 
-    python3 check_paper_profile.py [--qipp /tmp/qipp-f32] [--jobs 2] [--seeds 80]
+Every flight is cached in the runs CSV (key: field, quantiles, planner, seed, profile;
+`exact` is the reference), so a re-run only flies what is missing. All tests are
+scipy's `wilcoxon(x, y, alternative="greater")` on x - y (zero differences dropped,
+scipy's default `zero_method="wilcox"`).
+
+    python3 check_paper_profile.py --qipp target/release/qipp [--jobs 2] [--seeds 80]
 
 Writes paper-profile-runs.csv and paper-profile-check.md in --out-dir.
 """
@@ -32,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import gzip
 import json
 import os
 import shlex
@@ -50,24 +45,21 @@ from scipy.stats import wilcoxon
 
 DAYS = ["14", "15", "16", "17"]
 QSETS = ["quartiles", "extrema"]
+PLANNERS = ["pomcpow", "exact", "random", "lawnmower"]
 RUN_FIELDS = ["field", "quantiles", "planner", "seed", "profile", "rmse", "seconds", "command"]
 
-
-# ----------------------------------------------------------------------------- flying
 
 def field_file(day: str) -> str:
     return f"chl-2021-04-{day}.npy"
 
 
-def command(qipp: str, data_dir: Path, day: str, q: str, planner: str, seed: int,
-            profile: str, out: str | None) -> list[str]:
-    """The exact `qipp run` argv of one mission (the settings of docs/results)."""
+def command(qipp: str, data_dir: Path, key: tuple, out: str | None) -> list[str]:
+    """The `qipp run` argv of one mission (defaults otherwise)."""
+    day, q, planner, seed, profile = key
     argv = [qipp, "run", "--dataset", str(data_dir / field_file(day)),
-            "--robots", "1", "--budget", "15", "--quantiles", q,
-            "--planner", planner, "--seed", str(seed), "--profile", profile,
-            # The stored results were flown before the paper's image rule became the
-            # default: they image the start cell too.
-            "--start-image"]
+            "--robots", "1", "--budget", "15", "--quantiles", q, "--seed", str(seed),
+            "--profile", profile]
+    argv += ["--model", "exact"] if planner == "exact" else ["--planner", planner]
     if out is not None:
         argv += ["--out", out]
     return argv
@@ -77,18 +69,14 @@ def fly(qipp: str, data_dir: Path, key: tuple) -> dict:
     day, q, planner, seed, profile = key
     with tempfile.TemporaryDirectory(prefix="qipp-run-") as tmp:
         out = os.path.join(tmp, "RUN.json")
-        argv = command(qipp, data_dir, day, q, planner, seed, profile, out)
+        argv = command(qipp, data_dir, key, out)
         t0 = time.monotonic()
         p = subprocess.run(argv, capture_output=True, text=True)
         secs = time.monotonic() - t0
         if p.returncode != 0:
             raise RuntimeError(f"{shlex.join(argv)} failed ({p.returncode}): {p.stderr.strip()}")
         rmse = json.load(open(out))["rmse"]
-    printed = float(p.stdout.strip().split(",")[1])
-    if printed != rmse:
-        raise RuntimeError(f"{shlex.join(argv)}: printed RMSE {printed!r} != RUN.json {rmse!r}")
-    # The command recorded without the throw-away --out path.
-    shown = shlex.join(command(qipp, data_dir, day, q, planner, seed, profile, None))
+    shown = shlex.join(command(qipp, data_dir, key, None))
     return {"field": day, "quantiles": q, "planner": planner, "seed": seed,
             "profile": profile, "rmse": repr(rmse), "seconds": f"{secs:.3f}", "command": shown}
 
@@ -123,10 +111,9 @@ class Cache:
         return float(self.rows[key]["rmse"])
 
     def rewrite_sorted(self) -> None:
-        order = {"pomcpow": 0, "random": 1, "lawnmower": 2}
         rows = sorted(self.rows.values(), key=lambda r: (
-            r["profile"] != "host", r["field"], QSETS.index(r["quantiles"]),
-            order[r["planner"]], int(r["seed"])))
+            r["field"], QSETS.index(r["quantiles"]), PLANNERS.index(r["planner"]),
+            r["profile"], int(r["seed"])))
         tmp = self.path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=RUN_FIELDS)
@@ -152,8 +139,6 @@ def fly_missing(cache: Cache, keys: list[tuple], qipp: str, data_dir: Path, jobs
         print(f"{label}: all {len(set(keys))} missions cached", file=sys.stderr)
     return time.monotonic() - t0
 
-
-# ----------------------------------------------------------------------------- stats
 
 def p_greater(x, y) -> float:
     """One-sided Wilcoxon signed-rank p for 'x - y is shifted above 0'; nan if x == y."""
@@ -183,191 +168,124 @@ def med(x) -> str:
     return f"{np.median(x):.4f}"
 
 
-# ----------------------------------------------------------------------------- main
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--qipp", default="/tmp/qipp-f32", help="the qipp binary to fly")
-    ap.add_argument("--data-dir", type=Path, default=Path("/work/shared/data/baltic-chl"))
-    ap.add_argument("--results-dir", type=Path, default=Path("/work/main/docs/results"))
+    ap.add_argument("--qipp", default="target/release/qipp", help="the qipp binary to fly")
+    ap.add_argument("--data-dir", type=Path, default=Path("../shared/data/baltic-chl"))
     ap.add_argument("--out-dir", type=Path, default=Path(__file__).resolve().parent)
-    ap.add_argument("--jobs", type=int, default=2, help="missions flown at once (at most 2)")
+    ap.add_argument("--jobs", type=int, default=2, help="missions flown at once")
     ap.add_argument("--built-from", default="", help="what the binary was built from, for the report")
-    ap.add_argument("--seeds", type=int, default=80,
-                    help="reference rule: seeds 0..SEEDS-1 of each group (80 = all)")
+    ap.add_argument("--seeds", type=int, default=80, help="seeds 0..SEEDS-1 of each group")
     a = ap.parse_args()
-    jobs = max(1, min(a.jobs, 2))
+    jobs = max(1, a.jobs)
     a.out_dir.mkdir(parents=True, exist_ok=True)
     runs_csv = a.out_dir / "paper-profile-runs.csv"
     report = a.out_dir / "paper-profile-check.md"
     t_start = time.monotonic()
-
-    # Stored results.
-    ref = json.load(gzip.open(a.results_dir / "reference-compare-80.json.gz"))
-    stored_bounded, stored_ref = {}, {}
-    for r in ref["runs"]:
-        day = r["field"].removeprefix("chl-2021-04-").removesuffix(".npy")
-        k = (day, r["quantiles"], int(r["seed"]))
-        stored_bounded[k] = r["bounded"]["rmse"]
-        stored_ref[k] = r["reference"]["rmse"]
-    planners = {}
-    with open(a.results_dir / "planners-baltic.csv", newline="") as f:
-        for r in csv.DictReader(f):
-            planners[(r["field"], r["quantiles"], r["planner"], int(r["seed"]))] = float(r["rmse"])
-    ref_seeds = sorted({k[2] for k in stored_bounded})[: a.seeds]
-    pl_seeds = sorted({k[3] for k in planners})
-    assert len(stored_bounded) == 640 and len(planners) == 480, (len(stored_bounded), len(planners))
-
+    seeds = list(range(a.seeds))
+    groups = [(d, q) for d in DAYS for q in QSETS]
     cache = Cache(runs_csv)
     times = {}
-
-    # 0. Sanity: host must reproduce the stored numbers bit for bit.
-    host_keys = [(d, q, "pomcpow", s, "host") for d in DAYS for q in QSETS for s in ref_seeds]
-    host_keys += [(d, q, p, s, "host") for d in DAYS for q in QSETS
-                  for p in ["random", "lawnmower"] for s in pl_seeds]
-    times["host check"] = fly_missing(cache, host_keys, a.qipp, a.data_dir, jobs, "host check")
-    bad = []
-    for k in host_keys:
-        d, q, p, s, _ = k
-        want = stored_bounded[(d, q, s)] if p == "pomcpow" else planners[(d, q, p, s)]
-        if cache.rmse(k) != want:
-            bad.append((k, cache.rmse(k), want))
-    pom_vs_ref = sum(planners[(d, q, "pomcpow", s)] == stored_bounded[(d, q, s)]
-                     for d in DAYS for q in QSETS for s in pl_seeds)
-    if bad:
-        cache.rewrite_sorted()
-        for b in bad[:10]:
-            print("host mismatch:", b, file=sys.stderr)
-        print(f"{len(bad)} of {len(host_keys)} host runs do not reproduce the stored RMSE; "
-              "fix the settings before reading anything else", file=sys.stderr)
-        return 1
-
-    # 1 + 2. The paper profile (POMCPOW seeds 1-20 are a subset of seeds 0-79), and the
-    # baselines with the paper profile as a side check.
-    paper_keys = [(d, q, "pomcpow", s, "paper") for d in DAYS for q in QSETS for s in ref_seeds]
-    paper_keys += [(d, q, "pomcpow", s, "paper") for d in DAYS for q in QSETS for s in pl_seeds]
-    times["paper POMCPOW"] = fly_missing(cache, paper_keys, a.qipp, a.data_dir, jobs, "paper")
-    base_keys = [(d, q, p, s, "paper") for d in DAYS for q in QSETS
-                 for p in ["random", "lawnmower"] for s in pl_seeds]
-    times["paper baselines"] = fly_missing(cache, base_keys, a.qipp, a.data_dir, jobs,
-                                           "paper baselines")
+    keys = lambda planner, profile: [(d, q, planner, s, profile) for d, q in groups for s in seeds]  # noqa: E731
+    times["POMCPOW host + paper"] = fly_missing(
+        cache, keys("pomcpow", "host") + keys("pomcpow", "paper"), a.qipp, a.data_dir, jobs, "POMCPOW")
+    times["baselines"] = fly_missing(
+        cache, keys("random", "host") + keys("lawnmower", "host"), a.qipp, a.data_dir, jobs, "baselines")
+    times["exact reference"] = fly_missing(
+        cache, keys("exact", "host"), a.qipp, a.data_dir, jobs, "reference")
     cache.rewrite_sorted()
 
-    P = lambda d, q, p, s: cache.rmse((d, q, p, s, "paper"))  # noqa: E731
-    L = []  # report lines
+    R = lambda d, q, p, prof: [cache.rmse((d, q, p, s, prof)) for s in seeds]  # noqa: E731
+    L = []
     w = L.append
-    w("# The f32 `--profile paper` against the committed Baltic results\n")
     built = f" ({a.built_from})" if a.built_from else ""
+    w("# The f32 `--profile paper` against f64 and the exact reference\n")
     w(f"Binary `{a.qipp}`{built}; scipy {scipy.__version__}, numpy {np.__version__}. "
+      "Every mission: `qipp run --dataset DIR/chl-2021-04-DD.npy --robots 1 --budget 15 "
+      "--quantiles Q --seed S --profile PROFILE` with `--planner P` or `--model exact` "
+      f"(all other flags at their defaults: the paper's image rule), seeds 0-{a.seeds - 1}. "
       "One-sided Wilcoxon signed-rank tests, `scipy.stats.wilcoxon(x, y, "
       "alternative=\"greater\")` on x - y (zero differences dropped, scipy's default). "
-      "Every mission: `qipp run --dataset DIR/chl-2021-04-DD.npy --robots 1 --budget 15 "
-      "--quantiles Q --planner P --seed S --profile PROFILE --start-image` (all other "
-      "flags at their defaults; `--start-image` because the stored results were flown "
-      "before the paper's image rule became the default).\n")
-    w("## Sanity check\n")
-    w(f"With `--profile host`, all {len(host_keys)} re-flown missions reproduce the stored "
-      f"RMSE bit for bit: the {len(ref_seeds) * 8} bounded runs of reference-compare-80 "
-      f"(seeds {ref_seeds[0]}-{ref_seeds[-1]}) and the {len(host_keys) - len(ref_seeds) * 8} "
-      "random / lawnmower runs of planners-baltic.csv. The 160 POMCPOW rows of "
-      f"planners-baltic.csv are the bounded runs of seeds 1-20 ({pom_vs_ref}/160 identical), "
-      "so task 2's paper runs are a subset of task 1's.\n")
+      "Made by `check_paper_profile.py` beside this file; every run is in "
+      "`paper-profile-runs.csv`.\n")
 
-    # ---- Task 1
-    w(f"## 1. Reference rule, paper profile (seeds {ref_seeds[0]}-{ref_seeds[-1]})\n")
-    w("p(paper worse) tests paper - reference > 0; the stored host column is the "
-      "committed result (stored bounded vs stored reference) for comparison.\n")
-    w("| field | Q | n | median paper | median reference | median host (stored) | "
-      "p(paper worse than reference) | Holm | p(host worse than reference), stored |")
-    w("|---|---|---|---|---|---|---|---|---|")
-    rows, all_p, all_r, all_h = [], [], [], []
-    for d in DAYS:
-        for q in QSETS:
-            pp = [P(d, q, "pomcpow", s) for s in ref_seeds]
-            rr = [stored_ref[(d, q, s)] for s in ref_seeds]
-            hh = [stored_bounded[(d, q, s)] for s in ref_seeds]
-            all_p += pp; all_r += rr; all_h += hh
-            rows.append((d, q, pp, rr, hh, p_greater(pp, rr), p_greater(hh, rr)))
-    adj = holm([r[5] for r in rows])
-    for (d, q, pp, rr, hh, p, ph), ad in zip(rows, adj):
-        w(f"| {field_file(d)} | {q} | {len(pp)} | {med(pp)} | {med(rr)} | {med(hh)} | "
-          f"{fp(p)} | {fp(ad)} | {fp(ph)} |")
-    p_all, ph_all = p_greater(all_p, all_r), p_greater(all_h, all_r)
-    w(f"| all | | {len(all_p)} | {med(all_p)} | {med(all_r)} | {med(all_h)} | {fp(p_all)} | | "
-      f"{fp(ph_all)} |\n")
-    ok = p_all > 0.05 and all(x > 0.05 for x in adj)
-    w("Rule (p > 0.05 pooled and in every group after Holm): paper bounded "
-      + ("**not significantly worse** than the reference.\n" if ok
-         else "**SIGNIFICANTLY WORSE** than the reference.\n"))
-
-    w("### Paper vs host (stored f64 bounded), same missions\n")
-    w("| field | Q | n | identical | median abs diff | max abs diff | median diff (paper - host) "
-      "| p(paper worse than host) | p(host worse than paper) |")
-    w("|---|---|---|---|---|---|---|---|---|")
-    for d, q, pp, rr, hh, _, _ in rows + [("all", "", all_p, all_r, all_h, 0, 0)]:
-        diff = np.asarray(pp) - np.asarray(hh)
-        name = field_file(d) if d != "all" else "all"
-        w(f"| {name} | {q} | {len(pp)} | {int(np.sum(diff == 0))} | "
-          f"{np.median(np.abs(diff)):.4f} | {np.max(np.abs(diff)):.4f} | {np.median(diff):+.4f} | "
-          f"{fp(p_greater(pp, hh))} | {fp(p_greater(hh, pp))} |")
-    w("")
-
-    # ---- Task 2
-    w("## 2. Planner quality, paper profile (planners-baltic.csv settings, seeds "
-      f"{pl_seeds[0]}-{pl_seeds[-1]})\n")
-
-    def sel(fn, days, qs):
-        return [fn(d, q, s) for d in days for q in qs for s in pl_seeds]
-
-    pap = lambda d, q, s: P(d, q, "pomcpow", s)  # noqa: E731
-    hos = lambda d, q, s: planners[(d, q, "pomcpow", s)]  # noqa: E731
-    ran = lambda d, q, s: planners[(d, q, "random", s)]  # noqa: E731
-    law = lambda d, q, s: planners[(d, q, "lawnmower", s)]  # noqa: E731
-    scopes = [("all", DAYS, QSETS)] + [(q, DAYS, [q]) for q in QSETS]
-
-    w("### Paper POMCPOW vs stored host POMCPOW\n")
-    w("| scope | n | identical | median paper | median host | median abs diff | "
-      "p(paper worse than host) | p(host worse than paper) |")
-    w("|---|---|---|---|---|---|---|---|")
-    for name, ds, qs in scopes:
-        x, h = sel(pap, ds, qs), sel(hos, ds, qs)
-        diff = np.asarray(x) - np.asarray(h)
-        w(f"| {name} | {len(x)} | {int(np.sum(diff == 0))} | {med(x)} | {med(h)} | "
-          f"{np.median(np.abs(diff)):.4f} | {fp(p_greater(x, h))} | {fp(p_greater(h, x))} |")
-    w("")
-
-    w("### POMCPOW vs random and lawnmower (stored baselines)\n")
-    w("p tests 'POMCPOW lower': baseline - POMCPOW > 0, as summarise-planners.py.\n")
-    w("| scope | n | median POMCPOW paper | median POMCPOW host | median random | "
-      "median lawnmower | p(< random) paper | p(< random) host | p(< lawnmower) paper | "
-      "p(< lawnmower) host |")
+    w("## 1. The reference rule, per profile\n")
+    w("p(worse) tests bounded - reference > 0. Rule: p > 0.05 pooled and in every group "
+      "after Holm.\n")
+    w("| field | Q | n | median paper | median host | median reference | p(paper worse) | Holm | p(host worse) | Holm |")
     w("|---|---|---|---|---|---|---|---|---|---|")
-    per_field = [(f"2021-04-{d} {q}", [d], [q]) for d in DAYS for q in QSETS]
-    for name, ds, qs in scopes + per_field:
-        x, h, r, lm = sel(pap, ds, qs), sel(hos, ds, qs), sel(ran, ds, qs), sel(law, ds, qs)
-        w(f"| {name} | {len(x)} | {med(x)} | {med(h)} | {med(r)} | {med(lm)} | "
-          f"{fp(p_greater(r, x))} | {fp(p_greater(r, h))} | {fp(p_greater(lm, x))} | "
-          f"{fp(p_greater(lm, h))} |")
+    pp, ph = [], []
+    for d, q in groups:
+        pp.append(p_greater(R(d, q, "pomcpow", "paper"), R(d, q, "exact", "host")))
+        ph.append(p_greater(R(d, q, "pomcpow", "host"), R(d, q, "exact", "host")))
+    hp, hh = holm(pp), holm(ph)
+    for i, (d, q) in enumerate(groups):
+        w(f"| {field_file(d)} | {q} | {len(seeds)} | {med(R(d, q, 'pomcpow', 'paper'))} | "
+          f"{med(R(d, q, 'pomcpow', 'host'))} | {med(R(d, q, 'exact', 'host'))} | "
+          f"{fp(pp[i])} | {fp(hp[i])} | {fp(ph[i])} | {fp(hh[i])} |")
+    allp = sum((R(d, q, "pomcpow", "paper") for d, q in groups), [])
+    allh = sum((R(d, q, "pomcpow", "host") for d, q in groups), [])
+    allr = sum((R(d, q, "exact", "host") for d, q in groups), [])
+    pool_p, pool_h = p_greater(allp, allr), p_greater(allh, allr)
+    w(f"| all | | {len(allp)} | {med(allp)} | {med(allh)} | {med(allr)} | {fp(pool_p)} | | {fp(pool_h)} | |\n")
+    for name, pool, adj in [("paper", pool_p, hp), ("host", pool_h, hh)]:
+        ok = pool > 0.05 and all(np.isnan(x) or x > 0.05 for x in adj)
+        w(f"- {name}: **{'not significantly worse' if ok else 'significantly worse'}** than the exact reference.")
     w("")
-    same_base = sum(P(d, q, p, s) == planners[(d, q, p, s)] for d in DAYS for q in QSETS
-                    for p in ["random", "lawnmower"] for s in pl_seeds)
-    w(f"Side check: random and lawnmower flown with `--profile paper` give the stored (host) "
-      f"RMSE in {same_base} of {len(base_keys)} missions"
-      + (", so the stored baselines stand for the paper profile.\n" if same_base == len(base_keys)
-         else "; the tests above use the stored (host) baselines as asked.\n"))
 
-    total = time.monotonic() - t_start
+    w("## 2. Paper against host, the same missions\n")
+    w("| field | Q | n | identical | median abs diff | max abs diff | median diff (paper - host) | p(paper worse) | p(host worse) |")
+    w("|---|---|---|---|---|---|---|---|---|")
+    rows = groups + [("all", "")]
+    for d, q in rows:
+        if d == "all":
+            x, y = np.array(allp), np.array(allh)
+        else:
+            x, y = np.array(R(d, q, "pomcpow", "paper")), np.array(R(d, q, "pomcpow", "host"))
+        diff = x - y
+        w(f"| {field_file(d) if d != 'all' else 'all'} | {q} | {len(x)} | {int(np.sum(diff == 0))} | "
+          f"{np.median(np.abs(diff)):.4f} | {np.max(np.abs(diff)):.4f} | {np.median(diff):+.4f} | "
+          f"{fp(p_greater(x, y))} | {fp(p_greater(y, x))} |")
+    w("")
+
+    w("## 3. The planner against the baselines, per profile\n")
+    w("p tests 'POMCPOW lower': baseline - POMCPOW > 0.\n")
+    w("| field | Q | median POMCPOW paper | median POMCPOW host | median random | median lawnmower | p(< random) paper | p(< random) host | p(< lawnmower) paper | p(< lawnmower) host |")
+    w("|---|---|---|---|---|---|---|---|---|---|")
+    allrand = sum((R(d, q, "random", "host") for d, q in groups), [])
+    alllawn = sum((R(d, q, "lawnmower", "host") for d, q in groups), [])
+    cells = {"paper": [0, 0], "host": [0, 0]}
+    for d, q in groups + [("all", "")]:
+        if d == "all":
+            P, H, Rn, Lw = allp, allh, allrand, alllawn
+        else:
+            P, H = R(d, q, "pomcpow", "paper"), R(d, q, "pomcpow", "host")
+            Rn, Lw = R(d, q, "random", "host"), R(d, q, "lawnmower", "host")
+        ps = [p_greater(Rn, P), p_greater(Rn, H), p_greater(Lw, P), p_greater(Lw, H)]
+        if d != "all":
+            cells["paper"][0] += ps[0] < 0.05
+            cells["host"][0] += ps[1] < 0.05
+            cells["paper"][1] += ps[2] < 0.05
+            cells["host"][1] += ps[3] < 0.05
+        w(f"| {field_file(d) if d != 'all' else 'all'} | {q} | {med(P)} | {med(H)} | {med(Rn)} | {med(Lw)} | "
+          + " | ".join(fp(p) for p in ps) + " |")
+    w("")
+    for prof in ["paper", "host"]:
+        w(f"- {prof}: significantly below random in {cells[prof][0]} of 8 cells, below the "
+          f"lawnmower in {cells[prof][1]} of 8.")
+    w("")
+
     w("## Wall time\n")
     w("| step | seconds (flown this invocation; 0 when cached) |")
     w("|---|---|")
     for k, v in times.items():
         w(f"| {k} | {v:.1f} |")
-    w(f"| total script | {total:.1f} |\n")
-    flown = [float(r["seconds"]) for r in cache.rows.values()]
-    w(f"{len(flown)} missions in the runs CSV, {sum(flown):.0f} s of mission time in all "
-      f"(median {np.median(flown):.2f} s per mission), {jobs} at once.\n")
-    report.write_text("\n".join(L))
-    print("\n".join(L))
+    w(f"| total script | {time.monotonic() - t_start:.1f} |\n")
+    secs = [float(r["seconds"]) for r in cache.rows.values()]
+    w(f"{len(secs)} missions in the runs CSV, {sum(secs):.0f} s of mission time in all, "
+      f"{jobs} at once.")
+    report.write_text("\n".join(L) + "\n")
+    print(f"wrote {report}", file=sys.stderr)
     return 0
 
 
