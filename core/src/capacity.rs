@@ -172,11 +172,12 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
     /// team of `N` sends `N - 1` frames a round).
     const PENDING: usize;
 
-    /// The objective evaluates its raster column by column, summing over the axis of
-    /// fewer features last, when `Dx > Dy` ([`crate::gp::GridOrder::Columns`]:
-    /// the paper's 14 x 11 features, 15 % fewer multiply-adds per imagined image). The
-    /// same sums in another order: on for the `f32` profiles, off for `f64` ones, whose
-    /// results keep the bits they were first computed with.
+    /// The objective may evaluate its raster column by column
+    /// ([`crate::gp::GridOrder::Columns`]), and does when that costs fewer multiply-adds
+    /// (`nx Dx Dy + nx ny Dy < ny Dx Dy + nx ny Dx`: the paper's 25 x 25 points and
+    /// 14 x 11 features, 15 % fewer per imagined image). The same sums in another
+    /// order: on for the `f32` profiles, off for `f64` ones, whose results keep the bits
+    /// they were first computed with.
     const OBJECTIVE_BY_COLUMNS: bool = <Self::Real as Real>::BITS == 32;
 
     /// The scalar of the hot loops ([`crate::real`]): `f64` on the host, `f32` on the

@@ -136,9 +136,6 @@ pub struct IppProblem<C: Capacity = Host> {
     noise_var: f64,
     /// The GP's prior signal standard deviation (the imagined draws' scale).
     signal_sd: f64,
-    /// The cell cache's weight vectors are stored transposed: the objective evaluates
-    /// by columns ([`Objective::evaluates_by_columns`]).
-    transposed: bool,
     /// Per-cell mean axis features over the footprint's columns / rows.
     cell_fx: AxisTable<C::GridAxis, C::Real>,
     cell_fy: AxisTable<C::GridAxis, C::Real>,
@@ -191,7 +188,6 @@ impl<C: Capacity> IppProblem<C> {
         discount: 0.0,
         noise_var: 0.0,
         signal_sd: 0.0,
-        transposed: false,
         cell_fx: AxisTable::EMPTY,
         cell_fy: AxisTable::EMPTY,
         root: Cell::new(0, 0),
@@ -227,7 +223,6 @@ impl<C: Capacity> IppProblem<C> {
         let sd = gp.settings().noise_sd;
         self.noise_var = sd * sd;
         self.signal_sd = libm::sqrt(gp.settings().signal_var);
-        self.transposed = Objective::<C>::evaluates_by_columns(gp);
         // Footprint-mean axis features: average the pixel features over a cell's columns.
         let r = ws.raster;
         let mean_axis = |axis: &crate::gp::AxisFactor,
@@ -305,6 +300,7 @@ impl<C: Capacity> IppProblem<C> {
         cell: Cell,
         gp: &SparseGp<C>,
         mask: &Mask,
+        transposed: bool,
         probe: &mut impl Probe,
     ) -> Option<u8> {
         let side = 2 * C::DEPTH + 1;
@@ -322,12 +318,21 @@ impl<C: Capacity> IppProblem<C> {
             return None;
         }
         within(probe, Phase::CellSolve, || {
-            self.fill_slot(k, cell, gp, mask)
+            self.fill_slot(k, cell, gp, mask, transposed)
         })
     }
 
-    /// Caches `cell` in the next free slot (`k` its place in `slot_of`).
-    fn fill_slot(&mut self, k: usize, cell: Cell, gp: &SparseGp<C>, mask: &Mask) -> Option<u8> {
+    /// Caches `cell` in the next free slot (`k` its place in `slot_of`), its weight
+    /// vector in the objective's order (`transposed`: [`Objective::by_columns`]; one
+    /// objective plans a whole step, so every slot of a step has its order).
+    fn fill_slot(
+        &mut self,
+        k: usize,
+        cell: Cell,
+        gp: &SparseGp<C>,
+        mask: &Mask,
+        transposed: bool,
+    ) -> Option<u8> {
         let (i, stride, d) = (self.cached, C::FEATURES, gp.features());
         let mut a = C::Features::ZERO;
         let a = a.as_mut_slice();
@@ -340,14 +345,14 @@ impl<C: Capacity> IppProblem<C> {
             .cache_g
             .as_mut_slice()
             .get_mut(i * stride..i * stride + d)?;
-        if self.transposed {
+        if transposed {
             // In the objective's transposed order (`transpose_weights`), so that an
             // imagined weight change is summed straight into it; `a` too (into `g`'s
             // place), for the Gram row below.
             let (dx, dy) = (gp.axis_x().len(), gp.axis_y().len());
-            for (a, row) in g.chunks_exact(dy.max(1)).take(dx).enumerate() {
-                for (b, v) in row.iter().enumerate() {
-                    if let Some(s) = stored.get_mut(b * dx + a) {
+            for (ix, row) in g.chunks_exact(dy.max(1)).take(dx).enumerate() {
+                for (iy, v) in row.iter().enumerate() {
+                    if let Some(s) = stored.get_mut(iy * dx + ix) {
                         *s = v.to_f32();
                     }
                 }
@@ -418,7 +423,7 @@ impl<C: Capacity> IppProblem<C> {
         let d = gp.features();
         let stride = C::FEATURES;
         let depth = (s.depth as usize).min(C::DEPTH);
-        let new_slot = self.slot(cell, gp, mask, probe)?;
+        let new_slot = self.slot(cell, gp, mask, objective.by_columns(), probe)?;
         // The images of the path, then the new one: cache slots and draws. The path's
         // algebra is in the profile's `Real` (`f32` on a chip: it is a few hundred
         // operations per image, software calls where `f64` is not in the FPU).

@@ -4,7 +4,7 @@
 //! fly next so that its team learns the *quantiles* of a lake field (algae concentration)
 //! as well as possible.
 //!
-//! `#![no_std]`, no `alloc`, no `unsafe` (but the call of the FPU's square root on ARM), no panics on any input: every fallible call
+//! `#![no_std]`, no `alloc`, no `unsafe` (but the call of the FPU's square root on a Cortex-M), no panics on any input: every fallible call
 //! returns a typed error. All storage is fixed at compile time and owned by the caller,
 //! so the firmware can put every structure in a `static` and the host can put it in a
 //! `Box`: a drone's storage is sized by its capacity profile ([`capacity`]), the fixed
@@ -29,9 +29,17 @@
 //! | [`journal`] | a drone's calls written to an observation log as they happen, replayed after a reboot |
 //! | [`drone`] | the onboard agent: belief, budget, plan, ingest, estimate |
 #![no_std]
-// One `unsafe` block in all of core, allowed where it stands and justified there: the
-// call of the FPU's square root on ARM (`real::sqrt_f32`).
-#![deny(unsafe_code)]
+// One `unsafe` block in all of core, on bare-metal hard-float ARM only, allowed where it
+// stands and justified there: the call of the FPU's square root (`real::sqrt_f32`).
+// Everywhere else `unsafe` is forbidden.
+#![cfg_attr(
+    all(target_arch = "arm", target_abi = "eabihf", target_os = "none"),
+    deny(unsafe_code)
+)]
+#![cfg_attr(
+    not(all(target_arch = "arm", target_abi = "eabihf", target_os = "none")),
+    forbid(unsafe_code)
+)]
 #![deny(missing_docs)]
 #![cfg_attr(
     not(test),

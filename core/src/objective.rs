@@ -124,10 +124,12 @@ pub fn objective_value_in<R: Real>(
 pub struct Objective<C: Capacity = Host> {
     tx: AxisTable<C::ObjectiveAxis, C::Real>,
     ty: AxisTable<C::ObjectiveAxis, C::Real>,
-    /// Grid index (`j * nx + i` of the strided grid) of each data point.
+    /// Grid index of each data point: `j * nx + i` of the strided grid, or `i * ny + j`
+    /// when evaluated by columns.
     data: C::PointsU16,
-    /// Per strided-grid row, the blocks of [`GRID_BLOCK`] columns that hold a data point
-    /// (bit `i / GRID_BLOCK`): grid evaluations skip the others (land).
+    /// Per strided-grid row (per column when evaluated by columns), the blocks of
+    /// [`GRID_BLOCK`] outputs that hold a data point (bit `i / GRID_BLOCK`): grid
+    /// evaluations skip the others (land).
     rows: C::ObjectiveRows,
     n_data: usize,
     /// Scratch: the whole strided grid; then the sorted mean (after an imagined image,
@@ -206,7 +208,11 @@ impl<C: Capacity> Objective<C> {
         self.ranks = (0, 0);
         // The grid is stored row by row (`j * nx + i`), or column by column (`i * ny +
         // j`) when evaluated so; `rows` holds the blocks of each row (or column).
-        self.by_columns = Self::evaluates_by_columns(gp);
+        // Columns when the profile allows it and it costs fewer multiply-adds:
+        // nx Dx Dy + nx ny Dy against ny Dx Dy + nx ny Dx (GridOrder).
+        let (dx, dy) = (gp.axis_x().len(), gp.axis_y().len());
+        self.by_columns =
+            C::OBJECTIVE_BY_COLUMNS && nx * dx * dy + nx * ny * dy < ny * dx * dy + nx * ny * dx;
         let (outer, inner) = if self.by_columns { (nx, ny) } else { (ny, nx) };
         let data = self.data.as_mut_slice();
         for (o, row) in self.rows.as_mut_slice().iter_mut().enumerate().take(outer) {
@@ -325,15 +331,9 @@ impl<C: Capacity> Objective<C> {
         self.se_of_sorted(se_out)
     }
 
-    /// True when an objective for `gp` evaluates its raster column by column
-    /// ([`Capacity::OBJECTIVE_BY_COLUMNS`] and more x features than y ones).
-    pub fn evaluates_by_columns(gp: &SparseGp<C>) -> bool {
-        C::OBJECTIVE_BY_COLUMNS && gp.axis_x().len() > gp.axis_y().len()
-    }
-
     /// True when the objective takes weight changes transposed
     /// ([`Objective::se_with_delta`]): it evaluates and stores its raster column by
-    /// column ([`Capacity::OBJECTIVE_BY_COLUMNS`]).
+    /// column ([`Capacity::OBJECTIVE_BY_COLUMNS`], decided in [`Objective::reset`]).
     pub fn by_columns(&self) -> bool {
         self.by_columns
     }

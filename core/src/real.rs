@@ -152,25 +152,29 @@ macro_rules! impl_real {
 impl_real!(f64, u64, 64, libm::sqrt, libm::fabs);
 impl_real!(f32, u32, 32, sqrt_f32, libm::fabsf);
 
-/// `f32` square root: the FPU's `vsqrt.f32` on hard-float ARM, libm's `sqrtf`
-/// elsewhere. Both are the IEEE-754 square root, correctly rounded, so they agree bit
-/// for bit. libm has no ARM routine: its `sqrtf` is integer code of over 100
-/// instructions on a Cortex-M (measured: about 120 a call), where the FPU takes one (the belief's rank-1 updates take
-/// one root per feature: 3,850 per absorbed image).
+/// `f32` square root: the FPU's `vsqrt.f32` on bare-metal hard-float ARM (a Cortex-M
+/// with an FPU), libm's `sqrtf` elsewhere. Both are the IEEE-754 square root, correctly
+/// rounded (in the FPU's default round-to-nearest mode, which nothing in qipp changes),
+/// so they agree bit for bit. libm has no ARM routine: its `sqrtf` is integer code of
+/// over 100 instructions on a Cortex-M (measured: about 120 a call), where the FPU takes
+/// one (the belief's rank-1 updates take one root per feature: 3,850 per absorbed
+/// image).
 #[inline]
 pub fn sqrt_f32(x: f32) -> f32 {
-    #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+    #[cfg(all(target_arch = "arm", target_abi = "eabihf", target_os = "none"))]
     {
-        // SAFETY: `qipp_vsqrt_f32` (below) is a leaf function that follows the
-        // AAPCS-VFP calling convention of every `eabihf` target (the argument and the
-        // result in s0); it reads and writes nothing else, no memory, no stack. Every
-        // `eabihf` ARM core has the single-precision VFP unit that executes it.
+        // SAFETY: `qipp_core_vsqrt_f32` (below) is a leaf function that follows the
+        // AAPCS-VFP calling convention of the `eabihf` targets (the argument and the
+        // result in s0); it touches no memory and no stack, and no other register but
+        // FPSCR's sticky exception flags, which nothing reads. Every bare-metal `eabihf`
+        // ARM target is an ARMv7E-M or later with the single-precision VFP unit that
+        // executes it.
         #[allow(unsafe_code)]
         unsafe {
-            vsqrt::qipp_vsqrt_f32(x)
+            vsqrt::qipp_core_vsqrt_f32(x)
         }
     }
-    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf", target_os = "none")))]
     {
         libm::sqrtf(x)
     }
@@ -178,24 +182,26 @@ pub fn sqrt_f32(x: f32) -> f32 {
 
 // A function, not inline `asm!`: Rust's `sreg` operands need the double-precision
 // `vfp2` feature, which a Cortex-M4F (single precision only) does not have.
-#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+#[cfg(all(target_arch = "arm", target_abi = "eabihf", target_os = "none"))]
 #[allow(unsafe_code)]
 mod vsqrt {
     core::arch::global_asm!(
-        // The assembler's own FPU choice: the smallest one of an eabihf Cortex-M.
+        ".pushsection .text.qipp_core_vsqrt_f32,\"ax\",%progbits",
+        // The assembler's FPU for this routine: the smallest one of an eabihf Cortex-M.
         ".fpu fpv4-sp-d16",
-        ".section .text.qipp_vsqrt_f32,\"ax\",%progbits",
-        ".global qipp_vsqrt_f32",
-        ".type qipp_vsqrt_f32,%function",
+        ".p2align 1",
+        ".global qipp_core_vsqrt_f32",
+        ".type qipp_core_vsqrt_f32,%function",
         ".thumb_func",
-        "qipp_vsqrt_f32:",
+        "qipp_core_vsqrt_f32:",
         "vsqrt.f32 s0, s0",
         "bx lr",
-        ".size qipp_vsqrt_f32, . - qipp_vsqrt_f32",
+        ".size qipp_core_vsqrt_f32, . - qipp_core_vsqrt_f32",
+        ".popsection",
     );
 
     extern "C" {
-        pub fn qipp_vsqrt_f32(x: f32) -> f32;
+        pub fn qipp_core_vsqrt_f32(x: f32) -> f32;
     }
 }
 

@@ -44,7 +44,8 @@ pub fn standard_normal(rng: &mut Xoshiro256PlusPlus) -> f64 {
 /// A standard normal draw in single precision: Marsaglia's polar method on pairs of
 /// 24-bit uniforms in `(-1, 1)` (about 1.27 pairs a draw), with libm's `logf` and the
 /// FPU's square root. No trigonometry: libm's `cosf` works in `f64`, software on a
-/// single-precision FPU. Its tails end near 5.9 sigma. After [`POLAR_TRIES`] rejected
+/// single-precision FPU. Its tails end near 8 sigma (the smallest `s` is 2^-46). After
+/// [`POLAR_TRIES`] rejected
 /// pairs in a row (probability 0.215^64, never in practice) it returns 0 rather than
 /// loop without bound.
 pub fn standard_normal_f32(rng: &mut Xoshiro256PlusPlus) -> f32 {
@@ -101,7 +102,7 @@ mod tests {
         let (mut s1, mut s2, mut below_1, mut below_m2) = (0.0f64, 0.0f64, 0usize, 0usize);
         for _ in 0..n {
             let z = standard_normal_f32(&mut r) as f64;
-            assert!(z.is_finite() && z.abs() < 6.5);
+            assert!(z.is_finite() && z.abs() < 8.5);
             s1 += z;
             s2 += z * z;
             below_1 += usize::from(z < 1.0);

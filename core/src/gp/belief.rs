@@ -337,8 +337,10 @@ impl<C: Capacity> SparseGp<C> {
         self.absorb_iter(points.iter().copied())
     }
 
-    /// [`SparseGp::absorb_points`] of the points an iterator yields (it is walked twice:
-    /// checked whole, then absorbed), so that a caller builds no array of them.
+    /// [`SparseGp::absorb_points`] of the points an iterator yields, so that a caller
+    /// builds no array of them. It is cloned and walked three times (two checks of every
+    /// point, then the absorption), so it must yield the same points each time: a pure
+    /// map over a range or a slice, as an image's footprint and a frame's values are.
     pub fn absorb_iter<I>(&mut self, points: I) -> Result<usize, GpError>
     where
         I: Iterator<Item = (f64, f64, f64)> + Clone,
@@ -376,9 +378,9 @@ impl<C: Capacity> SparseGp<C> {
                 continue;
             }
             let (fx, fy) = self.axis_features_memo(&mut memo, x, y);
-            let Some(phi) = phis.get_mut(filled).map(|p| &mut p.as_mut_slice()[..d]) else {
-                return Err(GpError::BufferTooSmall);
-            };
+            // `filled < RANK_BLOCK` and `d <= C::Features::LEN` (checked above): no error
+            // can come after the first point changed the belief.
+            let phi = &mut phis[filled % RANK_BLOCK].as_mut_slice()[..d];
             outer(&fx[..dx], &fy[..dy], s, phi);
             let r = C::Real::from_f64((v - m0) / var_n);
             for (bj, pj) in self.b.as_mut_slice()[..d].iter_mut().zip(phi.iter()) {
@@ -501,9 +503,10 @@ pub enum GridOrder {
     Rows,
     /// Column by column (`out[i * ny + j]`), from transposed weights (`w[b * Dx + a]`
     /// the weight of x-feature `a` and y-feature `b`): the x features contracted first,
-    /// the y features summed last; cost `nx Dx Dy + nx ny Dy`, fewer multiply-adds when
-    /// `Dx > Dy` (the paper's 14 x 11: 15 % fewer). The same sums in another order, so
-    /// an output can differ from the row order's in the last bits.
+    /// the y features summed last; cost `nx Dx Dy + nx ny Dy` (fewer multiply-adds than
+    /// by rows when `Dx > Dy` on a square grid: the paper's 25 x 25 points and 14 x 11
+    /// features, 15 % fewer). The same sums in another order, so an output can differ
+    /// from the row order's in the last bits.
     Columns,
 }
 

@@ -246,9 +246,14 @@ mod tests {
             };
             for round in 0..6 {
                 let mut xs: [[R; N]; RANK_BLOCK] = core::array::from_fn(|_| [R::ZERO; N]);
+                // Zeros scattered (odd rounds), one vector all zero (round 2), runs of
+                // leading zeros of different lengths (round 4: rotations off in the
+                // first columns, on later), and none.
                 for (j, x) in xs.iter_mut().enumerate() {
                     for (i, v) in x.iter_mut().enumerate() {
-                        let zero = round % 2 == 1 && (i + j) % 3 == 0;
+                        let zero = (round % 2 == 1 && (i + j) % 3 == 0)
+                            || (round == 2 && j == 1)
+                            || (round == 4 && i < 2 * j);
                         *v = if zero { R::ZERO } else { next() };
                     }
                 }
