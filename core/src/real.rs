@@ -155,10 +155,10 @@ impl_real!(f32, u32, 32, sqrt_f32, libm::fabsf);
 /// `f32` square root: the FPU's `vsqrt.f32` on bare-metal hard-float ARM (a Cortex-M
 /// with an FPU), libm's `sqrtf` elsewhere. Both are the IEEE-754 square root, correctly
 /// rounded (in the FPU's default round-to-nearest mode, which nothing in qipp changes),
-/// so they agree bit for bit. libm has no ARM routine: its `sqrtf` is integer code of
-/// over 100 instructions on a Cortex-M (measured: about 120 a call), where the FPU takes
-/// one (the belief's rank-1 updates take one root per feature: 3,850 per absorbed
-/// image).
+/// so they agree bit for bit. libm has no ARM routine: its `sqrtf` is integer code
+/// (0.34 M instructions of an M4F planning step, measured by an instruction profile
+/// before this), where the FPU takes one instruction (the belief's rank-1 updates take
+/// one root per feature: 3,850 per absorbed image).
 #[inline]
 pub fn sqrt_f32(x: f32) -> f32 {
     #[cfg(all(target_arch = "arm", target_abi = "eabihf", target_os = "none"))]

@@ -220,7 +220,7 @@ fn a_mission_that_fits_two_profiles_of_one_scalar_is_the_same_in_both() {
 /// the search's Monte Carlo noise, and the search fits its tree. The imagined images'
 /// draws are `f32` ones (the polar method), not the `f64` draws rounded, so the two
 /// searches imagine different images from the same seed, and a single root Q moves by
-/// its noise (measured over seeds 0..40: up to 39 %, 10 % typical). Their mean over the
+/// its noise (measured over seeds 0..40: by up to 39 %). Their mean over the
 /// 40 seeds is within 6 % (measured: +1.4 % for the quartiles, +3.5 % for the extrema);
 /// whether that costs the estimate anything is `docs/results/paper-profile`'s question.
 #[test]
