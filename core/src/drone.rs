@@ -33,7 +33,7 @@ use crate::capacity::{Capacity, CapacityError, Host, Storage};
 use crate::geometry::{Cell, Mask, Workspace};
 use crate::gp::{GpError, GpSettings, SparseGp};
 use crate::ipp::{CellSet, Imagine, IppError, IppProblem, IppView};
-use crate::objective::{Objective, ObjectiveError, ObjectiveSettings};
+use crate::objective::{Objective, ObjectiveError, ObjectiveForm, ObjectiveSettings};
 use crate::pomcpow::{PomcpowSettings, SearchError, SearchTree};
 use crate::probe::{within, NoProbe, Phase, Probe};
 use crate::quantile::QuantileSet;
@@ -250,6 +250,7 @@ impl<C: Capacity> Drone<C> {
             objective: ObjectiveSettings {
                 variance_weight: 0.0,
                 stride: 0,
+                form: ObjectiveForm::GpMean,
             },
             solver: Solver::Pomcpow,
             planner: PomcpowSettings::ZERO,
@@ -307,6 +308,7 @@ impl<C: Capacity> Drone<C> {
             &ws.raster,
             mask,
             settings.objective.stride,
+            settings.objective.form,
             &self.gp,
             &settings.quantiles,
         )?;
@@ -556,6 +558,15 @@ impl<C: Capacity> Drone<C> {
             })
             .take(self.ws.image_pixels());
         let n = self.gp.absorb_iter(points)?;
+        // The measured form's summary takes the values the GP took (data pixels only).
+        let values = self
+            .ws
+            .footprint(frame.cell)
+            .zip(frame.values())
+            .filter(|((i, j), _)| !mask.is_no_data(raster.index(*i, *j)))
+            .filter_map(|(_, v)| v)
+            .take(self.ws.image_pixels());
+        self.objective.add_measured(values);
         self.images += 1;
         self.base_stale = true;
         Ok(n)
@@ -648,7 +659,7 @@ impl<C: Capacity> Drone<C> {
     /// raster, into `out[..|Q|]`; returns |Q|.
     pub fn estimate(&mut self, out: &mut [f64]) -> Result<usize, DroneError> {
         self.refresh_base(&mut NoProbe)?;
-        self.objective.base_quantiles(out)?;
+        self.objective.mean_quantiles(&self.gp, out)?;
         Ok(self.settings.quantiles.len().min(out.len()))
     }
 }

@@ -76,6 +76,20 @@ impl Move {
     pub const ALL: [Move; 4] = [Move::PlusX, Move::MinusX, Move::PlusY, Move::MinusY];
 }
 
+/// A rectangle of raster pixels: columns `i0..i0 + nx`, rows `j0..j0 + ny` (an image's
+/// footprint, [`Workspace::footprint_rect`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PixelRect {
+    /// First column.
+    pub i0: usize,
+    /// First row.
+    pub j0: usize,
+    /// Columns.
+    pub nx: usize,
+    /// Rows.
+    pub ny: usize,
+}
+
 /// The pixel raster X#: `nx x ny` pixel centres tiling a `width x height` metre area.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Raster {
@@ -273,6 +287,16 @@ impl Workspace {
             return None;
         }
         Some(Cell::new(c as u8, r as u8))
+    }
+
+    /// The pixel rectangle the image over `cell` sees.
+    pub fn footprint_rect(&self, cell: Cell) -> PixelRect {
+        PixelRect {
+            i0: cell.col as usize * self.cam_x,
+            j0: cell.row as usize * self.cam_y,
+            nx: self.cam_x,
+            ny: self.cam_y,
+        }
     }
 
     /// The pixels `(i, j)` of the image taken over `cell`, row by row from its lower-left

@@ -508,8 +508,9 @@ impl<C: Capacity> IppProblem<C> {
         }
         let variance_weight = self.variance_weight;
         let q = objective.quantiles().len();
+        let fp = self.ws.footprint_rect(cell);
         within(probe, Phase::Objective, || {
-            objective.se_with_delta(gp, delta, &mut se_after[..q])
+            objective.se_after(gp, delta, fp, mask, &mut se_after[..q])
         })
         .ok()?;
         let mut before = [0.0; MAX_QUANTILES];

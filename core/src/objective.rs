@@ -32,11 +32,26 @@
 //! the prior standard deviation over a lengthscale, so it reorders much of the raster:
 //! sorting from the base order (insertion sort) was tried and lost.
 
+//!
+//! # Measured values ([`ObjectiveForm::Measured`])
+//! The standard errors are taken over the values the drone has measured or received
+//! (its GP's data), kept sorted in the raster's buffers, so the form costs no RAM: at
+//! most `OBJECTIVE_POINTS - MAX_IMAGE_PIXELS` values (561 on the paper profile, 960 on
+//! the host's), room always left for one imagined image. At capacity the summary
+//! halves: it keeps every other sorted value (alternating which half from one halving
+//! to the next), and from then on keeps every `2^t`-th value of each new image in its
+//! sorted order (a running phase carried from image to image), the imagined image's
+//! too. Each kept value then stands for `2^t` measured ones: the summary's standard
+//! errors are about `2^(t/2)` times the full set's, so both are scaled by `2^(-t/2)`
+//! to keep the balance with the variance term. An imagined image's values are the
+//! posterior means at its data pixels given the path (the mean after its imagined
+//! footprint observation).
+
 use crate::capacity::{Capacity, CapacityError, Host, Storage, Zeroed};
-use crate::config::MAX_QUANTILES;
-use crate::geometry::{Mask, Raster};
-use crate::gp::{AxisTable, GpError, GridOrder, SparseGp, GRID_BLOCK};
-use crate::quantile::{quantile_sorted, MjWindow, QuantileError, QuantileSet};
+use crate::config::{MAX_CAMERA_SIDE, MAX_IMAGE_PIXELS, MAX_QUANTILES};
+use crate::geometry::{Mask, PixelRect, Raster};
+use crate::gp::{AxisTable, GpError, GridOrder, SparseGp, GRID_BLOCK, MAX_AXIS};
+use crate::quantile::{mj_se_sorted_in, quantile_sorted, MjWindow, QuantileError, QuantileSet};
 use crate::real::Real;
 
 /// Why the objective could not be set up or evaluated.
@@ -76,6 +91,8 @@ pub struct ObjectiveSettings {
     pub variance_weight: f64,
     /// Objective-raster stride in pixels (1 = every pixel of X#).
     pub stride: usize,
+    /// Which values the standard errors are taken over.
+    pub form: ObjectiveForm,
 }
 
 impl Default for ObjectiveSettings {
@@ -83,8 +100,26 @@ impl Default for ObjectiveSettings {
         Self {
             variance_weight: DEFAULT_VARIANCE_WEIGHT,
             stride: 5,
+            form: ObjectiveForm::GpMean,
         }
     }
+}
+
+/// The values whose quantile standard errors the objective compares before and after
+/// an imagined image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ObjectiveForm {
+    /// The paper's: the GP mean over the objective raster, before and after the image
+    /// conditions it. The default.
+    #[default]
+    GpMean,
+    /// The form of the authors' later public code: the values measured so far (the
+    /// drone's own and those received), without and with the imagined image's predicted
+    /// pixel means appended. Kept in a fixed-capacity summary (see [`Objective`]'s
+    /// "Measured values"); one image costs a 5 x 5 grid evaluation and a merge instead
+    /// of a raster evaluation and sort.
+    Measured,
 }
 
 /// Default `c`. The standard-error change `d / |Q|` of one image is of order 1e-3 to
@@ -148,8 +183,21 @@ pub struct Objective<C: Capacity = Host> {
     /// The raster is evaluated and stored column by column ([`Capacity::OBJECTIVE_BY_COLUMNS`]).
     by_columns: bool,
     quantiles: QuantileSet,
+    /// Maritz-Jarrett weights: for the raster's `n_data` points ([`ObjectiveForm::GpMean`]),
+    /// or for `mj_n` values ([`ObjectiveForm::Measured`]: the summary with a whole image
+    /// appended, the common case).
     weights: C::MjWindows,
     se_base: C::QuantilesF64,
+    form: ObjectiveForm,
+    /// The raster the objective was reset for (footprint coordinates).
+    raster: Raster,
+    /// [`ObjectiveForm::Measured`]: the summary's length (its values sorted in `base`),
+    /// `log2` of the values each kept one stands for, the running phase (values seen
+    /// since the last kept one, modulo `2^thin`), and the `n` the weights are for.
+    measured: usize,
+    thin: u32,
+    phase: u32,
+    mj_n: usize,
 }
 
 impl<C: Capacity> Objective<C> {
@@ -170,15 +218,28 @@ impl<C: Capacity> Objective<C> {
         quantiles: QuantileSet::EMPTY,
         weights: C::MjWindows::ZERO,
         se_base: C::QuantilesF64::ZERO,
+        form: ObjectiveForm::GpMean,
+        raster: Raster {
+            width_m: 0.0,
+            height_m: 0.0,
+            nx: 0,
+            ny: 0,
+        },
+        measured: 0,
+        thin: 0,
+        phase: 0,
+        mj_n: 0,
     };
 
     /// Chooses the strided points of `raster` that `mask` says have data, precomputes
-    /// their axis features for `gp` and the Maritz-Jarrett weights of `quantiles`.
+    /// their axis features for `gp` and the Maritz-Jarrett weights of `quantiles`; in
+    /// `form` (the measured values start empty).
     pub fn reset(
         &mut self,
         raster: &Raster,
         mask: &Mask,
         stride: usize,
+        form: ObjectiveForm,
         gp: &SparseGp<C>,
         quantiles: &QuantileSet,
     ) -> Result<(), ObjectiveError> {
@@ -206,13 +267,19 @@ impl<C: Capacity> Objective<C> {
             .fill(gp.axis_y(), (0..ny).map(|b| raster.y_m(off + b * stride)))?;
         self.n_data = 0;
         self.ranks = (0, 0);
+        self.form = form;
+        self.raster = *raster;
+        (self.measured, self.thin, self.phase, self.mj_n) = (0, 0, 0, 0);
         // The grid is stored row by row (`j * nx + i`), or column by column (`i * ny +
         // j`) when evaluated so; `rows` holds the blocks of each row (or column).
         // Columns when the profile allows it and it costs fewer multiply-adds:
         // nx Dx Dy + nx ny Dy against ny Dx Dy + nx ny Dx (GridOrder).
         let (dx, dy) = (gp.axis_x().len(), gp.axis_y().len());
-        self.by_columns =
-            C::OBJECTIVE_BY_COLUMNS && nx * dx * dy + nx * ny * dy < ny * dx * dy + nx * ny * dx;
+        // The measured form evaluates 5 x 5 footprints by rows: the cell cache's
+        // weight vectors (which follow `by_columns`) must be in row order for it.
+        self.by_columns = C::OBJECTIVE_BY_COLUMNS
+            && form == ObjectiveForm::GpMean
+            && nx * dx * dy + nx * ny * dy < ny * dx * dy + nx * ny * dx;
         let (outer, inner) = if self.by_columns { (nx, ny) } else { (ny, nx) };
         let data = self.data.as_mut_slice();
         for (o, row) in self.rows.as_mut_slice().iter_mut().enumerate().take(outer) {
@@ -230,6 +297,9 @@ impl<C: Capacity> Objective<C> {
             return Err(ObjectiveError::NoData);
         }
         self.quantiles = quantiles.clone();
+        if form == ObjectiveForm::Measured {
+            return self.set_base(gp);
+        }
         let mut ranks = (self.n_data, 0);
         for (w, &p) in self
             .weights
@@ -272,6 +342,9 @@ impl<C: Capacity> Objective<C> {
     /// Evaluates the GP mean at the data points, sorts it and computes `se_before`.
     /// Call after every real change of the belief.
     pub fn set_base(&mut self, gp: &SparseGp<C>) -> Result<(), ObjectiveError> {
+        if self.form == ObjectiveForm::Measured {
+            return self.set_base_measured();
+        }
         let n = self.n_data;
         let mut wt = C::Features::ZERO;
         let w = if self.by_columns {
@@ -382,6 +455,340 @@ impl<C: Capacity> Objective<C> {
             *o = quantile_sorted(&sorted_base[..n], p)?;
         }
         Ok(())
+    }
+}
+
+/// Most halvings of the measured summary ([`ObjectiveForm::Measured`]): past them (more
+/// than `2^24` values per kept one, never in a mission) new values are dropped.
+const MAX_THIN: u32 = 24;
+
+/// Footprint axis features: one image's columns or rows.
+type FootprintAxis<R> = AxisTable<[R; MAX_CAMERA_SIDE * MAX_AXIS], R>;
+
+impl<C: Capacity> Objective<C> {
+    /// Most values the measured summary keeps ([`ObjectiveForm::Measured`]): the raster's
+    /// buffers less room for one imagined image.
+    pub const MEASURED_CAPACITY: usize = C::OBJECTIVE_POINTS.saturating_sub(MAX_IMAGE_PIXELS);
+
+    /// The form set at the last [`Objective::reset`].
+    pub fn form(&self) -> ObjectiveForm {
+        self.form
+    }
+
+    /// Values in the measured summary, and how many measured values each stands for
+    /// (`2^t`, 1 until the summary first fills).
+    pub fn measured(&self) -> (usize, u64) {
+        (self.measured, 1u64 << self.thin)
+    }
+
+    /// Adds one image's measured values (non-finite ones skipped; at most
+    /// [`MAX_IMAGE_PIXELS`] a call, any beyond taken as the next image's) to the measured
+    /// summary, halving it when full. Nothing in [`ObjectiveForm::GpMean`]. Call
+    /// [`Objective::set_base`] after.
+    pub fn add_measured(&mut self, values: impl IntoIterator<Item = f64>) {
+        if self.form != ObjectiveForm::Measured {
+            return;
+        }
+        let mut batch = [C::Real::ZERO; MAX_IMAGE_PIXELS];
+        let mut k = 0;
+        for v in values.into_iter().filter(|v| v.is_finite()) {
+            if k == MAX_IMAGE_PIXELS {
+                self.add_sorted(&mut batch[..k]);
+                k = 0;
+            }
+            batch[k] = C::Real::from_f64(v);
+            k += 1;
+        }
+        self.add_sorted(&mut batch[..k]);
+    }
+
+    fn add_sorted(&mut self, batch: &mut [C::Real]) {
+        sort_small(batch);
+        let cap = Self::MEASURED_CAPACITY;
+        while self.measured + kept_count(batch.len(), self.phase, self.thin) > cap {
+            if self.thin >= MAX_THIN {
+                return;
+            }
+            self.halve();
+        }
+        let mut kept = [C::Real::ZERO; MAX_IMAGE_PIXELS];
+        let (kk, phase) = thin_values(batch, self.phase, self.thin, &mut kept);
+        self.phase = phase;
+        // Merge from the back, in place: base[..n] and kept[..kk] into base[..n + kk].
+        let base = self.base.as_mut_slice();
+        let (mut i, mut j, n) = (self.measured, kk, self.measured);
+        while j > 0 {
+            let w = i + j - 1;
+            let v = if i > 0 && base[i - 1] > kept[j - 1] {
+                i -= 1;
+                base[i]
+            } else {
+                j -= 1;
+                kept[j]
+            };
+            base[w] = v;
+        }
+        self.measured = n + kk;
+    }
+
+    /// Keeps every other sorted value of the summary (the even ranks after an even
+    /// number of halvings, the odd ones after an odd number): each kept value then
+    /// stands for twice as many.
+    fn halve(&mut self) {
+        let parity = (self.thin % 2) as usize;
+        let base = self.base.as_mut_slice();
+        let mut w = 0;
+        let mut r = parity;
+        while r < self.measured {
+            base[w] = base[r];
+            w += 1;
+            r += 2;
+        }
+        self.measured = w;
+        self.thin += 1;
+    }
+
+    /// `2^(-t/2)`: the summary's standard errors scaled to the full set's.
+    fn se_scale(&self) -> f64 {
+        libm::exp2(-0.5 * self.thin as f64)
+    }
+
+    /// The measured form's [`Objective::set_base`]: the standard errors of the summary.
+    fn set_base_measured(&mut self) -> Result<(), ObjectiveError> {
+        let n = self.measured;
+        let (base, grid) = (self.base.as_slice(), self.grid.as_mut_slice());
+        grid[..n].copy_from_slice(&base[..n]);
+        let mut se = [0.0; MAX_QUANTILES];
+        self.se_measured(n, false, &mut se)?;
+        let q = self.quantiles.len();
+        self.se_base.as_mut_slice()[..q].copy_from_slice(&se[..q]);
+        Ok(())
+    }
+
+    /// The scaled standard errors of the sorted `grid[..len]`, into `se_out[..|Q|]`
+    /// (0 for no values). `keep`: from weights kept for `len` (recomputed when they are
+    /// for another), the case of an image whose pixels all have data, so that the
+    /// weights stay those of the summary with a whole image; otherwise walked once
+    /// (the same incomplete-beta cost as computing weights, which stay as they are: an
+    /// image on the shore does not evict them).
+    fn se_measured(
+        &mut self,
+        len: usize,
+        keep: bool,
+        se_out: &mut [f64],
+    ) -> Result<(), ObjectiveError> {
+        let q = self.quantiles.len();
+        let scale = self.se_scale();
+        if len == 0 {
+            se_out.iter_mut().take(q).for_each(|s| *s = 0.0);
+            return Ok(());
+        }
+        if !keep {
+            let sorted = &self.grid.as_slice()[..len];
+            for (out, &p) in se_out.iter_mut().zip(self.quantiles.as_slice()) {
+                *out = mj_se_sorted_in(sorted, p)? * scale;
+            }
+            return Ok(());
+        }
+        if len != self.mj_n {
+            for (w, &p) in self
+                .weights
+                .as_mut_slice()
+                .iter_mut()
+                .zip(self.quantiles.as_slice())
+            {
+                *w = match C::Mj::new(len, p) {
+                    Err(QuantileError::WindowTooSmall { .. }) => {
+                        return Err(ObjectiveError::Capacity(CapacityError::MjWindow))
+                    }
+                    other => other?,
+                };
+            }
+            self.mj_n = len;
+        }
+        let sorted = &self.grid.as_slice()[..len];
+        for (out, w) in se_out.iter_mut().zip(&self.weights.as_slice()[..q]) {
+            *out = w.se(sorted)? * scale;
+        }
+        Ok(())
+    }
+
+    /// The measured form's standard errors after the imagined image over `fp`, the mean
+    /// changed by `delta_w` (rows order): the summary with the posterior means at the
+    /// image's data pixels appended (thinned as a real image would be). Never inlined:
+    /// its footprint tables (about 1.7 KB in `f32`) would otherwise join the paper
+    /// form's planning stack frame.
+    #[inline(never)]
+    fn se_after_measured(
+        &mut self,
+        gp: &SparseGp<C>,
+        delta_w: &[C::Real],
+        fp: PixelRect,
+        mask: &Mask,
+        se_out: &mut [f64],
+    ) -> Result<(), ObjectiveError> {
+        let r = self.raster;
+        let (mut tx, mut ty) = (FootprintAxis::EMPTY, FootprintAxis::EMPTY);
+        tx.fill(gp.axis_x(), (0..fp.nx).map(|a| r.x_m(fp.i0 + a)))?;
+        ty.fill(gp.axis_y(), (0..fp.ny).map(|b| r.y_m(fp.j0 + b)))?;
+        let mut mean = [C::Real::ZERO; MAX_IMAGE_PIXELS];
+        let mut change = [C::Real::ZERO; MAX_IMAGE_PIXELS];
+        let prior = C::Real::from_f64(gp.settings().prior_mean);
+        let all = |_| u32::MAX;
+        gp.eval_grid_blocks(
+            GridOrder::Rows,
+            gp.mean_weights(),
+            prior,
+            &tx,
+            &ty,
+            all,
+            &mut mean,
+        )?;
+        gp.eval_grid_blocks(
+            GridOrder::Rows,
+            delta_w,
+            C::Real::ZERO,
+            &tx,
+            &ty,
+            all,
+            &mut change,
+        )?;
+        let mut values = [C::Real::ZERO; MAX_IMAGE_PIXELS];
+        let mut k = 0;
+        for b in 0..fp.ny {
+            for a in 0..fp.nx {
+                let (o, v) = (b * fp.nx + a, &mut values[k.min(MAX_IMAGE_PIXELS - 1)]);
+                if k < MAX_IMAGE_PIXELS && !mask.is_no_data(r.index(fp.i0 + a, fp.j0 + b)) {
+                    *v = mean[o] + change[o];
+                    k += 1;
+                }
+            }
+        }
+        sort_small(&mut values[..k]);
+        let mut kept = [C::Real::ZERO; MAX_IMAGE_PIXELS];
+        let (kk, _) = thin_values(&values[..k], self.phase, self.thin, &mut kept);
+        let n = self.measured;
+        let len = n + kk;
+        let (base, grid) = (self.base.as_slice(), self.grid.as_mut_slice());
+        let out = grid
+            .get_mut(..len)
+            .ok_or(ObjectiveError::Capacity(CapacityError::ObjectivePoints))?;
+        merge_sorted(&base[..n], &kept[..kk], out);
+        self.se_measured(len, k == fp.nx * fp.ny, se_out)
+    }
+
+    /// The standard errors after the imagined image over `fp` that changes the mean's
+    /// weights by `delta_w` (transposed when [`Objective::by_columns`]), into
+    /// `se_out[..|Q|]`: [`Objective::se_with_delta`] in the paper's form, the measured
+    /// values with the image's predicted means appended in the measured one.
+    pub fn se_after(
+        &mut self,
+        gp: &SparseGp<C>,
+        delta_w: &[C::Real],
+        fp: PixelRect,
+        mask: &Mask,
+        se_out: &mut [f64],
+    ) -> Result<(), ObjectiveError> {
+        match self.form {
+            ObjectiveForm::GpMean => self.se_with_delta(gp, delta_w, se_out),
+            ObjectiveForm::Measured => self.se_after_measured(gp, delta_w, fp, mask, se_out),
+        }
+    }
+
+    /// The quantiles of the GP mean over the objective raster (the drone's own
+    /// estimate), into `out[..|Q|]`: [`Objective::base_quantiles`] in the paper's form;
+    /// in the measured one (which keeps no base mean) the mean evaluated afresh.
+    pub fn mean_quantiles(
+        &mut self,
+        gp: &SparseGp<C>,
+        out: &mut [f64],
+    ) -> Result<(), ObjectiveError> {
+        if self.form == ObjectiveForm::GpMean {
+            return self.base_quantiles(out);
+        }
+        let n = self.n_data;
+        self.eval_grid(
+            gp,
+            gp.mean_weights(),
+            C::Real::from_f64(gp.settings().prior_mean),
+        )?;
+        let grid = self.grid.as_mut_slice();
+        let keys = &mut self.keys.as_mut_slice()[..n];
+        for (k, &g) in keys.iter_mut().zip(self.data.as_slice()) {
+            *k = grid
+                .get(g as usize)
+                .copied()
+                .unwrap_or(C::Real::NAN)
+                .order_key();
+        }
+        radix_sort::<C::Real>(keys, &mut self.spare.as_mut_slice()[..n]);
+        for (s, &k) in grid[..n].iter_mut().zip(keys.iter()) {
+            *s = C::Real::from_order_key(k);
+        }
+        for (o, &p) in out.iter_mut().zip(self.quantiles.as_slice()) {
+            *o = quantile_sorted(&grid[..n], p)?;
+        }
+        Ok(())
+    }
+}
+
+/// How many of `k` sorted values a summary at `2^thin` with running `phase` keeps.
+fn kept_count(k: usize, phase: u32, thin: u32) -> usize {
+    let m = 1usize << thin;
+    let first = (m - phase as usize % m) % m;
+    if first >= k {
+        0
+    } else {
+        (k - 1 - first) / m + 1
+    }
+}
+
+/// Every `2^thin`-th of the sorted `values` from `phase` (values since the last kept
+/// one) into `out`: how many, and the phase after.
+fn thin_values<R: Copy>(values: &[R], phase: u32, thin: u32, out: &mut [R]) -> (usize, u32) {
+    let mask = (1u32 << thin) - 1;
+    let (mut kk, mut phase) = (0, phase & mask);
+    for &v in values {
+        if phase == 0 {
+            if let Some(o) = out.get_mut(kk) {
+                *o = v;
+                kk += 1;
+            }
+        }
+        phase = (phase + 1) & mask;
+    }
+    (kk, phase)
+}
+
+/// Sorts a few values (an image's) ascending by insertion.
+fn sort_small<R: Real>(v: &mut [R]) {
+    for i in 1..v.len() {
+        let x = v[i];
+        let mut j = i;
+        while j > 0 && v[j - 1] > x {
+            v[j] = v[j - 1];
+            j -= 1;
+        }
+        v[j] = x;
+    }
+}
+
+/// Merges the ascending `a` and `b` into `out` (`a.len() + b.len()` long).
+fn merge_sorted<R: Real>(a: &[R], b: &[R], out: &mut [R]) {
+    let (mut i, mut j) = (0, 0);
+    for o in out.iter_mut() {
+        let take_a = match (a.get(i), b.get(j)) {
+            (Some(x), Some(y)) => x <= y,
+            (Some(_), None) => true,
+            _ => false,
+        };
+        if take_a {
+            *o = a[i];
+            i += 1;
+        } else if let Some(&y) = b.get(j) {
+            *o = y;
+            j += 1;
+        }
     }
 }
 

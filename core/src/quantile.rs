@@ -134,12 +134,19 @@ pub fn betainc(a: f64, b: f64, x: f64) -> f64 {
 /// Allocation-free; visits only the ranks around `m` whose weight is not negligible.
 /// For repeated calls with the same `(n, p)` use [`MjWeights`].
 pub fn mj_se_sorted(sorted: &[f64], p: f64) -> Result<f64, QuantileError> {
+    mj_se_sorted_in(sorted, p)
+}
+
+/// [`mj_se_sorted`] of `f32` or `f64` data (the weights and sums in `f64`; for `f64`
+/// data exactly `mj_se_sorted`): for a standard error taken once per `(n, p)`, where
+/// computing [`MjWeights`] to keep would cost the same.
+pub fn mj_se_sorted_in<R: Real>(sorted: &[R], p: f64) -> Result<f64, QuantileError> {
     let n = sorted.len();
     let m = mj_rank(n, p)?;
-    let c = finite(sorted.get(m - 1).copied())?;
+    let c = finite(sorted.get(m - 1).map(|v| v.to_f64()))?;
     let (mut s1, mut s2) = (0.0, 0.0);
     mj_walk(n, m, |i, w| {
-        let d = sorted.get(i).copied().ok_or(QuantileError::Empty)? - c;
+        let d = sorted.get(i).ok_or(QuantileError::Empty)?.to_f64() - c;
         s1 += w * d;
         s2 += w * d * d;
         Ok(())

@@ -241,7 +241,14 @@ impl Planner {
     fn new(w: &World, gp: &SparseGp) -> Self {
         let mut objective = Box::new(<Objective>::EMPTY);
         objective
-            .reset(&w.ws.raster, &w.mask, STRIDE, gp, &w.quantiles)
+            .reset(
+                &w.ws.raster,
+                &w.mask,
+                STRIDE,
+                qipp_core::objective::ObjectiveForm::GpMean,
+                gp,
+                &w.quantiles,
+            )
             .expect("objective reset");
         let mut problem = Box::new(<IppProblem>::EMPTY);
         problem

@@ -4,7 +4,7 @@
 
 use crate::dataset::Field;
 use crate::figures::{box_plot, path_plot, BoxPlotSpec, FigureError, PathPlotSpec, RegionGrid};
-use crate::mission::{ImagineMode, MissionError};
+use crate::mission::{ImagineMode, MissionError, ObjectiveMode};
 use crate::stats::{
     box_stats, lower_error_test, stars, wilcoxon_signed_rank, Alternative, BoxStats,
 };
@@ -630,10 +630,11 @@ fn settings_section(rows: &[Row], flight: &FlightSettings) -> String {
     );
     let _ = writeln!(
         s,
-        "| planner | POMCPOW, {} queries, depth {}, discount {}, objective stride {}, c = {}, imagine {} |",
+        "| planner | POMCPOW, {} queries, depth {}, discount {}, objective {} (stride {}), c = {}, imagine {} |",
         d.planner.tree_queries,
         d.planner.max_depth,
         d.discount,
+        ObjectiveMode::of(d.objective.form).name(),
         d.objective.stride,
         d.objective.variance_weight,
         ImagineMode::of(d.imagine).name()

@@ -6,6 +6,8 @@
 //! The CLI ([`cli`]) is on top: it turns flags into the other modules' typed settings
 //! and their typed errors into one-line messages; no other module depends on it, and
 //! it alone knows clap (beyond the `ValueEnum` of the settings enums).
+// RUN.json's settings, one `serde_json::json!` object, nest deeper than the default 128.
+#![recursion_limit = "256"]
 #![forbid(unsafe_code)]
 
 pub mod analysis;

@@ -17,6 +17,7 @@ use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanTree};
 use qipp_core::geometry::{Cell, Move, Workspace};
 use qipp_core::ipp::{CellSet, Imagine};
 use qipp_core::journal::{Journal, JournalError, Mission as JournalMission};
+use qipp_core::objective::ObjectiveForm;
 use qipp_core::observation_log::RamFlashError;
 use qipp_core::pomcpow::SearchTree;
 use qipp_core::quantile::{quantile_sorted, QuantileSet};
@@ -193,6 +194,48 @@ impl ImagineMode {
         match self {
             ImagineMode::Sample => "sample",
             ImagineMode::Mean => "mean",
+        }
+    }
+}
+
+/// Which values the objective's standard errors are over (`--objective`): the core's
+/// [`ObjectiveForm`] as flags, RUN.json and the study report spell it.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum ObjectiveMode {
+    /// The paper's: the GP mean over the objective raster.
+    #[value(help = None)]
+    Paper,
+    /// The authors' later code: the values measured so far, with the imagined image's
+    /// predicted means appended.
+    #[value(help = None)]
+    Measured,
+}
+
+impl ObjectiveMode {
+    /// The core's setting.
+    pub fn form(self) -> ObjectiveForm {
+        match self {
+            ObjectiveMode::Paper => ObjectiveForm::GpMean,
+            ObjectiveMode::Measured => ObjectiveForm::Measured,
+        }
+    }
+
+    /// The mode of the core's setting.
+    pub fn of(form: ObjectiveForm) -> Self {
+        match form {
+            ObjectiveForm::GpMean => ObjectiveMode::Paper,
+            ObjectiveForm::Measured => ObjectiveMode::Measured,
+        }
+    }
+
+    /// Name as in flags and the report.
+    pub fn name(self) -> &'static str {
+        match self {
+            ObjectiveMode::Paper => "paper",
+            ObjectiveMode::Measured => "measured",
         }
     }
 }
@@ -1224,6 +1267,10 @@ mod tests {
             assert_eq!(serde_json::to_value(c).unwrap(), c.name());
             assert_eq!(CommKind::from_name(c.name()), Some(*c));
             assert_eq!(c.channel().kind(), *c);
+        }
+        for m in ObjectiveMode::value_variants() {
+            assert_eq!(ObjectiveMode::of(m.form()), *m);
+            assert_eq!(ObjectiveMode::from_str(m.name(), false), Ok(*m));
         }
         for m in ImagineMode::value_variants() {
             assert_eq!(flag(m.to_possible_value().unwrap()), m.name());

@@ -336,32 +336,42 @@ fn paper_profile_flies_and_refuses_what_does_not_fit() {
     );
 }
 
+/// `qipp run` of two drones on st-clair for `budget` steps with `seed` and `flags`,
+/// its RUN.json (written to `dir/name.json`).
+fn two_drone_run(
+    dir: &Path,
+    name: &str,
+    budget: &str,
+    seed: &str,
+    flags: &[&str],
+) -> serde_json::Value {
+    let out = dir.join(format!("{name}.json"));
+    let mut args = vec![
+        "run",
+        "--dataset",
+        "st-clair",
+        "--robots",
+        "2",
+        "--budget",
+        budget,
+        "--seed",
+        seed,
+    ];
+    args.extend_from_slice(flags);
+    args.extend(["--out", out.to_str().unwrap()]);
+    let (code, _, err) = qipp(&args);
+    assert_eq!(code, 0, "{err}");
+    serde_json::from_slice(&std::fs::read(out).unwrap()).unwrap()
+}
+
 /// `--eager-rewards` (POMCPOW.jl's order) is recorded in RUN.json and flies the same
 /// mission shape as the default deferred rewards, each bit for bit the same twice.
 #[test]
 fn eager_rewards_flag_is_recorded() {
     let dir = tempfile::tempdir().unwrap();
-    let run = |eager: bool| -> serde_json::Value {
-        let out = dir.path().join(format!("{eager}.json"));
-        let mut args = vec![
-            "run",
-            "--dataset",
-            "st-clair",
-            "--robots",
-            "2",
-            "--budget",
-            "5",
-            "--seed",
-            "4",
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        if eager {
-            args.push("--eager-rewards");
-        }
-        let (code, _, err) = qipp(&args);
-        assert_eq!(code, 0, "{err}");
-        serde_json::from_slice(&std::fs::read(out).unwrap()).unwrap()
+    let run = |eager: bool| {
+        let flags: &[&str] = if eager { &["--eager-rewards"] } else { &[] };
+        two_drone_run(dir.path(), &format!("{eager}"), "5", "4", flags)
     };
     let (deferred, eager) = (run(false), run(true));
     assert_eq!(deferred["settings"]["eager_rewards"], false);
@@ -374,4 +384,26 @@ fn eager_rewards_flag_is_recorded() {
     for (v, again) in [(&deferred, run(false)), (&eager, run(true))] {
         assert_eq!(v["rmse"], again["rmse"]);
     }
+}
+
+/// `--objective measured` flies, is recorded in RUN.json, is deterministic, and is
+/// refused (one line) where it has no meaning: the exact reference.
+#[test]
+fn objective_form_is_a_flag_recorded_and_refused_on_the_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |objective: &str| {
+        two_drone_run(dir.path(), objective, "4", "2", &["--objective", objective])
+    };
+    let (paper, measured) = (run("paper"), run("measured"));
+    assert_eq!(paper["settings"]["objective"], "paper");
+    assert_eq!(measured["settings"]["objective"], "measured");
+    assert_eq!(measured["images"], 8);
+    assert!(measured["gp_rmse"].as_f64().unwrap().is_finite());
+    assert_eq!(measured["rmse"], run("measured")["rmse"]);
+    rejects(
+        &["run", "--objective", "measured", "--model", "exact"],
+        "--objective measured runs on the sparse model only",
+    );
+    rejects(&["run", "--objective", "gp"], "--objective");
+    rejects(&["run", "--k-observation", "0"], "KObservation");
 }

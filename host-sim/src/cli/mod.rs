@@ -5,7 +5,7 @@
 //! the library's typed errors into these lines.
 
 use crate::dataset::{self, DatasetError, LoadOptions};
-use crate::mission::ImagineMode;
+use crate::mission::{ImagineMode, ObjectiveMode};
 use crate::output::OutputError;
 use crate::quantile_set::QuantilesError;
 use clap::{Args, Parser, Subcommand};
@@ -207,9 +207,29 @@ pub struct PlannerArgs {
     /// sample (draw imagined images) | mean.
     #[arg(long, default_value = "sample")]
     pub imagine: ImagineMode,
+    /// Values the standard errors are over: paper (the GP mean over the objective
+    /// raster) | measured (the values measured so far, the imagined image's predicted
+    /// means appended; the authors' later code).
+    #[arg(long, default_value = "paper")]
+    pub objective: ObjectiveMode,
     /// Measurement noise added to each pixel (normalised units).
     #[arg(long = "sensor-noise", default_value_t = 0.05)]
     pub sensor_noise: f64,
+    /// UCB exploration constant c (on min-max normalised rewards).
+    #[arg(long = "ucb-c", default_value_t = std::f64::consts::SQRT_2)]
+    pub ucb_c: f64,
+    /// Action progressive widening: a new action while children <= k N^alpha.
+    #[arg(long = "k-action", default_value_t = 10.0)]
+    pub k_action: f64,
+    /// Action progressive widening exponent alpha.
+    #[arg(long = "alpha-action", default_value_t = 0.1)]
+    pub alpha_action: f64,
+    /// Observation progressive widening: a new observation while children <= k N^alpha.
+    #[arg(long = "k-observation", default_value_t = 5.0)]
+    pub k_observation: f64,
+    /// Observation progressive widening exponent alpha.
+    #[arg(long = "alpha-observation", default_value_t = 1.0 / 15.0)]
+    pub alpha_observation: f64,
     /// Compute every imagined image's reward when POMCPOW generates it (POMCPOW.jl's
     /// order) instead of only when a simulation uses it (the default; README: Planner).
     #[arg(long = "eager-rewards")]
@@ -225,11 +245,17 @@ impl PlannerArgs {
             tree_queries: self.queries,
             max_depth: self.depth,
             defer_rewards: !self.eager_rewards,
+            ucb_c: self.ucb_c,
+            k_action: self.k_action,
+            alpha_action: self.alpha_action,
+            k_observation: self.k_observation,
+            alpha_observation: self.alpha_observation,
             ..PomcpowSettings::DEFAULT
         };
         planner.validate().map_err(|b| {
             CliError(format!(
-                "planner setting out of range ({b:?}): --queries must be >= 1, --depth 1..={}",
+                "planner setting out of range ({b:?}): --queries must be >= 1, --depth 1..={}, \
+                 --ucb-c and the widening exponents >= 0, the widening k > 0, all finite",
                 qipp_core::config::MAX_DEPTH
             ))
         })?;
@@ -257,6 +283,7 @@ impl PlannerArgs {
             objective: ObjectiveSettings {
                 variance_weight: self.variance_weight,
                 stride: self.stride,
+                form: self.objective.form(),
             },
             planner,
             discount: self.discount,

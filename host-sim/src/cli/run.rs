@@ -2,7 +2,9 @@
 
 use super::{split_pair, CliError, CliResult, DatasetArgs, PlannerArgs};
 use crate::dataset;
-use crate::mission::{fly, CommKind, ConfigError, MissionConfig, MissionSetup, Planner};
+use crate::mission::{
+    fly, CommKind, ConfigError, MissionConfig, MissionSetup, ObjectiveMode, Planner,
+};
 use crate::output::{check_writable, write_atomic};
 use crate::quantile_set::parse_quantiles;
 use crate::team::BudgetType;
@@ -147,6 +149,13 @@ impl RunArgs {
             start_image: self.start_image,
         };
         config.validate().map_err(|e| CliError(flag_error(&e)))?;
+        if self.model == Model::Exact && self.planner_args.objective != ObjectiveMode::Paper {
+            return Err(CliError(
+                "--objective measured runs on the sparse model only (the exact reference \
+                 takes the paper's objective): drop --model exact or the flag"
+                    .into(),
+            ));
+        }
         Ok(MissionSetup {
             config,
             model: self.model,
@@ -175,7 +184,10 @@ pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
             "start_image": a.start_image,
             "queries": p.queries, "depth": p.depth,
             "discount": p.discount, "variance_weight": p.variance_weight,
-            "stride": p.stride, "imagine": p.imagine, "eager_rewards": p.eager_rewards,
+            "stride": p.stride, "imagine": p.imagine, "objective": p.objective,
+            "ucb_c": p.ucb_c, "k_action": p.k_action, "alpha_action": p.alpha_action,
+            "k_observation": p.k_observation, "alpha_observation": p.alpha_observation,
+            "eager_rewards": p.eager_rewards,
             "lengthscale": p.gp.lengthscale, "signal_var": p.gp.signal_var,
             "noise": p.gp.noise, "prior_mean": p.gp.prior_mean,
             "sensor_noise": p.sensor_noise,

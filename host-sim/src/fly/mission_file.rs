@@ -8,7 +8,7 @@
 use super::pilot::Timing;
 use super::placement::Placement;
 use super::radio::RadioSettings;
-use crate::mission::{CommKind, ImagineMode};
+use crate::mission::{CommKind, ImagineMode, ObjectiveMode};
 use crate::team::BudgetType;
 use qipp_core::wire::MissionKey;
 use serde::Deserialize;
@@ -144,6 +144,12 @@ pub struct PlannerSection {
     pub variance_weight: f64,
     pub stride: usize,
     pub imagine: ImagineMode,
+    pub objective: ObjectiveMode,
+    pub ucb_c: f64,
+    pub k_action: f64,
+    pub alpha_action: f64,
+    pub k_observation: f64,
+    pub alpha_observation: f64,
     pub eager_rewards: bool,
     pub lengthscale: f64,
     pub signal_var: f64,
@@ -160,6 +166,12 @@ impl Default for PlannerSection {
             variance_weight: qipp_core::objective::DEFAULT_VARIANCE_WEIGHT,
             stride: 5,
             imagine: ImagineMode::Sample,
+            objective: ObjectiveMode::Paper,
+            ucb_c: std::f64::consts::SQRT_2,
+            k_action: 10.0,
+            alpha_action: 0.1,
+            k_observation: 5.0,
+            alpha_observation: 1.0 / 15.0,
             eager_rewards: false,
             lengthscale: 12.0,
             signal_var: 1.0,

@@ -1,0 +1,198 @@
+//! The measured-values objective ([`ObjectiveForm::Measured`]): its summary holds every
+//! value below capacity, halves as documented at capacity, its standard errors are
+//! Maritz-Jarrett's over the values (scaled when thinned), and an imagined image appends
+//! the GP's means at the image's data pixels. The paper's objective is untouched.
+
+use qipp_core::capacity::Host;
+use qipp_core::drone::{Drone, DroneSettings, PlanTree};
+use qipp_core::geometry::{Cell, Mask, Workspace};
+use qipp_core::gp::{GpSettings, SparseGp};
+use qipp_core::ipp::CellSet;
+use qipp_core::objective::{Objective, ObjectiveForm, ObjectiveSettings};
+use qipp_core::pomcpow::SearchTree;
+use qipp_core::quantile::{mj_se_sorted, QuantileSet};
+
+/// A deterministic stream of values in [0, 1).
+fn stream(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed;
+    move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+fn gp(ws: &Workspace) -> Box<SparseGp> {
+    let mut gp = Box::new(<SparseGp>::EMPTY);
+    gp.reset(
+        GpSettings {
+            prior_mean: 0.3,
+            ..GpSettings::default()
+        },
+        ws.raster.width_m,
+        ws.raster.height_m,
+    )
+    .unwrap();
+    gp
+}
+
+fn objective(ws: &Workspace, mask: &Mask, gp: &SparseGp, q: &QuantileSet) -> Box<Objective> {
+    let mut o = Box::new(<Objective>::EMPTY);
+    o.reset(&ws.raster, mask, 5, ObjectiveForm::Measured, gp, q)
+        .unwrap();
+    o
+}
+
+fn sorted(mut v: Vec<f64>) -> Vec<f64> {
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+#[test]
+fn below_capacity_the_summary_is_every_value_and_its_se_is_maritz_jarretts() {
+    let ws = Workspace::paper();
+    let mask = Mask::all_data(ws.raster.len());
+    let gp = gp(&ws);
+    let q = QuantileSet::quartiles();
+    let mut o = objective(&ws, &mask, &gp, &q);
+    // No values yet: standard errors 0 (the first image then gains the most).
+    assert_eq!(o.se_base(), &[0.0; 3]);
+    let mut next = stream(9);
+    let mut all = Vec::new();
+    for image in 0..15 {
+        let mut values: Vec<f64> = (0..25).map(|_| next()).collect();
+        // Land pixels reach the summary as NaN and are skipped.
+        values[image] = f64::NAN;
+        all.extend(values.iter().copied().filter(|v| v.is_finite()));
+        o.add_measured(values);
+    }
+    o.set_base(&gp).unwrap();
+    assert_eq!(o.measured(), (15 * 24, 1));
+    let all = sorted(all);
+    for (se, &p) in o.se_base().iter().zip(q.as_slice()) {
+        let want = mj_se_sorted(&all, p).unwrap();
+        assert!((se - want).abs() < 1e-12, "p {p}: {se} against {want}");
+    }
+}
+
+#[test]
+fn at_capacity_the_summary_halves_and_its_scaled_se_tracks_the_full_set() {
+    let ws = Workspace::paper();
+    let mask = Mask::all_data(ws.raster.len());
+    let gp = gp(&ws);
+    let q = QuantileSet::extrema();
+    let mut o = objective(&ws, &mask, &gp, &q);
+    let cap = Objective::<Host>::MEASURED_CAPACITY;
+    assert_eq!(cap, 1024 - 64);
+    let mut next = stream(3);
+    let mut all = Vec::new();
+    let mut thin_seen = 0;
+    // 8 drones x 30 images: 6,000 values, three halvings.
+    for _ in 0..240 {
+        let values: Vec<f64> = (0..25).map(|_| next() * next()).collect();
+        all.extend(values.iter().copied());
+        o.add_measured(values);
+        let (n, w) = o.measured();
+        assert!(n <= cap, "{n} values over the capacity {cap}");
+        assert!(w >= thin_seen, "the weight never falls");
+        thin_seen = w;
+        // Every value stands for w: the summary covers what was measured.
+        assert!((n as u64 * w).abs_diff(all.len() as u64) <= 2 * w);
+    }
+    assert_eq!(o.measured().1, 8);
+    o.set_base(&gp).unwrap();
+    let all = sorted(all);
+    for (se, &p) in o.se_base().iter().zip(q.as_slice()) {
+        let full = mj_se_sorted(&all, p).unwrap();
+        assert!(
+            (se / full - 1.0).abs() < 0.25,
+            "p {p}: scaled summary se {se} against the full set's {full}"
+        );
+    }
+}
+
+#[test]
+fn an_imagined_image_appends_the_gp_means_at_its_data_pixels() {
+    let ws = Workspace::paper();
+    let mut mask = Mask::all_data(ws.raster.len());
+    let cell = Cell::new(7, 9);
+    let land: Vec<(usize, usize)> = ws.footprint(cell).take(4).collect();
+    for &(i, j) in &land {
+        mask.set_no_data(ws.raster.index(i, j), true);
+    }
+    let mut gp = gp(&ws);
+    let mut next = stream(5);
+    let mut measured = Vec::new();
+    for c in [Cell::new(6, 9), Cell::new(12, 12)] {
+        let pts: Vec<(f64, f64, f64)> = ws
+            .footprint(c)
+            .map(|(i, j)| (ws.raster.x_m(i), ws.raster.y_m(j), 0.4 + 0.2 * next()))
+            .collect();
+        measured.extend(pts.iter().map(|p| p.2));
+        gp.absorb_points(&pts).unwrap();
+    }
+    let q = QuantileSet::quartiles();
+    let mut o = objective(&ws, &mask, &gp, &q);
+    o.add_measured(measured.iter().copied());
+    o.set_base(&gp).unwrap();
+    // No weight change: the image's values are the current means at its 21 data pixels.
+    let zero = vec![0.0; gp.features()];
+    let mut se = [0.0; 3];
+    o.se_after(&gp, &zero, ws.footprint_rect(cell), &mask, &mut se)
+        .unwrap();
+    let mut want = measured.clone();
+    for (i, j) in ws.footprint(cell).filter(|p| !land.contains(p)) {
+        want.push(gp.mean_at(ws.raster.x_m(i), ws.raster.y_m(j)));
+    }
+    assert_eq!(want.len(), 50 + 21);
+    let want = sorted(want);
+    for (s, &p) in se.iter().zip(q.as_slice()) {
+        let w = mj_se_sorted(&want, p).unwrap();
+        assert!((s - w).abs() < 1e-9, "p {p}: {s} against {w}");
+    }
+    // The imagined image leaves the summary as it was.
+    assert_eq!(o.measured(), (50, 1));
+}
+
+#[test]
+fn a_drone_plans_with_the_measured_objective_deterministically() {
+    let ws = Workspace::paper();
+    let mask = Mask::all_data(ws.raster.len());
+    let settings = DroneSettings {
+        budget: 6,
+        objective: ObjectiveSettings {
+            form: ObjectiveForm::Measured,
+            ..ObjectiveSettings::default()
+        },
+        ..DroneSettings::default()
+    };
+    let fly = || {
+        let mut d = Box::new(<Drone>::EMPTY);
+        let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
+        d.reset(&settings, &ws, &mask, &CellSet::ALL, Cell::new(12, 12), 7)
+            .unwrap();
+        let mut path = vec![];
+        let mut seen = vec![];
+        while d.budget_left() > 0 {
+            let next = d.plan(&mut tree).unwrap().next;
+            d.move_to(next).unwrap();
+            let pixels: Vec<f64> = ws
+                .footprint(next)
+                .map(|(i, j)| 0.2 + 0.5 * ((i + 2 * j) as f64 / 300.0))
+                .collect();
+            d.observe(&pixels).unwrap();
+            path.push(next);
+            seen.push(d.images());
+        }
+        let mut est = [0.0; 3];
+        d.estimate(&mut est).unwrap();
+        (path, seen, est)
+    };
+    let (a, b) = (fly(), fly());
+    assert_eq!(a.0, b.0);
+    assert_eq!(a.1, [1, 2, 3, 4, 5, 6]);
+    assert_eq!(a.2.map(f64::to_bits), b.2.map(f64::to_bits));
+    // The estimate is the GP mean's (the measured form keeps no base mean): finite, ordered.
+    assert!(a.2.iter().all(|v| v.is_finite()) && a.2[0] <= a.2[1] && a.2[1] <= a.2[2]);
+}
