@@ -42,7 +42,9 @@ use crate::capacity::{Capacity, CapacityError, Host, Storage, Zeroed};
 use crate::config::{MAX_GRID_SIDE, MAX_QUANTILES};
 use crate::geometry::{Cell, Mask, Move, Workspace};
 use crate::gp::{AxisTable, SparseGp, MAX_AXIS};
-use crate::objective::{objective_value_in, transpose_weights, Objective, ObjectiveError};
+use crate::objective::{
+    objective_value_in, transpose_weights, Objective, ObjectiveError, ObjectiveForm,
+};
 use crate::pomcpow::Problem;
 use crate::probe::{within, NoProbe, Phase, Probe};
 use crate::real::Real;
@@ -513,9 +515,19 @@ impl<C: Capacity> IppProblem<C> {
             objective.se_after(gp, delta, fp, mask, &mut se_after[..q])
         })
         .ok()?;
+        // Before: the paper's form, the mean after the path so far (the state's); the
+        // measured form, the values really measured (each image of a simulated path is
+        // scored against them, its means conditioned on the path before it), rounded as
+        // the root state rounds them.
         let mut before = [0.0; MAX_QUANTILES];
-        for (b, s) in before.iter_mut().zip(s.se.as_slice()) {
-            *b = *s as f64;
+        if objective.form() == ObjectiveForm::Measured {
+            for (b, s) in before.iter_mut().zip(objective.se_base()) {
+                *b = *s as f32 as f64;
+            }
+        } else {
+            for (b, s) in before.iter_mut().zip(s.se.as_slice()) {
+                *b = *s as f64;
+            }
         }
         let (var_mean, n) = last;
         let reward = objective_value_in::<C::Real>(

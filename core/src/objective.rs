@@ -45,7 +45,10 @@
 //! errors are about `2^(t/2)` times the full set's, so both are scaled by `2^(-t/2)`
 //! to keep the balance with the variance term. An imagined image's values are the
 //! posterior means at its data pixels given the path (the mean after its imagined
-//! footprint observation).
+//! footprint observation). Every image of a simulated path is scored against the values
+//! really measured (the authors' code scores one image; a deeper one here sees the
+//! path before it only through its means), and an imagined image never halves the
+//! summary: near capacity it joins at the current thinning.
 
 use crate::capacity::{Capacity, CapacityError, Host, Storage, Zeroed};
 use crate::config::{MAX_CAMERA_SIDE, MAX_IMAGE_PIXELS, MAX_QUANTILES};
@@ -65,6 +68,8 @@ pub enum ObjectiveError {
     Capacity(CapacityError),
     /// No data pixel on the objective raster.
     NoData,
+    /// An image footprint outside the raster, or wider than [`MAX_CAMERA_SIDE`].
+    OutsideRaster,
     /// From the GP.
     Gp(GpError),
     /// From the quantiles.
@@ -117,8 +122,8 @@ pub enum ObjectiveForm {
     /// The form of the authors' later public code: the values measured so far (the
     /// drone's own and those received), without and with the imagined image's predicted
     /// pixel means appended. Kept in a fixed-capacity summary (see [`Objective`]'s
-    /// "Measured values"); one image costs a 5 x 5 grid evaluation and a merge instead
-    /// of a raster evaluation and sort.
+    /// "Measured values"); one image costs two 5 x 5 grid evaluations (the mean and its
+    /// change) and a merge instead of a raster evaluation and sort.
     Measured,
 }
 
@@ -298,6 +303,19 @@ impl<C: Capacity> Objective<C> {
         }
         self.quantiles = quantiles.clone();
         if form == ObjectiveForm::Measured {
+            // The longest set the standard errors are taken over: a full summary and
+            // an image. Its window must fit, or every reward would fail in flight.
+            let longest = Self::MEASURED_CAPACITY + MAX_IMAGE_PIXELS;
+            for &p in quantiles.as_slice() {
+                match C::Mj::new(longest, p) {
+                    Err(QuantileError::WindowTooSmall { .. }) => {
+                        return Err(ObjectiveError::Capacity(CapacityError::MjWindow))
+                    }
+                    other => {
+                        other?;
+                    }
+                }
+            }
             return self.set_base(gp);
         }
         let mut ranks = (self.n_data, 0);
@@ -491,12 +509,18 @@ impl<C: Capacity> Objective<C> {
         }
         let mut batch = [C::Real::ZERO; MAX_IMAGE_PIXELS];
         let mut k = 0;
-        for v in values.into_iter().filter(|v| v.is_finite()) {
+        // Finite in the profile's scalar too (an f64 beyond f32's range would poison
+        // the summary).
+        let finite = values
+            .into_iter()
+            .map(C::Real::from_f64)
+            .filter(|v| v.is_finite());
+        for v in finite {
             if k == MAX_IMAGE_PIXELS {
                 self.add_sorted(&mut batch[..k]);
                 k = 0;
             }
-            batch[k] = C::Real::from_f64(v);
+            batch[k] = v;
             k += 1;
         }
         self.add_sorted(&mut batch[..k]);
@@ -591,6 +615,9 @@ impl<C: Capacity> Objective<C> {
             return Ok(());
         }
         if len != self.mj_n {
+            // Unset while the weights are rewritten: a failure part way leaves none
+            // named valid.
+            self.mj_n = 0;
             for (w, &p) in self
                 .weights
                 .as_mut_slice()
@@ -628,6 +655,12 @@ impl<C: Capacity> Objective<C> {
         se_out: &mut [f64],
     ) -> Result<(), ObjectiveError> {
         let r = self.raster;
+        let inside = |start: usize, len: usize, side: usize| {
+            len <= MAX_CAMERA_SIDE && start.checked_add(len).is_some_and(|end| end <= side)
+        };
+        if !inside(fp.i0, fp.nx, r.nx) || !inside(fp.j0, fp.ny, r.ny) {
+            return Err(ObjectiveError::OutsideRaster);
+        }
         let (mut tx, mut ty) = (FootprintAxis::EMPTY, FootprintAxis::EMPTY);
         tx.fill(gp.axis_x(), (0..fp.nx).map(|a| r.x_m(fp.i0 + a)))?;
         ty.fill(gp.axis_y(), (0..fp.ny).map(|b| r.y_m(fp.j0 + b)))?;

@@ -6,6 +6,7 @@ use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanTree};
 use qipp_core::geometry::{Cell, Mask, Workspace};
 use qipp_core::ipp::CellSet;
 use qipp_core::journal::{Journal, JournalError, Mission, BOOT_RESERVE_RECORDS};
+use qipp_core::objective::{ObjectiveForm, ObjectiveSettings};
 use qipp_core::observation_log::{ObservationLog, RamFlash};
 use qipp_core::pomcpow::SearchTree;
 use qipp_core::wire::{MissionKey, ObservationFrame, Policy, Receiver, MAX_FRAME_LEN};
@@ -27,12 +28,20 @@ fn mission() -> Mission {
 }
 
 fn fresh_drone() -> Box<Drone> {
+    fresh_drone_in(ObjectiveForm::GpMean)
+}
+
+fn fresh_drone_in(form: ObjectiveForm) -> Box<Drone> {
     let ws = Workspace::paper();
     let settings = DroneSettings {
         id: 0,
         key: Some(KEY.clone()),
         team: 0b111,
         budget: BUDGET,
+        objective: ObjectiveSettings {
+            form,
+            ..ObjectiveSettings::default()
+        },
         ..DroneSettings::default()
     };
     let mut d = Box::new(<Drone>::EMPTY);
@@ -110,8 +119,19 @@ fn fingerprint(d: &mut Drone) -> Vec<u64> {
 
 #[test]
 fn a_rebuilt_drone_plans_as_the_one_that_never_rebooted() {
+    rebuilt_as_never_rebooted(ObjectiveForm::GpMean);
+}
+
+/// The same with the measured-values objective: its summary is rebuilt from the
+/// journal's frames as the GP is.
+#[test]
+fn a_rebuilt_drone_with_the_measured_objective_plans_the_same() {
+    rebuilt_as_never_rebooted(ObjectiveForm::Measured);
+}
+
+fn rebuilt_as_never_rebooted(form: ObjectiveForm) {
     // The drone that never reboots; the flash after each step.
-    let mut d = fresh_drone();
+    let mut d = fresh_drone_in(form);
     let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
     let mut j = Journal::start(Flash::ERASED, mission()).unwrap();
     j.observe(&mut d, &image(START)).unwrap();
@@ -125,7 +145,7 @@ fn a_rebuilt_drone_plans_as_the_one_that_never_rebooted() {
 
     // A reboot after each step: rebuilt from that flash, then the rest of the mission.
     for (r, flash) in flashes.into_iter().enumerate() {
-        let mut again = fresh_drone();
+        let mut again = fresh_drone_in(form);
         let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
         let (mut j, resumed) = Journal::resume(flash, mission(), &mut again, &mut tree).unwrap();
         assert_eq!(

@@ -3,14 +3,15 @@
 //! Maritz-Jarrett's over the values (scaled when thinned), and an imagined image appends
 //! the GP's means at the image's data pixels. The paper's objective is untouched.
 
-use qipp_core::capacity::Host;
+use qipp_core::capacity::{Capacity, Host, Paper};
 use qipp_core::drone::{Drone, DroneSettings, PlanTree};
-use qipp_core::geometry::{Cell, Mask, Workspace};
+use qipp_core::geometry::{Cell, Mask, PixelRect, Workspace};
 use qipp_core::gp::{GpSettings, SparseGp};
 use qipp_core::ipp::CellSet;
-use qipp_core::objective::{Objective, ObjectiveForm, ObjectiveSettings};
+use qipp_core::objective::{Objective, ObjectiveError, ObjectiveForm, ObjectiveSettings};
 use qipp_core::pomcpow::SearchTree;
 use qipp_core::quantile::{mj_se_sorted, QuantileSet};
+use qipp_core::real::Real;
 
 /// A deterministic stream of values in [0, 1).
 fn stream(seed: u64) -> impl FnMut() -> f64 {
@@ -96,6 +97,7 @@ fn at_capacity_the_summary_halves_and_its_scaled_se_tracks_the_full_set() {
         let (n, w) = o.measured();
         assert!(n <= cap, "{n} values over the capacity {cap}");
         assert!(w >= thin_seen, "the weight never falls");
+        assert!(w <= 2 * thin_seen.max(1), "one halving at a time");
         thin_seen = w;
         // Every value stands for w: the summary covers what was measured.
         assert!((n as u64 * w).abs_diff(all.len() as u64) <= 2 * w);
@@ -112,8 +114,11 @@ fn at_capacity_the_summary_halves_and_its_scaled_se_tracks_the_full_set() {
     }
 }
 
-#[test]
-fn an_imagined_image_appends_the_gp_means_at_its_data_pixels() {
+/// An imagined image that changes the mean's weights by `delta` (here: the change
+/// real data at a neighbouring cell would make) appends the means *after* the change at
+/// its data pixels, land skipped: checked against `mean_at` of the changed belief, in
+/// the profile's precision (`tol`).
+fn imagined_image_appends_the_changed_means<C: Capacity>(tol: f64) {
     let ws = Workspace::paper();
     let mut mask = Mask::all_data(ws.raster.len());
     let cell = Cell::new(7, 9);
@@ -121,38 +126,89 @@ fn an_imagined_image_appends_the_gp_means_at_its_data_pixels() {
     for &(i, j) in &land {
         mask.set_no_data(ws.raster.index(i, j), true);
     }
-    let mut gp = gp(&ws);
+    let settings = GpSettings {
+        prior_mean: 0.3,
+        features_y: C::FEATURES_Y.min(14),
+        ..GpSettings::default()
+    };
+    let mut gp = Box::new(SparseGp::<C>::EMPTY);
+    gp.reset(settings, ws.raster.width_m, ws.raster.height_m)
+        .unwrap();
     let mut next = stream(5);
+    let mut image_at = |c: Cell| -> Vec<(f64, f64, f64)> {
+        ws.footprint(c)
+            .map(|(i, j)| (ws.raster.x_m(i), ws.raster.y_m(j), 0.4 + 0.2 * next()))
+            .collect()
+    };
     let mut measured = Vec::new();
     for c in [Cell::new(6, 9), Cell::new(12, 12)] {
-        let pts: Vec<(f64, f64, f64)> = ws
-            .footprint(c)
-            .map(|(i, j)| (ws.raster.x_m(i), ws.raster.y_m(j), 0.4 + 0.2 * next()))
-            .collect();
+        let pts = image_at(c);
         measured.extend(pts.iter().map(|p| p.2));
         gp.absorb_points(&pts).unwrap();
     }
+    let mut changed = gp.clone();
+    changed.absorb_points(&image_at(Cell::new(8, 9))).unwrap();
+    let delta: Vec<C::Real> = changed
+        .mean_weights()
+        .iter()
+        .zip(gp.mean_weights())
+        .map(|(&a, &b)| a - b)
+        .collect();
     let q = QuantileSet::quartiles();
-    let mut o = objective(&ws, &mask, &gp, &q);
+    let mut o = Box::new(Objective::<C>::EMPTY);
+    o.reset(&ws.raster, &mask, 5, ObjectiveForm::Measured, &gp, &q)
+        .unwrap();
     o.add_measured(measured.iter().copied());
     o.set_base(&gp).unwrap();
-    // No weight change: the image's values are the current means at its 21 data pixels.
-    let zero = vec![0.0; gp.features()];
     let mut se = [0.0; 3];
-    o.se_after(&gp, &zero, ws.footprint_rect(cell), &mask, &mut se)
+    o.se_after(&gp, &delta, ws.footprint_rect(cell), &mask, &mut se)
         .unwrap();
-    let mut want = measured.clone();
+    // The values as the profile stores them, then the changed means at 21 data pixels.
+    let mut want: Vec<f64> = measured
+        .iter()
+        .map(|&v| C::Real::from_f64(v).to_f64())
+        .collect();
     for (i, j) in ws.footprint(cell).filter(|p| !land.contains(p)) {
-        want.push(gp.mean_at(ws.raster.x_m(i), ws.raster.y_m(j)));
+        want.push(changed.mean_at(ws.raster.x_m(i), ws.raster.y_m(j)));
     }
     assert_eq!(want.len(), 50 + 21);
     let want = sorted(want);
     for (s, &p) in se.iter().zip(q.as_slice()) {
         let w = mj_se_sorted(&want, p).unwrap();
-        assert!((s - w).abs() < 1e-9, "p {p}: {s} against {w}");
+        assert!((s - w).abs() < tol, "p {p}: {s} against {w}");
     }
-    // The imagined image leaves the summary as it was.
+    // The change matters: without it the standard errors differ by more than the
+    // tolerance (so the check above
+    // sees the changed means, not the current ones).
+    let zero = vec![C::Real::from_f64(0.0); delta.len()];
+    let mut se0 = [0.0; 3];
+    o.se_after(&gp, &zero, ws.footprint_rect(cell), &mask, &mut se0)
+        .unwrap();
+    assert!(
+        se.iter().zip(&se0).any(|(a, b)| (a - b).abs() > 2.0 * tol),
+        "{se:?} against {se0:?} without the change"
+    );
+    // The imagined image leaves the summary as it was; a footprint off the raster is
+    // an error, not a panic.
     assert_eq!(o.measured(), (50, 1));
+    let off = PixelRect {
+        i0: 123,
+        ..ws.footprint_rect(cell)
+    };
+    assert_eq!(
+        o.se_after(&gp, &delta, off, &mask, &mut se),
+        Err(ObjectiveError::OutsideRaster)
+    );
+}
+
+#[test]
+fn an_imagined_image_appends_the_gp_means_at_its_data_pixels() {
+    imagined_image_appends_the_changed_means::<Host>(1e-9);
+}
+
+#[test]
+fn an_imagined_image_appends_the_gp_means_in_the_paper_profile() {
+    imagined_image_appends_the_changed_means::<Paper>(2e-5);
 }
 
 #[test]
@@ -167,7 +223,14 @@ fn a_drone_plans_with_the_measured_objective_deterministically() {
         },
         ..DroneSettings::default()
     };
-    let fly = || {
+    let fly_in = |form: ObjectiveForm| {
+        let settings = DroneSettings {
+            objective: ObjectiveSettings {
+                form,
+                ..settings.objective
+            },
+            ..settings.clone()
+        };
         let mut d = Box::new(<Drone>::EMPTY);
         let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
         d.reset(&settings, &ws, &mask, &CellSet::ALL, Cell::new(12, 12), 7)
@@ -189,7 +252,10 @@ fn a_drone_plans_with_the_measured_objective_deterministically() {
         d.estimate(&mut est).unwrap();
         (path, seen, est)
     };
+    let fly = || fly_in(ObjectiveForm::Measured);
     let (a, b) = (fly(), fly());
+    // The form is flown, not ignored: the paper's plans another path here.
+    assert_ne!(fly_in(ObjectiveForm::GpMean).0, a.0);
     assert_eq!(a.0, b.0);
     assert_eq!(a.1, [1, 2, 3, 4, 5, 6]);
     assert_eq!(a.2.map(f64::to_bits), b.2.map(f64::to_bits));

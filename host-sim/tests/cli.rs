@@ -397,6 +397,8 @@ fn objective_form_is_a_flag_recorded_and_refused_on_the_reference() {
     let (paper, measured) = (run("paper"), run("measured"));
     assert_eq!(paper["settings"]["objective"], "paper");
     assert_eq!(measured["settings"]["objective"], "measured");
+    // Flown, not ignored: another mission.
+    assert_ne!(paper["rmse"], measured["rmse"]);
     assert_eq!(measured["images"], 8);
     assert!(measured["gp_rmse"].as_f64().unwrap().is_finite());
     assert_eq!(measured["rmse"], run("measured")["rmse"]);
