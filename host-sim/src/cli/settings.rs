@@ -330,6 +330,40 @@ mod tests {
         assert_eq!(format!("{:?}", parse(&back)), format!("{a:?}"));
     }
 
+    /// A mission file's `[planner]` defaults are `qipp run`'s (docs/mission-example.toml
+    /// says "same names and defaults"): every setting, by value.
+    #[test]
+    fn mission_file_planner_defaults_are_the_run_defaults() {
+        let m = planner_command()
+            .try_get_matches_from(Vec::<String>::new())
+            .unwrap();
+        let run = PlannerArgs::from_arg_matches(&m).unwrap();
+        let p = crate::fly::mission_file::PlannerSection::default();
+        let file = PlannerArgs {
+            queries: p.queries,
+            depth: p.depth,
+            discount: p.discount,
+            variance_weight: p.variance_weight,
+            stride: p.stride,
+            imagine: p.imagine,
+            objective: p.objective,
+            ucb_c: p.ucb_c,
+            k_action: p.k_action,
+            alpha_action: p.alpha_action,
+            k_observation: p.k_observation,
+            alpha_observation: p.alpha_observation,
+            sensor_noise: run.sensor_noise,
+            eager_rewards: p.eager_rewards,
+            gp: crate::cli::GpArgs {
+                lengthscale: p.lengthscale,
+                signal_var: p.signal_var,
+                noise: p.noise,
+                prior_mean: p.prior_mean,
+            },
+        };
+        assert_eq!(file.to_settings(), run.to_settings());
+    }
+
     /// Every setting's own default makes a mission, and it is the one with no setting.
     #[test]
     fn every_default_is_a_mission() {
