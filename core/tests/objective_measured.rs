@@ -262,3 +262,37 @@ fn a_drone_plans_with_the_measured_objective_deterministically() {
     // The estimate is the GP mean's (the measured form keeps no base mean): finite, ordered.
     assert!(a.2.iter().all(|v| v.is_finite()) && a.2[0] <= a.2[1] && a.2[1] <= a.2[2]);
 }
+
+qipp_core::profile! {
+    /// The smallest objective raster: 64 points, so the measured summary holds none.
+    struct NoRoom {
+        real: f64,
+        features_x: 14, features_y: 11, quantiles: 3,
+        objective_points: 64, objective_side: 8, mj_window: 64,
+        grid_side: 25, plan_cells: 41, depth: 4,
+        action_nodes: 400, obs_nodes: 101, particles: 400, pending: 8,
+    }
+}
+
+/// At the last limit: a summary with no room halves up to `2^24` values per kept one,
+/// then drops what comes; no panic, and the standard errors are those of no values.
+#[test]
+fn a_summary_without_room_drops_values_after_24_halvings() {
+    assert_eq!(Objective::<NoRoom>::MEASURED_CAPACITY, 0);
+    let ws = Workspace::paper();
+    let mask = Mask::all_data(ws.raster.len());
+    let mut gp = Box::new(SparseGp::<NoRoom>::EMPTY);
+    gp.reset(GpSettings::default(), ws.raster.width_m, ws.raster.height_m)
+        .unwrap();
+    let q = QuantileSet::quartiles();
+    let mut o = Box::new(Objective::<NoRoom>::EMPTY);
+    // Stride 25: 5 x 5 raster points.
+    o.reset(&ws.raster, &mask, 25, ObjectiveForm::Measured, &gp, &q)
+        .unwrap();
+    o.add_measured([0.1, 0.5, 0.9]);
+    assert_eq!(o.measured(), (0, 1 << 24));
+    o.add_measured([0.2; 25]);
+    assert_eq!(o.measured(), (0, 1 << 24));
+    o.set_base(&gp).unwrap();
+    assert_eq!(o.se_base(), &[0.0; 3]);
+}

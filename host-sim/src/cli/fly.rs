@@ -7,7 +7,7 @@ use crate::fly::camera::{Camera, FileCamera, SimCamera};
 use crate::fly::flight::{fly, FlightReport, FlySetup, Outcome};
 use crate::fly::journal::Journal;
 use crate::fly::link::{Endpoint, MavLink};
-use crate::fly::mission_file::{CameraSection, MissionFile};
+use crate::fly::mission_file::{CameraSection, MissionFile, PlannerSection};
 use crate::fly::radio::UdpRadio;
 use crate::mission::{
     mission_key, planner_seed, pooled_estimate, team_layout, true_quantiles, CommKind,
@@ -53,13 +53,10 @@ fn mission_field(m: &MissionFile, ws: &Workspace) -> CliResult<Option<Field>> {
     })
 }
 
-pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
-    let endpoint: Endpoint = a.mavlink.parse().map_err(|e| format!("--mavlink {e}"))?;
-    let m = MissionFile::load(&a.mission).map_err(|e| CliError(e.to_string()))?;
-    let here = a.mission.display();
-    let q = parse_quantiles(&m.quantiles).map_err(|e| format!("{here}: quantiles {e}"))?;
-    let p = &m.planner;
-    let planner_args = PlannerArgs {
+/// A mission file's `[planner]` as `qipp run`'s planner flags, with the camera's
+/// `sensor_noise`.
+pub(super) fn planner_args(p: &PlannerSection, sensor_noise: f64) -> PlannerArgs {
+    PlannerArgs {
         queries: p.queries,
         depth: p.depth,
         discount: p.discount,
@@ -72,10 +69,7 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
         alpha_action: p.alpha_action,
         k_observation: p.k_observation,
         alpha_observation: p.alpha_observation,
-        sensor_noise: match &m.camera {
-            CameraSection::Simulated { sensor_noise, .. } => *sensor_noise,
-            CameraSection::Files { .. } => 0.0,
-        },
+        sensor_noise,
         eager_rewards: p.eager_rewards,
         gp: GpArgs {
             lengthscale: p.lengthscale,
@@ -83,7 +77,20 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
             noise: p.noise,
             prior_mean: p.prior_mean,
         },
+    }
+}
+
+pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
+    let endpoint: Endpoint = a.mavlink.parse().map_err(|e| format!("--mavlink {e}"))?;
+    let m = MissionFile::load(&a.mission).map_err(|e| CliError(e.to_string()))?;
+    let here = a.mission.display();
+    let q = parse_quantiles(&m.quantiles).map_err(|e| format!("{here}: quantiles {e}"))?;
+    let p = &m.planner;
+    let sensor_noise = match &m.camera {
+        CameraSection::Simulated { sensor_noise, .. } => *sensor_noise,
+        CameraSection::Files { .. } => 0.0,
     };
+    let planner_args = planner_args(p, sensor_noise);
     let settings = planner_args
         .drone(q.clone())
         .map_err(|e| format!("{here}: [planner]/[camera]: {e} (the flag's name is the field's)"))?;

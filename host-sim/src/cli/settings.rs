@@ -339,28 +339,7 @@ mod tests {
             .unwrap();
         let run = PlannerArgs::from_arg_matches(&m).unwrap();
         let p = crate::fly::mission_file::PlannerSection::default();
-        let file = PlannerArgs {
-            queries: p.queries,
-            depth: p.depth,
-            discount: p.discount,
-            variance_weight: p.variance_weight,
-            stride: p.stride,
-            imagine: p.imagine,
-            objective: p.objective,
-            ucb_c: p.ucb_c,
-            k_action: p.k_action,
-            alpha_action: p.alpha_action,
-            k_observation: p.k_observation,
-            alpha_observation: p.alpha_observation,
-            sensor_noise: run.sensor_noise,
-            eager_rewards: p.eager_rewards,
-            gp: crate::cli::GpArgs {
-                lengthscale: p.lengthscale,
-                signal_var: p.signal_var,
-                noise: p.noise,
-                prior_mean: p.prior_mean,
-            },
-        };
+        let file = crate::cli::fly::planner_args(&p, run.sensor_noise);
         assert_eq!(file.to_settings(), run.to_settings());
     }
 
