@@ -35,13 +35,7 @@ fn compare(dataset: &str, images: usize, seed: u64) -> [(f64, f64); 2] {
     host.reset(gs, 80.0, 60.0).unwrap();
     let mut paper = Box::new(SparseGp::<Paper>::EMPTY);
     paper.reset(gs, 80.0, 60.0).unwrap();
-    let mut exact = ExactGp::new(ExactGpSettings {
-        lengthscale_m: gs.lengthscale_m,
-        signal_var: gs.signal_var,
-        noise_sd: gs.noise_sd,
-        prior_mean: gs.prior_mean,
-    })
-    .unwrap();
+    let mut exact = ExactGp::new(ExactGpSettings::from(&gs)).unwrap();
     let mut rng = stream(seed, 7);
     for t in 0..images {
         let cell = Cell::new((rng.next_u64() % 25) as u8, (rng.next_u64() % 25) as u8);

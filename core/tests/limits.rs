@@ -5,7 +5,7 @@
 use qipp_core::capacity::{Capacity, Host, Paper};
 use qipp_core::config::*;
 use qipp_core::drone::{Drone, PlanTree};
-use qipp_core::gp::SparseGp;
+use qipp_core::gp::{SparseGp, WindowedGp};
 use qipp_core::ipp::IppProblem;
 use qipp_core::objective::Objective;
 use std::mem::size_of;
@@ -129,6 +129,9 @@ fn readme_profiles_match_the_code() {
     fn gp<C: Capacity>() -> usize {
         size_of::<SparseGp<C>>()
     }
+    fn windowed<C: Capacity>() -> usize {
+        size_of::<WindowedGp<C>>()
+    }
     fn objective<C: Capacity>() -> usize {
         size_of::<Objective<C>>()
     }
@@ -159,6 +162,7 @@ fn readme_profiles_match_the_code() {
             per_profile!("PENDING", pending),
             per_profile!("Real", real_bits),
             per_profile!("size_of::<SparseGp<C>>()", gp),
+            per_profile!("size_of::<WindowedGp<C>>()", windowed),
             per_profile!("size_of::<Objective<C>>()", objective),
             per_profile!("size_of::<IppProblem<C>>()", problem),
             per_profile!("size_of::<PlanTree<C>>()", tree),
@@ -174,6 +178,13 @@ fn print_profile_sizes() {
         (
             "SparseGp",
             [size_of::<SparseGp<Paper>>(), size_of::<SparseGp<Host>>()],
+        ),
+        (
+            "WindowedGp",
+            [
+                size_of::<WindowedGp<Paper>>(),
+                size_of::<WindowedGp<Host>>(),
+            ],
         ),
         (
             "Objective",
@@ -197,4 +208,21 @@ fn print_profile_sizes() {
     ] {
         eprintln!("{name}: Paper {} Host {}", sizes[0], sizes[1]);
     }
+}
+
+/// The windowed belief's memory is the window's sparse GP plus `72 K + 136` bytes for a
+/// summary of `K` points (on a 64-bit host), as `core/README.md` and the `gp` module
+/// docs say: nothing in it depends on the lake.
+#[test]
+fn windowed_belief_size_is_the_formula() {
+    fn extra<C: Capacity, const K: usize>() -> usize {
+        size_of::<WindowedGp<C, K>>() - size_of::<SparseGp<C>>()
+    }
+    if size_of::<usize>() != 8 {
+        return;
+    }
+    assert_eq!(extra::<Paper, 0>(), 136);
+    assert_eq!(extra::<Paper, 16>(), 72 * 16 + 136);
+    assert_eq!(extra::<Paper, 256>(), 72 * 256 + 136);
+    assert_eq!(extra::<Host, 1000>(), 72 * 1000 + 136);
 }

@@ -82,6 +82,61 @@ fn map_command_writes_one_row_per_pixel() {
     }
 }
 
+/// A workspace larger than the sparse GP's window (the 400 x 300 m) is mapped
+/// window by window: one row per pixel of the default raster (the paper's pixel), the
+/// data's neighbourhood known, the far corner the prior; a window too large for the
+/// features is refused, naming it.
+#[test]
+fn map_covers_a_lake_larger_than_the_window() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut text = String::from("x,y,value\n");
+    for k in 0..120 {
+        let x = 5.0 + 3.2 * f64::from(k);
+        text.push_str(&format!("{x},150,0.8\n{x},150.5,0.8\n"));
+    }
+    let obs = write(dir.path(), "obs.csv", &text);
+    let out = dir.path().join("map.csv");
+    let map = |extra: &[&str]| {
+        let mut args = vec!["map", "--obs", &obs, "--workspace", "400x300"];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+        qipp(&args)
+    };
+    let (code, _, err) = map(&[]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 625 * 625);
+    let at = |x: f64, y: f64| {
+        rows.iter()
+            .min_by(|a, b| {
+                let d = |r: &Vec<f64>| (r[0] - x).powi(2) + (r[1] - y).powi(2);
+                d(a).total_cmp(&d(b))
+            })
+            .unwrap()
+            .clone()
+    };
+    for x in [20.0, 150.0, 330.0] {
+        let r = at(x, 150.2);
+        assert!(
+            (r[2] - 0.8).abs() < 0.05 && r[3] < 0.01,
+            "at ({x}, 150): {r:?}"
+        );
+    }
+    let far = at(395.0, 5.0);
+    assert!(far[2].abs() < 1e-6 && far[3] > 0.99, "far corner {far:?}");
+    let (code, _, err) = map(&["--window", "200x150"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("--window 200x150") && err.contains("SpacingTooCoarse"),
+        "{err}"
+    );
+}
+
 #[test]
 fn run_writes_the_documented_json() {
     let dir = tempfile::tempdir().unwrap();

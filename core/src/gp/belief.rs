@@ -210,19 +210,39 @@ impl<C: Capacity> SparseGp<C> {
         width_m: f64,
         height_m: f64,
     ) -> Result<(), GpError> {
+        self.reset_window(settings, (0.0, 0.0), (width_m, height_m))
+    }
+
+    /// [`SparseGp::reset`] with the inducing grid over the window `[x0, x0 + width] x
+    /// [y0, y0 + height]` metres (`origin_m = (x0, y0)`, `extent_m = (width, height)`)
+    /// instead of `[0, width] x [0, height]`: the belief of a window that moves over a
+    /// larger lake ([`super::WindowedGp`]). At the origin `(0, 0)` it is `reset`, bit for
+    /// bit.
+    pub fn reset_window(
+        &mut self,
+        settings: GpSettings,
+        origin_m: (f64, f64),
+        extent_m: (f64, f64),
+    ) -> Result<(), GpError> {
         settings.validate()?;
         if settings.features_x > C::FEATURES_X || settings.features_y > C::FEATURES_Y {
             return Err(GpError::TooManyFeatures);
         }
+        if !(origin_m.0.is_finite() && origin_m.1.is_finite()) {
+            return Err(GpError::NotFinite);
+        }
+        if origin_m.0.abs() > MAX_ABS_INPUT || origin_m.1.abs() > MAX_ABS_INPUT {
+            return Err(GpError::OutOfRange);
+        }
         let l = settings.lengthscale_m;
-        AxisFactor::check(settings.features_x, width_m, l)?;
-        AxisFactor::check(settings.features_y, height_m, l)?;
+        AxisFactor::check(settings.features_x, extent_m.0, l)?;
+        AxisFactor::check(settings.features_y, extent_m.1, l)?;
         // In place: the factors are set only after every argument is checked, and a
         // factorisation that fails (never for an SE kernel) leaves the belief unset.
         let factored = self
             .ax
-            .set(settings.features_x, width_m, l)
-            .and_then(|()| self.ay.set(settings.features_y, height_m, l));
+            .set(settings.features_x, origin_m.0, extent_m.0, l)
+            .and_then(|()| self.ay.set(settings.features_y, origin_m.1, extent_m.1, l));
         if let Err(e) = factored {
             self.ax.unset();
             self.ay.unset();
@@ -236,6 +256,15 @@ impl<C: Capacity> SparseGp<C> {
         self.w = C::Features::ZERO;
         self.absorbed = 0;
         Ok(())
+    }
+
+    /// The rectangle the inducing grid spans, metres: `(x0, y0, x1, y1)` (all zero when
+    /// unset).
+    pub fn window_m(&self) -> (f64, f64, f64, f64) {
+        let (cx, cy) = (self.ax.coords(), self.ay.coords());
+        let first = |c: &[f64]| c.first().copied().unwrap_or(0.0);
+        let last = |c: &[f64]| c.last().copied().unwrap_or(0.0);
+        (first(cx), first(cy), last(cx), last(cy))
     }
 
     /// Forgets all data, keeping the settings.
@@ -345,13 +374,26 @@ impl<C: Capacity> SparseGp<C> {
     where
         I: Iterator<Item = (f64, f64, f64)> + Clone,
     {
+        self.absorb_weighted_iter(points.map(|(x, y, v)| (x, y, v, 1.0)))
+    }
+
+    /// Absorbs pseudo-observations `(x m, y m, mean, weight)`: each is `weight`
+    /// measurements at one point whose values average `mean` (noise variance
+    /// `sigma^2 / weight`), which gives the posterior of absorbing that many values one
+    /// by one. A weight that is not positive and finite, or a NaN mean, is skipped.
+    /// Returns the pseudo-observations absorbed. Errors as [`SparseGp::absorb_iter`],
+    /// which is this with every weight 1 (bit for bit: that path multiplies by nothing).
+    pub fn absorb_weighted_iter<I>(&mut self, points: I) -> Result<usize, GpError>
+    where
+        I: Iterator<Item = (f64, f64, f64, f64)> + Clone,
+    {
         if points
             .clone()
-            .any(|(x, y, v)| !x.is_finite() || !y.is_finite() || v.is_infinite())
+            .any(|(x, y, v, _)| !x.is_finite() || !y.is_finite() || v.is_infinite())
         {
             return Err(GpError::NotFinite);
         }
-        if points.clone().any(|(x, y, v)| {
+        if points.clone().any(|(x, y, v, _)| {
             x.abs() > MAX_ABS_INPUT || y.abs() > MAX_ABS_INPUT || v.abs() > MAX_ABS_INPUT
         }) {
             return Err(GpError::OutOfRange);
@@ -373,8 +415,8 @@ impl<C: Capacity> SparseGp<C> {
         let mut memo = (AxisMemo::EMPTY, AxisMemo::EMPTY);
         let mut n = 0;
         let mut filled = 0;
-        for (x, y, v) in points {
-            if v.is_nan() {
+        for (x, y, v, weight) in points {
+            if v.is_nan() || !(weight.is_finite() && weight > 0.0) {
                 continue;
             }
             let (fx, fy) = self.axis_features_memo(&mut memo, x, y);
@@ -382,11 +424,19 @@ impl<C: Capacity> SparseGp<C> {
             // can come after the first point changed the belief.
             let phi = &mut phis[filled % RANK_BLOCK].as_mut_slice()[..d];
             outer(&fx[..dx], &fy[..dy], s, phi);
-            let r = C::Real::from_f64((v - m0) / var_n);
+            let (r, scale) = if weight == 1.0 {
+                (C::Real::from_f64((v - m0) / var_n), inv_sd)
+            } else {
+                let n = weight;
+                (
+                    C::Real::from_f64(n * (v - m0) / var_n),
+                    C::Real::from_f64(libm::sqrt(n) / self.settings.noise_sd),
+                )
+            };
             for (bj, pj) in self.b.as_mut_slice()[..d].iter_mut().zip(phi.iter()) {
                 *bj += *pj * r;
             }
-            phi.iter_mut().for_each(|p| *p *= inv_sd);
+            phi.iter_mut().for_each(|p| *p *= scale);
             filled += 1;
             if filled == RANK_BLOCK {
                 self.chol

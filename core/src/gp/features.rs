@@ -11,7 +11,7 @@ type AxisMatrix = SMatrix<f64, MAX_AXIS, MAX_AXIS>;
 /// (80 m at about l / 2). It sizes the axis factors and the rows of the axis tables.
 pub const MAX_AXIS: usize = 14;
 
-/// Inducing coordinates `u_0..u_{d-1}` evenly over `[0, extent]` and the lower Cholesky
+/// Inducing coordinates `u_0..u_{d-1}` evenly over `[origin, origin + extent]` and the lower Cholesky
 /// factor `L` of `K_ab = exp(-(u_a - u_b)^2 / (2 l^2)) + jitter`. The axis feature of a
 /// coordinate `t` is `L^-1 k(u, t)`; 2-D features are outer products of two axes.
 ///
@@ -21,6 +21,7 @@ pub const MAX_AXIS: usize = 14;
 pub struct AxisFactor {
     d: usize,
     inv_two_l2: f64,
+    spacing: f64,
     u: [f64; MAX_AXIS],
     l: AxisMatrix,
 }
@@ -30,6 +31,7 @@ impl AxisFactor {
     pub const EMPTY: Self = Self {
         d: 0,
         inv_two_l2: 0.0,
+        spacing: 0.0,
         u: [0.0; MAX_AXIS],
         l: AxisMatrix::from_array_storage(ArrayStorage([[0.0; MAX_AXIS]; MAX_AXIS])),
     };
@@ -48,19 +50,31 @@ impl AxisFactor {
         Ok(())
     }
 
-    /// Sets `d` inducing coordinates over `[0, extent_m]` for lengthscale `l_m`, in
-    /// place (a drone has no stack to spare for a second factor). The jitter starts at
+    /// Sets `d` inducing coordinates over `[origin_m, origin_m + extent_m]` for
+    /// lengthscale `l_m`, in place (a drone has no stack to spare for a second factor).
+    /// The kernel matrix depends only on the spacing, so a window at another origin has
+    /// the same factor, bit for bit. The jitter starts at
     /// 1e-10 and grows tenfold up to 1e-4 until the factorisation succeeds. On an
     /// argument error ([`AxisFactor::check`]) `self` is unchanged; if even the largest
     /// jitter fails (an SE kernel matrix never does) it is left unset (`d = 0`).
-    pub fn set(&mut self, d: usize, extent_m: f64, l_m: f64) -> Result<(), GpError> {
+    pub fn set(&mut self, d: usize, origin_m: f64, extent_m: f64, l_m: f64) -> Result<(), GpError> {
         Self::check(d, extent_m, l_m)?;
+        if !origin_m.is_finite() {
+            return Err(GpError::NotFinite);
+        }
         let spacing = extent_m / (d - 1) as f64;
         self.d = d;
         self.inv_two_l2 = 1.0 / (2.0 * l_m * l_m);
+        // Each coordinate's distance to the others is `(a - b) spacing` whatever the
+        // origin (the factor below is built from `u_a - u_b` computed as that product).
         for (a, u) in self.u.iter_mut().enumerate() {
-            *u = if a < d { a as f64 * spacing } else { 0.0 };
+            *u = if a < d {
+                origin_m + a as f64 * spacing
+            } else {
+                0.0
+            };
         }
+        self.spacing = spacing;
         let mut jitter = 1e-10;
         while jitter <= 1e-4 {
             if self.factor(jitter) {
@@ -81,12 +95,12 @@ impl AxisFactor {
     /// (nalgebra's left-looking column Cholesky on views of the fixed matrix: no copy of
     /// the 1.5 KiB matrix on a drone's stack); false if a pivot is not positive.
     fn factor(&mut self, jitter: f64) -> bool {
-        let (d, u, inv) = (self.d, self.u, self.inv_two_l2);
+        let (d, spacing, inv) = (self.d, self.spacing, self.inv_two_l2);
         let l = &mut self.l;
         l.fill(0.0);
         for j in 0..d {
             for i in j..d {
-                let du = u[i] - u[j];
+                let du = i as f64 * spacing - j as f64 * spacing;
                 l[(i, j)] = libm::exp(-du * du * inv) + if i == j { jitter } else { 0.0 };
             }
         }

@@ -36,15 +36,26 @@
 //!
 //! Error against the exact GP (measured by `host-sim` tests on the Baltic fields, see
 //! the README): mean within 0.01 and latent variance within 5 % up to 120 images.
+//!
+//! # Lakes larger than the features reach
+//! The inducing grid must be finer than the lengthscale, so 14 x 11 features cover at
+//! most about 85 m x 66 m at l = 12 m. [`WindowedGp`] ([`window`]) covers a lake of any
+//! size in fixed memory: this sparse GP over a window that moves with the drone,
+//! rebuilt at each move from an [`ObservationSummary`] ([`summary`]) of every image's
+//! moments. On a lake no larger than its window it is the sparse GP, bit for bit.
 
 mod belief;
 mod cholesky;
 mod features;
+pub mod summary;
+pub mod window;
 
 pub use belief::{outer, GRID_BLOCK, MAX_ABS_INPUT};
 pub use belief::{AxisTable, GridOrder, SparseGp};
 pub use cholesky::{PackedCholesky, RANK_BLOCK};
 pub use features::{AxisFactor, MAX_AXIS};
+pub use summary::{ObservationSummary, SummaryPoint, MAX_COARSENINGS};
+pub use window::{WindowSettings, WindowedGp, SUMMARY_POINTS};
 
 /// Why a GP could not be built or updated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -44,6 +44,18 @@ pub struct ExactGpSettings {
     pub prior_mean: f64,
 }
 
+impl From<&qipp_core::gp::GpSettings> for ExactGpSettings {
+    /// The exact GP with the onboard GP's hyper-parameters (its features aside).
+    fn from(s: &qipp_core::gp::GpSettings) -> Self {
+        Self {
+            lengthscale_m: s.lengthscale_m,
+            signal_var: s.signal_var,
+            noise_sd: s.noise_sd,
+            prior_mean: s.prior_mean,
+        }
+    }
+}
+
 /// Why the exact GP could not be built or solved.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ExactGpError {

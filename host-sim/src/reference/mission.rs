@@ -67,12 +67,7 @@ pub struct RefDrone {
 
 /// The exact GP with the core GP's hyper-parameters.
 pub fn exact_settings(s: &DroneSettings) -> ExactGpSettings {
-    ExactGpSettings {
-        lengthscale_m: s.gp.lengthscale_m,
-        signal_var: s.gp.signal_var,
-        noise_sd: s.gp.noise_sd,
-        prior_mean: s.gp.prior_mean,
-    }
+    ExactGpSettings::from(&s.gp)
 }
 
 impl RefDrone {
