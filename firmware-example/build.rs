@@ -148,7 +148,11 @@ fn fixture_source(dir: &Path) -> String {
         s,
         "/// Image the start cell before the first move (else after each move only, the paper's rule)."
     );
-    let _ = writeln!(s, "pub const START_IMAGE: bool = {};", int("start_image") != 0);
+    let _ = writeln!(
+        s,
+        "pub const START_IMAGE: bool = {};",
+        int("start_image") != 0
+    );
     let _ = writeln!(s, "/// Camera noise standard deviation (exact bits).");
     let _ = writeln!(
         s,

@@ -231,16 +231,24 @@ enum KeyPage {
     None,
 }
 
-/// The ELF built for `board`.
-fn elf_of(board: &Board) -> PathBuf {
+/// The ELF of program `bin` built for `board`.
+fn elf_of(board: &Board, bin: &str) -> PathBuf {
     repo()
         .join("firmware-example/target")
         .join(board.target_subdir)
-        .join("thumbv7em-none-eabihf/release/mission")
+        .join("thumbv7em-none-eabihf/release")
+        .join(bin)
 }
 
-/// Builds the firmware for `board` and runs it under QEMU; returns QEMU's output.
+/// Builds the mission firmware for `board` and runs it under QEMU; returns QEMU's
+/// output.
 fn run_firmware_with(board: &Board, key_page: KeyPage) -> std::process::Output {
+    run_program(board, "mission", key_page)
+}
+
+/// Builds firmware program `bin` for `board` and runs it under QEMU; returns QEMU's
+/// output.
+fn run_program(board: &Board, bin: &str, key_page: KeyPage) -> std::process::Output {
     let dir = repo().join("firmware-example");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let target_dir = dir.join("target").join(board.target_subdir);
@@ -254,7 +262,7 @@ fn run_firmware_with(board: &Board, key_page: KeyPage) -> std::process::Output {
     // runner) applies; drop the host build's flags and target directory.
     let mut build = Command::new(&cargo);
     build
-        .args(["build", "--release", "--bin", "mission"])
+        .args(["build", "--release", "--bin", bin])
         .current_dir(&dir)
         .env("CARGO_TARGET_DIR", &target_dir)
         .env_remove("RUSTFLAGS")
@@ -278,7 +286,7 @@ fn run_firmware_with(board: &Board, key_page: KeyPage) -> std::process::Output {
         "building firmware-example for {} failed",
         board.name
     );
-    let elf = elf_of(board);
+    let elf = elf_of(board, bin);
     let page = match key_page {
         KeyPage::Fixture => {
             let stored = fixture::read(&dir.join("fixtures")).expect("reading the fixture");
@@ -324,13 +332,98 @@ fn firmware_without_a_provisioned_key_refuses_to_fly() {
         "it planned without a key\n--- log\n{log}"
     );
     let stored = fixture::read(&repo().join("firmware-example/fixtures")).unwrap();
-    let elf = std::fs::read(elf_of(&board)).expect("reading the ELF");
+    let elf = std::fs::read(elf_of(&board, "mission")).expect("reading the ELF");
     for piece in stored.key.windows(8) {
         assert!(
             !elf.windows(8).any(|w| w == piece),
             "8 bytes of the mission key are in the ELF"
         );
     }
+}
+
+/// The windowed belief of a 640 m x 480 m lake (`firmware-example/src/bin/windowed.rs`)
+/// on the Cortex-M7 equals host-sim's `WindowedGp<Paper>` on the same flight, bit for
+/// bit (mean and variance where the flight ends, the window's moves), and fits the
+/// RAM region of the paper's drone; it prints what an image, a move and a prediction
+/// cost there.
+#[test]
+fn windowed_belief_on_a_cortex_m7_equals_host_sim() {
+    use qipp_core::capacity::Paper;
+    use qipp_core::gp::{GpSettings, WindowSettings, WindowedGp};
+    use qipp_core::rng::{standard_normal, stream};
+    if !can_run() {
+        return;
+    }
+    let out = run_program(&CORTEX_M7, "windowed", KeyPage::None);
+    let log = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "windowed exited {:?}\n{log}",
+        out.status
+    );
+    for line in log
+        .lines()
+        .filter(|l| l.contains("@timing") || l.contains("@memory"))
+    {
+        say(line.trim());
+    }
+    // The same flight on the host (the program's module docs give it).
+    let centre = |t: usize| -> (f64, f64) {
+        match t {
+            0..=50 => (20.0 + 3.2 * t as f64, 240.0),
+            51..=56 => (180.0, 240.0 + 2.4 * (t - 50) as f64),
+            _ => (20.0 + 3.2 * (50 - (t - 56)) as f64, 240.0 + 2.4 * 6.0),
+        }
+    };
+    let mut w: Box<WindowedGp<Paper>> = Box::new(WindowedGp::EMPTY);
+    w.reset(
+        GpSettings::default(),
+        WindowSettings::default(),
+        (640.0, 480.0),
+    )
+    .unwrap();
+    for t in 0..102 {
+        let (cx, cy) = centre(t);
+        w.follow(cx, cy).unwrap();
+        let mut rng = stream(99, t as u64);
+        let noise: Vec<f64> = (0..25).map(|_| standard_normal(&mut rng)).collect();
+        w.absorb_image((0..25).map(|k| {
+            let x = cx + 0.64 * ((k % 5) as f64 - 2.0);
+            let y = cy + 0.48 * ((k / 5) as f64 - 2.0);
+            let v = 0.5 + 0.3 * libm::sin(x / 25.0) * libm::cos(y / 30.0);
+            (x, y, v + 0.05 * noise[k])
+        }))
+        .unwrap();
+    }
+    let (x, y) = centre(101);
+    let line = log
+        .lines()
+        .find(|l| l.contains("@result"))
+        .expect("@result line");
+    let bits: Vec<u64> = line
+        .split_whitespace()
+        .filter_map(|t| t.strip_prefix("0x"))
+        .map(|h| u64::from_str_radix(h, 16).unwrap())
+        .collect();
+    assert_eq!(
+        bits,
+        [w.mean_at(x, y).to_bits(), w.variance_at(x, y).to_bits()],
+        "{line}"
+    );
+    let moves = log
+        .lines()
+        .find(|l| l.contains("@window"))
+        .expect("@window line");
+    assert!(moves.contains(&format!("moves {} ", w.moves())), "{moves}");
+    let ram = log
+        .lines()
+        .find(|l| l.contains("@memory"))
+        .and_then(|l| {
+            let n = |key: &str| num(l, key);
+            Some(n("static-ram")? + n("stack-peak")?)
+        })
+        .expect("@memory line");
+    assert!(ram <= 160 * 1024, "RAM {ram} B");
 }
 
 #[test]

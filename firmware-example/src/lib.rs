@@ -68,6 +68,21 @@ unsafe fn HardFault(_frame: &cortex_m_rt::ExceptionFrame) -> ! {
 // ---------------------------------------------------------------------------------
 // Timing
 
+/// Takes the core peripherals (once), turns the caches on where they exist (the real
+/// part: QEMU models none), and starts the [`Counter`].
+pub fn start_counter() -> Counter {
+    let Some(mut cp) = cortex_m::Peripherals::take() else {
+        defmt::panic!("peripherals taken twice")
+    };
+    // On the real part the caches decide the cycle counts.
+    #[cfg(feature = "hw")]
+    {
+        cp.SCB.enable_icache();
+        cp.SCB.enable_dcache(&mut cp.CPUID);
+    }
+    Counter::start(cp.SYST, &mut cp.DCB, &mut cp.DWT)
+}
+
 /// SysTick wraps since [`Counter::start`] (each wrap is 2^24 ticks).
 static SYSTICK_WRAPS: AtomicU32 = AtomicU32::new(0);
 

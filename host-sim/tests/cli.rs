@@ -137,6 +137,36 @@ fn map_covers_a_lake_larger_than_the_window() {
     );
 }
 
+/// `qipp bench --belief` times the windowed belief of any lake; the planning-step bench
+/// refuses a lake it cannot fly yet, naming the flag.
+#[test]
+fn bench_times_the_belief_of_a_larger_lake() {
+    let (code, out, err) = qipp(&[
+        "bench",
+        "--belief",
+        "--workspace",
+        "320x240",
+        "--images",
+        "60",
+        "--reps",
+        "2",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("window move") && out.contains("Paper"),
+        "{out}"
+    );
+    let (code, _, err) = qipp(&["bench", "--workspace", "640x480"]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("--workspace 640x480") && err.contains("--belief"),
+        "{err}"
+    );
+    let (code, _, err) = qipp(&["bench", "--belief", "--workspace", "640by480"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("--workspace '640by480'"), "{err}");
+}
+
 #[test]
 fn run_writes_the_documented_json() {
     let dir = tempfile::tempdir().unwrap();

@@ -161,16 +161,7 @@ const _: () = assert!(
 
 #[cortex_m_rt::entry]
 fn main() -> ! {
-    let Some(mut cp) = cortex_m::Peripherals::take() else {
-        defmt::panic!("peripherals taken twice")
-    };
-    // On the real part the caches decide the cycle counts (QEMU models none).
-    #[cfg(feature = "hw")]
-    {
-        cp.SCB.enable_icache();
-        cp.SCB.enable_dcache(&mut cp.CPUID);
-    }
-    let mut counter = Counter::start(cp.SYST, &mut cp.DCB, &mut cp.DWT);
+    let mut counter = fw::start_counter();
     let (expected, measured) = counter.calibrate(1_000_000);
     defmt::info!(
         "@calibration loop {=u64} instructions, counter {=u64} {=str}",

@@ -36,6 +36,7 @@ use rand_core::RngCore;
 use std::hint::black_box;
 use std::time::Instant;
 
+pub mod belief;
 mod summary;
 pub use crate::cpu_clock::CpuStamp;
 use crate::cpu_clock::{Span, Stamp};

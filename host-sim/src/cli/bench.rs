@@ -22,7 +22,8 @@ pub struct BenchArgs {
     pub dataset: String,
     #[command(flatten)]
     pub data: DatasetArgs,
-    /// Real images the drone takes (random walk) before the first timed step.
+    /// Real images the drone takes (random walk) before the first timed step (with
+    /// --belief: the flight's images).
     #[arg(long, default_value_t = 20)]
     pub images: usize,
     /// Image absorptions timed per step (on a copy of the belief).
@@ -36,6 +37,14 @@ pub struct BenchArgs {
     /// Print JSON instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Time the belief instead of a planning step: the windowed GP of a lake of
+    /// --workspace, per image, window move and prediction, beside the sparse GP.
+    #[arg(long)]
+    pub belief: bool,
+    /// Workspace size in metres, WxH (with --belief; the planning-step bench flies the
+    /// paper's 80x60).
+    #[arg(long, default_value = "80x60")]
+    pub workspace: String,
 }
 
 /// The bench's error as the user reads it (its counts named by their flags).
@@ -51,6 +60,32 @@ impl From<BenchError> for CliError {
 
 /// Runs the bench and prints its table (or JSON).
 pub(super) fn bench_cmd(a: &BenchArgs) -> CliResult {
+    let lake = super::split_pair::<f64, f64>(&a.workspace, 'x')
+        .filter(|&(w, h)| w.is_finite() && w > 0.0 && h.is_finite() && h > 0.0)
+        .ok_or_else(|| {
+            CliError(format!(
+                "--workspace '{}': want WxH metres, e.g. 640x480",
+                a.workspace
+            ))
+        })?;
+    if a.belief {
+        let b = bench::belief::run(lake, a.images, a.reps).map_err(CliError)?;
+        let text = if a.json {
+            let mut t = serde_json::to_string_pretty(&b).map_err(|e| CliError(e.to_string()))?;
+            t.push('\n');
+            t
+        } else {
+            b.table()
+        };
+        return print(&text);
+    }
+    if lake != (80.0, 60.0) {
+        return Err(CliError(format!(
+            "--workspace {}: the planning-step bench flies the paper's 80x60 m lake (the \
+             drone does not fly a windowed belief yet); --belief times the belief of any lake",
+            a.workspace
+        )));
+    }
     let cfg = BenchConfig {
         steps: a.steps,
         seed: a.seed,
@@ -70,6 +105,11 @@ pub(super) fn bench_cmd(a: &BenchArgs) -> CliResult {
     } else {
         summary.table()
     };
+    print(&text)
+}
+
+/// Writes `text` to stdout.
+fn print(text: &str) -> CliResult {
     match std::io::stdout().lock().write_all(text.as_bytes()) {
         // A closed pipe (`qipp bench | head`) is not an error of the bench.
         Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
