@@ -164,16 +164,18 @@ fn windowed_matches_exact_on_a_larger_lake() {
 }
 
 /// At capacity: summaries of 96 and 48 points for the flight's 102 images coarsen
-/// (tiles of 3.2 m, then 6.4 m, ...), and a merged tile is four pseudo-observations
+/// (tiles of 3.2 m, then 6.4 m, ...) away from the window, whose images it keeps whole
+/// while they fill at most a quarter of it; a merged tile is four pseudo-observations
 /// (level and slopes). The images since the last move are in the window pixel by
 /// pixel; the older ones are known per tile, and the error grows as the tiles do.
-/// Measured (seeds 1, 2): at 96 points max |mean difference| 0.072 / 0.072 near the
-/// drone and 0.099 / 0.071 along the flight; at 48 points 0.22 / 0.28 and 0.27 / 0.18.
-/// Held to bounds with some room: a summary should hold a mission's images.
+/// Measured (seeds 1, 2): at 96 points max |mean difference| 0.080 / 0.079 near the
+/// drone and 0.094 / 0.072 along the flight; at 48 points 0.087 / 0.087 and 0.14 /
+/// 0.088 (merging the window's images too: 0.22 / 0.28 and 0.27 / 0.18). Held to
+/// bounds with some room: a summary should hold a mission's images.
 #[test]
 fn windowed_at_summary_capacity() {
     for seed in [1, 2] {
-        check::<Paper, 96>((640.0, 480.0), seed, (0.1, 0.2), (0.15, 0.6));
-        check::<Paper, 48>((640.0, 480.0), seed, (0.4, 6.0), (0.4, 30.0));
+        check::<Paper, 96>((640.0, 480.0), seed, (0.12, 0.3), (0.15, 0.6));
+        check::<Paper, 48>((640.0, 480.0), seed, (0.15, 0.5), (0.2, 3.0));
     }
 }

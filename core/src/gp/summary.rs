@@ -23,8 +23,11 @@
 //!
 //! At capacity the summary *coarsens*: it merges the points that share a square tile of
 //! side `first_tile_m` (then twice that, and so on, until at most half the capacity is
-//! used), and from then on a new image joins the point of its tile if there is one. So
-//! it never refuses an image: it keeps every measurement's count and mean, at a
+//! used), and from then on a new image joins the point of its tile if there is one. The
+//! points where the drone is (`add_keeping`: the window's, for a [`super::WindowedGp`])
+//! are kept whole while they hold at most a quarter of the capacity: they are the ones
+//! its next window is rebuilt from (merging them too doubled the error beside the drone
+//! at twice the capacity, measured). So it never refuses an image: it keeps every measurement's count and mean, at a
 //! resolution that coarsens as the data grow. Memory: `72 K + 48` bytes for `K` points,
 //! whatever the lake.
 
@@ -358,6 +361,18 @@ impl<const K: usize> ObservationSummary<K> {
     /// Adds the statistics `p` of a batch of measurements (an image). Non-finite
     /// statistics are an error and change nothing; a zero count adds nothing.
     pub fn add(&mut self, p: SummaryPoint) -> Result<(), GpError> {
+        self.add_keeping(p, None)
+    }
+
+    /// [`add`](Self::add), keeping the points whose centroid lies in `keep` (`(x0, y0,
+    /// x1, y1)` metres: where the drone is) at an image's resolution: a new image there
+    /// joins no tile, and a coarsening merges only the points outside it, as long as
+    /// those inside leave room for 8 outside in half the capacity (else it merges all).
+    pub fn add_keeping(
+        &mut self,
+        p: SummaryPoint,
+        keep: Option<(f64, f64, f64, f64)>,
+    ) -> Result<(), GpError> {
         let stats = [p.x_m, p.y_m, p.mx[0], p.mx[1], p.my[0], p.my[1]];
         if stats.iter().chain(&p.v).any(|t| !t.is_finite()) {
             return Err(GpError::NotFinite);
@@ -365,12 +380,14 @@ impl<const K: usize> ObservationSummary<K> {
         if p.count == 0 {
             return Ok(());
         }
-        if self.join(p) {
+        let kept = self.points().iter().filter(|q| inside(keep, q)).count();
+        let keep = keep.filter(|_| kept <= K / 4);
+        if !inside(keep, &p) && self.join(p, keep) {
             return Ok(());
         }
         if self.len >= K {
-            self.coarsen();
-            if self.join(p) {
+            self.coarsen(keep);
+            if self.join(p, None) {
                 return Ok(());
             }
         }
@@ -384,14 +401,18 @@ impl<const K: usize> ObservationSummary<K> {
         Ok(())
     }
 
-    /// Merges `p` into the point of its tile, if tiles are in use and one is there.
-    fn join(&mut self, p: SummaryPoint) -> bool {
+    /// Merges `p` into the point of its tile outside `keep`, if tiles are in use and
+    /// one is there.
+    fn join(&mut self, p: SummaryPoint, keep: Option<(f64, f64, f64, f64)>) -> bool {
         if self.tile_m == 0.0 {
             return false;
         }
         let key = self.key(p);
         let len = self.len.min(K);
-        match self.points[..len].iter().position(|q| self.key(*q) == key) {
+        let found = self.points[..len]
+            .iter()
+            .position(|q| !inside(keep, q) && self.key(*q) == key);
+        match found {
             Some(k) => {
                 self.points[k] = self.points[k].merged(p);
                 true
@@ -409,9 +430,9 @@ impl<const K: usize> ObservationSummary<K> {
         )
     }
 
-    /// Doubles the tile (or starts at `first_tile_m`) and merges the points sharing a
-    /// tile, until at most half the capacity is used.
-    fn coarsen(&mut self) {
+    /// Doubles the tile (or starts at `first_tile_m`) and merges the points outside
+    /// `keep` sharing a tile, until at most half the capacity is used.
+    fn coarsen(&mut self, keep: Option<(f64, f64, f64, f64)>) {
         while self.coarsenings < MAX_COARSENINGS {
             self.tile_m = if self.tile_m == 0.0 {
                 self.first_tile_m
@@ -419,22 +440,27 @@ impl<const K: usize> ObservationSummary<K> {
                 self.tile_m * 2.0
             };
             self.coarsenings += 1;
-            self.merge_all();
+            self.merge_all(keep);
             if self.len <= K / 2 {
                 break;
             }
         }
     }
 
-    /// Merges every pair of points in one tile (each into the earlier one; the last
-    /// point moves into a freed slot): `O(len^2)` key comparisons, only at capacity.
-    fn merge_all(&mut self) {
+    /// Merges every pair of points outside `keep` in one tile (each into the earlier
+    /// one; the last point moves into a freed slot): `O(len^2)` key comparisons, only
+    /// at capacity.
+    fn merge_all(&mut self, keep: Option<(f64, f64, f64, f64)>) {
         let mut i = 0;
         while i < self.len.min(K) {
+            if inside(keep, &self.points[i]) {
+                i += 1;
+                continue;
+            }
             let key = self.key(self.points[i]);
             let mut j = i + 1;
             while j < self.len.min(K) {
-                if self.key(self.points[j]) == key {
+                if !inside(keep, &self.points[j]) && self.key(self.points[j]) == key {
                     self.points[i] = self.points[i].merged(self.points[j]);
                     self.len -= 1;
                     self.points[j] = self.points[self.len];
@@ -446,6 +472,14 @@ impl<const K: usize> ObservationSummary<K> {
             i += 1;
         }
     }
+}
+
+/// True when `q`'s centroid lies in `keep`.
+fn inside(keep: Option<(f64, f64, f64, f64)>, q: &SummaryPoint) -> bool {
+    keep.is_some_and(|(x0, y0, x1, y1)| {
+        let (x, y) = (f64::from(q.x_m), f64::from(q.y_m));
+        x >= x0 && x <= x1 && y >= y0 && y <= y1
+    })
 }
 
 #[cfg(test)]

@@ -23,8 +23,8 @@
 //! moves): max |mean difference| 4.6e-3 near the drone (the cells a depth-4 search
 //! reaches) and 5.6e-3 along the whole flight, each point in a window re-centred on it;
 //! variance within 0.3 %. Within the sparse GP's own 0.01 / 5 % on the paper's lake.
-//! With the summary at capacity the error grows with its tiles (0.07 at 96 points for
-//! 102 images, 0.28 at 48): size `K` to a mission's images.
+//! With the summary at capacity the error grows with its tiles (0.08 at 96 points for
+//! 102 images, 0.14 at 48): size `K` to a mission's images.
 //!
 //! # Costs (D features, K summary points)
 //! | operation | cost |
@@ -230,7 +230,11 @@ impl<C: Capacity, const K: usize> WindowedGp<C, K> {
         } else {
             0
         };
-        self.summary.add(stats)?;
+        // The summary keeps the images of the window's halo at full resolution.
+        let (x0, y0, w, h) = self.window_m();
+        let e = self.settings.halo_m;
+        self.summary
+            .add_keeping(stats, Some((x0 - e, y0 - e, x0 + w + e, y0 + h + e)))?;
         Ok(absorbed)
     }
 
@@ -383,9 +387,12 @@ mod tests {
         let bad = [(1.0, 2.0, 0.5), (f64::NAN, 2.0, 0.5)];
         assert_eq!(w.absorb_image(bad.iter().copied()), Err(GpError::NotFinite));
         assert_eq!(w.gp().mean_weights(), &before[..]);
-        // Back at the start: rebuilt from the summary, the old data are still known.
         w.place((0.0, 200.0)).unwrap();
-        assert!((w.mean_at(10.0, 240.0) - 0.5).abs() < 0.05);
+        // Back at the start: rebuilt from the summary (194 images in 64 points, the
+        // old ones merged in tiles of 51 m), the old data are still known (0.40 where
+        // they were 0.5; the prior is 0), coarsely.
+        let back = w.mean_at(10.0, 240.0);
+        assert!((back - 0.5).abs() < 0.15, "{back}");
     }
 
     #[test]
