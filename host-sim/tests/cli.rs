@@ -129,6 +129,9 @@ fn map_covers_a_lake_larger_than_the_window() {
     }
     let far = at(395.0, 5.0);
     assert!(far[2].abs() < 1e-6 && far[3] > 0.99, "far corner {far:?}");
+    let (code, _, err) = map(&["--window=-10x-10"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("--window -10x-10"), "{err}");
     let (code, _, err) = map(&["--window", "200x150"]);
     assert_eq!(code, 1, "{err}");
     assert!(

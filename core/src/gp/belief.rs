@@ -152,6 +152,11 @@ impl<R: Real, T: Storage<R>> AxisTable<T, R> {
 /// against corrupt input, not a modelling limit.
 pub const MAX_ABS_INPUT: f64 = 1e6;
 
+/// Largest weight of a pseudo-observation ([`SparseGp::absorb_weighted_iter`]): 2^32, a
+/// count of measurements. Beyond it an `f32` factor loses the prior (a weight of 1e20
+/// moved a mean by 1e8, measured), so it is refused as out of range.
+pub const MAX_WEIGHT: f64 = 4_294_967_296.0;
+
 /// The sparse GP belief (see the [module docs](super) for the model, costs and memory).
 ///
 /// About 100 KB in `f64`, 52 KB in `f32` ([`Capacity::Real`]), fixed; build it in place with [`SparseGp::reset`] (in a `static` on the
@@ -380,7 +385,8 @@ impl<C: Capacity> SparseGp<C> {
     /// Absorbs pseudo-observations `(x m, y m, mean, weight)`: each is `weight`
     /// measurements at one point whose values average `mean` (noise variance
     /// `sigma^2 / weight`), which gives the posterior of absorbing that many values one
-    /// by one. A weight that is not positive and finite, or a NaN mean, is skipped.
+    /// by one. A weight that is not positive and finite, or a NaN mean, is skipped; a
+    /// weight above [`MAX_WEIGHT`] is [`GpError::OutOfRange`] (and nothing is absorbed).
     /// Returns the pseudo-observations absorbed. Errors as [`SparseGp::absorb_iter`],
     /// which is this with every weight 1 (bit for bit: that path multiplies by nothing).
     pub fn absorb_weighted_iter<I>(&mut self, points: I) -> Result<usize, GpError>
@@ -393,8 +399,11 @@ impl<C: Capacity> SparseGp<C> {
         {
             return Err(GpError::NotFinite);
         }
-        if points.clone().any(|(x, y, v, _)| {
-            x.abs() > MAX_ABS_INPUT || y.abs() > MAX_ABS_INPUT || v.abs() > MAX_ABS_INPUT
+        if points.clone().any(|(x, y, v, w)| {
+            x.abs() > MAX_ABS_INPUT
+                || y.abs() > MAX_ABS_INPUT
+                || v.abs() > MAX_ABS_INPUT
+                || w > MAX_WEIGHT
         }) {
             return Err(GpError::OutOfRange);
         }

@@ -50,7 +50,7 @@ mod features;
 pub mod summary;
 pub mod window;
 
-pub use belief::{outer, GRID_BLOCK, MAX_ABS_INPUT};
+pub use belief::{outer, GRID_BLOCK, MAX_ABS_INPUT, MAX_WEIGHT};
 pub use belief::{AxisTable, GridOrder, SparseGp};
 pub use cholesky::{PackedCholesky, RANK_BLOCK};
 pub use features::{AxisFactor, MAX_AXIS};

@@ -9,9 +9,12 @@
 //! tensor product of a three-point rule per axis, at offsets `-s, 0, +s` with weights
 //! `w, 1 - 2w, w` (`s^2 = m4 / m2`, `w = m2 / (2 s^2)`: the rule with the pixels'
 //! second and fourth moments), valued so that the nine reproduce the pixels' count and
-//! all nine value moments. For a field that is quadratic along each axis across the
-//! image that carries the pixels' whole information; what is lost is only higher order
-//! within 3.2 m, a quarter of the paper's lengthscale. Measured on a flight line while
+//! all nine value moments. For a whole rectangular image (offsets whose cross moments
+//! factorise) of a field quadratic along each axis across it, that carries the pixels'
+//! whole information; what is lost is only higher order within 3.2 m, a quarter of the
+//! paper's lengthscale, and with no-data pixels the cross moments. Along an axis of two
+//! pixel columns the rule has two points (the quadratic moment lost), of one column one
+//! point (the slope too); a merged point gives less again (below). Measured on a flight line while
 //! designing this (`tests/windowed_vs_exact.rs` has the flights): 9 m beside the line,
 //! raw pixels give mean 0.533 and variance 0.00516; these nine points 0.535 and
 //! 0.00515; four points (a two-point rule) 0.496 and 0.00682; one point per image at its
@@ -28,7 +31,7 @@
 //! are kept whole while they hold at most a quarter of the capacity: they are the ones
 //! its next window is rebuilt from (merging them too doubled the error beside the drone
 //! at twice the capacity, measured). So it never refuses an image: it keeps every measurement's count and mean, at a
-//! resolution that coarsens as the data grow. Memory: `72 K + 48` bytes for `K` points,
+//! resolution that coarsens as the data grow. Memory: `72 K + 40` bytes for `K` points,
 //! whatever the lake.
 
 use super::GpError;
@@ -217,13 +220,19 @@ impl SummaryPoint {
     /// statistics for a GP of noise variance `noise_var` (see the [module docs](self));
     /// along an axis with no spread the rule has one point, and the others weigh 0
     /// (skipped by the GP). A merged point gives four, at `+-sqrt(m2)` along each axis,
-    /// valued by its level, slopes and twist alone, their count discounted by its
+    /// valued by its level and slopes alone (clamped to two standard deviations of its
+    /// values), their count discounted by its
     /// values' spread beyond the noise ([`SummaryPoint::effective_count`]): its images
     /// lie apart (two passes 14 m apart share a 25.6 m tile), and the three-point rule's
     /// quadratic between them, with fourth moments only approximate, was wrong with a
     /// confidence that moved a mean beside them by 8 (measured).
     pub fn pseudo_observations(&self, noise_var: f64) -> [(f64, f64, f64, f64); 9] {
         let f = |t: f32| f64::from(t);
+        let mut out = [(0.0, 0.0, 0.0, 0.0); 9];
+        if !self.is_finite() {
+            // Statistics no `add` would take: nothing to give (every weight 0).
+            return out;
+        }
         let rx = rule(f(self.mx[0]), f(self.mx[1]));
         let ry = rule(f(self.my[0]), f(self.my[1]));
         // Along x first (for each power b of dy: column b of `ub`), then along y.
@@ -233,7 +242,6 @@ impl SummaryPoint {
         // ux[k][b]: x point k, y moment b.
         let ux: [[f64; 3]; 3] = core::array::from_fn(|k| core::array::from_fn(|b| ub[b][k]));
         let n = self.effective_count(noise_var);
-        let mut out = [(0.0, 0.0, 0.0, 0.0); 9];
         if self.parts > 1 {
             // Two points an axis at +-sqrt(m2): the level and the slopes, each value
             // within two standard deviations of the values summarised.
@@ -284,7 +292,19 @@ impl SummaryPoint {
         }
         let m = f64::from(self.v[0]);
         let r = (f64::from(self.v2) - m * m - noise_var).max(0.0);
-        n * noise_var / (noise_var + r)
+        if noise_var + r > 0.0 {
+            n * noise_var / (noise_var + r)
+        } else {
+            n
+        }
+    }
+
+    /// True when every statistic is finite.
+    pub fn is_finite(&self) -> bool {
+        let stats = [
+            self.x_m, self.y_m, self.mx[0], self.mx[1], self.my[0], self.my[1], self.v2,
+        ];
+        stats.iter().chain(&self.v).all(|t| t.is_finite())
     }
 
     /// The mean value.
@@ -293,7 +313,8 @@ impl SummaryPoint {
     }
 }
 
-/// Coarsenings at most: after 40 doublings even a 1 cm tile is 11 million km wide, so
+/// Coarsenings at most (the first sets the first tile, the others double it): after 39
+/// doublings even a 1 cm tile is 5 million km wide, so
 /// the points of any lake (coordinates up to [`super::MAX_ABS_INPUT`]) share at most
 /// four tiles (the quadrants about the origin); with `K < 4` a point may then find no
 /// room, and is counted in [`ObservationSummary::dropped`].
@@ -373,8 +394,7 @@ impl<const K: usize> ObservationSummary<K> {
         p: SummaryPoint,
         keep: Option<(f64, f64, f64, f64)>,
     ) -> Result<(), GpError> {
-        let stats = [p.x_m, p.y_m, p.mx[0], p.mx[1], p.my[0], p.my[1]];
-        if stats.iter().chain(&p.v).any(|t| !t.is_finite()) {
+        if !p.is_finite() {
             return Err(GpError::NotFinite);
         }
         if p.count == 0 {
@@ -396,7 +416,7 @@ impl<const K: usize> ObservationSummary<K> {
                 *slot = p;
                 self.len += 1;
             }
-            None => self.dropped += u64::from(p.count),
+            None => self.dropped = self.dropped.saturating_add(u64::from(p.count)),
         }
         Ok(())
     }

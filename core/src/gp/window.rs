@@ -23,8 +23,9 @@
 //! moves): max |mean difference| 4.6e-3 near the drone (the cells a depth-4 search
 //! reaches) and 5.6e-3 along the whole flight, each point in a window re-centred on it;
 //! variance within 0.3 %. Within the sparse GP's own 0.01 / 5 % on the paper's lake.
-//! With the summary at capacity the error grows with its tiles (0.08 at 96 points for
-//! 102 images, 0.14 at 48): size `K` to a mission's images.
+//! With the summary at capacity the error grows with its tiles (mean 0.08 and variance
+//! 40 % at 96 points for 102 images; 0.14 and 2.5 times at 48): size `K` to a
+//! mission's images.
 //!
 //! # Costs (D features, K summary points)
 //! | operation | cost |
@@ -225,7 +226,9 @@ impl<C: Capacity, const K: usize> WindowedGp<C, K> {
         let Some(stats) = SummaryPoint::of_points(points.clone()) else {
             return Ok(0);
         };
-        let absorbed = if self.in_halo(f64::from(stats.x_m), f64::from(stats.y_m)) {
+        // A window that is the lake takes every image, as the sparse GP over it would.
+        let near = self.covers_lake() || self.in_halo(f64::from(stats.x_m), f64::from(stats.y_m));
+        let absorbed = if near {
             self.gp.absorb_iter(points)?
         } else {
             0
@@ -284,11 +287,16 @@ impl<C: Capacity, const K: usize> WindowedGp<C, K> {
             let (x, y) = (f64::from(p.x_m), f64::from(p.y_m));
             x >= x0 - e && x <= x0 + w + e && y >= y0 - e && y <= y0 + h + e
         });
-        // The summary's statistics are finite (checked when added), and so are the
-        // pseudo-observations made from them: this cannot fail.
+        // The summary's statistics are finite (checked when added), but the rule's
+        // points and values may land past the GP's input limits (an image spread over
+        // 1e6 m, values near 1e6): those are skipped, so this cannot fail, and a move
+        // never leaves the window half built.
         let noise_var = settings.noise_sd * settings.noise_sd;
-        self.gp
-            .absorb_weighted_iter(inside.flat_map(move |p| p.pseudo_observations(noise_var)))?;
+        let lim = |t: f64| t.is_finite() && t.abs() <= MAX_ABS_INPUT;
+        let obs = inside
+            .flat_map(move |p| p.pseudo_observations(noise_var))
+            .filter(move |&(x, y, v, w)| lim(x) && lim(y) && lim(v) && w <= super::MAX_WEIGHT);
+        self.gp.absorb_weighted_iter(obs)?;
         Ok(())
     }
 
@@ -393,6 +401,40 @@ mod tests {
         // they were 0.5; the prior is 0), coarsely.
         let back = w.mean_at(10.0, 240.0);
         assert!((back - 0.5).abs() < 0.15, "{back}");
+    }
+
+    /// Input at the limits: a pseudo-observation weight past [`super::MAX_WEIGHT`] is
+    /// refused and changes nothing; an image spread over 1e6 m (its rule's points past
+    /// the input limit) still lets the window move, whole; statistics no summary would
+    /// take give nothing, and never panic.
+    #[test]
+    fn limits_are_errors_or_skipped_never_panics() {
+        use crate::gp::SummaryPoint;
+        let mut g: Box<SparseGp<Paper>> = Box::new(SparseGp::EMPTY);
+        g.reset(GpSettings::default(), 80.0, 60.0).unwrap();
+        let heavy = [(40.0, 30.0, 0.5, 1e20)];
+        assert_eq!(
+            g.absorb_weighted_iter(heavy.iter().copied()),
+            Err(GpError::OutOfRange)
+        );
+        assert_eq!(g.absorbed(), 0);
+        let mut w: Box<WindowedGp<Paper>> = Box::new(WindowedGp::EMPTY);
+        w.reset(GpSettings::default(), WindowSettings::default(), (1e6, 1e6))
+            .unwrap();
+        let spread: std::vec::Vec<(f64, f64, f64)> = (0..10)
+            .map(|k| (if k < 3 { 0.0 } else { 1e6 }, 10.0, 0.5))
+            .collect();
+        w.absorb_image(spread.iter().copied()).unwrap();
+        w.place((0.0, 0.0)).unwrap();
+        assert_eq!(w.window_m().0, 0.0);
+        let mut bad = SummaryPoint::of_points(spread.iter().copied()).unwrap();
+        bad.v[0] = f32::NAN;
+        bad.parts = 2;
+        assert!(bad.pseudo_observations(0.0025).iter().all(|o| o.3 == 0.0));
+        // A merged point of equal values under zero noise keeps its count (not 0 / 0).
+        let mut flat = SummaryPoint::of_points(spread.iter().copied()).unwrap();
+        flat.parts = 2;
+        assert_eq!(flat.effective_count(0.0), 10.0);
     }
 
     #[test]

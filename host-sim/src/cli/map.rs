@@ -128,6 +128,15 @@ pub(super) fn map_cmd(a: &MapArgs) -> CliResult {
         ));
     }
     let (ww, wh) = parse_pair::<f64>(&a.window, "window")?;
+    let gs = a.gp.settings()?;
+    // At least a lengthscale: a smaller window holds no feature spacing worth having,
+    // and its blocks would be numberless.
+    if !(ww.is_finite() && wh.is_finite() && ww >= gs.lengthscale_m && wh >= gs.lengthscale_m) {
+        return err(format!(
+            "--window {}: sides must be finite and at least the lengthscale ({} m)",
+            a.window, gs.lengthscale_m
+        ));
+    }
     let obs = read_obs_csv(&a.obs)?;
     for (k, &(x, y, _)) in obs.iter().enumerate() {
         if x < 0.0 || y < 0.0 || x > w || y > h {
@@ -138,7 +147,6 @@ pub(super) fn map_cmd(a: &MapArgs) -> CliResult {
             ));
         }
     }
-    let gs = a.gp.settings()?;
     check_writable(&a.out)?;
     let x_m = |i: usize| (i as f64 + 0.5) * w / nx as f64;
     let y_m = |j: usize| (j as f64 + 0.5) * h / ny as f64;
@@ -187,22 +195,28 @@ pub(super) fn map_cmd(a: &MapArgs) -> CliResult {
             (window.0 / 2.0, window.1 / 2.0)
         };
         let (bx, by) = ((w / block.0).ceil() as usize, (h / block.1).ceil() as usize);
+        // Each pixel's block, so that each block visits its own pixels only.
+        let mut members: Vec<Vec<usize>> = vec![Vec::new(); bx * by];
+        for (k, &(x, y)) in pixels.iter().enumerate() {
+            let bi = ((x / block.0) as usize).min(bx - 1);
+            let bj = ((y / block.1) as usize).min(by - 1);
+            members[bj * bx + bi].push(k);
+        }
         for bj in 0..by {
             for bi in 0..bx {
-                let (x0, y0) = (bi as f64 * block.0, bj as f64 * block.1);
-                let centre = (x0 + block.0 / 2.0, y0 + block.1 / 2.0);
+                let ks = &members[bj * bx + bi];
+                if ks.is_empty() {
+                    continue;
+                }
+                let centre = ((bi as f64 + 0.5) * block.0, (bj as f64 + 0.5) * block.1);
                 let origin = (
                     (centre.0 - window.0 / 2.0).clamp(0.0, w - window.0),
                     (centre.1 - window.1 / 2.0).clamp(0.0, h - window.1),
                 );
                 build(&mut gp, if fits { (0.0, 0.0) } else { origin })?;
-                for (k, &(x, y)) in pixels.iter().enumerate() {
-                    let inside =
-                        |t: f64, lo: f64, size: f64, last: bool| t >= lo && (t < lo + size || last);
-                    if inside(x, x0, block.0, bi + 1 == bx) && inside(y, y0, block.1, bj + 1 == by)
-                    {
-                        mv[k] = (gp.mean_at(x, y), gp.variance_at(x, y));
-                    }
+                for &k in ks {
+                    let (x, y) = pixels[k];
+                    mv[k] = (gp.mean_at(x, y), gp.variance_at(x, y));
                 }
             }
         }
