@@ -24,10 +24,12 @@ use qipp_core::capacity::{Capacity, Host, Paper};
 use qipp_core::gp::{GpSettings, WindowSettings, WindowedGp, SUMMARY_POINTS};
 use qipp_core::rng::{standard_normal, stream, uniform_f64};
 use qipp_sim::dataset::synthetic::Lake;
+use qipp_sim::dataset::{load_raw, st_clair_raw, LoadOptions, RawGrid};
 use qipp_sim::reference::exact_gp::{ExactGp, ExactGpSettings};
+use std::path::PathBuf;
 
 /// The mirrored, normalised synthetic field at `(x, y)` metres (NaN on land).
-fn field(lake: &Lake, x: f64, y: f64) -> f64 {
+fn mirrored(lake: &Lake, x: f64, y: f64) -> f64 {
     let mirror = |t: f64, p: f64| {
         let m = t.rem_euclid(2.0 * p);
         if m > p {
@@ -53,22 +55,45 @@ fn path(start: (f64, f64), legs: &[(usize, f64, f64)]) -> Vec<(f64, f64)> {
     out
 }
 
+/// A field: value at `(x, y)` metres, NaN for no-data.
+type FieldFn<'a> = &'a dyn Fn(f64, f64) -> f64;
+
+/// A real grid (first row at the top, max y) stretched over a `lake` by nearest
+/// neighbour, normalised min-max over its data to [0, 1].
+fn stretched(raw: &RawGrid, lake: (f64, f64)) -> impl Fn(f64, f64) -> f64 + '_ {
+    let data = raw.values.iter().copied().filter(|v| v.is_finite());
+    let (lo, hi) = data.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    move |x, y| {
+        let c = ((x / lake.0) * raw.cols as f64).floor();
+        let r = ((1.0 - y / lake.1) * raw.rows as f64).floor();
+        if !(c >= 0.0 && r >= 0.0) {
+            return f64::NAN;
+        }
+        (raw.get(r as usize, c as usize) - lo) / (hi - lo)
+    }
+}
+
 /// One image's 25 noisy pixels around `(cx, cy)`.
-fn image(lake: &Lake, cx: f64, cy: f64, t: u64) -> Vec<(f64, f64, f64)> {
+fn image(field: FieldFn, cx: f64, cy: f64, t: u64) -> Vec<(f64, f64, f64)> {
     let mut rng = stream(99, t);
     (0..25)
         .map(|k| {
             let x = cx + 0.64 * ((k % 5) as f64 - 2.0);
             let y = cy + 0.48 * ((k / 5) as f64 - 2.0);
-            let v = field(lake, x, y);
+            let v = field(x, y);
             (x, y, v + 0.05 * standard_normal(&mut rng))
         })
         .collect()
 }
 
 /// (max |mean diff|, max variance relative error) near the drone and elsewhere.
-fn compare<C: Capacity, const K: usize>(lake_m: (f64, f64), seed: u64) -> [(f64, f64); 2] {
-    let lake = Lake::new(seed);
+fn compare<C: Capacity, const K: usize>(
+    lake_m: (f64, f64),
+    seed: u64,
+    field: FieldFn,
+) -> [(f64, f64); 2] {
     let gs = GpSettings::default();
     let centres = path(
         (20.0, lake_m.1 / 2.0),
@@ -79,7 +104,7 @@ fn compare<C: Capacity, const K: usize>(lake_m: (f64, f64), seed: u64) -> [(f64,
     let mut exact = ExactGp::new(ExactGpSettings::from(&gs)).unwrap();
     for (t, &(x, y)) in centres.iter().enumerate() {
         w.follow(x, y).unwrap();
-        let img = image(&lake, x, y, t as u64);
+        let img = image(field, x, y, t as u64);
         w.absorb_image(img.iter().copied()).unwrap();
         exact.add_many(img);
     }
@@ -142,9 +167,29 @@ fn check<C: Capacity, const K: usize>(
     near: (f64, f64),
     along: (f64, f64),
 ) {
-    let [(nm, nv), (fm, fv)] = compare::<C, K>(lake_m, seed);
+    let lake = Lake::new(seed);
+    let field = |x, y| mirrored(&lake, x, y);
+    check_field::<C, K>(
+        &format!("synthetic {seed}"),
+        &field,
+        lake_m,
+        seed,
+        near,
+        along,
+    );
+}
+
+fn check_field<C: Capacity, const K: usize>(
+    name: &str,
+    field: FieldFn,
+    lake_m: (f64, f64),
+    seed: u64,
+    near: (f64, f64),
+    along: (f64, f64),
+) {
+    let [(nm, nv), (fm, fv)] = compare::<C, K>(lake_m, seed, field);
     let what = format!(
-        "{} summary of {K} lake {} x {} m seed {seed}: near the drone max|dmean|={nm:.2e} var rel err={nv:.2e}; \
+        "{} summary of {K} lake {} x {} m {name}: near the drone max|dmean|={nm:.2e} var rel err={nv:.2e}; \
          along the flight max|dmean|={fm:.2e} var rel err={fv:.2e}",
         C::NAME,
         lake_m.0,
@@ -177,5 +222,41 @@ fn windowed_at_summary_capacity() {
     for seed in [1, 2] {
         check::<Paper, 96>((640.0, 480.0), seed, (0.12, 0.3), (0.15, 0.6));
         check::<Paper, 48>((640.0, 480.0), seed, (0.15, 0.5), (0.2, 3.0));
+    }
+}
+
+/// Real fields stretched over the larger lakes: St. Clair (shipped) and, where
+/// `../shared` is beside the checkout, the four Baltic days. Their grids (85 to 88
+/// cells a side) stretched by nearest neighbour over 320 m x 240 m and 640 m x 480 m
+/// are blocky (steps every 4 to 7 m) and have shores. Measured (`Paper`): max |mean
+/// difference| near the drone 0.010 to 0.023 (St. Clair 640 m the largest), along the
+/// flight 0.003 to 0.024; variance within 1.8 %. Most of it is the window's own
+/// sparse GP at these steps, not the summary: the same window absorbing every raw
+/// pixel is 0.008 to 0.019 from the exact GP, and within 0.006 of the windowed one
+/// (St. Clair, measured while writing this test). Held to 0.03 / 5 %.
+#[test]
+fn windowed_matches_exact_on_real_fields() {
+    let mut grids = vec![("st-clair".to_string(), st_clair_raw().unwrap())];
+    for day in ["14", "15", "16", "17"] {
+        let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!(
+            "../../shared/data/baltic-chl/chl-2021-04-{day}.npy"
+        ));
+        if p.exists() {
+            grids.push((
+                format!("baltic 04-{day}"),
+                load_raw(&p, &LoadOptions::default()).unwrap(),
+            ));
+        }
+    }
+    if grids.len() == 1 {
+        eprintln!(
+            "skipped the Baltic days: ../shared/data/baltic-chl not found beside the checkout"
+        );
+    }
+    for (name, raw) in &grids {
+        for lake in [(320.0, 240.0), (640.0, 480.0)] {
+            let field = stretched(raw, lake);
+            check_field::<Paper, SUMMARY_POINTS>(name, &field, lake, 3, (0.03, 0.05), (0.03, 0.05));
+        }
     }
 }

@@ -23,6 +23,9 @@
 //! moves): max |mean difference| 4.6e-3 near the drone (the cells a depth-4 search
 //! reaches) and 5.6e-3 along the whole flight, each point in a window re-centred on it;
 //! variance within 0.3 %. Within the sparse GP's own 0.01 / 5 % on the paper's lake.
+//! On real grids stretched over the same lakes (St. Clair, the Baltic days: steps every
+//! 4 to 7 m, shores) 0.010 to 0.024, most of it the window's own sparse GP at the steps
+//! (the same window absorbing every raw pixel: 0.008 to 0.019 from the exact GP).
 //! With the summary at capacity the error grows with its tiles (mean 0.08 and variance
 //! 40 % at 96 points for 102 images; 0.14 and 2.5 times at 48): size `K` to a
 //! mission's images.

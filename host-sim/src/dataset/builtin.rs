@@ -1,6 +1,6 @@
 //! Built-in datasets: seeded synthetic lakes and a real field compiled into the binary.
 
-use super::{check_raster, fit, read_npy, synthetic, DatasetError, Field, Fit, Result};
+use super::{check_raster, fit, read_npy, synthetic, DatasetError, Field, Fit, RawGrid, Result};
 
 /// NOAA GLERL GLCFS significant wave height over Lake St. Clair (m), north up, NaN = land;
 /// made by `host-sim/data/make_builtin.py` (provenance in `host-sim/data/NOTICE.md`).
@@ -25,6 +25,14 @@ const NAMES: &[(&str, &str)] = &[
          14:00 UTC, 88 x 85 cells of 500 m, metres, land = no-data (public domain)",
     ),
 ];
+
+/// The St. Clair grid as stored (88 x 85 cells, metres of wave height, land NaN), for
+/// callers that sample it themselves (at resolutions past the raster's limit).
+pub fn st_clair_raw() -> Result<RawGrid> {
+    let mut raw = read_npy(ST_CLAIR_NPY, "st-clair", None)?;
+    raw.source = "st-clair".to_string();
+    Ok(raw)
+}
 
 /// The built-in names with a one-line description each. `synthetic:SEED` (any u64) is
 /// accepted as well.

@@ -75,7 +75,7 @@ use qipp_core::config::MAX_RASTER_SIDE;
 use qipp_core::geometry::Mask;
 use serde::{Deserialize, Serialize};
 
-pub use builtin::{builtin, builtin_names};
+pub use builtin::{builtin, builtin_names, st_clair_raw};
 pub use fit::{fit, Fit};
 pub use normalise::Normalise;
 pub use npy::read_npy;
