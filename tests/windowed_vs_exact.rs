@@ -21,7 +21,7 @@
 //! 5 %, `sparse_vs_exact.rs`) near the drone, and 0.02 / 5 % along the flight.
 
 use qipp_core::capacity::{Capacity, Host, Paper};
-use qipp_core::gp::{GpSettings, WindowSettings, WindowedGp, SUMMARY_POINTS};
+use qipp_core::gp::{GpSettings, SummaryPoint, WindowSettings, WindowedGp, SUMMARY_POINTS};
 use qipp_core::rng::{standard_normal, stream, uniform_f64};
 use qipp_sim::dataset::synthetic::Lake;
 use qipp_sim::dataset::{load_raw, st_clair_raw, LoadOptions, RawGrid};
@@ -99,7 +99,7 @@ fn compare<C: Capacity, const K: usize>(
         (20.0, lake_m.1 / 2.0),
         &[(50, 1.0, 0.0), (6, 0.0, 1.0), (45, -1.0, 0.0)],
     );
-    let mut w: Box<WindowedGp<C, K>> = Box::new(WindowedGp::EMPTY);
+    let mut w: Box<WindowedGp<C, [SummaryPoint; K]>> = Box::new(WindowedGp::EMPTY);
     w.reset(gs, WindowSettings::default(), lake_m).unwrap();
     let mut exact = ExactGp::new(ExactGpSettings::from(&gs)).unwrap();
     for (t, &(x, y)) in centres.iter().enumerate() {

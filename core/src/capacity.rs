@@ -31,6 +31,7 @@
 //!         objective_points: 400, objective_side: 20, mj_window: 192,
 //!         grid_side: 20, plan_cells: 25, depth: 3,
 //!         action_nodes: 180, obs_nodes: 61, particles: 180, pending: 4,
+//!         summary_points: 16, lake_side: 20,
 //!     }
 //! }
 //! use qipp_core::drone::Drone;
@@ -42,7 +43,7 @@
 //! same name.
 
 use crate::geometry::Cell;
-use crate::gp::MAX_AXIS;
+use crate::gp::{SummaryPoint, MAX_AXIS};
 use crate::ipp::IppState;
 use crate::pomcpow::SearchTree;
 use crate::quantile::MjWindow;
@@ -114,6 +115,8 @@ pub enum CapacityError {
     ObsNodes,
     /// [`Capacity::PARTICLES`].
     Particles,
+    /// [`Capacity::LAKE_SIDE`].
+    LakeSide,
 }
 
 impl core::fmt::Display for CapacityError {
@@ -130,6 +133,7 @@ impl core::fmt::Display for CapacityError {
             Self::ActionNodes => "ACTION_NODES (queries x depth)",
             Self::ObsNodes => "OBS_NODES (queries + 1)",
             Self::Particles => "PARTICLES (queries x depth)",
+            Self::LakeSide => "LAKE_SIDE (lake columns or rows in the cell mask)",
         })
     }
 }
@@ -171,6 +175,14 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
     /// Received frames queued before absorption (a full queue is absorbed early; a
     /// team of `N` sends `N - 1` frames a round).
     const PENDING: usize;
+    /// Points of the windowed belief's summary ([`crate::gp::ObservationSummary`]):
+    /// what the drone keeps of the images outside its planning window on a lake larger
+    /// than [`GRID_SIDE`](Self::GRID_SIDE) cells; 72 bytes each. Unused on a lake the
+    /// window covers.
+    const SUMMARY_POINTS: usize;
+    /// Cells along a side of the largest lake the drone flies (at most
+    /// [`crate::config::MAX_LAKE_SIDE`]): its cell mask holds one bit a cell.
+    const LAKE_SIDE: usize;
 
     /// The objective may evaluate its raster column by column
     /// ([`crate::gp::GridOrder::Columns`]), and does when that costs fewer multiply-adds
@@ -222,6 +234,10 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
     type CellGram: Storage<Self::Real> + Clone;
     /// `[ObservationFrame; PENDING]`.
     type Pending: Storage<ObservationFrame> + Clone;
+    /// `[SummaryPoint; SUMMARY_POINTS]`.
+    type Summary: Storage<SummaryPoint> + Clone;
+    /// `[u32; ceil(LAKE_SIDE^2 / 32)]`: the lake's cell mask, one bit a cell.
+    type LakeCells: Storage<u32> + Clone;
     /// The search tree: `Tree<IppState<Self>, Cell, f32, ACTION_NODES, OBS_NODES,
     /// PARTICLES>`.
     type Tree: SearchTree<IppState<Self>, Cell, f32>;
@@ -258,6 +274,10 @@ pub trait Capacity: Sized + Copy + core::fmt::Debug + PartialEq + 'static {
         && <Self::CellGram as Storage<Self::Real>>::LEN
             == Self::PLAN_CELLS * (Self::PLAN_CELLS + 1) / 2
         && <Self::Pending as Storage<ObservationFrame>>::LEN == Self::PENDING
+        && <Self::Summary as Storage<SummaryPoint>>::LEN == Self::SUMMARY_POINTS
+        && Self::LAKE_SIDE <= crate::config::MAX_LAKE_SIDE
+        && <Self::LakeCells as Storage<u32>>::LEN
+            == (Self::LAKE_SIDE * Self::LAKE_SIDE).div_ceil(32)
         && <Self::Tree as SearchTree<IppState<Self>, Cell, f32>>::CAPACITY.0 == Self::ACTION_NODES
         && <Self::Tree as SearchTree<IppState<Self>, Cell, f32>>::CAPACITY.1 == Self::OBS_NODES
         && <Self::Tree as SearchTree<IppState<Self>, Cell, f32>>::CAPACITY.2 == Self::PARTICLES;
@@ -275,7 +295,7 @@ macro_rules! profile {
             objective_points: $p:expr, objective_side: $s:expr, mj_window: $w:expr,
             grid_side: $g:expr, plan_cells: $cells:expr, depth: $depth:expr,
             action_nodes: $na:expr, obs_nodes: $no:expr, particles: $np:expr,
-            pending: $pending:expr $(,)?
+            pending: $pending:expr, summary_points: $k:expr, lake_side: $lake:expr $(,)?
         }
     ) => {
         $(#[$meta])*
@@ -297,6 +317,8 @@ macro_rules! profile {
             const OBS_NODES: usize = $no;
             const PARTICLES: usize = $np;
             const PENDING: usize = $pending;
+            const SUMMARY_POINTS: usize = $k;
+            const LAKE_SIDE: usize = $lake;
             type Real = $real;
             type Features = [$real; $fx * $fy];
             type Packed = [$real; $fx * $fy * ($fx * $fy + 1) / 2];
@@ -317,6 +339,8 @@ macro_rules! profile {
             type CellVectors = [f32; $cells * $fx * $fy];
             type CellGram = [$real; $cells * ($cells + 1) / 2];
             type Pending = [$crate::wire::ObservationFrame; $pending];
+            type Summary = [$crate::gp::SummaryPoint; $k];
+            type LakeCells = [u32; ($lake * $lake as usize).div_ceil(32)];
             type Tree = $crate::pomcpow::Tree<
                 $crate::ipp::IppState<$name>,
                 $crate::geometry::Cell,
@@ -333,14 +357,15 @@ profile! {
     /// Exactly the paper's settings: 25 x 25 grid of 5 x 5-pixel images (125 x 125
     /// raster, objective stride 5: 625 points), 14 x 11 features (l = 12 m on 80 m x 60 m),
     /// 100 queries of depth 4 (so 400 / 101 / 400 tree nodes, particles: never full),
-    /// up to 3 quantiles, teams of up to 8 (7 frames a round). For the firmware.
+    /// up to 3 quantiles, teams of up to 8 (7 frames a round), lakes the 25 x 25 window
+    /// covers (a token 4-point summary). For the firmware.
     pub struct Paper {
         real: f32,
         features_x: 14, features_y: 11, quantiles: 3,
         objective_points: 625, objective_side: 25, mj_window: 208,
         grid_side: 25, plan_cells: 41, depth: 4,
         action_nodes: 400, obs_nodes: 101, particles: 400,
-        pending: 8,
+        pending: 8, summary_points: 4, lake_side: 25,
     }
 }
 
@@ -348,13 +373,14 @@ profile! {
     /// The simulator's roomy profile: up to 14 x 14 features, grids up to 64 x 64,
     /// objective rasters up to 1,024
     /// points (stride >= 4 on the paper's raster), up to 8 quantiles, depth up to 6
-    /// (all 85 cells it reaches cached), up to 256 queries at depth 4.
+    /// (all 85 cells it reaches cached), up to 256 queries at depth 4, lakes up to
+    /// 255 x 255 cells (816 m x 612 m at the paper's cell) with a 256-point summary.
     pub struct Host {
         real: f64,
         features_x: 14, features_y: 14, quantiles: 8,
         objective_points: 1024, objective_side: 64, mj_window: 384,
         grid_side: 64, plan_cells: 85, depth: 6,
         action_nodes: 1024, obs_nodes: 512, particles: 1024,
-        pending: 16,
+        pending: 16, summary_points: 256, lake_side: 255,
     }
 }

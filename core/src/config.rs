@@ -11,6 +11,10 @@
 /// The paper uses 25 x 25.
 pub const MAX_GRID_SIDE: usize = 64;
 
+/// Most cells along a side of a lake ([`crate::geometry::Lake`]): cells are addressed
+/// by `u8`. A drone plans in a window of at most [`MAX_GRID_SIDE`] of them.
+pub const MAX_LAKE_SIDE: usize = 255;
+
 /// Most camera pixels along one axis of an image. The paper's camera is 5 x 5.
 pub const MAX_CAMERA_SIDE: usize = 8;
 

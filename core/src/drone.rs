@@ -23,6 +23,13 @@
 //! belief exactly as one in-order delivery does, bit for bit. A full queue
 //! ([`Capacity::PENDING`] frames) is absorbed at once before the next frame joins it.
 //!
+//! # Lakes larger than the window
+//! [`Drone::reset_lake`] flies a [`Lake`] of up to [`Capacity::LAKE_SIDE`] cells a
+//! side in a planning window that follows the drone (its belief a [`WindowedGp`]; see
+//! `core/README.md`). Cells, frames and moves are the lake's; the planner and the
+//! objective see the window's workspace. [`Drone::reset`] is the window that is the
+//! whole workspace: today's mission, bit for bit.
+//!
 //! # Capacity
 //! Everything the drone stores is sized by its profile `C` ([`crate::capacity`]):
 //! `Drone<Paper>` for the paper's settings on a small chip, `Drone<Host>` (the default)
@@ -30,8 +37,8 @@
 //! [`DroneError::Capacity`].
 
 use crate::capacity::{Capacity, CapacityError, Host, Storage};
-use crate::geometry::{Cell, Mask, Workspace};
-use crate::gp::{GpError, GpSettings, SparseGp};
+use crate::geometry::{Cell, Lake, Mask, Workspace};
+use crate::gp::{GpError, GpSettings, SparseGp, WindowSettings, WindowedGp};
 use crate::ipp::{CellSet, Imagine, IppError, IppProblem, IppView};
 use crate::objective::{Objective, ObjectiveError, ObjectiveForm, ObjectiveSettings};
 use crate::pomcpow::{PomcpowSettings, SearchError, SearchTree};
@@ -76,6 +83,12 @@ pub struct DroneSettings {
     pub policy: Policy,
     /// The team's drone ids, one bit each; frames from others are dropped.
     pub team: u32,
+    /// The planning window on a lake larger than it ([`Drone::reset_lake`]): its size
+    /// (the GP's features span it; whole cells of it, at most
+    /// [`Capacity::GRID_SIDE`], are planned over), when it moves and which images it
+    /// absorbs. Unused by [`Drone::reset`], whose window is the workspace. Default:
+    /// 80 m x 60 m (the paper's lake), margin 20 m, halo 6 m.
+    pub window: WindowSettings,
 }
 
 impl Default for DroneSettings {
@@ -93,6 +106,7 @@ impl Default for DroneSettings {
             key: None,
             policy: Policy::RequireSigned,
             team: ALL_DRONES,
+            window: WindowSettings::DEFAULT,
         }
     }
 }
@@ -139,6 +153,13 @@ pub enum DroneError {
     /// An image of the wrong size, or a frame whose camera or cell does not fit this
     /// workspace.
     BadImage,
+    /// [`Drone::reset_lake`] on a lake larger than the window with the measured form of
+    /// the objective, whose values a window move would lose: use
+    /// [`ObjectiveForm::GpMean`] (over the window's raster) there.
+    MeasuredOnWindow,
+    /// [`Drone::reset_lake`]: a window of fewer cells than twice its margin plus one
+    /// along an axis where the lake is larger (it could not keep the drone inside).
+    WindowTooSmall,
 }
 
 impl From<GpError> for DroneError {
@@ -201,9 +222,19 @@ pub struct PlanOutcome {
 /// `core/README.md`); build it in place ([`Drone::EMPTY`] then [`Drone::reset`]).
 pub struct Drone<C: Capacity = Host> {
     settings: DroneSettings,
+    /// The lake: frames and the drone's cell are in its cells.
+    lake: Lake,
+    /// The planning window's lower-left cell in the lake (`(0, 0)` when the window is
+    /// the lake): the planner's cells are numbered from it.
+    window: (u8, u8),
+    /// The window's planning workspace (the lake's own when the window covers it).
     ws: Workspace,
+    /// The window's no-data mask.
     mask: Mask,
-    gp: SparseGp<C>,
+    /// [`Drone::reset_lake`]'s cell mask, one bit a lake cell (row-major): the cells the
+    /// drone may enter, from which each window's mask and allowed cells are rebuilt.
+    cells: C::LakeCells,
+    belief: WindowedGp<C, C::Summary>,
     objective: Objective<C>,
     problem: IppProblem<C>,
     cell: Cell,
@@ -261,10 +292,14 @@ impl<C: Capacity> Drone<C> {
             key: None,
             policy: Policy::RequireSigned,
             team: 0,
+            window: WindowSettings::ZERO,
         },
+        lake: Lake::ZERO,
+        window: (0, 0),
         ws: Workspace::ZERO,
         mask: Mask::EMPTY,
-        gp: SparseGp::EMPTY,
+        cells: C::LakeCells::ZERO,
+        belief: WindowedGp::EMPTY,
         objective: Objective::EMPTY,
         problem: IppProblem::EMPTY,
         cell: Cell::new(0, 0),
@@ -284,7 +319,7 @@ impl<C: Capacity> Drone<C> {
     /// enter, its start cell and the seed of its planner's RNG. The belief starts at
     /// the prior. Settings that do not fit the profile are refused with
     /// [`DroneError::Capacity`] before anything changes; on any other error the drone
-    /// must be reset again before use.
+    /// must be reset again before use. The window is the workspace: it never moves.
     pub fn reset(
         &mut self,
         settings: &DroneSettings,
@@ -302,14 +337,188 @@ impl<C: Capacity> Drone<C> {
             .validate()
             .map_err(|b| DroneError::Search(SearchError::BadSettings(b)))?;
         Self::fits(settings, ws)?;
-        self.gp
-            .reset(settings.gp, ws.raster.width_m, ws.raster.height_m)?;
+        let (w, h) = (ws.raster.width_m, ws.raster.height_m);
+        // A window that is the workspace: the belief is the sparse GP over it.
+        let whole = WindowSettings {
+            width_m: w,
+            height_m: h,
+            margin_m: 0.0,
+            halo_m: 0.0,
+            ..WindowSettings::DEFAULT
+        };
+        self.belief.reset(settings.gp, whole, (w, h))?;
+        self.lake = Lake::of_workspace(ws);
+        self.window = (0, 0);
+        self.mask = mask.clone();
+        self.configure_window(settings, ws, allowed)?;
+        self.start(settings, start, seed);
+        Ok(())
+    }
+
+    /// Sets up a mission on a lake of any size up to [`Capacity::LAKE_SIDE`] cells a
+    /// side: `enter` says which lake cells the drone may enter (its data cells: the
+    /// no-data mask is kept at cell resolution, one bit a cell). The drone plans in a
+    /// window of `settings.window` (whole cells, at most [`Capacity::GRID_SIDE`] a side)
+    /// that follows it, its belief a [`WindowedGp`] (see [`crate::gp::window`]); each
+    /// window's no-data pixels are those of the cells it may not enter, and the
+    /// objective is taken over the window's raster. On a lake the window covers this is
+    /// [`Drone::reset`] with that mask.
+    pub fn reset_lake(
+        &mut self,
+        settings: &DroneSettings,
+        lake: &Lake,
+        enter: impl Fn(Cell) -> bool,
+        start: Cell,
+        seed: u64,
+    ) -> Result<(), DroneError> {
+        if lake.cols > C::LAKE_SIDE || lake.rows > C::LAKE_SIDE {
+            return Err(DroneError::Capacity(CapacityError::LakeSide));
+        }
+        if !lake.contains(start) || !enter(start) {
+            return Err(DroneError::BadStart);
+        }
+        settings.window.validate()?;
+        let (cell_w, cell_h) = (
+            lake.width_m / lake.cols as f64,
+            lake.height_m / lake.rows as f64,
+        );
+        // Whole cells of the window (rounded to the nearest), at most the grid's.
+        let cells_of = |m: f64, cell: f64, all: usize| {
+            (libm::round(m / cell) as usize)
+                .min(all)
+                .min(C::GRID_SIDE)
+                .max(1)
+        };
+        let wc = cells_of(settings.window.width_m, cell_w, lake.cols);
+        let wr = cells_of(settings.window.height_m, cell_h, lake.rows);
+        let (mx, my) = Self::margin_cells(&settings.window, cell_w, cell_h);
+        if (wc < lake.cols && wc <= 2 * mx) || (wr < lake.rows && wr <= 2 * my) {
+            return Err(DroneError::WindowTooSmall);
+        }
+        if settings.objective.form == ObjectiveForm::Measured && (wc, wr) != (lake.cols, lake.rows)
+        {
+            return Err(DroneError::MeasuredOnWindow);
+        }
+        let probe = lake
+            .window(0, 0, wc, wr)
+            .map_err(|_| DroneError::BadImage)?;
+        settings
+            .planner
+            .validate()
+            .map_err(|b| DroneError::Search(SearchError::BadSettings(b)))?;
+        Self::fits(settings, &probe)?;
+        let bits = self.cells.as_mut_slice();
+        bits.fill(0);
+        for row in 0..lake.rows {
+            for col in 0..lake.cols {
+                if enter(Cell::new(col as u8, row as u8)) {
+                    let k = row * lake.cols + col;
+                    if let Some(w) = bits.get_mut(k / 32) {
+                        *w |= 1 << (k % 32);
+                    }
+                }
+            }
+        }
+        let window = WindowSettings {
+            width_m: probe.raster.width_m,
+            height_m: probe.raster.height_m,
+            ..settings.window
+        };
+        self.belief
+            .reset(settings.gp, window, (lake.width_m, lake.height_m))?;
+        self.lake = *lake;
+        let origin = Self::centred(start, (wc, wr), lake);
+        self.place_window(settings, origin, (wc, wr))?;
+        self.start(settings, start, seed);
+        Ok(())
+    }
+
+    /// The window's margin in whole cells (rounded up): the window moves when the
+    /// drone comes closer than this to one of its inner edges.
+    fn margin_cells(w: &WindowSettings, cell_w: f64, cell_h: f64) -> (usize, usize) {
+        (
+            libm::ceil(w.margin_m / cell_w) as usize,
+            libm::ceil(w.margin_m / cell_h) as usize,
+        )
+    }
+
+    /// The lower-left cell of a `size` window centred on `cell`, clamped to the lake.
+    fn centred(cell: Cell, size: (usize, usize), lake: &Lake) -> (u8, u8) {
+        let axis = |c: u8, n: usize, all: usize| {
+            (c as usize)
+                .saturating_sub(n / 2)
+                .min(all.saturating_sub(n)) as u8
+        };
+        (
+            axis(cell.col, size.0, lake.cols),
+            axis(cell.row, size.1, lake.rows),
+        )
+    }
+
+    /// True when lake cell `cell` is set in the cell mask.
+    fn may_enter(&self, cell: Cell) -> bool {
+        if !self.lake.contains(cell) {
+            return false;
+        }
+        let k = cell.row as usize * self.lake.cols + cell.col as usize;
+        self.cells
+            .as_slice()
+            .get(k / 32)
+            .is_some_and(|w| w & (1 << (k % 32)) != 0)
+    }
+
+    // Kept out of line: its locals (the window's allowed cells) stay off the planning
+    // path's stack on a small chip.
+    #[inline(never)]
+    /// Puts the window of `size` cells at lake cell `origin`: the belief rebuilt there,
+    /// the window's workspace, no-data mask and allowed cells from the cell mask.
+    fn place_window(
+        &mut self,
+        settings: &DroneSettings,
+        origin: (u8, u8),
+        size: (usize, usize),
+    ) -> Result<(), DroneError> {
+        let lake = self.lake;
+        let ws = lake
+            .window(origin.0 as usize, origin.1 as usize, size.0, size.1)
+            .map_err(|_| DroneError::BadImage)?;
+        self.window = origin;
+        let mut allowed = CellSet::NONE;
+        // Built in place: a mask is 2 KiB, too much for a small chip's stack.
+        self.mask.set_all_data(ws.raster.len());
+        for row in 0..ws.rows {
+            for col in 0..ws.cols {
+                let local = Cell::new(col as u8, row as u8);
+                if self.may_enter(self.to_lake(local)) {
+                    allowed.set(local, true);
+                } else {
+                    for (i, j) in ws.footprint(local) {
+                        self.mask.set_no_data(ws.raster.index(i, j), true);
+                    }
+                }
+            }
+        }
+        if !self.belief.covers_lake() {
+            self.belief.place((ws.raster.x0_m, ws.raster.y0_m))?;
+        }
+        self.configure_window(settings, &ws, &allowed)
+    }
+
+    /// Sets the objective and the planning problem up on the window `ws`, whose mask
+    /// is already in place.
+    fn configure_window(
+        &mut self,
+        settings: &DroneSettings,
+        ws: &Workspace,
+        allowed: &CellSet,
+    ) -> Result<(), DroneError> {
+        let gp = self.belief.gp();
         self.objective.reset(
             &ws.raster,
-            mask,
+            &self.mask,
             settings.objective.stride,
             settings.objective.form,
-            &self.gp,
+            gp,
             &settings.quantiles,
         )?;
         self.problem.configure(
@@ -318,11 +527,15 @@ impl<C: Capacity> Drone<C> {
             settings.imagine,
             settings.objective.variance_weight,
             settings.discount,
-            &self.gp,
+            gp,
         )?;
-        self.settings = settings.clone();
         self.ws = *ws;
-        self.mask = mask.clone();
+        Ok(())
+    }
+
+    /// The mission's start: position, budget, counters, RNG and receiver.
+    fn start(&mut self, settings: &DroneSettings, start: Cell, seed: u64) {
+        self.settings = settings.clone();
         self.cell = start;
         self.budget_left = settings.budget;
         self.boot = 0;
@@ -336,9 +549,62 @@ impl<C: Capacity> Drone<C> {
             settings.policy,
             settings.team & !(1 << settings.id),
         )
-        .expect_camera(ws.cam_x as u8, ws.cam_y as u8);
+        .expect_camera(self.lake.cam_x as u8, self.lake.cam_y as u8);
         self.n_pending = 0;
-        Ok(())
+    }
+
+    /// The lake cell of window cell `local`.
+    fn to_lake(&self, local: Cell) -> Cell {
+        Cell::new(
+            local.col.saturating_add(self.window.0),
+            local.row.saturating_add(self.window.1),
+        )
+    }
+
+    /// The window cell of lake cell `cell`, if the window holds it.
+    fn to_window(&self, cell: Cell) -> Option<Cell> {
+        let local = Cell::new(
+            cell.col.checked_sub(self.window.0)?,
+            cell.row.checked_sub(self.window.1)?,
+        );
+        self.ws.contains(local).then_some(local)
+    }
+
+    #[inline(never)]
+    /// After a move: re-centres the window on the drone along each axis where it came
+    /// within the margin of an inner edge. Returns whether the window moved.
+    fn follow(&mut self) -> Result<bool, DroneError> {
+        if self.belief.covers_lake() {
+            return Ok(false);
+        }
+        let Some(local) = self.to_window(self.cell) else {
+            return Err(DroneError::BadMove);
+        };
+        let lake = self.lake;
+        let (cell_w, cell_h) = (
+            lake.width_m / lake.cols as f64,
+            lake.height_m / lake.rows as f64,
+        );
+        let (mx, my) = Self::margin_cells(&self.settings.window, cell_w, cell_h);
+        let size = (self.ws.cols, self.ws.rows);
+        let near = |c: u8, o: u8, n: usize, all: usize, m: usize| {
+            let (c, o) = (c as usize, o as usize);
+            (c < m && o > 0) || (n - 1 - c < m && o + n < all)
+        };
+        let moved_x = near(local.col, self.window.0, size.0, lake.cols, mx);
+        let moved_y = near(local.row, self.window.1, size.1, lake.rows, my);
+        if !(moved_x || moved_y) {
+            return Ok(false);
+        }
+        let centred = Self::centred(self.cell, size, &lake);
+        let origin = (
+            if moved_x { centred.0 } else { self.window.0 },
+            if moved_y { centred.1 } else { self.window.1 },
+        );
+        let settings = self.settings.clone();
+        self.place_window(&settings, origin, size)?;
+        self.base_stale = true;
+        Ok(true)
     }
 
     /// Checks `settings` and `ws` against every capacity of the profile that a setting
@@ -425,9 +691,26 @@ impl<C: Capacity> Drone<C> {
         self.seq
     }
 
-    /// Its belief (read only).
+    /// Its belief over the planning window (read only): the sparse GP the planner and
+    /// the objective read.
     pub fn belief(&self) -> &SparseGp<C> {
-        &self.gp
+        self.belief.gp()
+    }
+
+    /// Its whole belief: the window's GP and the summary of every image.
+    pub fn windowed(&self) -> &WindowedGp<C, C::Summary> {
+        &self.belief
+    }
+
+    /// The lake its cells are numbered in.
+    pub fn lake(&self) -> &Lake {
+        &self.lake
+    }
+
+    /// The planning window: its lower-left lake cell and its workspace (cells numbered
+    /// from that corner, raster at the window's origin).
+    pub fn window(&self) -> (Cell, &Workspace) {
+        (Cell::new(self.window.0, self.window.1), &self.ws)
     }
 
     /// Its settings.
@@ -438,7 +721,7 @@ impl<C: Capacity> Drone<C> {
     /// Takes in its own image at its current cell: `pixels` are the footprint's values
     /// in [`Workspace::footprint`] order, NaN for no-data. Returns the frame to send.
     pub fn observe(&mut self, pixels: &[f64]) -> Result<ObservationFrame, DroneError> {
-        if pixels.len() != self.ws.image_pixels() {
+        if pixels.len() != self.lake.image_pixels() {
             return Err(DroneError::BadImage);
         }
         let frame = ObservationFrame::from_values(
@@ -446,8 +729,8 @@ impl<C: Capacity> Drone<C> {
             self.seq,
             self.step,
             self.cell,
-            self.ws.cam_x as u8,
-            self.ws.cam_y as u8,
+            self.lake.cam_x as u8,
+            self.lake.cam_y as u8,
             pixels,
         )?
         .with_boot(self.boot);
@@ -477,10 +760,7 @@ impl<C: Capacity> Drone<C> {
     /// plan or estimate. A frame whose camera or cell does not fit the workspace is
     /// refused; one already queued (same sender, boot and seq) is ignored.
     pub fn receive(&mut self, frame: &ObservationFrame) -> Result<(), DroneError> {
-        if frame.cam_x() as usize != self.ws.cam_x
-            || frame.cam_y() as usize != self.ws.cam_y
-            || !self.ws.contains(frame.cell)
-        {
+        if !self.fits_lake(frame) {
             return Err(DroneError::BadImage);
         }
         if self
@@ -536,37 +816,42 @@ impl<C: Capacity> Drone<C> {
         result
     }
 
+    /// True when `frame`'s camera is the lake's and its cell inside the lake.
+    fn fits_lake(&self, frame: &ObservationFrame) -> bool {
+        frame.cam_x() as usize == self.lake.cam_x
+            && frame.cam_y() as usize == self.lake.cam_y
+            && self.lake.contains(frame.cell)
+    }
+
     fn absorb_frame(&mut self, frame: &ObservationFrame) -> Result<usize, DroneError> {
-        if frame.cam_x() as usize != self.ws.cam_x
-            || frame.cam_y() as usize != self.ws.cam_y
-            || !self.ws.contains(frame.cell)
-        {
+        if !self.fits_lake(frame) {
             return Err(DroneError::BadImage);
         }
-        let (raster, mask) = (self.ws.raster, &self.mask);
-        let points = self
-            .ws
-            .footprint(frame.cell)
-            .zip(frame.values())
-            .map(move |((i, j), v)| {
-                let value = if mask.is_no_data(raster.index(i, j)) {
-                    f64::NAN
-                } else {
-                    v.unwrap_or(f64::NAN)
-                };
-                (raster.x_m(i), raster.y_m(j), value)
+        // Inside the window the window's mask decides what is data (a pixel it masks
+        // is no-data whatever the frame says); outside it, the frame's own no-data.
+        let local = self.to_window(frame.cell);
+        let (raster, mask, ws) = (self.ws.raster, &self.mask, &self.ws);
+        let masked = move |k: usize| {
+            local.is_some_and(|c| {
+                let (i, j) = (
+                    c.col as usize * ws.cam_x + k % ws.cam_x,
+                    c.row as usize * ws.cam_y + k / ws.cam_x,
+                );
+                mask.is_no_data(raster.index(i, j))
             })
-            .take(self.ws.image_pixels());
-        let n = self.gp.absorb_iter(points)?;
+        };
+        let n_pixels = self.lake.image_pixels();
+        let values = frame
+            .values()
+            .enumerate()
+            .map(move |(k, v)| if masked(k) { None } else { v });
+        let points = self
+            .lake
+            .image_points(frame.cell, values.clone().map(|v| v.unwrap_or(f64::NAN)))
+            .take(n_pixels);
+        let n = self.belief.absorb_image(points)?;
         // The measured form's summary takes the values the GP took (data pixels only).
-        let values = self
-            .ws
-            .footprint(frame.cell)
-            .zip(frame.values())
-            .filter(|((i, j), _)| !mask.is_no_data(raster.index(*i, *j)))
-            .filter_map(|(_, v)| v)
-            .take(self.ws.image_pixels());
-        self.objective.add_measured(values);
+        self.objective.add_measured(values.take(n_pixels).flatten());
         self.images += 1;
         self.base_stale = true;
         Ok(n)
@@ -590,13 +875,14 @@ impl<C: Capacity> Drone<C> {
         }
         self.refresh_base(&mut probe)?;
         let depth = self.settings.planner.max_depth;
-        self.problem.prepare(self.cell, depth)?;
+        let here = self.to_window(self.cell).ok_or(DroneError::BadMove)?;
+        self.problem.prepare(here, depth)?;
         let root = self
             .problem
-            .root_state(self.cell, self.budget_left, &self.objective);
+            .root_state(here, self.budget_left, &self.objective);
         let mut view = IppView {
             problem: &mut self.problem,
-            gp: &self.gp,
+            gp: self.belief.gp(),
             mask: &self.mask,
             objective: &mut self.objective,
             probe: &mut probe,
@@ -615,7 +901,7 @@ impl<C: Capacity> Drone<C> {
         view.probe.exit(Phase::Search);
         let plan = plan?;
         Ok(PlanOutcome {
-            next: plan.action,
+            next: self.to_lake(plan.action),
             q: plan.q,
             tree_full: plan.tree_full,
             queries: plan.queries_run,
@@ -632,15 +918,17 @@ impl<C: Capacity> Drone<C> {
         if self.budget_left == 0 {
             return Err(DroneError::BudgetSpent);
         }
+        let local = self.to_window(next);
         if next.manhattan(self.cell) != 1
-            || !self.ws.contains(next)
-            || !self.problem.allowed().contains(next)
+            || !local.is_some_and(|c| self.problem.allowed().contains(c))
         {
             return Err(DroneError::BadMove);
         }
         self.cell = next;
         self.budget_left -= 1;
         self.step = self.step.saturating_add(1);
+        // The window follows the drone (never on a lake it covers).
+        self.follow()?;
         Ok(())
     }
 
@@ -649,7 +937,8 @@ impl<C: Capacity> Drone<C> {
             within(probe, Phase::Frames, || self.flush_pending())?;
         }
         if self.base_stale {
-            within(probe, Phase::SetBase, || self.objective.set_base(&self.gp))?;
+            let gp = self.belief.gp();
+            within(probe, Phase::SetBase, || self.objective.set_base(gp))?;
             self.base_stale = false;
         }
         Ok(())
@@ -659,7 +948,7 @@ impl<C: Capacity> Drone<C> {
     /// raster, into `out[..|Q|]`; returns |Q|.
     pub fn estimate(&mut self, out: &mut [f64]) -> Result<usize, DroneError> {
         self.refresh_base(&mut NoProbe)?;
-        self.objective.mean_quantiles(&self.gp, out)?;
+        self.objective.mean_quantiles(self.belief.gp(), out)?;
         Ok(self.settings.quantiles.len().min(out.len()))
     }
 }

@@ -17,7 +17,7 @@
 //! assert_eq!(ws.step(c, Move::MinusX), None); // would leave the grid
 //! ```
 
-use crate::config::{MASK_WORDS, MAX_CAMERA_SIDE, MAX_GRID_SIDE, MAX_RASTER_SIDE};
+use crate::config::{MASK_WORDS, MAX_CAMERA_SIDE, MAX_GRID_SIDE, MAX_LAKE_SIDE, MAX_RASTER_SIDE};
 
 /// Why a geometry could not be built.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -31,6 +31,9 @@ pub enum GeometryError {
     CameraTooLarge,
     /// Raster side zero or above [`MAX_RASTER_SIDE`].
     RasterTooLarge,
+    /// Lake side zero or above [`MAX_LAKE_SIDE`] cells, or a window that does not lie
+    /// inside its lake.
+    LakeTooLarge,
 }
 
 /// A planning-grid cell, by column (x) and row (y).
@@ -101,9 +104,24 @@ pub struct Raster {
     pub nx: usize,
     /// Pixel rows.
     pub ny: usize,
+    /// x of the area's lower-left corner, metres: 0 for a lake's own raster, the window's
+    /// offset for the window of a larger lake ([`Lake::window`]).
+    pub x0_m: f64,
+    /// y of the area's lower-left corner, metres.
+    pub y0_m: f64,
 }
 
 impl Raster {
+    /// An all-zero placeholder (no pixels).
+    pub const ZERO: Self = Self {
+        width_m: 0.0,
+        height_m: 0.0,
+        nx: 0,
+        ny: 0,
+        x0_m: 0.0,
+        y0_m: 0.0,
+    };
+
     /// A raster, checked against [`MAX_RASTER_SIDE`].
     pub fn new(width_m: f64, height_m: f64, nx: usize, ny: usize) -> Result<Self, GeometryError> {
         if !(width_m.is_finite() && width_m > 0.0 && height_m.is_finite() && height_m > 0.0) {
@@ -117,6 +135,8 @@ impl Raster {
             height_m,
             nx,
             ny,
+            x0_m: 0.0,
+            y0_m: 0.0,
         })
     }
 
@@ -137,16 +157,17 @@ impl Raster {
 
     /// x of the centre of pixel column `i`, metres.
     pub fn x_m(&self, i: usize) -> f64 {
-        (i as f64 + 0.5) * self.width_m / self.nx as f64
+        self.x0_m + (i as f64 + 0.5) * self.width_m / self.nx as f64
     }
 
     /// y of the centre of pixel row `j`, metres.
     pub fn y_m(&self, j: usize) -> f64 {
-        (j as f64 + 0.5) * self.height_m / self.ny as f64
+        self.y0_m + (j as f64 + 0.5) * self.height_m / self.ny as f64
     }
 
     /// The pixel whose area holds the point `(x, y)` metres, if it is inside the raster.
     pub fn pixel_at(&self, x_m: f64, y_m: f64) -> Option<(usize, usize)> {
+        let (x_m, y_m) = (x_m - self.x0_m, y_m - self.y0_m);
         if !(x_m >= 0.0 && y_m >= 0.0 && x_m <= self.width_m && y_m <= self.height_m) {
             return None;
         }
@@ -175,12 +196,7 @@ impl Workspace {
     /// An all-zero placeholder (no cells, no pixels) for const-initialised storage that
     /// is set before use; zero bytes keep a `static` out of flash.
     pub const ZERO: Self = Self {
-        raster: Raster {
-            width_m: 0.0,
-            height_m: 0.0,
-            nx: 0,
-            ny: 0,
-        },
+        raster: Raster::ZERO,
         cols: 0,
         rows: 0,
         cam_x: 0,
@@ -221,6 +237,8 @@ impl Workspace {
                 height_m: 60.0,
                 nx: 125,
                 ny: 125,
+                x0_m: 0.0,
+                y0_m: 0.0,
             },
             cols: 25,
             rows: 25,
@@ -263,8 +281,8 @@ impl Workspace {
     /// The centre of a cell, metres.
     pub fn cell_centre_m(&self, cell: Cell) -> (f64, f64) {
         (
-            (cell.col as f64 + 0.5) * self.raster.width_m / self.cols as f64,
-            (cell.row as f64 + 0.5) * self.raster.height_m / self.rows as f64,
+            self.raster.x0_m + (cell.col as f64 + 0.5) * self.raster.width_m / self.cols as f64,
+            self.raster.y0_m + (cell.row as f64 + 0.5) * self.raster.height_m / self.rows as f64,
         )
     }
 
@@ -276,17 +294,7 @@ impl Workspace {
 
     /// The cell one move away, or `None` if that leaves the grid.
     pub fn step(&self, cell: Cell, mv: Move) -> Option<Cell> {
-        let (c, r) = (cell.col as i32, cell.row as i32);
-        let (c, r) = match mv {
-            Move::PlusX => (c + 1, r),
-            Move::MinusX => (c - 1, r),
-            Move::PlusY => (c, r + 1),
-            Move::MinusY => (c, r - 1),
-        };
-        if c < 0 || r < 0 || c as usize >= self.cols || r as usize >= self.rows {
-            return None;
-        }
-        Some(Cell::new(c as u8, r as u8))
+        neighbour(self.cols, self.rows, cell, mv)
     }
 
     /// The pixel rectangle the image over `cell` sees.
@@ -322,6 +330,182 @@ impl Workspace {
     }
 }
 
+/// The cell one move from `cell` on a `cols x rows` grid, if inside it.
+fn neighbour(cols: usize, rows: usize, cell: Cell, mv: Move) -> Option<Cell> {
+    let (c, r) = (cell.col as i32, cell.row as i32);
+    let (c, r) = match mv {
+        Move::PlusX => (c + 1, r),
+        Move::MinusX => (c - 1, r),
+        Move::PlusY => (c, r + 1),
+        Move::MinusY => (c, r - 1),
+    };
+    if c < 0 || r < 0 || c as usize >= cols || r as usize >= rows {
+        return None;
+    }
+    Some(Cell::new(c as u8, r as u8))
+}
+
+/// A lake of up to [`MAX_LAKE_SIDE`] cells a side: its grid and camera, without the
+/// per-pixel storage a [`Workspace`] holds, so that it may be larger than any planning
+/// workspace. Its cells and pixels tile it as a workspace's do: pixel `(i, j)` of the
+/// lake is centred at `((i + 0.5) W / (cols cam_x), (j + 0.5) H / (rows cam_y))` metres.
+/// A drone plans in a [`Lake::window`] of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lake {
+    /// Width, metres.
+    pub width_m: f64,
+    /// Height, metres.
+    pub height_m: f64,
+    /// Grid columns.
+    pub cols: usize,
+    /// Grid rows.
+    pub rows: usize,
+    /// Camera pixels along x in one image.
+    pub cam_x: usize,
+    /// Camera pixels along y in one image.
+    pub cam_y: usize,
+}
+
+impl Lake {
+    /// An all-zero placeholder.
+    pub const ZERO: Self = Self {
+        width_m: 0.0,
+        height_m: 0.0,
+        cols: 0,
+        rows: 0,
+        cam_x: 0,
+        cam_y: 0,
+    };
+
+    /// A `width x height` metre lake with a `cols x rows` grid and a `cam_x x cam_y`
+    /// camera.
+    pub fn new(
+        width_m: f64,
+        height_m: f64,
+        cols: usize,
+        rows: usize,
+        cam_x: usize,
+        cam_y: usize,
+    ) -> Result<Self, GeometryError> {
+        if !(width_m.is_finite() && width_m > 0.0 && height_m.is_finite() && height_m > 0.0) {
+            return Err(GeometryError::BadSize);
+        }
+        if cols == 0 || rows == 0 || cols > MAX_LAKE_SIDE || rows > MAX_LAKE_SIDE {
+            return Err(GeometryError::LakeTooLarge);
+        }
+        if cam_x == 0 || cam_y == 0 || cam_x > MAX_CAMERA_SIDE || cam_y > MAX_CAMERA_SIDE {
+            return Err(GeometryError::CameraTooLarge);
+        }
+        Ok(Self {
+            width_m,
+            height_m,
+            cols,
+            rows,
+            cam_x,
+            cam_y,
+        })
+    }
+
+    /// The lake of a workspace (the same grid, camera and metres).
+    pub fn of_workspace(ws: &Workspace) -> Self {
+        Self {
+            width_m: ws.raster.width_m,
+            height_m: ws.raster.height_m,
+            cols: ws.cols,
+            rows: ws.rows,
+            cam_x: ws.cam_x,
+            cam_y: ws.cam_y,
+        }
+    }
+
+    /// True when `cell` is inside the grid.
+    pub fn contains(&self, cell: Cell) -> bool {
+        (cell.col as usize) < self.cols && (cell.row as usize) < self.rows
+    }
+
+    /// Pixels in one image.
+    pub const fn image_pixels(&self) -> usize {
+        self.cam_x * self.cam_y
+    }
+
+    /// The cell one move away, or `None` if that leaves the lake.
+    pub fn step(&self, cell: Cell, mv: Move) -> Option<Cell> {
+        neighbour(self.cols, self.rows, cell, mv)
+    }
+
+    /// x of the centre of the lake's pixel column `i`, metres.
+    pub fn x_m(&self, i: usize) -> f64 {
+        (i as f64 + 0.5) * self.width_m / (self.cols * self.cam_x) as f64
+    }
+
+    /// y of the centre of the lake's pixel row `j`, metres.
+    pub fn y_m(&self, j: usize) -> f64 {
+        (j as f64 + 0.5) * self.height_m / (self.rows * self.cam_y) as f64
+    }
+
+    /// The centre of a cell, metres.
+    pub fn cell_centre_m(&self, cell: Cell) -> (f64, f64) {
+        (
+            (cell.col as f64 + 0.5) * self.width_m / self.cols as f64,
+            (cell.row as f64 + 0.5) * self.height_m / self.rows as f64,
+        )
+    }
+
+    /// The image over `cell` as points `(x m, y m, value)`, `values` in
+    /// [`Workspace::footprint`] order (row by row from the lower-left pixel).
+    pub fn image_points<'a>(
+        &'a self,
+        cell: Cell,
+        values: impl Iterator<Item = f64> + Clone + 'a,
+    ) -> impl Iterator<Item = (f64, f64, f64)> + Clone + 'a {
+        let (i0, j0) = (
+            cell.col as usize * self.cam_x,
+            cell.row as usize * self.cam_y,
+        );
+        (0..self.image_pixels()).zip(values).map(move |(k, v)| {
+            (
+                self.x_m(i0 + k % self.cam_x),
+                self.y_m(j0 + k / self.cam_x),
+                v,
+            )
+        })
+    }
+
+    /// The planning workspace of the `cols x rows` cells from `(col0, row0)`: its cells
+    /// and pixels numbered from the window's corner, its raster at the window's origin
+    /// in the lake's metres. The window that is the whole lake is the lake's own
+    /// workspace, bit for bit. Errors: a window outside the lake
+    /// ([`GeometryError::LakeTooLarge`]) or beyond a workspace's limits.
+    pub fn window(
+        &self,
+        col0: usize,
+        row0: usize,
+        cols: usize,
+        rows: usize,
+    ) -> Result<Workspace, GeometryError> {
+        if col0 + cols > self.cols || row0 + rows > self.rows {
+            return Err(GeometryError::LakeTooLarge);
+        }
+        // Along an axis the window covers, its metres are the lake's own.
+        let span = |total: f64, n0: usize, n: usize, all: usize| {
+            if n0 == 0 && n == all {
+                (0.0, total)
+            } else {
+                (
+                    total * n0 as f64 / all as f64,
+                    total * n as f64 / all as f64,
+                )
+            }
+        };
+        let (x0, w) = span(self.width_m, col0, cols, self.cols);
+        let (y0, h) = span(self.height_m, row0, rows, self.rows);
+        let mut ws = Workspace::new(w, h, cols, rows, self.cam_x, self.cam_y)?;
+        ws.raster.x0_m = x0;
+        ws.raster.y0_m = y0;
+        Ok(ws)
+    }
+}
+
 /// Which raster pixels are no-data (land, masked). Measuring one yields nothing and it is
 /// left out of every quantile. A bit set means no-data. 2 KiB, fixed.
 #[derive(Clone, PartialEq, Eq)]
@@ -354,6 +538,12 @@ impl Mask {
             words: [0; MASK_WORDS],
             len: len.min(MASK_WORDS * 32),
         }
+    }
+
+    /// Makes this mask [`Mask::all_data`] of `len` pixels in place (no 2 KiB temporary).
+    pub fn set_all_data(&mut self, len: usize) {
+        self.words.fill(0);
+        self.len = len.min(MASK_WORDS * 32);
     }
 
     /// Pixels covered.

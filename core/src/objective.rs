@@ -224,12 +224,7 @@ impl<C: Capacity> Objective<C> {
         weights: C::MjWindows::ZERO,
         se_base: C::QuantilesF64::ZERO,
         form: ObjectiveForm::GpMean,
-        raster: Raster {
-            width_m: 0.0,
-            height_m: 0.0,
-            nx: 0,
-            ny: 0,
-        },
+        raster: Raster::ZERO,
         measured: 0,
         thin: 0,
         phase: 0,

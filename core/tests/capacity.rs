@@ -19,7 +19,7 @@ qipp_core::profile! {
         objective_points: 625, objective_side: 25, mj_window: 208,
         grid_side: 25, plan_cells: 41, depth: 4,
         action_nodes: 400, obs_nodes: 101, particles: 400,
-        pending: 8,
+        pending: 8, summary_points: 16, lake_side: 25,
     }
 }
 
@@ -32,7 +32,7 @@ qipp_core::profile! {
         objective_points: 600, objective_side: 25, mj_window: 150,
         grid_side: 25, plan_cells: 41, depth: 4,
         action_nodes: 399, obs_nodes: 101, particles: 400,
-        pending: 2,
+        pending: 2, summary_points: 16, lake_side: 25,
     }
 }
 
@@ -142,7 +142,7 @@ fn smaller_profiles_name_the_capacity_they_lack() {
             objective_points: 625, objective_side: 25, mj_window: 208,
             grid_side: 25, plan_cells: 40, depth: 4,
             action_nodes: 400, obs_nodes: 101, particles: 400,
-            pending: 8,
+            pending: 8, summary_points: 16, lake_side: 25,
         }
     }
     assert_eq!(
@@ -159,7 +159,7 @@ fn smaller_profiles_name_the_capacity_they_lack() {
             objective_points: 625, objective_side: 25, mj_window: 208,
             grid_side: 25, plan_cells: 41, depth: 4,
             action_nodes: 400, obs_nodes: 101, particles: 399,
-            pending: 8,
+            pending: 8, summary_points: 16, lake_side: 25,
         }
     }
     assert_eq!(

@@ -5,7 +5,7 @@
 use qipp_core::capacity::{Capacity, Host, Paper};
 use qipp_core::config::*;
 use qipp_core::drone::{Drone, PlanTree};
-use qipp_core::gp::{SparseGp, WindowedGp};
+use qipp_core::gp::{SparseGp, SummaryPoint, WindowedGp};
 use qipp_core::ipp::IppProblem;
 use qipp_core::objective::Objective;
 use std::mem::size_of;
@@ -62,6 +62,7 @@ fn readme_limits_match_the_code() {
             ("MAX_CAMERA_SIDE", vec![MAX_CAMERA_SIDE]),
             ("MAX_IMAGE_PIXELS", vec![MAX_IMAGE_PIXELS]),
             ("MAX_RASTER_SIDE", vec![MAX_RASTER_SIDE]),
+            ("MAX_LAKE_SIDE", vec![MAX_LAKE_SIDE]),
             ("MAX_AXIS", vec![qipp_core::gp::MAX_AXIS]),
             ("MAX_QUANTILES", vec![MAX_QUANTILES]),
             ("MAX_DRONES", vec![MAX_DRONES]),
@@ -123,6 +124,12 @@ fn readme_profiles_match_the_code() {
     fn pending<C: Capacity>() -> usize {
         C::PENDING
     }
+    fn summary<C: Capacity>() -> usize {
+        C::SUMMARY_POINTS
+    }
+    fn lake<C: Capacity>() -> usize {
+        C::LAKE_SIDE
+    }
     fn real_bits<C: Capacity>() -> usize {
         8 * size_of::<C::Real>()
     }
@@ -160,6 +167,8 @@ fn readme_profiles_match_the_code() {
             per_profile!("OBS_NODES", no),
             per_profile!("PARTICLES", np),
             per_profile!("PENDING", pending),
+            per_profile!("SUMMARY_POINTS", summary),
+            per_profile!("LAKE_SIDE", lake),
             per_profile!("Real", real_bits),
             per_profile!("size_of::<SparseGp<C>>()", gp),
             per_profile!("size_of::<WindowedGp<C>>()", windowed),
@@ -216,7 +225,7 @@ fn print_profile_sizes() {
 #[test]
 fn windowed_belief_size_is_the_formula() {
     fn extra<C: Capacity, const K: usize>() -> usize {
-        size_of::<WindowedGp<C, K>>() - size_of::<SparseGp<C>>()
+        size_of::<WindowedGp<C, [SummaryPoint; K]>>() - size_of::<SparseGp<C>>()
     }
     if size_of::<usize>() != 8 {
         return;

@@ -270,7 +270,7 @@ qipp_core::profile! {
         features_x: 14, features_y: 11, quantiles: 3,
         objective_points: 64, objective_side: 8, mj_window: 64,
         grid_side: 25, plan_cells: 41, depth: 4,
-        action_nodes: 400, obs_nodes: 101, particles: 400, pending: 8,
+        action_nodes: 400, obs_nodes: 101, particles: 400, pending: 8, summary_points: 16, lake_side: 25,
     }
 }
 

@@ -4,7 +4,7 @@
 
 use proptest::prelude::*;
 use qipp_core::capacity::{Host, Paper};
-use qipp_core::gp::{GpError, GpSettings, WindowSettings, WindowedGp};
+use qipp_core::gp::{GpError, GpSettings, SummaryPoint, WindowSettings, WindowedGp};
 
 /// One call on the belief.
 #[derive(Debug, Clone)]
@@ -48,7 +48,7 @@ fn op() -> impl Strategy<Value = Op> {
 
 /// Runs `ops` on a belief of capacity `K` over a `lake`, checking the properties.
 fn check<const K: usize>(lake: (f64, f64), ops: &[Op]) -> Result<(), TestCaseError> {
-    let mut w: Box<WindowedGp<Paper, K>> = Box::new(WindowedGp::EMPTY);
+    let mut w: Box<WindowedGp<Paper, [SummaryPoint; K]>> = Box::new(WindowedGp::EMPTY);
     w.reset(GpSettings::default(), WindowSettings::default(), lake)
         .unwrap();
     let mut counted = 0u64;

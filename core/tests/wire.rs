@@ -441,8 +441,8 @@ fn header_checks() {
         Err(WireError::BadSender)
     );
     assert_eq!(edit(field::SENDER, 255), Err(WireError::BadSender));
-    assert_eq!(edit(field::CELL_COL, 64), Err(WireError::BadCell));
-    assert_eq!(edit(field::CELL_ROW, 200), Err(WireError::BadCell));
+    assert_eq!(edit(field::CELL_COL, 255), Err(WireError::BadCell));
+    assert_eq!(edit(field::CELL_ROW, 255), Err(WireError::BadCell));
     assert_eq!(edit(field::CAM_X, 0), Err(WireError::BadShape));
     assert_eq!(edit(field::CAM_X, 9), Err(WireError::BadShape));
     assert_eq!(edit(field::CAM_Y, 4), Err(WireError::BadShape));
@@ -461,7 +461,7 @@ fn constructor_and_encoder_checks() {
         Err(WireError::BadSender)
     );
     assert_eq!(
-        ObservationFrame::new(0, 0, 0, Cell::new(64, 0), 5, 5, &[0; 25]),
+        ObservationFrame::new(0, 0, 0, Cell::new(255, 0), 5, 5, &[0; 25]),
         Err(WireError::BadCell)
     );
     assert_eq!(

@@ -140,8 +140,8 @@ fn map_covers_a_lake_larger_than_the_window() {
     );
 }
 
-/// `qipp bench --belief` times the windowed belief of any lake; the planning-step bench
-/// refuses a lake it cannot fly yet, naming the flag.
+/// `qipp bench --belief` times the windowed belief of any lake, the planning-step bench
+/// a drone flying it; a lake past the core's refuses, naming the flag.
 #[test]
 fn bench_times_the_belief_of_a_larger_lake() {
     let (code, out, err) = qipp(&[
@@ -159,12 +159,29 @@ fn bench_times_the_belief_of_a_larger_lake() {
         out.contains("window move") && out.contains("Paper"),
         "{out}"
     );
-    let (code, _, err) = qipp(&["bench", "--workspace", "640x480"]);
-    assert_ne!(code, 0);
+    // The planning step on a 640 m x 480 m lake: the drone in its window.
+    let (code, out, err) = qipp(&[
+        "bench",
+        "--workspace",
+        "640x480",
+        "--steps",
+        "2",
+        "--seeds",
+        "1",
+        "--images",
+        "30",
+        "--queries",
+        "10",
+    ]);
+    assert_eq!(code, 0, "{err}");
     assert!(
-        err.contains("--workspace 640x480") && err.contains("--belief"),
-        "{err}"
+        out.contains("planning step (Drone::plan), 2 steps"),
+        "{out}"
     );
+    // Past the lake the core holds (255 cells of 3.2 m), the flag is named.
+    let (code, _, err) = qipp(&["bench", "--workspace", "1000x480"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("--workspace") && err.contains("255"), "{err}");
     let (code, _, err) = qipp(&["bench", "--belief", "--workspace", "640by480"]);
     assert_ne!(code, 0);
     assert!(err.contains("--workspace '640by480'"), "{err}");

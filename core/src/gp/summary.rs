@@ -35,6 +35,7 @@
 //! whatever the lake.
 
 use super::GpError;
+use crate::capacity::{Storage, Zeroed};
 
 /// The statistics of `count` measurements (see the [module docs](self)).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -108,6 +109,10 @@ fn solve_rule((t, w): &([f64; 3], [f64; 3]), m: [f64; 3]) -> [f64; 3] {
         (m[0] - wo * sum) / centre,
         (sum + diff) / 2.0,
     ]
+}
+
+impl Zeroed for SummaryPoint {
+    const ZERO: Self = SummaryPoint::ZERO;
 }
 
 impl SummaryPoint {
@@ -258,7 +263,8 @@ impl SummaryPoint {
                 out[k] = (
                     f(self.x_m) + a * sx,
                     f(self.y_m) + b * sy,
-                    u.clamp(mean - spread, mean + spread),
+                    // max / min, not clamp: clamp panics on a NaN bound.
+                    u.max(mean - spread).min(mean + spread),
                     n / 4.0,
                 );
             }
@@ -320,27 +326,36 @@ impl SummaryPoint {
 /// room, and is counted in [`ObservationSummary::dropped`].
 pub const MAX_COARSENINGS: u32 = 40;
 
+/// The first merge tile of an [`ObservationSummary::EMPTY`] never reset, metres: a
+/// paper cell.
+pub const DEFAULT_FIRST_TILE_M: f64 = 3.2;
+
 /// Up to `K` pseudo-observations (see the [module docs](self)).
 #[derive(Debug, Clone, PartialEq)]
-pub struct ObservationSummary<const K: usize> {
+pub struct ObservationSummary<S: Storage<SummaryPoint> = [SummaryPoint; 256]> {
     len: usize,
     /// Side of the merge tiles, metres; 0 while the summary has never been full.
     tile_m: f64,
+    /// The first merge tile, metres; 0 stands for [`DEFAULT_FIRST_TILE_M`] (so that
+    /// [`ObservationSummary::EMPTY`] is all zero bytes, and a `static` of it `.bss`).
     first_tile_m: f64,
     coarsenings: u32,
     dropped: u64,
-    points: [SummaryPoint; K],
+    points: S,
 }
 
-impl<const K: usize> ObservationSummary<K> {
+impl<S: Storage<SummaryPoint>> ObservationSummary<S> {
+    /// Capacity, points.
+    pub const CAPACITY: usize = S::LEN;
+
     /// An empty summary whose first merge tile is 3.2 m (a paper cell).
     pub const EMPTY: Self = Self {
         len: 0,
         tile_m: 0.0,
-        first_tile_m: 3.2,
+        first_tile_m: 0.0,
         coarsenings: 0,
         dropped: 0,
-        points: [SummaryPoint::ZERO; K],
+        points: S::ZERO,
     };
 
     /// Empties the summary; its first merge tile becomes `first_tile_m` metres (finite,
@@ -356,7 +371,7 @@ impl<const K: usize> ObservationSummary<K> {
 
     /// The points held.
     pub fn points(&self) -> &[SummaryPoint] {
-        &self.points[..self.len.min(K)]
+        self.points.as_slice().get(..self.len).unwrap_or(&[])
     }
 
     /// Side of the merge tiles, metres (0 before the summary first filled).
@@ -401,17 +416,17 @@ impl<const K: usize> ObservationSummary<K> {
             return Ok(());
         }
         let kept = self.points().iter().filter(|q| inside(keep, q)).count();
-        let keep = keep.filter(|_| kept <= K / 4);
+        let keep = keep.filter(|_| kept <= S::LEN / 4);
         if !inside(keep, &p) && self.join(p, keep) {
             return Ok(());
         }
-        if self.len >= K {
+        if self.len >= S::LEN {
             self.coarsen(keep);
             if self.join(p, None) {
                 return Ok(());
             }
         }
-        match self.points.get_mut(self.len) {
+        match self.points.as_mut_slice().get_mut(self.len) {
             Some(slot) => {
                 *slot = p;
                 self.len += 1;
@@ -428,13 +443,16 @@ impl<const K: usize> ObservationSummary<K> {
             return false;
         }
         let key = self.key(p);
-        let len = self.len.min(K);
-        let found = self.points[..len]
+        let found = self
+            .points()
             .iter()
             .position(|q| !inside(keep, q) && self.key(*q) == key);
         match found {
             Some(k) => {
-                self.points[k] = self.points[k].merged(p);
+                let pts = self.points.as_mut_slice();
+                if let Some(q) = pts.get_mut(k) {
+                    *q = q.merged(p);
+                }
                 true
             }
             None => false,
@@ -443,11 +461,7 @@ impl<const K: usize> ObservationSummary<K> {
 
     /// The tile of a point.
     fn key(&self, p: SummaryPoint) -> (i64, i64) {
-        let t = self.tile_m;
-        (
-            libm::floor(f64::from(p.x_m) / t) as i64,
-            libm::floor(f64::from(p.y_m) / t) as i64,
-        )
+        tile_of(self.tile_m, p)
     }
 
     /// Doubles the tile (or starts at `first_tile_m`) and merges the points outside
@@ -455,13 +469,17 @@ impl<const K: usize> ObservationSummary<K> {
     fn coarsen(&mut self, keep: Option<(f64, f64, f64, f64)>) {
         while self.coarsenings < MAX_COARSENINGS {
             self.tile_m = if self.tile_m == 0.0 {
-                self.first_tile_m
+                if self.first_tile_m > 0.0 {
+                    self.first_tile_m
+                } else {
+                    DEFAULT_FIRST_TILE_M
+                }
             } else {
                 self.tile_m * 2.0
             };
             self.coarsenings += 1;
             self.merge_all(keep);
-            if self.len <= K / 2 {
+            if self.len <= S::LEN / 2 {
                 break;
             }
         }
@@ -471,27 +489,39 @@ impl<const K: usize> ObservationSummary<K> {
     /// one; the last point moves into a freed slot): `O(len^2)` key comparisons, only
     /// at capacity.
     fn merge_all(&mut self, keep: Option<(f64, f64, f64, f64)>) {
+        let t = self.tile_m;
+        let mut len = self.len.min(S::LEN);
+        let pts = self.points.as_mut_slice();
         let mut i = 0;
-        while i < self.len.min(K) {
-            if inside(keep, &self.points[i]) {
+        while i < len {
+            if inside(keep, &pts[i]) {
                 i += 1;
                 continue;
             }
-            let key = self.key(self.points[i]);
+            let key = tile_of(t, pts[i]);
             let mut j = i + 1;
-            while j < self.len.min(K) {
-                if !inside(keep, &self.points[j]) && self.key(self.points[j]) == key {
-                    self.points[i] = self.points[i].merged(self.points[j]);
-                    self.len -= 1;
-                    self.points[j] = self.points[self.len];
-                    self.points[self.len] = SummaryPoint::ZERO;
+            while j < len {
+                if !inside(keep, &pts[j]) && tile_of(t, pts[j]) == key {
+                    pts[i] = pts[i].merged(pts[j]);
+                    len -= 1;
+                    pts[j] = pts[len];
+                    pts[len] = SummaryPoint::ZERO;
                 } else {
                     j += 1;
                 }
             }
             i += 1;
         }
+        self.len = len;
     }
+}
+
+/// The tile of side `t` metres holding `p`'s centroid.
+fn tile_of(t: f64, p: SummaryPoint) -> (i64, i64) {
+    (
+        libm::floor(f64::from(p.x_m) / t) as i64,
+        libm::floor(f64::from(p.y_m) / t) as i64,
+    )
 }
 
 /// True when `q`'s centroid lies in `keep`.
@@ -589,7 +619,7 @@ mod tests {
 
     #[test]
     fn keeps_every_measurement_at_capacity() {
-        let mut s: ObservationSummary<8> = ObservationSummary::EMPTY;
+        let mut s: ObservationSummary<[SummaryPoint; 8]> = ObservationSummary::EMPTY;
         s.reset(1.0).unwrap();
         let mut want = (0u64, 0.0f64);
         for k in 0..100u32 {
@@ -613,7 +643,7 @@ mod tests {
 
     #[test]
     fn below_capacity_one_point_per_add() {
-        let mut s: ObservationSummary<4> = ObservationSummary::EMPTY;
+        let mut s: ObservationSummary<[SummaryPoint; 4]> = ObservationSummary::EMPTY;
         s.add(at(1.0, 2.0, 0.5, 25)).unwrap();
         s.add(at(1.0, 2.0, 0.5, 0)).unwrap();
         assert_eq!(s.add(at(f64::NAN, 2.0, 0.5, 1)), Err(GpError::NotFinite));
@@ -627,10 +657,10 @@ mod tests {
 
     #[test]
     fn zero_capacity_counts_what_it_drops() {
-        let mut s: ObservationSummary<0> = ObservationSummary::EMPTY;
+        let mut s: ObservationSummary<[SummaryPoint; 0]> = ObservationSummary::EMPTY;
         s.add(at(1.0, 2.0, 0.5, 25)).unwrap();
         assert_eq!((s.points().len(), s.dropped()), (0, 25));
-        let mut one: ObservationSummary<1> = ObservationSummary::EMPTY;
+        let mut one: ObservationSummary<[SummaryPoint; 1]> = ObservationSummary::EMPTY;
         for k in 0..5 {
             one.add(at(1e5 * f64::from(k), 0.0, 0.5, 1)).unwrap();
         }

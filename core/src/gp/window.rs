@@ -46,7 +46,7 @@
 
 use super::summary::{ObservationSummary, SummaryPoint};
 use super::{GpError, GpSettings, SparseGp, MAX_ABS_INPUT};
-use crate::capacity::{Capacity, Host};
+use crate::capacity::{Capacity, Host, Storage};
 
 /// Summary points of the default windowed belief: 256 (18 KiB), one per image for a
 /// 256-image mission before the summary first coarsens.
@@ -73,17 +73,29 @@ pub struct WindowSettings {
 
 impl Default for WindowSettings {
     fn default() -> Self {
-        Self {
-            width_m: 80.0,
-            height_m: 60.0,
-            margin_m: 20.0,
-            halo_m: 6.0,
-            first_tile_m: 3.2,
-        }
+        Self::DEFAULT
     }
 }
 
 impl WindowSettings {
+    /// The defaults (see each field).
+    pub const DEFAULT: Self = Self {
+        width_m: 80.0,
+        height_m: 60.0,
+        margin_m: 20.0,
+        halo_m: 6.0,
+        first_tile_m: 3.2,
+    };
+
+    /// All zero: a placeholder for const-initialised storage.
+    pub const ZERO: Self = Self {
+        width_m: 0.0,
+        height_m: 0.0,
+        margin_m: 0.0,
+        halo_m: 0.0,
+        first_tile_m: 0.0,
+    };
+
     /// Checks that every length is finite and positive (the halo may be 0) and the
     /// margin under half the window.
     pub fn validate(&self) -> Result<(), GpError> {
@@ -108,9 +120,10 @@ impl WindowSettings {
 /// The windowed belief (see the [module docs](self)): a [`SparseGp`] of profile `C` over
 /// a window and a summary of `K` points.
 #[derive(Clone)]
-pub struct WindowedGp<C: Capacity = Host, const K: usize = SUMMARY_POINTS> {
+pub struct WindowedGp<C: Capacity = Host, S: Storage<SummaryPoint> = [SummaryPoint; SUMMARY_POINTS]>
+{
     gp: SparseGp<C>,
-    summary: ObservationSummary<K>,
+    summary: ObservationSummary<S>,
     settings: WindowSettings,
     lake_m: (f64, f64),
     /// The window's origin and extent, metres.
@@ -119,18 +132,12 @@ pub struct WindowedGp<C: Capacity = Host, const K: usize = SUMMARY_POINTS> {
     moves: u32,
 }
 
-impl<C: Capacity, const K: usize> WindowedGp<C, K> {
+impl<C: Capacity, S: Storage<SummaryPoint>> WindowedGp<C, S> {
     /// An unset belief; call [`WindowedGp::reset`] before use.
     pub const EMPTY: Self = Self {
         gp: SparseGp::EMPTY,
         summary: ObservationSummary::EMPTY,
-        settings: WindowSettings {
-            width_m: 0.0,
-            height_m: 0.0,
-            margin_m: 0.0,
-            halo_m: 0.0,
-            first_tile_m: 0.0,
-        },
+        settings: WindowSettings::ZERO,
         lake_m: (0.0, 0.0),
         origin_m: (0.0, 0.0),
         extent_m: (0.0, 0.0),
@@ -170,7 +177,7 @@ impl<C: Capacity, const K: usize> WindowedGp<C, K> {
     }
 
     /// The summary of everything absorbed.
-    pub fn summary(&self) -> &ObservationSummary<K> {
+    pub fn summary(&self) -> &ObservationSummary<S> {
         &self.summary
     }
 
@@ -255,7 +262,7 @@ impl<C: Capacity, const K: usize> WindowedGp<C, K> {
         let axis = |p: f64, o: f64, e: f64, lake: f64| -> Option<f64> {
             let near_low = p - o < m && o > 0.0;
             let near_high = o + e - p < m && o + e < lake;
-            (near_low || near_high).then(|| (p - e / 2.0).clamp(0.0, (lake - e).max(0.0)))
+            (near_low || near_high).then(|| (p - e / 2.0).min(lake - e).max(0.0))
         };
         let nx = axis(x_m, self.origin_m.0, self.extent_m.0, self.lake_m.0);
         let ny = axis(y_m, self.origin_m.1, self.extent_m.1, self.lake_m.1);
@@ -274,7 +281,8 @@ impl<C: Capacity, const K: usize> WindowedGp<C, K> {
         if !(origin_m.0.is_finite() && origin_m.1.is_finite()) {
             return Err(GpError::NotFinite);
         }
-        let clamp = |o: f64, e: f64, lake: f64| o.clamp(0.0, (lake - e).max(0.0));
+        // max / min, not clamp (which panics on a NaN bound: never in core).
+        let clamp = |o: f64, e: f64, lake: f64| o.min(lake - e).max(0.0);
         let origin = (
             clamp(origin_m.0, self.extent_m.0, self.lake_m.0),
             clamp(origin_m.1, self.extent_m.1, self.lake_m.1),
@@ -377,7 +385,7 @@ mod tests {
     /// inner edge; a bad image changes nothing.
     #[test]
     fn window_follows_the_drone() {
-        let mut w: Box<WindowedGp<Paper, 64>> = Box::new(WindowedGp::EMPTY);
+        let mut w: Box<WindowedGp<Paper, [SummaryPoint; 64]>> = Box::new(WindowedGp::EMPTY);
         let ws = WindowSettings::default();
         w.reset(GpSettings::default(), ws, (640.0, 480.0)).unwrap();
         assert!(!w.covers_lake());

@@ -13,7 +13,7 @@
 //! | 3..5 | sender's boot epoch, `u16` LE |
 //! | 5..9 | sequence number, `u32` LE |
 //! | 9..11 | mission step, `u16` LE |
-//! | 11, 12 | cell column, row (`< MAX_GRID_SIDE`) |
+//! | 11, 12 | cell column, row (`< MAX_LAKE_SIDE`) |
 //! | 13, 14 | camera `cam_x`, `cam_y` (1..=`MAX_CAMERA_SIDE`) |
 //! | 15.. | pixel byte count `2 n` (postcard varint: 1 byte up to 63 pixels, 2 for 64), then `n` codes, `u16` LE, row-major |
 //! | then | MAC, 6 bytes, signed frames only |
@@ -22,7 +22,7 @@
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{MAX_CAMERA_SIDE, MAX_DRONES, MAX_GRID_SIDE, MAX_IMAGE_PIXELS};
+use crate::config::{MAX_CAMERA_SIDE, MAX_DRONES, MAX_IMAGE_PIXELS, MAX_LAKE_SIDE};
 use crate::geometry::Cell;
 
 use super::crc::{crc32c, CRC_LEN};
@@ -293,7 +293,7 @@ fn check_fields(
     if sender as usize >= MAX_DRONES {
         return Err(WireError::BadSender);
     }
-    if cell.col as usize >= MAX_GRID_SIDE || cell.row as usize >= MAX_GRID_SIDE {
+    if cell.col as usize >= MAX_LAKE_SIDE || cell.row as usize >= MAX_LAKE_SIDE {
         return Err(WireError::BadCell);
     }
     let side_ok = |s: u8| s >= 1 && s as usize <= MAX_CAMERA_SIDE;
@@ -320,7 +320,7 @@ impl crate::capacity::Zeroed for ObservationFrame {
 impl ObservationFrame {
     /// A frame from pixel codes (row-major, `cam_x * cam_y` of them, [`NO_DATA`] for
     /// no-data). Errors: [`WireError::BadSender`] (`sender >= MAX_DRONES`),
-    /// [`WireError::BadCell`] (a coordinate `>= MAX_GRID_SIDE`), [`WireError::BadShape`]
+    /// [`WireError::BadCell`] (a coordinate `>= MAX_LAKE_SIDE`), [`WireError::BadShape`]
     /// (a side outside `1..=MAX_CAMERA_SIDE`, or the wrong number of codes).
     ///
     /// [`NO_DATA`]: super::NO_DATA

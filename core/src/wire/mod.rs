@@ -89,7 +89,7 @@ pub enum WireError {
     TrailingBytes,
     /// Sender id `>= MAX_DRONES`.
     BadSender,
-    /// Cell column or row `>= MAX_GRID_SIDE`.
+    /// Cell column or row `>= MAX_LAKE_SIDE`.
     BadCell,
     /// A camera side outside `1..=MAX_CAMERA_SIDE`, or pixel count `!= cam_x * cam_y`.
     BadShape,

@@ -41,8 +41,10 @@ pub struct BenchArgs {
     /// --workspace, per image, window move and prediction, beside the sparse GP.
     #[arg(long)]
     pub belief: bool,
-    /// Workspace size in metres, WxH (with --belief; the planning-step bench flies the
-    /// paper's 80x60).
+    /// Workspace size in metres, WxH. 80x60 (the default) flies the dataset on the
+    /// paper's workspace; a larger lake is a grid of the paper's 3.2 m x 2.4 m cells
+    /// tiled by the dataset mirrored across its edges, flown in the drone's planning
+    /// window (`Drone::reset_lake`).
     #[arg(long, default_value = "80x60")]
     pub workspace: String,
 }
@@ -79,13 +81,6 @@ pub(super) fn bench_cmd(a: &BenchArgs) -> CliResult {
         };
         return print(&text);
     }
-    if lake != (80.0, 60.0) {
-        return Err(CliError(format!(
-            "--workspace {}: the planning-step bench flies the paper's 80x60 m lake (the \
-             drone does not fly a windowed belief yet); --belief times the belief of any lake",
-            a.workspace
-        )));
-    }
     let cfg = BenchConfig {
         steps: a.steps,
         seed: a.seed,
@@ -96,6 +91,7 @@ pub(super) fn bench_cmd(a: &BenchArgs) -> CliResult {
         reps: a.reps,
         drone: a.planner.drone(parse_quantiles(&a.quantiles)?)?,
         noise_sd: a.planner.sensor_noise,
+        workspace: lake,
     };
     let summary = bench::run(&cfg)?;
     let text = if a.json {
