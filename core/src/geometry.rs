@@ -264,18 +264,12 @@ impl Workspace {
 
     /// Row-major index of a cell: `row * cols + col`.
     pub fn cell_index(&self, cell: Cell) -> usize {
-        cell.row as usize * self.cols + cell.col as usize
+        Lake::of_workspace(self).cell_index(cell)
     }
 
     /// The cell of a row-major index, if inside the grid.
     pub fn cell_of_index(&self, index: usize) -> Option<Cell> {
-        if index >= self.cells() {
-            return None;
-        }
-        Some(Cell::new(
-            (index % self.cols) as u8,
-            (index / self.cols) as u8,
-        ))
+        Lake::of_workspace(self).cell_of_index(index)
     }
 
     /// The centre of a cell, metres.
@@ -433,6 +427,53 @@ impl Lake {
         neighbour(self.cols, self.rows, cell, mv)
     }
 
+    /// Number of grid cells.
+    pub const fn cells(&self) -> usize {
+        self.cols * self.rows
+    }
+
+    /// Pixel columns and rows of the lake's raster (`cols cam_x x rows cam_y`).
+    pub const fn pixels(&self) -> (usize, usize) {
+        (self.cols * self.cam_x, self.rows * self.cam_y)
+    }
+
+    /// Row-major index of a cell: `row * cols + col`.
+    pub fn cell_index(&self, cell: Cell) -> usize {
+        cell.row as usize * self.cols + cell.col as usize
+    }
+
+    /// The cell of a row-major index, if inside the grid.
+    pub fn cell_of_index(&self, index: usize) -> Option<Cell> {
+        if index >= self.cells() {
+            return None;
+        }
+        Some(Cell::new(
+            (index % self.cols) as u8,
+            (index / self.cols) as u8,
+        ))
+    }
+
+    /// The cell holding the point `(x, y)` metres, if inside the lake (as
+    /// [`Workspace::cell_at`]: through the pixel holding it).
+    pub fn cell_at(&self, x_m: f64, y_m: f64) -> Option<Cell> {
+        let inside = x_m >= 0.0 && y_m >= 0.0 && x_m <= self.width_m && y_m <= self.height_m;
+        if !inside || self.cam_x == 0 || self.cam_y == 0 {
+            return None;
+        }
+        let (nx, ny) = self.pixels();
+        let i = (((x_m / self.width_m) * nx as f64) as usize).min(nx.saturating_sub(1));
+        let j = (((y_m / self.height_m) * ny as f64) as usize).min(ny.saturating_sub(1));
+        Some(Cell::new((i / self.cam_x) as u8, (j / self.cam_y) as u8))
+    }
+
+    /// The lake pixels `(i, j)` of the image over `cell`, in [`Workspace::footprint`]
+    /// order.
+    pub fn footprint(&self, cell: Cell) -> impl Iterator<Item = (usize, usize)> + Clone + '_ {
+        let i0 = cell.col as usize * self.cam_x;
+        let j0 = cell.row as usize * self.cam_y;
+        (0..self.image_pixels()).map(move |k| (i0 + k % self.cam_x, j0 + k / self.cam_x))
+    }
+
     /// x of the centre of the lake's pixel column `i`, metres.
     pub fn x_m(&self, i: usize) -> f64 {
         (i as f64 + 0.5) * self.width_m / (self.cols * self.cam_x) as f64
@@ -458,17 +499,9 @@ impl Lake {
         cell: Cell,
         values: impl Iterator<Item = f64> + Clone + 'a,
     ) -> impl Iterator<Item = (f64, f64, f64)> + Clone + 'a {
-        let (i0, j0) = (
-            cell.col as usize * self.cam_x,
-            cell.row as usize * self.cam_y,
-        );
-        (0..self.image_pixels()).zip(values).map(move |(k, v)| {
-            (
-                self.x_m(i0 + k % self.cam_x),
-                self.y_m(j0 + k / self.cam_x),
-                v,
-            )
-        })
+        self.footprint(cell)
+            .zip(values)
+            .map(move |((i, j), v)| (self.x_m(i), self.y_m(j), v))
     }
 
     /// The planning workspace of the `cols x rows` cells from `(col0, row0)`: its cells

@@ -500,7 +500,9 @@ pub fn figures(
             };
             let ws = Workspace::paper();
             let setup = (plan.resolve)(&key).map_err(FiguresError::Setting)?;
-            let res = crate::mission::fly(field, &ws, &setup).map_err(FiguresError::Mission)?;
+            let res =
+                crate::mission::fly(field, &qipp_core::geometry::Lake::of_workspace(&ws), &setup)
+                    .map_err(FiguresError::Mission)?;
             let mut spec = PathPlotSpec::new(
                 format!(
                     "{title} ({}, {}, seed 0, RMSE {:.4})",

@@ -13,6 +13,7 @@
 pub mod analysis;
 pub mod axis_report;
 pub mod bench;
+pub mod cells;
 pub mod cli;
 pub mod cpu_clock;
 pub mod dataset;

@@ -9,13 +9,14 @@
 //! measured by any drone, pooled; the score is the RMSE over Q against the quantiles of
 //! the field's data pixels over the whole raster.
 
+use crate::cells::Cells;
 use crate::dataset::Field;
 use crate::flash::HeapFlash;
 use crate::team::{budgets, partitions, start_cells, BudgetType};
 use qipp_core::capacity::{Capacity, Host};
 use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanTree};
-use qipp_core::geometry::{Cell, Move, Workspace};
-use qipp_core::ipp::{CellSet, Imagine};
+use qipp_core::geometry::{Cell, Lake, Move, Workspace};
+use qipp_core::ipp::Imagine;
 use qipp_core::journal::{Journal, JournalError, Mission as JournalMission};
 use qipp_core::objective::ObjectiveForm;
 use qipp_core::observation_log::RamFlashError;
@@ -519,7 +520,7 @@ pub struct TeamLayout {
     /// Steps of each drone.
     pub budget: Vec<u16>,
     /// The cells each drone may enter.
-    pub allowed: Vec<CellSet>,
+    pub allowed: Vec<Cells>,
     /// The owner of each cell when partitioned.
     pub regions: Option<Vec<u8>>,
 }
@@ -529,12 +530,12 @@ pub struct TeamLayout {
 /// and Voronoi regions when partitioned. Shared by every team loop.
 pub fn team_layout(
     field: &Field,
-    ws: &Workspace,
+    ws: &Lake,
     cfg: &MissionConfig,
 ) -> Result<TeamLayout, MissionError> {
     cfg.validate().map_err(MissionError::Setting)?;
     let n = cfg.robots;
-    if field.nx != ws.raster.nx || field.ny != ws.raster.ny {
+    if (field.nx, field.ny) != ws.pixels() {
         return Err(MissionError::Config(
             "field and workspace rasters differ".into(),
         ));
@@ -550,7 +551,7 @@ pub fn team_layout(
         let (sets, owner) = partitions(ws, &starts);
         (sets, Some(owner))
     } else {
-        (vec![CellSet::ALL; n], None)
+        (vec![Cells::all(ws); n], None)
     };
     Ok(TeamLayout {
         starts,
@@ -596,20 +597,57 @@ pub struct MissionSetup {
 }
 
 /// Flies `setup` with the drones it names (the exact reference, or the core at its
-/// capacity profile).
+/// capacity profile) over `lake` (the field's raster is the lake's pixels).
 pub fn fly(
     field: &Field,
-    ws: &Workspace,
+    lake: &Lake,
     setup: &MissionSetup,
 ) -> Result<MissionResult, MissionError> {
     let cfg = &setup.config;
     match (setup.model, setup.profile) {
-        (Model::Exact, _) => crate::reference::mission::run_reference_mission(field, ws, cfg),
-        (Model::Sparse, Profile::Paper) => {
-            run_mission_with::<qipp_core::capacity::Paper>(field, ws, cfg)
+        (Model::Exact, _) => {
+            if windowed(lake, &cfg.drone) {
+                return Err(MissionError::Config(format!(
+                    "--model exact: the dense reference flies lakes up to the planning window \
+                     ({} m x {} m); this one is {} m x {} m",
+                    cfg.drone.window.width_m,
+                    cfg.drone.window.height_m,
+                    lake.width_m,
+                    lake.height_m
+                )));
+            }
+            let ws = lake_workspace(lake)?;
+            crate::reference::mission::run_reference_mission(field, &ws, cfg)
         }
-        (Model::Sparse, Profile::Host) => run_mission(field, ws, cfg),
+        (Model::Sparse, Profile::Paper) => {
+            run_lake_mission_with::<qipp_core::capacity::Paper>(field, lake, cfg)
+        }
+        (Model::Sparse, Profile::Host) => run_lake_mission_with::<Host>(field, lake, cfg),
     }
+}
+
+/// True when drones with `settings` fly `lake` in a window that follows them
+/// ([`Drone::reset_lake`]): the lake is larger than the planning window along an axis,
+/// or than a workspace can hold. Else the window is the lake ([`Drone::reset`] with the
+/// field's pixel mask: the paper's mission).
+pub fn windowed(lake: &Lake, settings: &DroneSettings) -> bool {
+    // A centimetre of slack: a window of whole cells may round the lake's metres.
+    let (w, h) = (
+        settings.window.width_m + 0.01,
+        settings.window.height_m + 0.01,
+    );
+    lake.width_m > w
+        || lake.height_m > h
+        || lake.cols > qipp_core::config::MAX_GRID_SIDE
+        || lake.rows > qipp_core::config::MAX_GRID_SIDE
+        || lake.pixels().0 > qipp_core::config::MAX_RASTER_SIDE
+        || lake.pixels().1 > qipp_core::config::MAX_RASTER_SIDE
+}
+
+/// The workspace of a lake a workspace holds (its whole window).
+fn lake_workspace(lake: &Lake) -> Result<Workspace, MissionError> {
+    lake.window(0, 0, lake.cols, lake.rows)
+        .map_err(|e| MissionError::Config(format!("the lake is no workspace: {e:?}")))
 }
 
 /// Runs one mission.
@@ -629,8 +667,86 @@ pub fn run_mission_with<C: Capacity>(
     ws: &Workspace,
     cfg: &MissionConfig,
 ) -> Result<MissionResult, MissionError> {
-    let mask = field.mask();
-    run_team(field, ws, cfg, core_drone::<C>(&mask, ws, cfg, 0))
+    run_lake_mission_with::<C>(field, &Lake::of_workspace(ws), cfg)
+}
+
+/// [`run_mission_with`] over a lake of any size ([`windowed`] says how it is flown).
+pub fn run_lake_mission_with<C: Capacity>(
+    field: &Field,
+    lake: &Lake,
+    cfg: &MissionConfig,
+) -> Result<MissionResult, MissionError> {
+    let ground = if windowed(lake, &cfg.drone) {
+        Ground::Lake(*lake)
+    } else {
+        Ground::Workspace(lake_workspace(lake)?, Box::new(field.mask()))
+    };
+    run_team(field, lake, cfg, core_drone::<C>(field, &ground, cfg, 0))
+}
+
+/// How a core drone is reset on the mission's lake.
+#[derive(Clone)]
+pub enum Ground {
+    /// A lake the window covers: its workspace and the field's pixel mask
+    /// ([`Drone::reset`], the paper's mission).
+    Workspace(Workspace, Box<qipp_core::geometry::Mask>),
+    /// A larger lake ([`Drone::reset_lake`]): the drone may enter its allowed cells
+    /// that hold water.
+    Lake(Lake),
+}
+
+impl Ground {
+    /// Resets `d` for the mission: on its allowed cells, at `start`, its planner seeded
+    /// with `seed`; `water` says which lake cells hold data.
+    fn reset<C: Capacity>(
+        &self,
+        d: &mut Drone<C>,
+        s: &DroneSettings,
+        allowed: &Cells,
+        water: &Cells,
+        start: Cell,
+        seed: u64,
+    ) -> Result<(), DroneError> {
+        match self {
+            Self::Workspace(ws, mask) => d.reset(s, ws, mask, &allowed.to_cell_set(), start, seed),
+            Self::Lake(lake) => d.reset_lake(
+                s,
+                lake,
+                |c| allowed.contains(c) && water.contains(c),
+                start,
+                seed,
+            ),
+        }
+    }
+}
+
+/// The cell of `set` nearest `from` (cell centres, Euclidean; ties to the lower
+/// row-major index): `from` itself when it is in the set.
+fn nearest_cell(lake: &Lake, set: &Cells, from: Cell) -> Option<Cell> {
+    let (fx, fy) = lake.cell_centre_m(from);
+    (0..lake.cells())
+        .filter_map(|i| lake.cell_of_index(i))
+        .filter(|c| set.contains(*c))
+        .map(|c| {
+            let (x, y) = lake.cell_centre_m(c);
+            ((x - fx).powi(2) + (y - fy).powi(2), c)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, c)| c)
+}
+
+/// The lake cells whose image holds at least one data pixel.
+pub fn water_cells(field: &Field, lake: &Lake) -> Cells {
+    let mut w = Cells::none(lake);
+    for k in 0..lake.cells() {
+        if let Some(c) = lake.cell_of_index(k) {
+            w.set(
+                c,
+                lake.footprint(c).any(|(i, j)| field.value(i, j).is_some()),
+            );
+        }
+    }
+    w
 }
 
 /// What the team loop needs of a drone: the core [`Drone`] (frames travel as its signed
@@ -686,9 +802,9 @@ pub struct Rebootable {
     journal: Option<Journal<HeapFlash>>,
     mission: JournalMission,
     settings: DroneSettings,
-    ws: Workspace,
-    mask: qipp_core::geometry::Mask,
-    allowed: CellSet,
+    ground: Ground,
+    allowed: Cells,
+    water: Cells,
 }
 
 impl<C: Capacity> CoreDrone<C> {
@@ -780,8 +896,14 @@ impl<C: Capacity> Agent for CoreDrone<C> {
         *self.drone = Drone::EMPTY;
         *self.tree = SearchTree::EMPTY;
         let m = r.mission;
-        self.drone
-            .reset(&r.settings, &r.ws, &r.mask, &r.allowed, m.start, m.seed)?;
+        r.ground.reset(
+            &mut self.drone,
+            &r.settings,
+            &r.allowed,
+            &r.water,
+            m.start,
+            m.seed,
+        )?;
         let (journal, _) =
             Journal::resume(journal.into_flash(), m, &mut self.drone, &mut self.tree)
                 .map_err(journal_error)?;
@@ -802,13 +924,17 @@ pub fn planner_seed(seed: u64, k: usize, salt: u64) -> u64 {
 }
 
 /// Builds core drone `k` for a mission: the team's key and membership, the planner seed
-/// of `salt`.
+/// of `salt`, reset on `ground`.
 pub fn core_drone<'a, C: Capacity>(
-    field_mask: &'a qipp_core::geometry::Mask,
-    ws: &'a Workspace,
+    field: &'a Field,
+    ground: &'a Ground,
     cfg: &'a MissionConfig,
     salt: u64,
-) -> impl Fn(usize, &DroneSettings, &CellSet, Cell) -> Result<CoreDrone<C>, MissionError> + 'a {
+) -> impl Fn(usize, &DroneSettings, &Cells, Cell) -> Result<CoreDrone<C>, MissionError> + 'a {
+    let water = match ground {
+        Ground::Lake(lake) => water_cells(field, lake),
+        Ground::Workspace(ws, _) => Cells::all(&Lake::of_workspace(ws)),
+    };
     move |k, s, allowed, start| {
         let mut s = s.clone();
         s.team = (1u32 << cfg.robots) - 1;
@@ -817,7 +943,8 @@ pub fn core_drone<'a, C: Capacity>(
         }
         let seed = planner_seed(cfg.seed, k, salt);
         let mut d: Box<Drone<C>> = Box::new(Drone::EMPTY);
-        d.reset(&s, ws, field_mask, allowed, start, seed)
+        ground
+            .reset(&mut d, &s, allowed, &water, start, seed)
             .map_err(|e| MissionError::Drone(k as u8, e))?;
         let journal = if cfg.reboots.iter().any(|&(r, _)| r as usize == k) {
             let mission = JournalMission {
@@ -832,9 +959,9 @@ pub fn core_drone<'a, C: Capacity>(
                 journal: Some(journal),
                 mission,
                 settings: s.clone(),
-                ws: *ws,
-                mask: field_mask.clone(),
+                ground: ground.clone(),
                 allowed: allowed.clone(),
+                water: water.clone(),
             }))
         } else {
             None
@@ -854,16 +981,32 @@ pub fn core_drone<'a, C: Capacity>(
 /// images and broadcasts; the loop ends when no drone moves.
 pub fn run_team<A: Agent>(
     field: &Field,
-    ws: &Workspace,
+    ws: &Lake,
     cfg: &MissionConfig,
-    mut make: impl FnMut(usize, &DroneSettings, &CellSet, Cell) -> Result<A, MissionError>,
+    mut make: impl FnMut(usize, &DroneSettings, &Cells, Cell) -> Result<A, MissionError>,
 ) -> Result<MissionResult, MissionError> {
     let TeamLayout {
-        starts,
+        mut starts,
         budget,
-        allowed,
+        mut allowed,
         regions,
     } = team_layout(field, ws, cfg)?;
+    // On a lake flown in a window the drones enter water cells only (their no-data
+    // mask is one bit a cell), and so do the baselines; a start on land moves to the
+    // nearest water cell the drone may enter.
+    if windowed(ws, &cfg.drone) {
+        let water = water_cells(field, ws);
+        for (k, (a, start)) in allowed.iter_mut().zip(&mut starts).enumerate() {
+            for i in 0..ws.cells() {
+                if let Some(c) = ws.cell_of_index(i) {
+                    a.set(c, a.contains(c) && water.contains(c));
+                }
+            }
+            *start = nearest_cell(ws, a, *start).ok_or_else(|| {
+                MissionError::Config(format!("drone {k}: no water cell it may enter"))
+            })?;
+        }
+    }
     let n = cfg.robots;
     let mut flight = Flight {
         field,
@@ -1029,7 +1172,7 @@ pub fn rmse_of(estimated: &[f64], true_values: &[f64]) -> f64 {
 /// from `channel` per attempt.
 pub fn channel_delivers(
     comm: &Comm,
-    ws: &Workspace,
+    ws: &Lake,
     from: Cell,
     to: Cell,
     channel: &mut Xoshiro256PlusPlus,
@@ -1051,7 +1194,7 @@ pub fn channel_delivers(
 /// and what has been measured and sent so far.
 struct Flight<'a> {
     field: &'a Field,
-    ws: &'a Workspace,
+    ws: &'a Lake,
     cfg: &'a MissionConfig,
     channel: Xoshiro256PlusPlus,
     measured: Vec<f64>,
@@ -1081,7 +1224,7 @@ impl Flight<'_> {
         } = self;
         let (field, ws, cfg) = (*field, *ws, *cfg);
         let cell = drones[k].cell();
-        let pixels = camera_image(
+        let pixels = lake_image(
             field,
             ws,
             cell,
@@ -1125,8 +1268,29 @@ pub fn camera_image(
     drone: u8,
     step: u16,
 ) -> Vec<f64> {
+    lake_image(
+        field,
+        &Lake::of_workspace(ws),
+        cell,
+        noise_sd,
+        seed,
+        drone,
+        step,
+    )
+}
+
+/// [`camera_image`] on a lake of any size (the field's raster is the lake's pixels).
+pub fn lake_image(
+    field: &Field,
+    lake: &Lake,
+    cell: Cell,
+    noise_sd: f64,
+    seed: u64,
+    drone: u8,
+    step: u16,
+) -> Vec<f64> {
     let mut noise = stream(seed, image_stream(drone, step));
-    ws.footprint(cell)
+    lake.footprint(cell)
         .map(|(i, j)| match field.value(i, j) {
             Some(v) => v + noise_sd * standard_normal(&mut noise),
             None => f64::NAN,
@@ -1140,8 +1304,8 @@ pub fn image_stream(drone: u8, step: u16) -> u64 {
 }
 
 fn random_neighbour(
-    ws: &Workspace,
-    allowed: &CellSet,
+    ws: &Lake,
+    allowed: &Cells,
     cell: Cell,
     rng: &mut Xoshiro256PlusPlus,
 ) -> Option<Cell> {
@@ -1197,8 +1361,8 @@ impl Sweep {
 /// any allowed neighbour in the order along, across, back, so it never stops while it can
 /// move.
 fn lawnmower_next(
-    ws: &Workspace,
-    allowed: &CellSet,
+    ws: &Lake,
+    allowed: &Cells,
     water: &impl Fn(Cell) -> bool,
     cell: Cell,
     sweep: &mut Sweep,
@@ -1356,8 +1520,8 @@ mod tests {
     /// land it turns as at an edge; boxed in by land it still moves.
     #[test]
     fn the_lawnmower_turns_at_the_edge_and_at_land() {
-        let ws = Workspace::paper();
-        let all = CellSet::ALL;
+        let ws = Lake::of_workspace(&Workspace::paper());
+        let all = Cells::all(&ws);
         let mut sweep = Sweep {
             along_x: true,
             along: 1,
@@ -1497,6 +1661,48 @@ mod reboot_tests {
             blackout: None,
             reboots,
             start_image: false,
+        }
+    }
+
+    /// On a lake larger than the planning window (320 m x 240 m, 100 x 100 cells) the
+    /// team flies in windows, every drone and baseline on water cells only, and a
+    /// drone that reboots mid-mission flies the mission it would have flown, bit for bit.
+    #[test]
+    fn a_lake_past_the_window_flies_on_water_and_survives_a_reboot() {
+        let lake = Lake::new(320.0, 240.0, 100, 100, 5, 5).unwrap();
+        let (nx, ny) = lake.pixels();
+        let field = crate::dataset::load("st-clair", &Default::default(), nx, ny).unwrap();
+        let water = water_cells(&field, &lake);
+        let mut c = cfg(Comm::Full, vec![]);
+        c.budget = 16;
+        c.dropouts.clear();
+        assert!(windowed(&lake, &c.drone));
+        let strip = |r: &MissionResult| {
+            let mut r = r.clone();
+            r.robots.iter_mut().for_each(|l| l.plan_ms.clear());
+            serde_json::to_string(&r.run_json(serde_json::json!({}))).unwrap()
+        };
+        let plain = run_lake_mission_with::<Host>(&field, &lake, &c).unwrap();
+        for log in &plain.robots {
+            assert!(log
+                .path
+                .iter()
+                .all(|&[col, row]| water.contains(Cell::new(col, row))));
+        }
+        c.reboots = vec![(1, 5), (2, 9)];
+        let rebooted = run_lake_mission_with::<Host>(&field, &lake, &c).unwrap();
+        assert_eq!(strip(&rebooted), strip(&plain));
+        for planner in [Planner::Random, Planner::Lawnmower] {
+            c.planner = planner;
+            c.reboots.clear();
+            let r = run_lake_mission_with::<Host>(&field, &lake, &c).unwrap();
+            for log in &r.robots {
+                assert_eq!(log.path.len(), 17, "{planner:?}");
+                assert!(log
+                    .path
+                    .iter()
+                    .all(|&[col, row]| water.contains(Cell::new(col, row))));
+            }
         }
     }
 

@@ -612,7 +612,7 @@ fn run_missions(
     if needs_newline {
         let _ = file.lock().map(|mut f| f.write_all(b"\n"));
     }
-    let ws = Workspace::paper();
+    let ws = qipp_core::geometry::Lake::of_workspace(&Workspace::paper());
     let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         let b = indicatif::ProgressBar::new(todo.len() as u64);
         b.set_style(

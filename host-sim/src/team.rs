@@ -1,7 +1,7 @@
 //! The team's set-up: start cells by Lloyd's algorithm, budgets, Voronoi partitions.
 
-use qipp_core::geometry::{Cell, Workspace};
-use qipp_core::ipp::CellSet;
+use crate::cells::Cells;
+use qipp_core::geometry::{Cell, Lake};
 use qipp_core::rng::uniform_f64;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -15,13 +15,8 @@ pub const LLOYD_SAMPLES_PER_ROBOT: usize = 100;
 /// `alpha` times the workspace's (100 iterations), each site then snapped to the cell
 /// holding it. `alpha = 0` puts every robot in the centre cell. Sites start at the
 /// first `n` samples; a site that attracts no sample stays where it is.
-pub fn start_cells(
-    ws: &Workspace,
-    n: usize,
-    alpha: f64,
-    rng: &mut Xoshiro256PlusPlus,
-) -> Vec<Cell> {
-    let (w, h) = (ws.raster.width_m, ws.raster.height_m);
+pub fn start_cells(ws: &Lake, n: usize, alpha: f64, rng: &mut Xoshiro256PlusPlus) -> Vec<Cell> {
+    let (w, h) = (ws.width_m, ws.height_m);
     let (cx, cy) = (w / 2.0, h / 2.0);
     let (rw, rh) = (alpha * w, alpha * h);
     let samples: Vec<(f64, f64)> = (0..LLOYD_SAMPLES_PER_ROBOT * n.max(1))
@@ -118,9 +113,9 @@ pub fn budgets(total: u16, n: usize, kind: BudgetType) -> Vec<u16> {
 /// centre (Euclidean, metres; ties to the lower robot index). A robot always owns its
 /// own start cell (two robots on one start cell: the lower index owns it, and the other
 /// robot owns only that cell too, so it stays).
-pub fn partitions(ws: &Workspace, starts: &[Cell]) -> (Vec<CellSet>, Vec<u8>) {
+pub fn partitions(ws: &Lake, starts: &[Cell]) -> (Vec<Cells>, Vec<u8>) {
     let sites: Vec<(f64, f64)> = starts.iter().map(|&c| ws.cell_centre_m(c)).collect();
-    let mut sets = vec![CellSet::NONE; starts.len()];
+    let mut sets = vec![Cells::none(ws); starts.len()];
     let mut owner = vec![0u8; ws.cells()];
     for (k, own) in owner.iter_mut().enumerate() {
         let Some(cell) = ws.cell_of_index(k) else {
@@ -167,7 +162,7 @@ mod tests {
 
     #[test]
     fn alpha_zero_is_the_centre() {
-        let ws = Workspace::paper();
+        let ws = Lake::of_workspace(&qipp_core::geometry::Workspace::paper());
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
         let s = start_cells(&ws, 4, 0.0, &mut rng);
         assert!(s.iter().all(|&c| c == Cell::new(12, 12)));
@@ -175,7 +170,7 @@ mod tests {
 
     #[test]
     fn alpha_one_spreads_over_the_workspace() {
-        let ws = Workspace::paper();
+        let ws = Lake::of_workspace(&qipp_core::geometry::Workspace::paper());
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
         let s = start_cells(&ws, 4, 1.0, &mut rng);
         // Four sites of a square-ish rectangle sit near its quarter points.

@@ -187,6 +187,80 @@ fn bench_times_the_belief_of_a_larger_lake() {
     assert!(err.contains("--workspace '640by480'"), "{err}");
 }
 
+/// `qipp run --workspace 640x480`: a lake 64 times the paper's (200 x 200 cells, 1000 x
+/// 1000 pixels) flown in planning windows, by every planner and a team; the run records
+/// the lake; bad lake flags are refused naming the flag.
+#[test]
+fn run_flies_a_lake_sixty_four_times_the_paper() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run.json");
+    for (planner, robots) in [("pomcpow", "2"), ("random", "1"), ("lawnmower", "1")] {
+        let (code, stdout, err) = qipp(&[
+            "run",
+            "--workspace",
+            "640x480",
+            "--robots",
+            robots,
+            "--comm",
+            "full",
+            "--budget",
+            "12",
+            "--queries",
+            "10",
+            "--planner",
+            planner,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{planner}: {err}");
+        assert!(stdout.starts_with("rmse,"));
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        let s = &v["settings"];
+        assert_eq!(s["grid"], serde_json::json!([200, 200]));
+        assert_eq!(s["raster"], serde_json::json!([1000, 1000]));
+        assert_eq!(s["windowed"], true);
+        for r in v["robots"].as_array().unwrap() {
+            let path = r["path"].as_array().unwrap();
+            assert_eq!(path.len(), 13, "{planner}: start + 12 steps");
+            assert!(path.iter().all(|c| c[0].as_u64().unwrap() < 200));
+        }
+        // Spread over the lake, the starts lie far past the paper's 25 x 25 cells.
+        let start = &v["robots"][0]["path"][0];
+        assert!(start[0].as_u64().unwrap() > 25 || start[1].as_u64().unwrap() > 25);
+        assert!(v["measurements"].as_u64().unwrap() > 0);
+    }
+    for (args, want) in [
+        (vec!["--workspace", "1000x480"], "--grid 313x200"),
+        (
+            vec!["--workspace", "640x480", "--raster", "999x1000"],
+            "--raster 999x1000",
+        ),
+        (
+            vec!["--workspace", "640x480", "--grid", "0x4"],
+            "--grid 0x4",
+        ),
+        (
+            vec!["--workspace", "640x480", "--window", "30x30"],
+            "--window 30x30",
+        ),
+        (
+            vec!["--workspace", "640x480", "--model", "exact"],
+            "--model exact",
+        ),
+        (
+            vec!["--workspace", "640x480", "--objective", "measured"],
+            "--objective measured",
+        ),
+    ] {
+        let mut argv = vec!["run", "--budget", "2"];
+        argv.extend(args);
+        let (code, _, err) = qipp(&argv);
+        assert_ne!(code, 0, "{argv:?}");
+        assert!(err.contains(want), "{argv:?}: {err}");
+    }
+}
+
 #[test]
 fn run_writes_the_documented_json() {
     let dir = tempfile::tempdir().unwrap();

@@ -425,7 +425,8 @@ fn load_dispatches_by_extension_and_checks_options() {
     assert!(matches!(e, DatasetError::Io { .. }), "{e}");
     let e = load("synthetic-A", &LoadOptions::default(), 0, 4).unwrap_err();
     assert!(matches!(e, DatasetError::Raster { nx: 0, ny: 4 }));
-    let e = load("synthetic-A", &LoadOptions::default(), 129, 4).unwrap_err();
+    let big = qipp_sim::dataset::MAX_FIELD_SIDE + 1;
+    let e = load("synthetic-A", &LoadOptions::default(), big, 4).unwrap_err();
     assert!(matches!(e, DatasetError::Raster { .. }));
 }
 
@@ -489,7 +490,7 @@ fn fit_puts_the_top_row_at_max_y() {
         e.to_string(),
         "g: crop:3,0,2,2 is not inside the 4 x 4 (rows x cols) grid"
     );
-    assert!(fit(&g, 2, 200, Fit::Stretch).is_err());
+    assert!(fit(&g, 2, qipp_sim::dataset::MAX_FIELD_SIDE + 1, Fit::Stretch).is_err());
 }
 
 #[test]

@@ -129,8 +129,12 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
         source: "no dataset: all water, no truth".into(),
     };
     let layout_field = field.as_ref().unwrap_or(&water);
-    let layout =
-        team_layout(layout_field, &ws, &cfg).map_err(|e| format!("{here}: [team]: {e}"))?;
+    let layout = team_layout(
+        layout_field,
+        &qipp_core::geometry::Lake::of_workspace(&ws),
+        &cfg,
+    )
+    .map_err(|e| format!("{here}: [team]: {e}"))?;
     let k = m.drone as usize;
     let mut drone = cfg.drone.clone();
     drone.id = m.drone;
@@ -146,7 +150,7 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
         drone,
         ws,
         mask: layout_field.mask(),
-        allowed: layout.allowed[k].clone(),
+        allowed: layout.allowed[k].to_cell_set(),
         start: layout.starts[k],
         planner_seed: planner_seed(t.seed, k, 0),
         placement: m.placement(),

@@ -83,6 +83,115 @@ fn split_pair<A: std::str::FromStr, B: std::str::FromStr>(s: &str, sep: char) ->
     Some((a.trim().parse().ok()?, b.trim().parse().ok()?))
 }
 
+/// The lake a mission flies: its size, grid and raster (`qipp run`).
+#[derive(clap::Args, Debug, Clone)]
+pub struct LakeArgs {
+    /// Lake size in metres, WxH: 80x60 (the paper's) unless given. Lakes larger than the
+    /// drones' planning window (80x60 m) are flown in a window that follows each drone.
+    #[arg(long, default_value = "80x60")]
+    pub workspace: String,
+    /// Grid cells, CxR; unless given, the paper's 3.2 m x 2.4 m cell:
+    /// round(W / 3.2) x round(H / 2.4) (640x480 m: 200x200).
+    #[arg(long)]
+    pub grid: Option<String>,
+    /// Raster pixels, NXxNY, a whole number of camera pixels a cell along each axis (at
+    /// most 8); unless given, the paper's 5 x 5 a cell (640x480 m: 1000x1000).
+    #[arg(long)]
+    pub raster: Option<String>,
+    /// The drones' planning window, WxH metres (whole cells of it): the GP's features
+    /// span it and the objective is taken over its raster. A lake no larger is flown as
+    /// one window, the paper's way (the full objective raster); a larger one in a window
+    /// that follows each drone.
+    #[arg(long, default_value = "80x60")]
+    pub window: String,
+}
+
+/// The paper's cell, metres: 80 m / 25 and 60 m / 25.
+pub const PAPER_CELL_M: (f64, f64) = (3.2, 2.4);
+
+impl LakeArgs {
+    /// The lake these flags describe, every error naming its flag.
+    pub fn lake(&self) -> CliResult<qipp_core::geometry::Lake> {
+        use qipp_core::config::{MAX_CAMERA_SIDE, MAX_LAKE_SIDE};
+        let (w, h) = split_pair::<f64, f64>(&self.workspace, 'x')
+            .filter(|&(w, h)| w.is_finite() && w > 0.0 && h.is_finite() && h > 0.0)
+            .ok_or_else(|| {
+                CliError(format!(
+                    "--workspace '{}': want WxH metres, both > 0, e.g. 640x480",
+                    self.workspace
+                ))
+            })?;
+        let (cols, rows) = match &self.grid {
+            Some(g) => split_pair::<usize, usize>(g, 'x')
+                .ok_or_else(|| CliError(format!("--grid '{g}': want CxR cells, e.g. 200x200")))?,
+            None => (
+                (w / PAPER_CELL_M.0).round() as usize,
+                (h / PAPER_CELL_M.1).round() as usize,
+            ),
+        };
+        if cols == 0 || rows == 0 || cols > MAX_LAKE_SIDE || rows > MAX_LAKE_SIDE {
+            return Err(CliError(format!(
+                "--workspace {} --grid {cols}x{rows}: each side must be 1..={MAX_LAKE_SIDE} \
+                 cells (cells are named by a byte; at the paper's 3.2 m x 2.4 m cell that is \
+                 {:.0} m x {:.0} m)",
+                self.workspace,
+                MAX_LAKE_SIDE as f64 * PAPER_CELL_M.0,
+                MAX_LAKE_SIDE as f64 * PAPER_CELL_M.1
+            )));
+        }
+        let (cam_x, cam_y) = match &self.raster {
+            Some(r) => {
+                let (nx, ny) = split_pair::<usize, usize>(r, 'x').ok_or_else(|| {
+                    CliError(format!("--raster '{r}': want NXxNY pixels, e.g. 1000x1000"))
+                })?;
+                let side = |n: usize, c: usize| {
+                    (n.is_multiple_of(c) && (1..=MAX_CAMERA_SIDE).contains(&(n / c)))
+                        .then_some(n / c)
+                };
+                match (side(nx, cols), side(ny, rows)) {
+                    (Some(a), Some(b)) => (a, b),
+                    _ => {
+                        return Err(CliError(format!(
+                            "--raster {r} on a {cols}x{rows} grid: each side must be 1 to \
+                             {MAX_CAMERA_SIDE} whole camera pixels a cell"
+                        )))
+                    }
+                }
+            }
+            None => (5, 5),
+        };
+        qipp_core::geometry::Lake::new(w, h, cols, rows, cam_x, cam_y)
+            .map_err(|e| CliError(format!("--workspace {}: {e:?}", self.workspace)))
+    }
+
+    /// The planning window these flags give, over `settings`' defaults.
+    pub fn window(
+        &self,
+        settings: qipp_core::gp::WindowSettings,
+    ) -> CliResult<qipp_core::gp::WindowSettings> {
+        let (w, h) = split_pair::<f64, f64>(&self.window, 'x')
+            .filter(|&(w, h)| w.is_finite() && w > 0.0 && h.is_finite() && h > 0.0)
+            .ok_or_else(|| {
+                CliError(format!(
+                    "--window '{}': want WxH metres, both > 0, e.g. 80x60",
+                    self.window
+                ))
+            })?;
+        let window = qipp_core::gp::WindowSettings {
+            width_m: w,
+            height_m: h,
+            ..settings
+        };
+        window.validate().map_err(|_| {
+            CliError(format!(
+                "--window {}: each side must exceed twice the {} m margin",
+                self.window, settings.margin_m
+            ))
+        })?;
+        Ok(window)
+    }
+}
+
 /// qipp: multi-drone quantile estimation over lakes.
 #[derive(Parser, Debug)]
 #[command(name = "qipp", version, about, long_about = None)]

@@ -1,6 +1,6 @@
 //! `qipp run`: fly one mission, print its RMSE, optionally write it all as JSON.
 
-use super::{split_pair, CliError, CliResult, DatasetArgs, PlannerArgs};
+use super::{split_pair, CliError, CliResult, DatasetArgs, LakeArgs, PlannerArgs};
 use crate::dataset;
 use crate::mission::{
     fly, CommKind, ConfigError, MissionConfig, MissionSetup, ObjectiveMode, Planner,
@@ -9,7 +9,6 @@ use crate::output::{check_writable, write_atomic};
 use crate::quantile_set::parse_quantiles;
 use crate::team::BudgetType;
 use clap::Args;
-use qipp_core::geometry::Workspace;
 use std::path::PathBuf;
 
 pub use crate::mission::{Model, Profile};
@@ -22,6 +21,8 @@ pub struct RunArgs {
     dataset: String,
     #[command(flatten)]
     data: DatasetArgs,
+    #[command(flatten)]
+    lake: LakeArgs,
     /// Team size.
     #[arg(long, default_value_t = 1)]
     robots: usize,
@@ -165,14 +166,25 @@ impl RunArgs {
 }
 
 pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
-    let ws = Workspace::paper();
-    let setup = a.setup()?;
+    let lake = a.lake.lake()?;
+    let mut setup = a.setup()?;
+    setup.config.drone.window = a.lake.window(setup.config.drone.window)?;
+    let windowed = crate::mission::windowed(&lake, &setup.config.drone);
+    if windowed && a.planner_args.objective != ObjectiveMode::Paper {
+        return Err(CliError(format!(
+            "--objective measured: its values would not survive the planning window's moves \
+             on a --workspace {} lake larger than the --window {}; use the paper's objective \
+             (over the window's raster) or a window that covers the lake",
+            a.lake.workspace, a.lake.window
+        )));
+    }
     let q = setup.config.drone.quantiles.clone();
-    let field = dataset::load(&a.dataset, &a.data.options()?, ws.raster.nx, ws.raster.ny)?;
+    let (nx, ny) = lake.pixels();
+    let field = dataset::load(&a.dataset, &a.data.options()?, nx, ny)?;
     if let Some(out) = &a.out {
         check_writable(out)?;
     }
-    let res = fly(&field, &ws, &setup).map_err(|e| CliError(format!("mission failed: {e}")))?;
+    let res = fly(&field, &lake, &setup).map_err(|e| CliError(format!("mission failed: {e}")))?;
     println!("rmse,{}", res.rmse);
     if let Some(out) = &a.out {
         let p = &a.planner_args;
@@ -193,8 +205,10 @@ pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
             "sensor_noise": p.sensor_noise,
             "dropouts": setup.config.dropouts, "blackout": setup.config.blackout,
             "reboots": setup.config.reboots,
-            "workspace_m": [ws.raster.width_m, ws.raster.height_m], "grid": [ws.cols, ws.rows],
-            "camera": [ws.cam_x, ws.cam_y], "raster": [ws.raster.nx, ws.raster.ny],
+            "workspace_m": [lake.width_m, lake.height_m], "grid": [lake.cols, lake.rows],
+            "camera": [lake.cam_x, lake.cam_y], "raster": [nx, ny],
+            "window_m": [setup.config.drone.window.width_m, setup.config.drone.window.height_m],
+            "windowed": windowed,
         });
         let json = res.run_json(settings);
         let text = serde_json::to_string_pretty(&json).map_err(|e| CliError(e.to_string()))?;

@@ -95,7 +95,7 @@ fn nearest(t: usize, m: usize, n: usize) -> usize {
 
 /// Lay `raw` onto an `nx x ny` raster by nearest neighbour (see the module docs for the
 /// exact mapping): the grid's row 0 becomes the raster's top row `j = ny - 1`, column 0
-/// becomes `i = 0`. Errors: a raster side outside `1..=MAX_RASTER_SIDE`, an empty grid or a
+/// becomes `i = 0`. Errors: a raster side outside `1..=MAX_FIELD_SIDE`, an empty grid or a
 /// crop window not inside the grid.
 pub fn fit(raw: &RawGrid, nx: usize, ny: usize, how: Fit) -> Result<Field> {
     check_raster(nx, ny)?;

@@ -71,7 +71,12 @@ mod tiff_file;
 use std::fmt;
 use std::path::Path;
 
-use qipp_core::config::MAX_RASTER_SIDE;
+use qipp_core::config::{MAX_CAMERA_SIDE, MAX_LAKE_SIDE};
+
+/// Most field columns or rows: the largest lake's pixels (`MAX_LAKE_SIDE` cells of
+/// `MAX_CAMERA_SIDE` pixels). A field up to the core's `MAX_RASTER_SIDE` a side is a
+/// workspace's; a larger one is a lake's, flown in a planning window.
+pub const MAX_FIELD_SIDE: usize = MAX_LAKE_SIDE * MAX_CAMERA_SIDE;
 use qipp_core::geometry::Mask;
 use serde::{Deserialize, Serialize};
 
@@ -133,7 +138,7 @@ pub enum DatasetError {
         /// The name given.
         name: String,
     },
-    /// Raster side outside `1..=MAX_RASTER_SIDE`.
+    /// Raster side outside `1..=MAX_FIELD_SIDE`.
     Raster {
         /// Columns asked for.
         nx: usize,
@@ -182,7 +187,7 @@ impl fmt::Display for DatasetError {
             ),
             Self::Raster { nx, ny } => write!(
                 f,
-                "raster {nx} x {ny}: each side must be 1..={MAX_RASTER_SIDE} pixels"
+                "raster {nx} x {ny}: each side must be 1..={MAX_FIELD_SIDE} pixels"
             ),
             Self::NoData { file } => write!(
                 f,
@@ -326,9 +331,9 @@ fn format_of(path: &Path) -> Option<Format> {
     }
 }
 
-/// Check a raster size against the core's capacity.
+/// Check a raster size against [`MAX_FIELD_SIDE`].
 pub(crate) fn check_raster(nx: usize, ny: usize) -> Result<()> {
-    if nx == 0 || ny == 0 || nx > MAX_RASTER_SIDE || ny > MAX_RASTER_SIDE {
+    if nx == 0 || ny == 0 || nx > MAX_FIELD_SIDE || ny > MAX_FIELD_SIDE {
         return Err(DatasetError::Raster { nx, ny });
     }
     Ok(())

@@ -21,11 +21,12 @@ use super::exact_gp::{ExactGp, ExactGpSettings};
 use super::ipp::{RefIppProblem, RefState};
 use crate::dataset::Field;
 use crate::mission::{
-    core_drone, planner_seed, run_team, Agent, MissionConfig, MissionError, MissionResult, Planner,
+    core_drone, planner_seed, run_team, Agent, Ground, MissionConfig, MissionError, MissionResult,
+    Planner,
 };
 use qipp_core::capacity::Host;
 use qipp_core::drone::{DroneSettings, Solver};
-use qipp_core::geometry::{Cell, Mask, Workspace};
+use qipp_core::geometry::{Cell, Lake, Mask, Workspace};
 use qipp_core::greedy::plan_greedy;
 use qipp_core::ipp::CellSet;
 use qipp_core::pomcpow::{Plan, SearchError, SearchTree};
@@ -299,17 +300,22 @@ pub fn run_reference_mission_salted(
         ));
     }
     let mask = field.mask();
-    run_team(field, ws, cfg, |k, s, allowed, start| {
-        RefDrone::new(
-            s,
-            ws,
-            &mask,
-            allowed,
-            start,
-            planner_seed(cfg.seed, k, salt),
-        )
-        .map_err(|e| RefDrone::fail(k, e))
-    })
+    run_team(
+        field,
+        &Lake::of_workspace(ws),
+        cfg,
+        |k, s, allowed, start| {
+            RefDrone::new(
+                s,
+                ws,
+                &mask,
+                &allowed.to_cell_set(),
+                start,
+                planner_seed(cfg.seed, k, salt),
+            )
+            .map_err(|e| RefDrone::fail(k, e))
+        },
+    )
 }
 
 /// The core drones with the planners seeded by [`planner_seed`]`(.., salt)`:
@@ -320,8 +326,14 @@ pub fn run_core_mission_salted(
     cfg: &MissionConfig,
     salt: u64,
 ) -> Result<MissionResult, MissionError> {
-    let mask = field.mask();
-    run_team(field, ws, cfg, core_drone::<Host>(&mask, ws, cfg, salt))
+    let ground = Ground::Workspace(*ws, Box::new(field.mask()));
+    let lake = Lake::of_workspace(ws);
+    run_team(
+        field,
+        &lake,
+        cfg,
+        core_drone::<Host>(field, &ground, cfg, salt),
+    )
 }
 
 #[cfg(test)]
