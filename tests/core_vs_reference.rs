@@ -64,6 +64,7 @@ fn spec(
         drone: DroneSettings::default(),
         noise_sd: 0.05,
         reference_baseline: false,
+        lake: qipp_core::geometry::Lake::of_workspace(&qipp_core::geometry::Workspace::paper()),
     }
 }
 

@@ -426,6 +426,103 @@ fn windowed_belief_on_a_cortex_m7_equals_host_sim() {
     assert!(ram <= 160 * 1024, "RAM {ram} B");
 }
 
+/// A drone flies a 640 m x 480 m lake on the STM32F405 (`firmware-example/src/bin/lake.rs`:
+/// `Drone<PaperLake>`, the paper's planner in a planning window that follows it): its
+/// path, every plan's Q value and its estimate equal host-sim's `Drone<PaperLake>` on the
+/// same mission bit for bit, and it fits the regions of the paper's drone on that board
+/// (SRAM 128 KiB with the stack, the tree in the 64 KiB CCM).
+#[test]
+fn a_lake_sixty_four_times_the_paper_flies_on_an_stm32f405_as_on_the_host() {
+    use qipp_core::capacity::PaperLake;
+    use qipp_core::drone::{Drone, DroneSettings, PlanTree};
+    use qipp_core::geometry::{Cell, Lake};
+    use qipp_core::pomcpow::SearchTree;
+    use qipp_core::rng::{standard_normal, stream};
+    if !can_run() {
+        return;
+    }
+    let out = run_program(&STM32F405, "lake", KeyPage::None);
+    let log = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "lake exited {:?}\n{log}", out.status);
+    for line in log
+        .lines()
+        .filter(|l| l.contains("@timing") || l.contains("@memory"))
+    {
+        say(line.trim());
+    }
+    // The same mission on the host (the program's module docs give it).
+    let lake = Lake::new(640.0, 480.0, 200, 200, 5, 5).unwrap();
+    // The program's island and start on 200 x 200 cells (its docs).
+    let island = |c: Cell| (66..72).contains(&c.col) && (96..108).contains(&c.row);
+    assert!(
+        log.contains("@lake 640.0 x 480.0 m, 200 x 200 cells, start (60, 100)"),
+        "{log}"
+    );
+    let settings = DroneSettings {
+        budget: 40,
+        policy: qipp_core::wire::Policy::AcceptUnsigned,
+        ..DroneSettings::default()
+    };
+    let mut d: Box<Drone<PaperLake>> = Box::new(Drone::EMPTY);
+    d.reset_lake(&settings, &lake, |c| !island(c), Cell::new(60, 100), 7)
+        .unwrap();
+    let mut tree: Box<PlanTree<PaperLake>> = Box::new(SearchTree::EMPTY);
+    let mut want = Vec::new();
+    loop {
+        let mut rng = stream(99, u64::from(d.step()));
+        let pixels: Vec<f64> = lake
+            .image_points(d.cell(), std::iter::repeat_n(0.0, 25))
+            .map(|(x, y, _)| {
+                0.5 + 0.3 * libm::sin(x / 25.0) * libm::cos(y / 30.0)
+                    + 0.05 * standard_normal(&mut rng)
+            })
+            .collect();
+        d.observe(&pixels).unwrap();
+        if d.budget_left() == 0 {
+            break;
+        }
+        let plan = d.plan(&mut tree).unwrap();
+        d.move_to(plan.next).unwrap();
+        assert!(!island(plan.next));
+        let (corner, _) = d.window();
+        want.push(format!(
+            "-> ({}, {}) q bits {:#018x} window ({}, {})",
+            plan.next.col,
+            plan.next.row,
+            plan.q.to_bits(),
+            corner.col,
+            corner.row
+        ));
+    }
+    let got: Vec<&str> = log
+        .lines()
+        .filter_map(|l| l.split_once("@step ").map(|(_, r)| r))
+        .filter_map(|r| r.split_once(' ').map(|(_, r)| r.trim()))
+        .collect();
+    assert_eq!(got, want);
+    let mut est = [0.0; 3];
+    let q = d.estimate(&mut est).unwrap();
+    let got: Vec<u64> = log
+        .lines()
+        .filter(|l| l.contains("@estimate"))
+        .filter_map(|l| l.split_whitespace().find_map(|t| t.strip_prefix("0x")))
+        .map(|h| u64::from_str_radix(h, 16).unwrap())
+        .collect();
+    assert_eq!(
+        got,
+        est[..q].iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
+    assert!(d.windowed().moves() >= 2, "the window never moved");
+    let line = log
+        .lines()
+        .find(|l| l.contains("@memory"))
+        .expect("@memory line");
+    let n = |key: &str| num(line, key).unwrap_or_else(|| panic!("{key} in {line}"));
+    let (ccm, sram) = (n("(ccm"), n("static-ram") - n("(ccm"));
+    assert!(sram + n("stack-peak") <= 128 * 1024, "{line}");
+    assert!(ccm <= 64 * 1024, "{line}");
+}
+
 #[test]
 fn firmware_mission_under_qemu_equals_host_sim() {
     fly_and_check(&CORTEX_M7);

@@ -3,11 +3,14 @@
 //! As `heapless` puts a collection's capacity in its type, a [`Drone`](crate::drone::Drone)
 //! takes every capacity of what it owns (search-tree arenas, GP, objective raster, cell
 //! cache, receive queue) from one type parameter `C: Capacity`. A *profile* is a unit
-//! struct that implements [`Capacity`]; the crate ships two:
+//! struct that implements [`Capacity`]; the crate ships three:
 //!
 //! * [`Paper`]: exactly the paper's settings (25 x 25 grid, 125 x 125 raster, 5 x 5
 //!   camera, 14 x 11 features, depth 4, 100 queries, up to 3 quantiles, 8 drones), for
 //!   the firmware;
+//! * [`PaperLake`]: the paper's planner over lakes up to 200 x 200 cells (a 64-point
+//!   summary and a 200 x 200-cell mask for `Drone::reset_lake`), for the firmware's
+//!   larger lakes;
 //! * [`Host`]: the roomy profile the simulator uses (larger grids, deeper and wider
 //!   searches, up to 8 quantiles); the default type parameter everywhere.
 //!
@@ -366,6 +369,22 @@ profile! {
         grid_side: 25, plan_cells: 41, depth: 4,
         action_nodes: 400, obs_nodes: 101, particles: 400,
         pending: 8, summary_points: 4, lake_side: 25,
+    }
+}
+
+profile! {
+    /// The paper's planner over lakes up to 200 x 200 cells (640 m x 480 m at the
+    /// paper's cell): [`Paper`] with a 64-point summary (4.6 KB) and a 200 x 200-cell
+    /// mask (5,000 B) for `Drone::reset_lake`. About 9 KB more than `Paper`: on an
+    /// STM32F405 the drone and the stack fit its 128 KiB SRAM with the tree in the
+    /// 64 KiB core-coupled RAM, the regions the paper's drone uses there.
+    pub struct PaperLake {
+        real: f32,
+        features_x: 14, features_y: 11, quantiles: 3,
+        objective_points: 625, objective_side: 25, mj_window: 208,
+        grid_side: 25, plan_cells: 41, depth: 4,
+        action_nodes: 400, obs_nodes: 101, particles: 400,
+        pending: 8, summary_points: 64, lake_side: 200,
     }
 }
 

@@ -160,6 +160,9 @@ pub enum DroneError {
     /// [`Drone::reset_lake`]: a window of fewer cells than twice its margin plus one
     /// along an axis where the lake is larger (it could not keep the drone inside).
     WindowTooSmall,
+    /// [`Drone::reset_lake`]: the window's raster (its cells times the camera's pixels)
+    /// is past [`crate::config::MAX_RASTER_SIDE`] a side: a smaller window or camera.
+    WindowTooLarge,
 }
 
 impl From<GpError> for DroneError {
@@ -401,7 +404,7 @@ impl<C: Capacity> Drone<C> {
         }
         let probe = lake
             .window(0, 0, wc, wr)
-            .map_err(|_| DroneError::BadImage)?;
+            .map_err(|_| DroneError::WindowTooLarge)?;
         settings
             .planner
             .validate()
@@ -481,7 +484,7 @@ impl<C: Capacity> Drone<C> {
         let lake = self.lake;
         let ws = lake
             .window(origin.0 as usize, origin.1 as usize, size.0, size.1)
-            .map_err(|_| DroneError::BadImage)?;
+            .map_err(|_| DroneError::WindowTooLarge)?;
         self.window = origin;
         let mut allowed = CellSet::NONE;
         // Built in place: a mask is 2 KiB, too much for a small chip's stack.

@@ -187,6 +187,12 @@ fn refuses_what_it_cannot_fly() {
         d.reset_lake(&narrow, &lake, |_| true, Cell::new(5, 5), 1),
         Err(DroneError::WindowTooSmall)
     );
+    // 25 cells of an 8-pixel camera: a 200-pixel window raster.
+    let wide = Lake::new(640.0, 480.0, 200, 200, 8, 8).unwrap();
+    assert_eq!(
+        d.reset_lake(&settings(0, 5), &wide, |_| true, Cell::new(5, 5), 1),
+        Err(DroneError::WindowTooLarge)
+    );
     assert_eq!(
         Lake::new(900.0, 900.0, 256, 10, 5, 5),
         Err(qipp_core::geometry::GeometryError::LakeTooLarge)

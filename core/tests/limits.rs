@@ -2,7 +2,7 @@
 //! of `config` or `wire` and its value) and the capacity profiles (every row a capacity
 //! or a `size_of` per profile). A row without a check, or a check without a row, fails.
 
-use qipp_core::capacity::{Capacity, Host, Paper};
+use qipp_core::capacity::{Capacity, Host, Paper, PaperLake};
 use qipp_core::config::*;
 use qipp_core::drone::{Drone, PlanTree};
 use qipp_core::gp::{SparseGp, SummaryPoint, WindowedGp};
@@ -79,7 +79,7 @@ fn readme_limits_match_the_code() {
 /// One row of the profile table: the value for each profile, in the table's order.
 macro_rules! per_profile {
     ($name:expr, $f:ident) => {
-        ($name, vec![$f::<Paper>(), $f::<Host>()])
+        ($name, vec![$f::<Paper>(), $f::<PaperLake>(), $f::<Host>()])
     };
 }
 
@@ -186,36 +186,57 @@ fn print_profile_sizes() {
     for (name, sizes) in [
         (
             "SparseGp",
-            [size_of::<SparseGp<Paper>>(), size_of::<SparseGp<Host>>()],
+            [
+                size_of::<SparseGp<Paper>>(),
+                size_of::<SparseGp<PaperLake>>(),
+                size_of::<SparseGp<Host>>(),
+            ],
         ),
         (
             "WindowedGp",
             [
                 size_of::<WindowedGp<Paper>>(),
+                size_of::<WindowedGp<PaperLake>>(),
                 size_of::<WindowedGp<Host>>(),
             ],
         ),
         (
             "Objective",
-            [size_of::<Objective<Paper>>(), size_of::<Objective<Host>>()],
+            [
+                size_of::<Objective<Paper>>(),
+                size_of::<Objective<PaperLake>>(),
+                size_of::<Objective<Host>>(),
+            ],
         ),
         (
             "IppProblem",
             [
                 size_of::<IppProblem<Paper>>(),
+                size_of::<IppProblem<PaperLake>>(),
                 size_of::<IppProblem<Host>>(),
             ],
         ),
         (
             "PlanTree",
-            [size_of::<PlanTree<Paper>>(), size_of::<PlanTree<Host>>()],
+            [
+                size_of::<PlanTree<Paper>>(),
+                size_of::<PlanTree<PaperLake>>(),
+                size_of::<PlanTree<Host>>(),
+            ],
         ),
         (
             "Drone",
-            [size_of::<Drone<Paper>>(), size_of::<Drone<Host>>()],
+            [
+                size_of::<Drone<Paper>>(),
+                size_of::<Drone<PaperLake>>(),
+                size_of::<Drone<Host>>(),
+            ],
         ),
     ] {
-        eprintln!("{name}: Paper {} Host {}", sizes[0], sizes[1]);
+        eprintln!(
+            "{name}: Paper {} PaperLake {} Host {}",
+            sizes[0], sizes[1], sizes[2]
+        );
     }
 }
 
@@ -234,4 +255,23 @@ fn windowed_belief_size_is_the_formula() {
     assert_eq!(extra::<Paper, 16>(), 72 * 16 + 136);
     assert_eq!(extra::<Paper, 256>(), 72 * 256 + 136);
     assert_eq!(extra::<Host, 1000>(), 72 * 1000 + 136);
+}
+
+/// The drone's memory does not depend on the lake it flies (its type fixes it), and a
+/// profile made for larger lakes costs exactly its summary and its cell mask:
+/// `72 x SUMMARY_POINTS + 4 ceil(LAKE_SIDE^2 / 32)` bytes more, as `core/README.md` says
+/// (`PaperLake` against `Paper`: 9,240 B, 4,920 of it the 200 x 200-cell mask).
+#[test]
+fn a_drone_for_larger_lakes_costs_its_summary_and_its_mask() {
+    let words = |side: usize| (side * side).div_ceil(32);
+    let extra = 72 * (PaperLake::SUMMARY_POINTS - Paper::SUMMARY_POINTS)
+        + 4 * (words(PaperLake::LAKE_SIDE) - words(Paper::LAKE_SIDE));
+    assert_eq!(
+        size_of::<Drone<PaperLake>>() - size_of::<Drone<Paper>>(),
+        extra
+    );
+    assert_eq!(extra, 9_240);
+    // Within 10 % of the paper's drone, the mask aside.
+    let mask = 4 * (words(PaperLake::LAKE_SIDE) - words(Paper::LAKE_SIDE));
+    assert!(10 * (extra - mask) < size_of::<Drone<Paper>>());
 }

@@ -30,7 +30,6 @@ use core::sync::atomic::{AtomicU32, Ordering};
 use cortex_m::peripheral::SCB;
 use cortex_m::peripheral::{syst::SystClkSource, DCB, DWT, SYST};
 use qipp_core::capacity::Paper;
-use qipp_core::drone::PlanTree;
 use qipp_core::wire::{read_key_page, KeyPageError, MissionKey, KEY_PAGE_LEN};
 
 /// The mission fixture made by host-sim's `make-firmware-fixture` (see `fixtures/`),
@@ -211,27 +210,52 @@ impl Counter {
     }
 }
 
-/// The planner's search tree (`Drone::plan` searches in it), made once: `None` after
-/// the first call. With feature `ccm` it lives in the STM32F405's core-coupled RAM
-/// (section `.ccmram`, see memory-netduinoplus2.x), apart from the drone in SRAM.
-pub fn plan_tree() -> Option<&'static mut PlanTree<Paper>> {
-    use core::mem::MaybeUninit;
-    use core::sync::atomic::AtomicBool;
-    use qipp_core::pomcpow::SearchTree;
-    // The section is NOLOAD and never zeroed, which suits a `MaybeUninit` that is
-    // written before it is read (below); that is why overriding it is sound.
-    #[cfg_attr(feature = "ccm", allow(unsafe_code), link_section = ".ccmram")]
-    static mut TREE: MaybeUninit<PlanTree<Paper>> = MaybeUninit::uninit();
-    static TAKEN: AtomicBool = AtomicBool::new(false);
-    if TAKEN.swap(true, Ordering::AcqRel) {
-        return None;
+/// Defines `fn $name() -> Option<&'static mut PlanTree<$profile>>`: the planner's search
+/// tree of a drone of profile `$profile` (`Drone::plan` searches in it), made once:
+/// `None` after the first call. With feature `ccm` it lives in the STM32F405's
+/// core-coupled RAM (section `.ccmram`, see memory-netduinoplus2.x), apart from the
+/// drone in SRAM.
+#[macro_export]
+macro_rules! plan_tree_fn {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident() -> $profile:ty) => {
+        $(#[$meta])*
+        $vis fn $name() -> Option<&'static mut qipp_core::drone::PlanTree<$profile>> {
+            use core::mem::MaybeUninit;
+            use core::sync::atomic::{AtomicBool, Ordering};
+            use qipp_core::drone::PlanTree;
+            use qipp_core::pomcpow::SearchTree;
+            // The section is NOLOAD and never zeroed, which suits a `MaybeUninit` that
+            // is written before it is read (below); that is why overriding it is sound.
+            #[cfg_attr(feature = "ccm", allow(unsafe_code), link_section = ".ccmram")]
+            static mut TREE: MaybeUninit<PlanTree<$profile>> = MaybeUninit::uninit();
+            static TAKEN: AtomicBool = AtomicBool::new(false);
+            if TAKEN.swap(true, Ordering::AcqRel) {
+                return None;
+            }
+            // SAFETY: `TAKEN` lets this line run once, so the one `&mut` to `TREE` ever
+            // made is the one returned; `write` initialises every byte of it first (the
+            // `.ccmram` section is not zeroed at reset).
+            #[allow(unsafe_code)]
+            let tree = unsafe { (*core::ptr::addr_of_mut!(TREE)).write(SearchTree::EMPTY) };
+            Some(tree)
+        }
+    };
+}
+
+plan_tree_fn! {
+    /// The paper drone's search tree (see [`plan_tree_fn!`]).
+    pub fn plan_tree() -> Paper
+}
+
+/// Median of `counts` (sorted in place; the lower-upper mean of an even count, 0 of
+/// none): the programs' instruction counts.
+pub fn median(counts: &mut [u64]) -> u64 {
+    counts.sort_unstable();
+    match counts.len() {
+        0 => 0,
+        n if n % 2 == 1 => counts[n / 2],
+        n => (counts[n / 2 - 1] + counts[n / 2]) / 2,
     }
-    // SAFETY: `TAKEN` lets this line run once, so the one `&mut` to `TREE` ever made is
-    // the one returned; `write` initialises every byte of it first (the `.ccmram`
-    // section is not zeroed at reset).
-    #[allow(unsafe_code)]
-    let tree = unsafe { (*core::ptr::addr_of_mut!(TREE)).write(SearchTree::EMPTY) };
-    Some(tree)
 }
 
 /// Bytes of the journal's log region (feature `reboot`): 16 sectors of 4 KiB, about 14

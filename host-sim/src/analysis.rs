@@ -498,11 +498,13 @@ pub fn figures(
             let Some(field) = fields.get(&key.dataset) else {
                 continue;
             };
-            let ws = Workspace::paper();
             let setup = (plan.resolve)(&key).map_err(FiguresError::Setting)?;
-            let res =
-                crate::mission::fly(field, &qipp_core::geometry::Lake::of_workspace(&ws), &setup)
-                    .map_err(FiguresError::Mission)?;
+            // The example paths are drawn on the paper's lake, whose fields are loaded.
+            if (field.nx, field.ny) != setup.lake.pixels() {
+                continue;
+            }
+            let res = crate::mission::fly(field, &setup).map_err(FiguresError::Mission)?;
+            let ws = Workspace::paper();
             let mut spec = PathPlotSpec::new(
                 format!(
                     "{title} ({}, {}, seed 0, RMSE {:.4})",

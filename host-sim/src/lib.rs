@@ -26,6 +26,7 @@ pub mod mission_key;
 pub mod output;
 pub mod quantile_set;
 pub mod reference;
+pub mod scale;
 pub mod spec;
 pub mod stats;
 pub mod study;

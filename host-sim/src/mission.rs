@@ -583,6 +583,11 @@ pub enum Profile {
     /// The firmware's: sized for the paper's settings, hot loops in f32.
     #[value(help = None)]
     Paper,
+    /// The firmware's for larger lakes (`PaperLake`): the paper's, and lakes up to
+    /// 200 x 200 cells.
+    #[value(name = "paper-lake", help = None)]
+    #[serde(rename = "paper-lake")]
+    PaperLake,
 }
 
 /// A mission as `qipp run` flies it: its settings and which drones fly it.
@@ -594,16 +599,15 @@ pub struct MissionSetup {
     pub model: Model,
     /// The core drones' capacity profile (with the sparse model).
     pub profile: Profile,
+    /// The lake (the paper's 80 m x 60 m unless `--workspace`): the field's raster is
+    /// its pixels.
+    pub lake: Lake,
 }
 
 /// Flies `setup` with the drones it names (the exact reference, or the core at its
-/// capacity profile) over `lake` (the field's raster is the lake's pixels).
-pub fn fly(
-    field: &Field,
-    lake: &Lake,
-    setup: &MissionSetup,
-) -> Result<MissionResult, MissionError> {
-    let cfg = &setup.config;
+/// capacity profile) over its lake.
+pub fn fly(field: &Field, setup: &MissionSetup) -> Result<MissionResult, MissionError> {
+    let (cfg, lake) = (&setup.config, &setup.lake);
     match (setup.model, setup.profile) {
         (Model::Exact, _) => {
             if windowed(lake, &cfg.drone) {
@@ -618,6 +622,9 @@ pub fn fly(
             }
             let ws = lake_workspace(lake)?;
             crate::reference::mission::run_reference_mission(field, &ws, cfg)
+        }
+        (Model::Sparse, Profile::PaperLake) => {
+            run_lake_mission_with::<qipp_core::capacity::PaperLake>(field, lake, cfg)
         }
         (Model::Sparse, Profile::Paper) => {
             run_lake_mission_with::<qipp_core::capacity::Paper>(field, lake, cfg)
@@ -645,9 +652,20 @@ pub fn windowed(lake: &Lake, settings: &DroneSettings) -> bool {
 }
 
 /// The workspace of a lake a workspace holds (its whole window).
-fn lake_workspace(lake: &Lake) -> Result<Workspace, MissionError> {
-    lake.window(0, 0, lake.cols, lake.rows)
-        .map_err(|e| MissionError::Config(format!("the lake is no workspace: {e:?}")))
+pub fn lake_workspace(lake: &Lake) -> Result<Workspace, MissionError> {
+    lake.window(0, 0, lake.cols, lake.rows).map_err(|_| {
+        let (nx, ny) = lake.pixels();
+        MissionError::Config(format!(
+            "the lake ({} x {} cells, {nx} x {ny} pixels) is larger than one workspace holds \
+             ({} x {} cells, {} x {} pixels: --grid, --raster)",
+            lake.cols,
+            lake.rows,
+            qipp_core::config::MAX_GRID_SIDE,
+            qipp_core::config::MAX_GRID_SIDE,
+            qipp_core::config::MAX_RASTER_SIDE,
+            qipp_core::config::MAX_RASTER_SIDE
+        ))
+    })
 }
 
 /// Runs one mission.
@@ -676,11 +694,7 @@ pub fn run_lake_mission_with<C: Capacity>(
     lake: &Lake,
     cfg: &MissionConfig,
 ) -> Result<MissionResult, MissionError> {
-    let ground = if windowed(lake, &cfg.drone) {
-        Ground::Lake(*lake)
-    } else {
-        Ground::Workspace(lake_workspace(lake)?, Box::new(field.mask()))
-    };
+    let ground = Ground::of(field, lake, &cfg.drone)?;
     run_team(field, lake, cfg, core_drone::<C>(field, &ground, cfg, 0))
 }
 
@@ -696,6 +710,15 @@ pub enum Ground {
 }
 
 impl Ground {
+    /// How drones with `settings` are reset on `lake` ([`windowed`] decides).
+    pub fn of(field: &Field, lake: &Lake, settings: &DroneSettings) -> Result<Self, MissionError> {
+        Ok(if windowed(lake, settings) {
+            Self::Lake(*lake)
+        } else {
+            Self::Workspace(lake_workspace(lake)?, Box::new(field.mask()))
+        })
+    }
+
     /// Resets `d` for the mission: on its allowed cells, at `start`, its planner seeded
     /// with `seed`; `water` says which lake cells hold data.
     fn reset<C: Capacity>(

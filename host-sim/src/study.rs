@@ -19,7 +19,6 @@ use crate::output::{create_dir_writable, write_atomic, OutputError};
 use crate::quantile_set::NamedQuantiles;
 use crate::team::BudgetType;
 use qipp_core::drone::DroneSettings;
-use qipp_core::geometry::Workspace;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -80,8 +79,11 @@ impl std::fmt::Debug for StudyPlan {
 pub struct StudyConfig {
     /// What to run.
     pub plan: StudyPlan,
-    /// The loaded datasets, by spec.
+    /// The loaded datasets, by spec, on the paper's raster.
     pub fields: BTreeMap<String, Field>,
+    /// How the datasets load, for the missions on other lakes (`workspace`): each is
+    /// loaded once on that lake's raster before the missions start.
+    pub load: crate::dataset::LoadOptions,
     /// Worker threads (`None`: all cores).
     pub jobs: Option<usize>,
     /// Output folder (created if missing).
@@ -567,7 +569,8 @@ pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
         mine.len() - todo.len(),
         todo.len()
     );
-    run_missions(&todo, &a.fields, &journal_path, a.jobs)?;
+    let lake_fields = lake_fields(&todo, &a.fields, &a.load)?;
+    run_missions(&todo, &a.fields, &lake_fields, &journal_path, a.jobs)?;
     let done = read_journal(&journal_path, &plan.columns);
     let mine: HashSet<&Key> = mine.iter().collect();
     let my_rows: Vec<(String, Key)> = plan
@@ -586,9 +589,34 @@ pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
     )
 }
 
+/// A dataset on a lake's raster: spec and pixels.
+type LakeField = (String, (usize, usize));
+
+/// The fields of the missions on lakes other than the paper's: every dataset they name
+/// loaded once on each lake's raster.
+fn lake_fields(
+    todo: &[(Key, MissionSetup)],
+    fields: &BTreeMap<String, Field>,
+    load: &crate::dataset::LoadOptions,
+) -> Result<BTreeMap<LakeField, Field>, StudyError> {
+    let mut out = BTreeMap::new();
+    for (key, setup) in todo {
+        let px = setup.lake.pixels();
+        let paper = fields.get(&key.dataset).is_some_and(|f| (f.nx, f.ny) == px);
+        let k = (key.dataset.clone(), px);
+        if !paper && !out.contains_key(&k) {
+            let f = crate::dataset::load(&key.dataset, load, px.0, px.1)
+                .map_err(StudyError::Dataset)?;
+            out.insert(k, f);
+        }
+    }
+    Ok(out)
+}
+
 fn run_missions(
     todo: &[(Key, MissionSetup)],
     fields: &BTreeMap<String, Field>,
+    lake_fields: &BTreeMap<LakeField, Field>,
     journal: &Path,
     jobs: Option<usize>,
 ) -> Result<(), StudyError> {
@@ -612,7 +640,6 @@ fn run_missions(
     if needs_newline {
         let _ = file.lock().map(|mut f| f.write_all(b"\n"));
     }
-    let ws = qipp_core::geometry::Lake::of_workspace(&Workspace::paper());
     let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         let b = indicatif::ProgressBar::new(todo.len() as u64);
         b.set_style(
@@ -646,10 +673,13 @@ fn run_missions(
                     break;
                 }
                 let res = (|| -> Result<Outcome, StudyError> {
+                    let px = setup.lake.pixels();
                     let field = fields
                         .get(&key.dataset)
+                        .filter(|f| (f.nx, f.ny) == px)
+                        .or_else(|| lake_fields.get(&(key.dataset.clone(), px)))
                         .ok_or_else(|| StudyError::NoDataset(key.dataset.clone()))?;
-                    let r = fly(field, &ws, setup)
+                    let r = fly(field, setup)
                         .map_err(|e| StudyError::Mission(Box::new(key.clone()), e))?;
                     let ms: Vec<f64> = r
                         .robots

@@ -261,6 +261,125 @@ fn run_flies_a_lake_sixty_four_times_the_paper() {
     }
 }
 
+/// A study whose axis is the lake: each dataset loaded once on each lake's raster, the
+/// larger lake flown in windows; the same runs.csv with one worker or two.
+#[test]
+fn a_study_flies_lakes_of_two_sizes_the_same_with_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("lakes.toml");
+    std::fs::write(
+        &spec,
+        "name = \"lakes\"\nseeds = 2\ndatasets = [\"st-clair\"]\n[fixed]\nbudget = 6\n\
+         queries = 8\nrobots = 2\n[axes]\nworkspace = [\"80x60\", \"320x240\"]\n\
+         planner = [\"pomcpow\", \"random\"]\n[[compare]]\naxis = \"planner\"\n\
+         pairs = [[\"random\", \"pomcpow\"]]\nby = [\"workspace\"]\n",
+    )
+    .unwrap();
+    let mut csv = vec![];
+    for jobs in ["1", "2"] {
+        let out = dir.path().join(format!("out-{jobs}"));
+        let (code, _, err) = qipp(&[
+            "study",
+            "--spec",
+            spec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--jobs",
+            jobs,
+            "--no-figures",
+        ]);
+        assert_eq!(code, 0, "{err}");
+        // Everything but the plan times (the last column), bit for bit.
+        let text = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+        let rows: Vec<String> = text
+            .lines()
+            .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
+            .collect();
+        csv.push(rows.join("\n"));
+    }
+    assert_eq!(csv[0], csv[1]);
+    assert_eq!(
+        csv[0].lines().filter(|l| l.contains(",320x240,")).count(),
+        4
+    );
+    assert_eq!(csv[0].lines().filter(|l| l.contains(",80x60,")).count(), 4);
+}
+
+/// `qipp compare-reference --workspace`: on a lake larger than the window that one
+/// workspace holds, the bounded core flies windows and the exact reference the whole
+/// lake; a lake past a workspace is refused, naming the flags.
+#[test]
+fn compare_reference_flies_a_lake_past_the_window() {
+    let (code, out, err) = qipp(&[
+        "compare-reference",
+        "--workspace",
+        "160x120",
+        "--grid",
+        "25x25",
+        "--lengthscale",
+        "24",
+        "--seeds",
+        "1",
+        "--budget",
+        "3",
+        "--queries",
+        "10",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("median RMSE bounded"), "{out}");
+    let (code, _, err) = qipp(&["compare-reference", "--workspace", "640x480"]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("--workspace 640x480") && err.contains("--grid"),
+        "{err}"
+    );
+}
+
+/// `qipp scale`: the scale table's rows, the same with one worker or two; bad lists are
+/// refused naming the flag.
+#[test]
+fn scale_writes_its_table_the_same_with_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut tables = vec![];
+    for jobs in ["1", "2"] {
+        let json = dir.path().join(format!("scale-{jobs}.json"));
+        let (code, out, err) = qipp(&[
+            "scale",
+            "--workspaces",
+            "80x60,160x120",
+            "--robots",
+            "1,2",
+            "--seeds",
+            "2",
+            "--datasets",
+            "st-clair",
+            "--queries",
+            "8",
+            "--jobs",
+            jobs,
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        assert!(out.contains("| 160 x 120 | 50 x 50 | 2 | 60 |"), "{out}");
+        let mut rows: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert_eq!(rows.as_array().unwrap().len(), 4);
+        // Plan times differ from run to run; nothing else may.
+        for r in rows.as_array_mut().unwrap() {
+            r["plan_ms"] = serde_json::Value::Null;
+        }
+        assert!(rows[0]["gp_error"].is_array() && rows[1]["gp_error"].is_null());
+        tables.push(rows);
+    }
+    assert_eq!(tables[0], tables[1]);
+    for (flag, bad) in [("--robots", "0"), ("--workspaces", "80by60")] {
+        let (code, _, err) = qipp(&["scale", flag, bad]);
+        assert_ne!(code, 0);
+        assert!(err.contains(flag), "{err}");
+    }
+}
+
 #[test]
 fn run_writes_the_documented_json() {
     let dir = tempfile::tempdir().unwrap();

@@ -49,16 +49,6 @@ fn pixel(t: usize, k: usize, noise: f64) -> (f64, f64, f64) {
     (x, y, v + 0.05 * noise)
 }
 
-/// Median of `counts` (sorted in place).
-fn median(counts: &mut [u64]) -> u64 {
-    counts.sort_unstable();
-    match counts.len() {
-        0 => 0,
-        n if n % 2 == 1 => counts[n / 2],
-        n => (counts[n / 2 - 1] + counts[n / 2]) / 2,
-    }
-}
-
 #[cortex_m_rt::entry]
 fn main() -> ! {
     let mut counter = fw::start_counter();
@@ -119,9 +109,9 @@ fn main() -> ! {
     let absorb_max = absorb[..n_absorb].iter().copied().max().unwrap_or(0);
     defmt::info!(
         "@timing image median {=u64} max {=u64}; move median {=u64} max {=u64} ({=usize}); mean {=u64} variance {=u64} {=str}",
-        median(&mut absorb[..n_absorb]),
+        fw::median(&mut absorb[..n_absorb]),
         absorb_max,
-        median(&mut moves[..n_moves]),
+        fw::median(&mut moves[..n_moves]),
         move_max,
         n_moves,
         mean_count,

@@ -25,14 +25,13 @@
 //! and ratios taken in one run.
 
 use crate::dataset::{self, DatasetError, Field, LoadOptions};
-use crate::mission::{camera_image, image_stream, stream};
+use crate::mission::{lake_image, lake_workspace, stream, windowed};
 use qipp_core::drone::{Drone, DroneSettings, PlanTree};
 use qipp_core::geometry::{Cell, Lake, Mask, Move, Workspace};
 use qipp_core::gp::SparseGp;
 use qipp_core::ipp::CellSet;
 use qipp_core::pomcpow::SearchTree;
 use qipp_core::probe::{Phase, Probe};
-use qipp_core::rng::standard_normal;
 use rand_core::RngCore;
 use std::hint::black_box;
 use std::time::Instant;
@@ -64,64 +63,42 @@ pub struct BenchConfig {
     pub drone: DroneSettings,
     /// Camera noise added to each pixel, sd in normalised units.
     pub noise_sd: f64,
-    /// The lake, metres: `(80, 60)` flies the field itself on the paper's workspace;
-    /// any other flies [`Drone::reset_lake`] over a grid of the paper's 3.2 m x 2.4 m
-    /// cells, the field mirrored across its edges to tile it.
-    pub workspace: (f64, f64),
+    /// The lake (`--workspace`, `--grid`, `--raster`): the dataset is loaded on its
+    /// raster. One the drone's window covers is flown as a workspace (the paper's by
+    /// default, bit for bit as before); a larger one in the drone's planning window
+    /// ([`Drone::reset_lake`]).
+    pub lake: Lake,
 }
 
-/// Where the bench flies: the field on the paper's workspace, or a larger lake tiled by
-/// the field mirrored across its edges (pixel `i` of the lake is the field's pixel
-/// `i mod 2 nx`, read backwards in odd tiles).
-enum Ground<'a> {
-    Paper(&'a Field, Workspace, Box<Mask>),
-    Lake(&'a Field, Lake),
-}
-
-/// The field pixel tiling lake pixel `i` of a mirrored tiling of period `2 n`.
-fn fold(i: usize, n: usize) -> usize {
-    let t = i % (2 * n);
-    if t < n {
-        t
-    } else {
-        2 * n - 1 - t
-    }
+/// Where the bench flies: the field on the lake's raster, and, for a lake the window
+/// covers, its workspace and pixel mask.
+struct Ground<'a> {
+    field: &'a Field,
+    lake: Lake,
+    workspace: Option<(Workspace, Box<Mask>)>,
 }
 
 impl<'a> Ground<'a> {
-    fn new(field: &'a Field, workspace: (f64, f64)) -> Result<Self, BenchError> {
-        let ws = Workspace::paper();
-        if workspace == (ws.raster.width_m, ws.raster.height_m) {
-            return Ok(Self::Paper(field, ws, Box::new(field.mask())));
-        }
-        let cells = |m: f64, cell: f64| (m / cell).round() as usize;
-        let (cols, rows) = (cells(workspace.0, 3.2), cells(workspace.1, 2.4));
-        let lake = Lake::new(workspace.0, workspace.1, cols, rows, 5, 5)
-            .map_err(|e| BenchError::Workspace(format!("{e:?}")))?;
-        Ok(Self::Lake(field, lake))
+    fn new(field: &'a Field, lake: Lake, settings: &DroneSettings) -> Result<Self, BenchError> {
+        let workspace = if windowed(&lake, settings) {
+            None
+        } else {
+            let ws = lake_workspace(&lake).map_err(|e| BenchError::Workspace(e.to_string()))?;
+            Some((ws, Box::new(field.mask())))
+        };
+        Ok(Self {
+            field,
+            lake,
+            workspace,
+        })
     }
 
-    /// The field's value at lake pixel `(i, j)`.
-    fn value(&self, i: usize, j: usize) -> Option<f64> {
-        match self {
-            Self::Paper(f, ..) => f.value(i, j),
-            Self::Lake(f, _) => f.value(fold(i, f.nx), fold(j, f.ny)),
-        }
-    }
-
-    /// The cells every pixel of whose image has data.
+    /// The cells every pixel of whose image has data, row-major.
     fn data_cells(&self) -> Vec<Cell> {
-        let (cols, rows, cx, cy) = match self {
-            Self::Paper(_, ws, _) => (ws.cols, ws.rows, ws.cam_x, ws.cam_y),
-            Self::Lake(_, l) => (l.cols, l.rows, l.cam_x, l.cam_y),
-        };
-        let full = |c: usize, r: usize| {
-            (0..cx * cy).all(|k| self.value(c * cx + k % cx, r * cy + k / cx).is_some())
-        };
-        (0..rows)
-            .flat_map(|r| (0..cols).map(move |c| (c, r)))
-            .filter(|&(c, r)| full(c, r))
-            .map(|(c, r)| Cell::new(c as u8, r as u8))
+        let (lake, f) = (&self.lake, self.field);
+        (0..lake.cells())
+            .filter_map(|k| lake.cell_of_index(k))
+            .filter(|&c| lake.footprint(c).all(|(i, j)| f.value(i, j).is_some()))
             .collect()
     }
 
@@ -132,50 +109,23 @@ impl<'a> Ground<'a> {
         start: Cell,
         seed: u64,
     ) -> Result<(), BenchError> {
-        let r = match self {
-            Self::Paper(_, ws, mask) => d.reset(settings, ws, mask, &CellSet::ALL, start, seed),
-            Self::Lake(_, lake) => {
+        let r = match &self.workspace {
+            Some((ws, mask)) => d.reset(settings, ws, mask, &CellSet::ALL, start, seed),
+            None => {
                 let data = self.data_cells();
                 let enter = |c: Cell| {
                     data.binary_search_by_key(&(c.row, c.col), |d| (d.row, d.col))
                         .is_ok()
                 };
-                d.reset_lake(settings, lake, enter, start, seed)
+                d.reset_lake(settings, &self.lake, enter, start, seed)
             }
         };
         r.map_err(fail("drone reset"))
     }
 
-    /// The image over `cell` at step `step` (as [`camera_image`]: the field plus noise
-    /// from the stream of (seed, drone 0, step)).
+    /// The image over `cell` at step `step` ([`lake_image`] of drone 0).
     fn image(&self, cell: Cell, noise_sd: f64, seed: u64, step: u16) -> Vec<f64> {
-        match self {
-            Self::Paper(f, ws, _) => camera_image(f, ws, cell, noise_sd, seed, 0, step),
-            Self::Lake(_, l) => {
-                let mut noise = stream(seed, image_stream(0, step));
-                let (i0, j0) = (cell.col as usize * l.cam_x, cell.row as usize * l.cam_y);
-                (0..l.image_pixels())
-                    .map(|k| match self.value(i0 + k % l.cam_x, j0 + k / l.cam_x) {
-                        Some(v) => v + noise_sd * standard_normal(&mut noise),
-                        None => f64::NAN,
-                    })
-                    .collect()
-            }
-        }
-    }
-
-    fn step(&self, cell: Cell, mv: Move) -> Option<Cell> {
-        match self {
-            Self::Paper(_, ws, _) => ws.step(cell, mv),
-            Self::Lake(_, l) => l.step(cell, mv),
-        }
-    }
-
-    fn points(&self, cell: Cell, pixels: &[f64]) -> Vec<(f64, f64, f64)> {
-        match self {
-            Self::Paper(_, ws, _) => ws.image_points(cell, pixels.iter().copied()).collect(),
-            Self::Lake(_, l) => l.image_points(cell, pixels.iter().copied()).collect(),
-        }
+        lake_image(self.field, &self.lake, cell, noise_sd, seed, 0, step)
     }
 }
 
@@ -331,10 +281,9 @@ pub fn run(a: &BenchConfig) -> Result<Summary, BenchError> {
     if a.steps == 0 || a.seeds == 0 || a.reps == 0 {
         return Err(BenchError::ZeroCount);
     }
-    let paper = Workspace::paper();
-    let field = dataset::load(&a.dataset, &a.load, paper.raster.nx, paper.raster.ny)
-        .map_err(BenchError::Dataset)?;
-    let ground = Ground::new(&field, a.workspace)?;
+    let (nx, ny) = a.lake.pixels();
+    let field = dataset::load(&a.dataset, &a.load, nx, ny).map_err(BenchError::Dataset)?;
+    let ground = Ground::new(&field, a.lake, &a.drone)?;
     let mut settings = a.drone.clone();
     // Enough budget that every timed step plans to the full depth.
     let budget = a.images + a.steps + settings.planner.max_depth + 1;
@@ -370,10 +319,10 @@ pub fn run(a: &BenchConfig) -> Result<Summary, BenchError> {
             if k > 0 {
                 let options: Vec<Cell> = Move::ALL
                     .iter()
-                    .filter_map(|&m| ground.step(drone.cell(), m))
+                    .filter_map(|&m| ground.lake.step(drone.cell(), m))
                     // On a larger lake the drone enters data cells only.
                     .filter(|c| {
-                        matches!(ground, Ground::Paper(..))
+                        ground.workspace.is_some()
                             || lake
                                 .binary_search_by_key(&(c.row, c.col), |d| (d.row, d.col))
                                 .is_ok()
@@ -408,7 +357,10 @@ pub fn run(a: &BenchConfig) -> Result<Summary, BenchError> {
             }
             if k > 0 {
                 let next_pixels = ground.image(out.next, noise, seed, step);
-                let next_image = ground.points(out.next, &next_pixels);
+                let next_image: Vec<_> = ground
+                    .lake
+                    .image_points(out.next, next_pixels.iter().copied())
+                    .collect();
                 samples.push(StepSample {
                     plan,
                     probed,
@@ -448,7 +400,7 @@ mod tests {
             reps: 3,
             drone,
             noise_sd: 0.05,
-            workspace: (80.0, 60.0),
+            lake: Lake::of_workspace(&Workspace::paper()),
         }
     }
 

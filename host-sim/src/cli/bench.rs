@@ -1,6 +1,6 @@
 //! `qipp bench`: the flags of the planning-step bench, its table or JSON on stdout.
 
-use super::{CliError, CliResult, DatasetArgs, PlannerArgs};
+use super::{CliError, CliResult, DatasetArgs, LakeArgs, PlannerArgs};
 use crate::bench::{self, BenchConfig, BenchError};
 use crate::quantile_set::parse_quantiles;
 use std::io::Write;
@@ -41,12 +41,11 @@ pub struct BenchArgs {
     /// --workspace, per image, window move and prediction, beside the sparse GP.
     #[arg(long)]
     pub belief: bool,
-    /// Workspace size in metres, WxH. 80x60 (the default) flies the dataset on the
-    /// paper's workspace; a larger lake is a grid of the paper's 3.2 m x 2.4 m cells
-    /// tiled by the dataset mirrored across its edges, flown in the drone's planning
-    /// window (`Drone::reset_lake`).
-    #[arg(long, default_value = "80x60")]
-    pub workspace: String,
+    /// The lake: the dataset is loaded on its raster; one larger than the window is
+    /// flown in the drone's planning window (`Drone::reset_lake`). With --belief, only
+    /// --workspace counts.
+    #[command(flatten)]
+    pub lake: LakeArgs,
 }
 
 /// The bench's error as the user reads it (its counts named by their flags).
@@ -62,16 +61,10 @@ impl From<BenchError> for CliError {
 
 /// Runs the bench and prints its table (or JSON).
 pub(super) fn bench_cmd(a: &BenchArgs) -> CliResult {
-    let lake = super::split_pair::<f64, f64>(&a.workspace, 'x')
-        .filter(|&(w, h)| w.is_finite() && w > 0.0 && h.is_finite() && h > 0.0)
-        .ok_or_else(|| {
-            CliError(format!(
-                "--workspace '{}': want WxH metres, e.g. 640x480",
-                a.workspace
-            ))
-        })?;
+    let lake = a.lake.lake()?;
     if a.belief {
-        let b = bench::belief::run(lake, a.images, a.reps).map_err(CliError)?;
+        let size = (lake.width_m, lake.height_m);
+        let b = bench::belief::run(size, a.images, a.reps).map_err(CliError)?;
         let text = if a.json {
             let mut t = serde_json::to_string_pretty(&b).map_err(|e| CliError(e.to_string()))?;
             t.push('\n');
@@ -89,9 +82,13 @@ pub(super) fn bench_cmd(a: &BenchArgs) -> CliResult {
         load: a.data.options()?,
         images: a.images,
         reps: a.reps,
-        drone: a.planner.drone(parse_quantiles(&a.quantiles)?)?,
+        drone: {
+            let mut d = a.planner.drone(parse_quantiles(&a.quantiles)?)?;
+            d.window = a.lake.window(d.window)?;
+            d
+        },
         noise_sd: a.planner.sensor_noise,
-        workspace: lake,
+        lake,
     };
     let summary = bench::run(&cfg)?;
     let text = if a.json {

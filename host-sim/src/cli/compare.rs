@@ -1,7 +1,7 @@
 //! `qipp compare-reference`: the flags of a comparison of the bounded core with the
 //! exact reference, its tables on stdout and optionally every pair as JSON.
 
-use super::{CliError, CliResult, DatasetArgs, PlannerArgs};
+use super::{CliError, CliResult, DatasetArgs, LakeArgs, PlannerArgs};
 use crate::mission::CommKind;
 use crate::output::{check_writable, write_atomic};
 use crate::quantile_set::parse_quantiles;
@@ -18,6 +18,11 @@ use std::time::Instant;
 /// reference and report how they compare.
 #[derive(Args, Debug)]
 pub struct CompareArgs {
+    /// The lake (the paper's unless given): the exact reference flies it whole (at
+    /// most a workspace: 64 x 64 cells, 128 x 128 pixels), the bounded core in planning
+    /// windows when it is larger than --window.
+    #[command(flatten)]
+    pub lake: LakeArgs,
     /// Datasets, comma-separated (default: the shipped `st-clair`; the committed
     /// 80-seed comparison used the four Baltic days, see docs/results).
     #[arg(long, value_delimiter = ',')]
@@ -86,10 +91,22 @@ pub(super) fn compare_cmd(a: &CompareArgs) -> CliResult {
         budget: a.budget,
         spread: a.spread,
         comm: a.comm.channel(),
-        drone: a.planner.drone(QuantileSet::quartiles())?,
+        drone: {
+            let mut d = a.planner.drone(QuantileSet::quartiles())?;
+            d.window = a.lake.window(d.window)?;
+            d
+        },
         noise_sd: a.planner.sensor_noise,
         reference_baseline: a.reference_baseline,
+        lake: a.lake.lake()?,
     };
+    // The reference flies the lake whole: it must be one workspace.
+    crate::mission::lake_workspace(&spec.lake).map_err(|e| {
+        CliError(format!(
+            "--workspace {}: the exact reference flies the lake whole, and {e}",
+            a.lake.workspace
+        ))
+    })?;
     if let Some(out) = &a.out {
         check_writable(out)?;
     }

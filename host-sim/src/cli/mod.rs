@@ -22,6 +22,7 @@ mod key_page;
 mod map;
 mod quantiles;
 mod run;
+mod scale;
 mod settings;
 mod study;
 
@@ -223,6 +224,9 @@ enum Command {
     Fly(Box<fly::FlyArgs>),
     /// Write the key page that provisions a drone's flash with the mission key.
     KeyPage(key_page::KeyPageArgs),
+    /// The scale table: lakes of 1 to 64 times the paper's area, teams of 1, 4 and 16,
+    /// POMCPOW against random and lawnmower.
+    Scale(Box<scale::ScaleArgs>),
 }
 
 /// The GP's settings as flags.
@@ -458,6 +462,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         Command::CompareReference(a) => compare::compare_cmd(a),
         Command::Fly(a) => fly::fly_cmd(a),
         Command::KeyPage(a) => key_page::key_page_cmd(a),
+        Command::Scale(a) => scale::scale_cmd(a),
     };
     match res {
         Ok(()) => 0,

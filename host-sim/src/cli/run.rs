@@ -49,7 +49,8 @@ pub struct RunArgs {
     model: Model,
     /// The core drones' capacity profile: host (roomy, f64) | paper (the firmware's, sized
     /// exactly for the paper's settings, its hot loops and imagined draws in f32: the same
-    /// mission to rounding and Monte Carlo noise, not bit for bit).
+    /// mission to rounding and Monte Carlo noise, not bit for bit) | paper-lake (the
+    /// paper's, for lakes up to 200 x 200 cells).
     #[arg(long, default_value = "host")]
     profile: Profile,
     /// Mission seed.
@@ -157,34 +158,39 @@ impl RunArgs {
                     .into(),
             ));
         }
+        let lake = self.lake.lake()?;
+        let mut config = config;
+        config.drone.window = self.lake.window(config.drone.window)?;
+        if crate::mission::windowed(&lake, &config.drone)
+            && self.planner_args.objective != ObjectiveMode::Paper
+        {
+            return Err(CliError(format!(
+                "--objective measured: its values would not survive the planning window's \
+                 moves on a --workspace {} lake larger than the --window {}; use the paper's \
+                 objective (over the window's raster) or a window that covers the lake",
+                self.lake.workspace, self.lake.window
+            )));
+        }
         Ok(MissionSetup {
             config,
             model: self.model,
             profile: self.profile,
+            lake,
         })
     }
 }
 
 pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
-    let lake = a.lake.lake()?;
-    let mut setup = a.setup()?;
-    setup.config.drone.window = a.lake.window(setup.config.drone.window)?;
+    let setup = a.setup()?;
+    let lake = setup.lake;
     let windowed = crate::mission::windowed(&lake, &setup.config.drone);
-    if windowed && a.planner_args.objective != ObjectiveMode::Paper {
-        return Err(CliError(format!(
-            "--objective measured: its values would not survive the planning window's moves \
-             on a --workspace {} lake larger than the --window {}; use the paper's objective \
-             (over the window's raster) or a window that covers the lake",
-            a.lake.workspace, a.lake.window
-        )));
-    }
     let q = setup.config.drone.quantiles.clone();
     let (nx, ny) = lake.pixels();
     let field = dataset::load(&a.dataset, &a.data.options()?, nx, ny)?;
     if let Some(out) = &a.out {
         check_writable(out)?;
     }
-    let res = fly(&field, &lake, &setup).map_err(|e| CliError(format!("mission failed: {e}")))?;
+    let res = fly(&field, &setup).map_err(|e| CliError(format!("mission failed: {e}")))?;
     println!("rmse,{}", res.rmse);
     if let Some(out) = &a.out {
         let p = &a.planner_args;

@@ -17,13 +17,6 @@ const NOT_IN_A_SPEC: &[(&str, &str)] = &[
     ("seed", "set by the study's `seeds` count (seeds 0 to K-1)"),
     ("out", "not a mission setting"),
     (
-        "workspace",
-        "a study flies the paper's 80 m x 60 m lake: `qipp run --workspace` flies others",
-    ),
-    ("grid", "with `workspace`: `qipp run` only"),
-    ("raster", "with `workspace`: `qipp run` only"),
-    ("window", "with `workspace`: `qipp run` only"),
-    (
         "band",
         "how datasets load: a flag of `qipp study` for every dataset",
     ),

@@ -309,6 +309,7 @@ pub(super) fn study_cmd(a: &StudyArgs) -> CliResult {
     let cfg = StudyConfig {
         plan,
         fields,
+        load,
         jobs: a.jobs,
         out: a.out.clone(),
         shard,

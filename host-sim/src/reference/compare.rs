@@ -29,12 +29,16 @@ use super::mission::{
     run_core_mission_salted, run_reference_mission, run_reference_mission_salted,
 };
 use crate::dataset::{self, DatasetError, Field, LoadOptions};
-use crate::mission::{run_mission, Comm, MissionConfig, MissionError, MissionResult, Planner};
+use crate::mission::{
+    lake_workspace, run_lake_mission_with, Comm, MissionConfig, MissionError, MissionResult,
+    Planner,
+};
 use crate::quantile_set::quantiles_name;
 use crate::stats::{lower_error_test, median};
 use crate::team::BudgetType;
+use qipp_core::capacity::Host;
 use qipp_core::drone::DroneSettings;
-use qipp_core::geometry::Workspace;
+use qipp_core::geometry::Lake;
 use qipp_core::quantile::QuantileSet;
 use std::collections::BTreeSet;
 use std::time::Instant;
@@ -64,6 +68,10 @@ pub struct CompareSpec {
     pub noise_sd: f64,
     /// Also fly the reference with other planner seeds (the reference's own noise floor).
     pub reference_baseline: bool,
+    /// The lake (the paper's unless `--workspace`). The reference flies it whole, so it
+    /// must be one a workspace holds; the bounded core flies it in planning windows when
+    /// it is larger than the drones' window.
+    pub lake: Lake,
 }
 
 /// What one flown mission gave.
@@ -261,17 +269,18 @@ pub fn mission_config(spec: &CompareSpec, q: &QuantileSet, seed: u64) -> Mission
 /// Flies one mission with both models and the baselines.
 pub fn fly_pair(
     field: &Field,
-    ws: &Workspace,
+    lake: &Lake,
     cfg: &MissionConfig,
     reference_baseline: bool,
 ) -> Result<PairRun, MissionError> {
     let t0 = Instant::now();
-    let bounded = Flown::from(&run_mission(field, ws, cfg)?);
-    let reference = Flown::from(&run_reference_mission(field, ws, cfg)?);
-    let bounded_alt = Flown::from(&run_core_mission_salted(field, ws, cfg, 1)?);
+    let ws = lake_workspace(lake)?;
+    let bounded = Flown::from(&run_lake_mission_with::<Host>(field, lake, cfg)?);
+    let reference = Flown::from(&run_reference_mission(field, &ws, cfg)?);
+    let bounded_alt = Flown::from(&run_core_mission_salted(field, lake, cfg, 1)?);
     let reference_alt = if reference_baseline {
         Some(Flown::from(&run_reference_mission_salted(
-            field, ws, cfg, 1,
+            field, &ws, cfg, 1,
         )?))
     } else {
         None
@@ -329,13 +338,10 @@ pub fn run_pairs(
     jobs: usize,
     progress: &(dyn Fn(&PairRun) + Sync),
 ) -> Result<Vec<PairRun>, CompareError> {
-    let ws = Workspace::paper();
+    let (nx, ny) = spec.lake.pixels();
     let mut fields = Vec::new();
     for d in &spec.datasets {
-        fields.push(
-            dataset::load(d, &spec.load, ws.raster.nx, ws.raster.ny)
-                .map_err(CompareError::Dataset)?,
-        );
+        fields.push(dataset::load(d, &spec.load, nx, ny).map_err(CompareError::Dataset)?);
     }
     let mut work = Vec::new();
     for (f, _) in fields.iter().enumerate() {
@@ -348,7 +354,7 @@ pub fn run_pairs(
     let fly = |(f, q, s): &(usize, QuantileSet, u64)| -> Result<PairRun, CompareError> {
         let field: &Field = &fields[*f];
         let cfg = mission_config(spec, q, *s);
-        let run = fly_pair(field, &ws, &cfg, spec.reference_baseline).map_err(|source| {
+        let run = fly_pair(field, &spec.lake, &cfg, spec.reference_baseline).map_err(|source| {
             CompareError::Mission {
                 field: field.name.clone(),
                 seed: *s,

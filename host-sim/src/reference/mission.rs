@@ -322,15 +322,14 @@ pub fn run_reference_mission_salted(
 /// `run_mission`'s result at salt 0.
 pub fn run_core_mission_salted(
     field: &Field,
-    ws: &Workspace,
+    lake: &Lake,
     cfg: &MissionConfig,
     salt: u64,
 ) -> Result<MissionResult, MissionError> {
-    let ground = Ground::Workspace(*ws, Box::new(field.mask()));
-    let lake = Lake::of_workspace(ws);
+    let ground = Ground::of(field, lake, &cfg.drone)?;
     run_team(
         field,
-        &lake,
+        lake,
         cfg,
         core_drone::<Host>(field, &ground, cfg, salt),
     )
