@@ -335,11 +335,7 @@ impl<C: Capacity> Drone<C> {
         if !ws.contains(start) || !allowed.contains(start) {
             return Err(DroneError::BadStart);
         }
-        settings
-            .planner
-            .validate()
-            .map_err(|b| DroneError::Search(SearchError::BadSettings(b)))?;
-        Self::fits(settings, ws)?;
+        Self::check(settings, ws)?;
         let (w, h) = (ws.raster.width_m, ws.raster.height_m);
         // A window that is the workspace: the belief is the sparse GP over it.
         let whole = WindowSettings {
@@ -381,10 +377,7 @@ impl<C: Capacity> Drone<C> {
             return Err(DroneError::BadStart);
         }
         settings.window.validate()?;
-        let (cell_w, cell_h) = (
-            lake.width_m / lake.cols as f64,
-            lake.height_m / lake.rows as f64,
-        );
+        let (cell_w, cell_h) = lake.cell_m();
         // Whole cells of the window (rounded to the nearest), at most the grid's.
         let cells_of = |m: f64, cell: f64, all: usize| {
             (libm::round(m / cell) as usize)
@@ -405,26 +398,22 @@ impl<C: Capacity> Drone<C> {
         let probe = lake
             .window(0, 0, wc, wr)
             .map_err(|_| DroneError::WindowTooLarge)?;
-        settings
-            .planner
-            .validate()
-            .map_err(|b| DroneError::Search(SearchError::BadSettings(b)))?;
-        Self::fits(settings, &probe)?;
+        Self::check(settings, &probe)?;
         let bits = self.cells.as_mut_slice();
         bits.fill(0);
-        for row in 0..lake.rows {
-            for col in 0..lake.cols {
-                if enter(Cell::new(col as u8, row as u8)) {
-                    let k = row * lake.cols + col;
-                    if let Some(w) = bits.get_mut(k / 32) {
-                        *w |= 1 << (k % 32);
-                    }
+        for k in 0..lake.cells() {
+            if lake.cell_of_index(k).is_some_and(&enter) {
+                if let Some(w) = bits.get_mut(k / 32) {
+                    *w |= 1 << (k % 32);
                 }
             }
         }
+        // The drone moves the window itself, by whole cells (`follow`): the belief's own
+        // margin is unused, and 0 lets a window as thin as a narrow lake be valid.
         let window = WindowSettings {
             width_m: probe.raster.width_m,
             height_m: probe.raster.height_m,
+            margin_m: 0.0,
             ..settings.window
         };
         self.belief
@@ -434,6 +423,15 @@ impl<C: Capacity> Drone<C> {
         self.place_window(settings, origin, (wc, wr))?;
         self.start(settings, start, seed);
         Ok(())
+    }
+
+    /// The planner's settings are valid and `settings` fit the profile on `ws`.
+    fn check(settings: &DroneSettings, ws: &Workspace) -> Result<(), DroneError> {
+        settings
+            .planner
+            .validate()
+            .map_err(|b| DroneError::Search(SearchError::BadSettings(b)))?;
+        Self::fits(settings, ws)
     }
 
     /// The window's margin in whole cells (rounded up): the window moves when the
@@ -463,7 +461,7 @@ impl<C: Capacity> Drone<C> {
         if !self.lake.contains(cell) {
             return false;
         }
-        let k = cell.row as usize * self.lake.cols + cell.col as usize;
+        let k = self.lake.cell_index(cell);
         self.cells
             .as_slice()
             .get(k / 32)
@@ -584,10 +582,7 @@ impl<C: Capacity> Drone<C> {
             return Err(DroneError::BadMove);
         };
         let lake = self.lake;
-        let (cell_w, cell_h) = (
-            lake.width_m / lake.cols as f64,
-            lake.height_m / lake.rows as f64,
-        );
+        let (cell_w, cell_h) = lake.cell_m();
         let (mx, my) = Self::margin_cells(&self.settings.window, cell_w, cell_h);
         let size = (self.ws.cols, self.ws.rows);
         let near = |c: u8, o: u8, n: usize, all: usize, m: usize| {
@@ -832,22 +827,18 @@ impl<C: Capacity> Drone<C> {
         }
         // Inside the window the window's mask decides what is data (a pixel it masks
         // is no-data whatever the frame says); outside it, the frame's own no-data.
-        let local = self.to_window(frame.cell);
-        let (raster, mask, ws) = (self.ws.raster, &self.mask, &self.ws);
-        let masked = move |k: usize| {
-            local.is_some_and(|c| {
-                let (i, j) = (
-                    c.col as usize * ws.cam_x + k % ws.cam_x,
-                    c.row as usize * ws.cam_y + k / ws.cam_x,
-                );
-                mask.is_no_data(raster.index(i, j))
-            })
-        };
+        let (ws, mask) = (&self.ws, &self.mask);
+        let masked = self
+            .to_window(frame.cell)
+            .into_iter()
+            .flat_map(move |c| ws.footprint(c))
+            .map(move |(i, j)| mask.is_no_data(ws.raster.index(i, j)))
+            .chain(core::iter::repeat(false));
         let n_pixels = self.lake.image_pixels();
         let values = frame
             .values()
-            .enumerate()
-            .map(move |(k, v)| if masked(k) { None } else { v });
+            .zip(masked)
+            .map(|(v, no_data)| if no_data { None } else { v });
         let points = self
             .lake
             .image_points(frame.cell, values.clone().map(|v| v.unwrap_or(f64::NAN)))

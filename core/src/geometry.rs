@@ -492,6 +492,14 @@ impl Lake {
         )
     }
 
+    /// A cell's width and height, metres.
+    pub fn cell_m(&self) -> (f64, f64) {
+        (
+            self.width_m / self.cols as f64,
+            self.height_m / self.rows as f64,
+        )
+    }
+
     /// The image over `cell` as points `(x m, y m, value)`, `values` in
     /// [`Workspace::footprint`] order (row by row from the lower-left pixel).
     pub fn image_points<'a>(

@@ -162,6 +162,12 @@ fn refuses_what_it_cannot_fly() {
         small.reset_lake(&settings(0, 5), &beyond, |_| true, Cell::new(0, 0), 1),
         Err(DroneError::Capacity(CapacityError::LakeSide))
     );
+    // At capacity: a lake of exactly LAKE_SIDE columns.
+    let at = lake(paper_side, 10);
+    assert_eq!(
+        small.reset_lake(&settings(0, 5), &at, |_| true, Cell::new(0, 0), 1),
+        Ok(())
+    );
     assert!(d
         .reset_lake(&settings(0, 5), &big, |_| true, Cell::new(0, 0), 1)
         .is_ok());

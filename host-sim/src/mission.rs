@@ -695,7 +695,7 @@ pub fn run_lake_mission_with<C: Capacity>(
     cfg: &MissionConfig,
 ) -> Result<MissionResult, MissionError> {
     let ground = Ground::of(field, lake, &cfg.drone)?;
-    run_team(field, lake, cfg, core_drone::<C>(field, &ground, cfg, 0))
+    run_team(field, lake, cfg, core_drone::<C>(&ground, cfg, 0))
 }
 
 /// How a core drone is reset on the mission's lake.
@@ -705,7 +705,7 @@ pub enum Ground {
     /// ([`Drone::reset`], the paper's mission).
     Workspace(Workspace, Box<qipp_core::geometry::Mask>),
     /// A larger lake ([`Drone::reset_lake`]): the drone may enter its allowed cells
-    /// that hold water.
+    /// (on such a lake [`run_team`] allows water cells only).
     Lake(Lake),
 }
 
@@ -720,25 +720,18 @@ impl Ground {
     }
 
     /// Resets `d` for the mission: on its allowed cells, at `start`, its planner seeded
-    /// with `seed`; `water` says which lake cells hold data.
-    fn reset<C: Capacity>(
+    /// with `seed`.
+    pub fn reset<C: Capacity>(
         &self,
         d: &mut Drone<C>,
         s: &DroneSettings,
         allowed: &Cells,
-        water: &Cells,
         start: Cell,
         seed: u64,
     ) -> Result<(), DroneError> {
         match self {
             Self::Workspace(ws, mask) => d.reset(s, ws, mask, &allowed.to_cell_set(), start, seed),
-            Self::Lake(lake) => d.reset_lake(
-                s,
-                lake,
-                |c| allowed.contains(c) && water.contains(c),
-                start,
-                seed,
-            ),
+            Self::Lake(lake) => d.reset_lake(s, lake, |c| allowed.contains(c), start, seed),
         }
     }
 }
@@ -827,7 +820,6 @@ pub struct Rebootable {
     settings: DroneSettings,
     ground: Ground,
     allowed: Cells,
-    water: Cells,
 }
 
 impl<C: Capacity> CoreDrone<C> {
@@ -919,14 +911,8 @@ impl<C: Capacity> Agent for CoreDrone<C> {
         *self.drone = Drone::EMPTY;
         *self.tree = SearchTree::EMPTY;
         let m = r.mission;
-        r.ground.reset(
-            &mut self.drone,
-            &r.settings,
-            &r.allowed,
-            &r.water,
-            m.start,
-            m.seed,
-        )?;
+        r.ground
+            .reset(&mut self.drone, &r.settings, &r.allowed, m.start, m.seed)?;
         let (journal, _) =
             Journal::resume(journal.into_flash(), m, &mut self.drone, &mut self.tree)
                 .map_err(journal_error)?;
@@ -949,15 +935,10 @@ pub fn planner_seed(seed: u64, k: usize, salt: u64) -> u64 {
 /// Builds core drone `k` for a mission: the team's key and membership, the planner seed
 /// of `salt`, reset on `ground`.
 pub fn core_drone<'a, C: Capacity>(
-    field: &'a Field,
     ground: &'a Ground,
     cfg: &'a MissionConfig,
     salt: u64,
 ) -> impl Fn(usize, &DroneSettings, &Cells, Cell) -> Result<CoreDrone<C>, MissionError> + 'a {
-    let water = match ground {
-        Ground::Lake(lake) => water_cells(field, lake),
-        Ground::Workspace(ws, _) => Cells::all(&Lake::of_workspace(ws)),
-    };
     move |k, s, allowed, start| {
         let mut s = s.clone();
         s.team = (1u32 << cfg.robots) - 1;
@@ -967,7 +948,7 @@ pub fn core_drone<'a, C: Capacity>(
         let seed = planner_seed(cfg.seed, k, salt);
         let mut d: Box<Drone<C>> = Box::new(Drone::EMPTY);
         ground
-            .reset(&mut d, &s, allowed, &water, start, seed)
+            .reset(&mut d, &s, allowed, start, seed)
             .map_err(|e| MissionError::Drone(k as u8, e))?;
         let journal = if cfg.reboots.iter().any(|&(r, _)| r as usize == k) {
             let mission = JournalMission {
@@ -984,7 +965,6 @@ pub fn core_drone<'a, C: Capacity>(
                 settings: s.clone(),
                 ground: ground.clone(),
                 allowed: allowed.clone(),
-                water: water.clone(),
             }))
         } else {
             None

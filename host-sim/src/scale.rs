@@ -214,10 +214,7 @@ fn windowed_error(
         exact.add_many(img.iter().copied().filter(|p| !p.2.is_nan()));
     }
     let last = lake.cell_centre_m(*path.last().unwrap_or(&Cell::new(0, 0)));
-    let cell = (
-        lake.width_m / lake.cols as f64,
-        lake.height_m / lake.rows as f64,
-    );
+    let cell = lake.cell_m();
     let near: Vec<(f64, f64)> = (-4i32..=4)
         .flat_map(|i| (-4i32..=4).map(move |j| (i, j)))
         .filter(|(i, j)| i.abs() + j.abs() <= 4)

@@ -24,12 +24,12 @@
 //! drone's, without the probe, in both CPU and wall time. Still noisy: compare medians,
 //! and ratios taken in one run.
 
+use crate::cells::Cells;
 use crate::dataset::{self, DatasetError, Field, LoadOptions};
-use crate::mission::{lake_image, lake_workspace, stream, windowed};
+use crate::mission::{lake_image, stream, Ground};
 use qipp_core::drone::{Drone, DroneSettings, PlanTree};
-use qipp_core::geometry::{Cell, Lake, Mask, Move, Workspace};
+use qipp_core::geometry::{Cell, Lake, Move};
 use qipp_core::gp::SparseGp;
-use qipp_core::ipp::CellSet;
 use qipp_core::pomcpow::SearchTree;
 use qipp_core::probe::{Phase, Probe};
 use rand_core::RngCore;
@@ -70,36 +70,41 @@ pub struct BenchConfig {
     pub lake: Lake,
 }
 
-/// Where the bench flies: the field on the lake's raster, and, for a lake the window
-/// covers, its workspace and pixel mask.
-struct Ground<'a> {
+/// Where the bench flies: the field on the lake's raster, and how the drone is reset
+/// there (the mission's [`Ground`]: on a lake the window covers, its workspace and
+/// pixel mask, every cell allowed; on a larger one, the cells whose image is all data).
+struct Flight<'a> {
     field: &'a Field,
     lake: Lake,
-    workspace: Option<(Workspace, Box<Mask>)>,
+    ground: Ground,
+    allowed: Cells,
+    /// The cells every pixel of whose image has data, row-major: where a drone starts.
+    data: Vec<Cell>,
 }
 
-impl<'a> Ground<'a> {
+impl<'a> Flight<'a> {
     fn new(field: &'a Field, lake: Lake, settings: &DroneSettings) -> Result<Self, BenchError> {
-        let workspace = if windowed(&lake, settings) {
-            None
-        } else {
-            let ws = lake_workspace(&lake).map_err(|e| BenchError::Workspace(e.to_string()))?;
-            Some((ws, Box::new(field.mask())))
+        let ground =
+            Ground::of(field, &lake, settings).map_err(|e| BenchError::Workspace(e.to_string()))?;
+        let data: Vec<Cell> = (0..lake.cells())
+            .filter_map(|k| lake.cell_of_index(k))
+            .filter(|&c| lake.footprint(c).all(|(i, j)| field.value(i, j).is_some()))
+            .collect();
+        let allowed = match ground {
+            Ground::Workspace(..) => Cells::all(&lake),
+            Ground::Lake(_) => {
+                let mut a = Cells::none(&lake);
+                data.iter().for_each(|&c| a.set(c, true));
+                a
+            }
         };
         Ok(Self {
             field,
             lake,
-            workspace,
+            ground,
+            allowed,
+            data,
         })
-    }
-
-    /// The cells every pixel of whose image has data, row-major.
-    fn data_cells(&self) -> Vec<Cell> {
-        let (lake, f) = (&self.lake, self.field);
-        (0..lake.cells())
-            .filter_map(|k| lake.cell_of_index(k))
-            .filter(|&c| lake.footprint(c).all(|(i, j)| f.value(i, j).is_some()))
-            .collect()
     }
 
     fn reset(
@@ -109,18 +114,9 @@ impl<'a> Ground<'a> {
         start: Cell,
         seed: u64,
     ) -> Result<(), BenchError> {
-        let r = match &self.workspace {
-            Some((ws, mask)) => d.reset(settings, ws, mask, &CellSet::ALL, start, seed),
-            None => {
-                let data = self.data_cells();
-                let enter = |c: Cell| {
-                    data.binary_search_by_key(&(c.row, c.col), |d| (d.row, d.col))
-                        .is_ok()
-                };
-                d.reset_lake(settings, &self.lake, enter, start, seed)
-            }
-        };
-        r.map_err(fail("drone reset"))
+        self.ground
+            .reset(d, settings, &self.allowed, start, seed)
+            .map_err(fail("drone reset"))
     }
 
     /// The image over `cell` at step `step` ([`lake_image`] of drone 0).
@@ -283,13 +279,13 @@ pub fn run(a: &BenchConfig) -> Result<Summary, BenchError> {
     }
     let (nx, ny) = a.lake.pixels();
     let field = dataset::load(&a.dataset, &a.load, nx, ny).map_err(BenchError::Dataset)?;
-    let ground = Ground::new(&field, a.lake, &a.drone)?;
+    let flight = Flight::new(&field, a.lake, &a.drone)?;
     let mut settings = a.drone.clone();
     // Enough budget that every timed step plans to the full depth.
     let budget = a.images + a.steps + settings.planner.max_depth + 1;
     settings.budget = u16::try_from(budget).map_err(|_| BenchError::TooManySteps)?;
     let noise = a.noise_sd;
-    let lake = ground.data_cells();
+    let lake = &flight.data;
     if lake.is_empty() {
         return Err(BenchError::NoLakeCell(field.name.clone()));
     }
@@ -304,11 +300,11 @@ pub fn run(a: &BenchConfig) -> Result<Summary, BenchError> {
         let start = lake[(rng.next_u64() % lake.len() as u64) as usize];
         let planner_seed = stream(seed, 100).next_u64();
         for d in [&mut drone, &mut twin] {
-            ground.reset(d, &settings, start, planner_seed)?;
+            flight.reset(d, &settings, start, planner_seed)?;
         }
         let mut step: u16 = 0;
         let image = |drones: [&mut Drone; 2], step: &mut u16| -> Result<(), BenchError> {
-            let pixels = ground.image(drones[0].cell(), noise, seed, *step);
+            let pixels = flight.image(drones[0].cell(), noise, seed, *step);
             for d in drones {
                 d.observe(&pixels).map_err(fail("observe"))?;
             }
@@ -319,14 +315,9 @@ pub fn run(a: &BenchConfig) -> Result<Summary, BenchError> {
             if k > 0 {
                 let options: Vec<Cell> = Move::ALL
                     .iter()
-                    .filter_map(|&m| ground.lake.step(drone.cell(), m))
+                    .filter_map(|&m| flight.lake.step(drone.cell(), m))
                     // On a larger lake the drone enters data cells only.
-                    .filter(|c| {
-                        ground.workspace.is_some()
-                            || lake
-                                .binary_search_by_key(&(c.row, c.col), |d| (d.row, d.col))
-                                .is_ok()
-                    })
+                    .filter(|c| flight.allowed.contains(*c))
                     .collect();
                 let next = options[(rng.next_u64() % options.len() as u64) as usize];
                 for d in [&mut drone, &mut twin] {
@@ -356,8 +347,8 @@ pub fn run(a: &BenchConfig) -> Result<Summary, BenchError> {
                 });
             }
             if k > 0 {
-                let next_pixels = ground.image(out.next, noise, seed, step);
-                let next_image: Vec<_> = ground
+                let next_pixels = flight.image(out.next, noise, seed, step);
+                let next_image: Vec<_> = flight
                     .lake
                     .image_points(out.next, next_pixels.iter().copied())
                     .collect();
@@ -400,7 +391,7 @@ mod tests {
             reps: 3,
             drone,
             noise_sd: 0.05,
-            lake: Lake::of_workspace(&Workspace::paper()),
+            lake: Lake::of_workspace(&qipp_core::geometry::Workspace::paper()),
         }
     }
 

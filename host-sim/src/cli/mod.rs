@@ -107,6 +107,17 @@ pub struct LakeArgs {
     pub window: String,
 }
 
+/// Parses `flag`'s `WxH` metres, both finite and > 0.
+fn metres(flag: &str, s: &str, example: &str) -> CliResult<(f64, f64)> {
+    split_pair::<f64, f64>(s, 'x')
+        .filter(|&(w, h)| w.is_finite() && w > 0.0 && h.is_finite() && h > 0.0)
+        .ok_or_else(|| {
+            CliError(format!(
+                "{flag} '{s}': want WxH metres, both > 0, e.g. {example}"
+            ))
+        })
+}
+
 /// The paper's cell, metres: 80 m / 25 and 60 m / 25.
 pub const PAPER_CELL_M: (f64, f64) = (3.2, 2.4);
 
@@ -114,14 +125,7 @@ impl LakeArgs {
     /// The lake these flags describe, every error naming its flag.
     pub fn lake(&self) -> CliResult<qipp_core::geometry::Lake> {
         use qipp_core::config::{MAX_CAMERA_SIDE, MAX_LAKE_SIDE};
-        let (w, h) = split_pair::<f64, f64>(&self.workspace, 'x')
-            .filter(|&(w, h)| w.is_finite() && w > 0.0 && h.is_finite() && h > 0.0)
-            .ok_or_else(|| {
-                CliError(format!(
-                    "--workspace '{}': want WxH metres, both > 0, e.g. 640x480",
-                    self.workspace
-                ))
-            })?;
+        let (w, h) = metres("--workspace", &self.workspace, "640x480")?;
         let (cols, rows) = match &self.grid {
             Some(g) => split_pair::<usize, usize>(g, 'x')
                 .ok_or_else(|| CliError(format!("--grid '{g}': want CxR cells, e.g. 200x200")))?,
@@ -170,14 +174,7 @@ impl LakeArgs {
         &self,
         settings: qipp_core::gp::WindowSettings,
     ) -> CliResult<qipp_core::gp::WindowSettings> {
-        let (w, h) = split_pair::<f64, f64>(&self.window, 'x')
-            .filter(|&(w, h)| w.is_finite() && w > 0.0 && h.is_finite() && h > 0.0)
-            .ok_or_else(|| {
-                CliError(format!(
-                    "--window '{}': want WxH metres, both > 0, e.g. 80x60",
-                    self.window
-                ))
-            })?;
+        let (w, h) = metres("--window", &self.window, "80x60")?;
         let window = qipp_core::gp::WindowSettings {
             width_m: w,
             height_m: h,

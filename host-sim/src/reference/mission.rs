@@ -327,12 +327,7 @@ pub fn run_core_mission_salted(
     salt: u64,
 ) -> Result<MissionResult, MissionError> {
     let ground = Ground::of(field, lake, &cfg.drone)?;
-    run_team(
-        field,
-        lake,
-        cfg,
-        core_drone::<Host>(field, &ground, cfg, salt),
-    )
+    run_team(field, lake, cfg, core_drone::<Host>(&ground, cfg, salt))
 }
 
 #[cfg(test)]
