@@ -4,11 +4,12 @@
 use super::{CliError, CliResult, GpArgs, PlannerArgs};
 use crate::dataset::{self, Field, LoadOptions};
 use crate::fly::camera::{Camera, FileCamera, SimCamera};
-use crate::fly::flight::{fly, FlightReport, FlySetup, Outcome};
+use crate::fly::flight::{check_setup, fly, FlightReport, FlySetup, Outcome};
 use crate::fly::journal::Journal;
-use crate::fly::link::{Endpoint, MavLink};
+use crate::fly::link::MavLink;
 use crate::fly::mission_file::{CameraSection, MissionFile, PlannerSection};
 use crate::fly::radio::UdpRadio;
+use crate::fly::transport::Endpoint;
 use crate::mission::{
     mission_key, planner_seed, pooled_estimate, team_layout, true_quantiles, CommKind,
     MissionConfig, MissionResult, Planner,
@@ -23,7 +24,10 @@ use std::path::PathBuf;
 #[derive(Args, Debug)]
 pub struct FlyArgs {
     /// The autopilot link: udpin:HOST:PORT (listen; PX4 SITL's companion port is
-    /// udpin:0.0.0.0:14540) or udpout:HOST:PORT (send there).
+    /// udpin:0.0.0.0:14540), udpout:HOST:PORT (send there), tcpout:HOST:PORT (connect
+    /// to the autopilot's TCP server, ArduPilot SITL's tcpout:127.0.0.1:5760),
+    /// tcpin:HOST:PORT (listen for it) or serial:PATH:BAUD (a UART, e.g.
+    /// serial:/dev/ttyAMA0:921600). MAVLink 1 or 2, as the autopilot speaks.
     #[arg(long, default_value = "udpin:0.0.0.0:14540")]
     mavlink: String,
     /// The mission file (TOML; see docs/mission-example.toml).
@@ -33,6 +37,11 @@ pub struct FlyArgs {
     /// journalled to OUT.frames as it comes (`fly::journal`).
     #[arg(long, default_value = "RUN.json")]
     out: PathBuf,
+    /// Check the mission file, its key, its camera source and the link's address
+    /// without flying (no socket, serial port or journal is opened) and say what the
+    /// flight would do.
+    #[arg(long)]
+    check: bool,
 }
 
 /// The mission's field: the simulated camera's dataset, or the file camera's mask
@@ -80,7 +89,26 @@ pub(super) fn planner_args(p: &PlannerSection, sensor_noise: f64) -> PlannerArgs
     }
 }
 
-pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
+/// A mission checked in full and ready to fly: nothing opened yet.
+struct Prepared {
+    endpoint: Endpoint,
+    m: MissionFile,
+    q: qipp_core::quantile::QuantileSet,
+    planner_args: PlannerArgs,
+    field: Option<Field>,
+    cfg: MissionConfig,
+    layout: crate::mission::TeamLayout,
+    setup: FlySetup,
+    camera: Box<dyn Camera>,
+    camera_words: String,
+    key_words: String,
+    talk: bool,
+}
+
+/// Everything `qipp fly` checks before it opens a socket or a file: the link's
+/// address, the mission file, its key, the camera source and everything the drone
+/// will check of its settings.
+fn prepare(a: &FlyArgs) -> CliResult<Prepared> {
     let endpoint: Endpoint = a.mavlink.parse().map_err(|e| format!("--mavlink {e}"))?;
     let m = MissionFile::load(&a.mission).map_err(|e| CliError(e.to_string()))?;
     let here = a.mission.display();
@@ -140,11 +168,16 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
     drone.id = m.drone;
     drone.budget = layout.budget[k];
     drone.team = (1u32 << t.robots) - 1;
-    drone.key = Some(match m.key().map_err(|e| CliError(e.to_string()))? {
-        Some(key) => key,
-        // A lone drone sends no frame; `qipp run`'s key keeps it the same drone.
-        None => mission_key(t.seed),
-    });
+    let key = m.key().map_err(|e| CliError(e.to_string()))?;
+    let key_words = match (&key, &t.key_file) {
+        (Some(_), Some(f)) => format!("frames signed with the 32-byte key of {}", f.display()),
+        _ => {
+            "no key file: a lone drone sends no frame (the run's own key keeps it qipp run's drone)"
+                .into()
+        }
+    };
+    // A lone drone sends no frame; `qipp run`'s key keeps it the same drone.
+    drone.key = Some(key.unwrap_or_else(|| mission_key(t.seed)));
     let talk = t.robots > 1 && t.comm == CommKind::Full;
     let setup = FlySetup {
         drone,
@@ -163,11 +196,18 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
         setpoint_hz: m.mavlink.setpoint_hz,
         heartbeat_hz: m.mavlink.heartbeat_hz,
     };
-    check_writable(&a.out)?;
-    let mut camera: Box<dyn Camera> = match (&m.camera, &field) {
-        (CameraSection::Simulated { sensor_noise, .. }, Some(f)) => {
-            Box::new(SimCamera::new(f.clone(), ws, *sensor_noise, t.seed))
-        }
+    check_setup(&setup).map_err(|e| format!("{here}: drone {}: {e}", m.drone))?;
+    let (camera, camera_words): (Box<dyn Camera>, String) = match (&m.camera, &field) {
+        (
+            CameraSection::Simulated {
+                sensor_noise,
+                dataset,
+            },
+            Some(f),
+        ) => (
+            Box::new(SimCamera::new(f.clone(), ws, *sensor_noise, t.seed)),
+            format!("simulated: images of {dataset} with noise {sensor_noise}"),
+        ),
         (CameraSection::Files { dir, .. }, _) => {
             if !dir.is_dir() {
                 return Err(CliError(format!(
@@ -175,7 +215,10 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
                     dir.display()
                 )));
             }
-            Box::new(FileCamera::new(dir, ws.image_pixels()))
+            (
+                Box::new(FileCamera::new(dir, ws.image_pixels())),
+                format!("files: trigger and image files in {}", dir.display()),
+            )
         }
         (CameraSection::Simulated { .. }, None) => {
             return Err(CliError(format!(
@@ -183,7 +226,109 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
             )))
         }
     };
-    let mut link = MavLink::open(endpoint, m.mavlink.system_id, m.mavlink.component_id)
+    check_writable(&a.out)?;
+    Ok(Prepared {
+        endpoint,
+        m,
+        q,
+        planner_args,
+        field,
+        cfg,
+        layout,
+        setup,
+        camera,
+        camera_words,
+        key_words,
+        talk,
+    })
+}
+
+/// What `qipp fly --check` says the flight would do.
+fn describe(a: &FlyArgs, p: &Prepared, journal: &std::path::Path) -> String {
+    let (m, s) = (&p.m, &p.setup);
+    let mut lines = vec![
+        format!("{}: the mission is good; the flight would:", a.mission.display()),
+        format!(
+            "  link: {} ({}), as system {} component {}; MAVLink 2 until the autopilot (system {}) is heard, then its framing",
+            p.endpoint,
+            p.endpoint.describe(),
+            m.mavlink.system_id,
+            m.mavlink.component_id,
+            m.mavlink.system_id
+        ),
+        format!(
+            "  drone {} of {}: start cell ({}, {}), budget {} steps, planner seed {}",
+            m.drone, m.team.robots, s.start.col, s.start.row, s.drone.budget, s.planner_seed
+        ),
+        format!("  camera: {}", p.camera_words),
+        format!("  key: {}", p.key_words),
+    ];
+    let corners: Vec<String> = s
+        .placement
+        .corners(&s.ws)
+        .iter()
+        .map(|c| format!("({:.1}, {:.1})", c.n, c.e))
+        .collect();
+    lines.push(match s.origin_latlon {
+        Some((lat, lon)) => format!(
+            "  workspace: corner at ({lat}, {lon}), placed from the autopilot's EKF origin; altitude {} m",
+            s.placement.altitude_m
+        ),
+        None => format!(
+            "  workspace corners in local NED, m: {} at {} m altitude",
+            corners.join(" "),
+            s.placement.altitude_m
+        ),
+    });
+    lines.push(match (m.radio(), p.talk) {
+        (Some(r), true) => format!(
+            "  radio: listen on {}, send frames to {}",
+            r.bind,
+            r.send_to
+                .iter()
+                .map(|a| a.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        _ => "  radio: none (no teammate to talk to)".into(),
+    });
+    let keep = match Journal::would_keep(journal) {
+        Some(k) => format!(" (the one there now kept as {})", k.display()),
+        None => String::new(),
+    };
+    lines.push(format!(
+        "  write {} at the end, every frame to {} as it comes{keep}",
+        a.out.display(),
+        journal.display()
+    ));
+    lines.join("\n")
+}
+
+pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
+    let journal_path = PathBuf::from(format!("{}.frames", a.out.display()));
+    let prepared = prepare(a)?;
+    if a.check {
+        println!("{}", describe(a, &prepared, &journal_path));
+        return Ok(());
+    }
+    let Prepared {
+        endpoint,
+        m,
+        q,
+        planner_args,
+        field,
+        cfg,
+        layout,
+        setup,
+        mut camera,
+        talk,
+        ..
+    } = prepared;
+    let here = a.mission.display();
+    let p = &m.planner;
+    let t = &m.team;
+    let ws = setup.ws;
+    let mut link = MavLink::open(&endpoint, m.mavlink.system_id, m.mavlink.component_id)
         .map_err(|e| format!("--mavlink {}: cannot open: {e}", a.mavlink))?;
     let radio_settings = m.radio();
     let mut radio = match (&radio_settings, talk) {
@@ -195,9 +340,15 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
     };
     let t0 = std::time::Instant::now();
     let mut say = |line: String| eprintln!("[{:8.2} s] {line}", t0.elapsed().as_secs_f64());
-    let journal_path = PathBuf::from(format!("{}.frames", a.out.display()));
-    let mut journal = Journal::create(&journal_path)
+    let (mut journal, kept) = Journal::create(&journal_path)
         .map_err(|e| format!("{}: cannot create: {e}", journal_path.display()))?;
+    if let Some(k) = kept {
+        say(format!(
+            "{} was there (an earlier flight's frames): kept as {}",
+            journal_path.display(),
+            k.display()
+        ));
+    }
     let report = fly(
         &setup,
         &mut link,

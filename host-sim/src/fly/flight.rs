@@ -321,6 +321,29 @@ fn wait_for_origin(
     }
 }
 
+/// The drone of `setup`, reset to its start: what it refuses is refused here.
+fn ready_drone(s: &FlySetup) -> Result<Box<Drone<Host>>, SetupError> {
+    let mut drone: Box<Drone<Host>> = Box::new(Drone::EMPTY);
+    drone
+        .reset(
+            &s.drone,
+            &s.ws,
+            &s.mask,
+            &s.allowed,
+            s.start,
+            s.planner_seed,
+        )
+        .map_err(SetupError)?;
+    Ok(drone)
+}
+
+/// Checks everything the drone will check of `setup` (its settings, capacity,
+/// workspace, start), without flying: `qipp fly` calls it before it opens a socket or a
+/// file.
+pub fn check_setup(setup: &FlySetup) -> Result<(), SetupError> {
+    ready_drone(setup).map(|_| ())
+}
+
 /// Flies the mission; every frame held goes to `journal` as it comes; `say` gets one
 /// line per event for the operator. Returns the report whatever the outcome (nothing
 /// measured is lost); errs only when the drone refuses its settings.
@@ -333,17 +356,7 @@ pub fn fly(
     say: &mut dyn FnMut(String),
 ) -> Result<FlightReport, SetupError> {
     let s = setup;
-    let mut drone: Box<Drone<Host>> = Box::new(Drone::EMPTY);
-    drone
-        .reset(
-            &s.drone,
-            &s.ws,
-            &s.mask,
-            &s.allowed,
-            s.start,
-            s.planner_seed,
-        )
-        .map_err(SetupError)?;
+    let drone = ready_drone(s)?;
     let me = drone.id();
     let mut crew = Crew {
         setup: s,

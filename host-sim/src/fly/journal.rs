@@ -24,17 +24,39 @@ pub enum Whose {
 }
 
 impl Journal {
-    /// Creates (or truncates) the journal at `path`.
-    pub fn create(path: &Path) -> std::io::Result<Self> {
-        let file = OpenOptions::new()
-            .create(true)
-            .write(true)
-            .truncate(true)
-            .open(path)?;
-        Ok(Self {
-            path: path.to_path_buf(),
-            file,
-        })
+    /// Creates a new journal at `path`. One already there is never emptied: it is kept
+    /// as `PATH.1` (or the first of `.2`, `.3`, ... not taken), returned so the
+    /// operator is told (a flight restarted with the same `--out` after a crash keeps
+    /// the crashed flight's frames).
+    pub fn create(path: &Path) -> std::io::Result<(Self, Option<PathBuf>)> {
+        let kept = match std::fs::symlink_metadata(path) {
+            Ok(_) => {
+                let to = (1..)
+                    .map(|k| PathBuf::from(format!("{}.{k}", path.display())))
+                    .find(|p| std::fs::symlink_metadata(p).is_err())
+                    .ok_or_else(|| std::io::Error::other("no free name to keep it"))?;
+                std::fs::rename(path, &to)?;
+                Some(to)
+            }
+            Err(_) => None,
+        };
+        let file = OpenOptions::new().write(true).create_new(true).open(path)?;
+        Ok((
+            Self {
+                path: path.to_path_buf(),
+                file,
+            },
+            kept,
+        ))
+    }
+
+    /// Where a new journal at `path` would keep the one already there (`None`: there
+    /// is none), for `qipp fly --check`.
+    pub fn would_keep(path: &Path) -> Option<PathBuf> {
+        std::fs::symlink_metadata(path).ok()?;
+        (1..)
+            .map(|k| PathBuf::from(format!("{}.{k}", path.display())))
+            .find(|p| std::fs::symlink_metadata(p).is_err())
     }
 
     /// Where it is.
@@ -92,7 +114,8 @@ mod tests {
     fn frames_go_in_and_come_back() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("j");
-        let mut j = Journal::create(&p).unwrap();
+        let (mut j, kept) = Journal::create(&p).unwrap();
+        assert_eq!(kept, None);
         j.append(Whose::Own, &[1, 2, 255]).unwrap();
         j.append(Whose::Team, &[0]).unwrap();
         assert_eq!(
@@ -101,5 +124,24 @@ mod tests {
         );
         std::fs::write(&p, "own 0g\n").unwrap();
         assert!(read(&p).unwrap_err().contains("line 1"));
+    }
+
+    #[test]
+    fn an_existing_journal_is_kept_never_emptied() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("RUN.json.frames");
+        std::fs::write(&p, "own 01\n").unwrap();
+        std::fs::write(dir.path().join("RUN.json.frames.1"), "own 02\n").unwrap();
+        let want = dir.path().join("RUN.json.frames.2");
+        assert_eq!(Journal::would_keep(&p), Some(want.clone()));
+        let (mut j, kept) = Journal::create(&p).unwrap();
+        assert_eq!(kept, Some(want.clone()));
+        j.append(Whose::Team, &[3]).unwrap();
+        assert_eq!(read(&want).unwrap(), vec![(Whose::Own, vec![1])]);
+        assert_eq!(
+            read(&dir.path().join("RUN.json.frames.1")).unwrap(),
+            vec![(Whose::Own, vec![2])]
+        );
+        assert_eq!(read(&p).unwrap(), vec![(Whose::Team, vec![3])]);
     }
 }

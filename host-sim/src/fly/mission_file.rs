@@ -214,7 +214,7 @@ fn default_sensor_noise() -> f64 {
 pub struct RadioSection {
     /// Where teammates' frames arrive, `HOST:PORT` (e.g. `0.0.0.0:14600`).
     pub bind: SocketAddr,
-    /// Where own frames go: a broadcast address (`192.168.1.255:14600`) or each
+    /// Where own frames go: the radio subnet's broadcast address or each
     /// teammate's address.
     pub send_to: Vec<SocketAddr>,
 }
@@ -269,7 +269,7 @@ impl MissionFile {
             path: path.to_path_buf(),
             problem,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+        let text = read_capped(path, MAX_MISSION_BYTES).map_err(fail)?;
         let mut m: MissionFile = toml::from_str(&text).map_err(|e| {
             fail(
                 e.to_string()
@@ -427,9 +427,29 @@ impl MissionFile {
             path: path.clone(),
             problem,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+        let text = read_capped(path, MAX_KEY_BYTES).map_err(fail)?;
         parse_key(text.trim()).map(Some).map_err(fail)
     }
+}
+
+/// The largest mission file read, bytes (a real one is a few kB).
+pub const MAX_MISSION_BYTES: u64 = 1 << 20;
+/// The largest key file read, bytes (64 hex digits and a line end, some slack).
+pub const MAX_KEY_BYTES: u64 = 4096;
+
+/// A text file of at most `max` bytes, read without reading more (`/dev/zero` or a
+/// wrong path to a large file is refused at once, not read into memory).
+pub fn read_capped(path: &Path, max: u64) -> Result<String, String> {
+    use std::io::Read;
+    let file = std::fs::File::open(path).map_err(|e| format!("cannot read: {e}"))?;
+    let mut bytes = Vec::new();
+    file.take(max + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("cannot read: {e}"))?;
+    if bytes.len() as u64 > max {
+        return Err(format!("larger than {max} bytes: not this kind of file"));
+    }
+    String::from_utf8(bytes).map_err(|_| "not text (UTF-8)".into())
 }
 
 /// A dataset spec relative to `dir` when it names a file there (built-in names stay).
@@ -519,6 +539,28 @@ mod tests {
             "not both",
         );
         bad("drone = 0\n", "camera");
+    }
+
+    #[test]
+    fn a_key_or_mission_file_that_never_ends_is_refused_at_once() {
+        let d = tempfile::tempdir().unwrap();
+        let m = write(
+            d.path(),
+            "drone = 0\n[team]\nkey_file = \"/dev/zero\"\n[camera]\nkind = \"simulated\"\ndataset = \"synthetic-A\"\n",
+        );
+        let e = MissionFile::load(&m)
+            .unwrap()
+            .key()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("/dev/zero") && e.contains("larger than 4096 bytes"),
+            "{e}"
+        );
+        let e = MissionFile::load(Path::new("/dev/zero"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("larger than"), "{e}");
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! The team radio: each own observation frame (the signed bytes of `core::wire`, one
 //! frame a datagram) is sent by UDP to every address in `send_to`, typically the
-//! subnet's broadcast address (`192.168.1.255:14600`) or each teammate's address;
+//! subnet's broadcast address or each teammate's address;
 //! datagrams arriving on `bind` are handed, unread, to the drone's authenticated
 //! receive path. A drone's own frames coming back off a broadcast are dropped here by
 //! their sender byte and counted apart, so they do not show up as unknown senders.
