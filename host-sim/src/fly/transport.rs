@@ -192,8 +192,8 @@ fn open_serial(path: &std::path::Path, baud: u32) -> std::io::Result<std::fs::Fi
 
 impl Transport {
     /// Opens `endpoint`. A UDP socket or a TCP listener that cannot be bound, or a
-    /// serial port or TCP server not there at the start, is an error (a wrong address);
-    /// a stream lost later is reopened.
+    /// serial port not there at the start, is an error (a wrong address); a TCP server
+    /// not up yet is tried again, and a stream lost later is reopened.
     pub fn open(endpoint: &Endpoint) -> std::io::Result<Self> {
         let conn = match endpoint {
             Endpoint::UdpIn(a) => Conn::Udp {
@@ -211,7 +211,9 @@ impl Transport {
                     peer: Some(*a),
                 }
             }
-            Endpoint::TcpOut(a) => Conn::TcpOut(Some(connect(a)?)),
+            // The autopilot may not be up yet (a companion that boots first): tried
+            // again every REOPEN_S until it is.
+            Endpoint::TcpOut(a) => Conn::TcpOut(connect(a).ok()),
             Endpoint::TcpIn(a) => {
                 let listener = TcpListener::bind(a)?;
                 listener.set_nonblocking(true)?;
@@ -227,7 +229,10 @@ impl Transport {
         }
         Ok(Self {
             endpoint: endpoint.clone(),
-            opened_once: !matches!(conn, Conn::TcpIn { .. }),
+            opened_once: matches!(
+                conn,
+                Conn::Udp { .. } | Conn::Serial(Some(_)) | Conn::TcpOut(Some(_))
+            ),
             conn,
             retry_at: Instant::now(),
             drops: 0,
@@ -337,7 +342,10 @@ impl Transport {
             _ => return,
         };
         if reopened {
-            self.reopens += 1;
+            if self.opened_once {
+                self.reopens += 1;
+            }
+            self.opened_once = true;
             self.epoch += 1;
         } else {
             self.retry_at = Instant::now() + Duration::from_secs_f64(REOPEN_S);
