@@ -265,7 +265,27 @@ fn fly_refuses_bad_input_in_one_line_naming_it() {
     let ms = m.to_str().unwrap();
     bad(
         &["fly", "--mavlink", "tcp:1.2.3.4:5", "--mission", ms],
-        "udpin:",
+        "tcpout:HOST:PORT",
+    );
+    bad(
+        &[
+            "fly",
+            "--mavlink",
+            "serial:/dev/ttyAMA0:12345",
+            "--mission",
+            ms,
+        ],
+        "12345 baud is not a standard rate",
+    );
+    bad(
+        &[
+            "fly",
+            "--mavlink",
+            "serial:/nonexistent/tty:57600",
+            "--mission",
+            ms,
+        ],
+        "/nonexistent/tty",
     );
     bad(
         &["fly", "--mission", "/nonexistent/m.toml"],
@@ -510,4 +530,135 @@ fn no_ekf_origin_gives_up_saying_so() {
     let fly = read_json(&out);
     assert_eq!(fly["flight"]["outcome"]["outcome"], "gave_up");
     assert_eq!(fly["images"], 0);
+}
+
+/// `qipp fly` of `mission` against the udpin port `port`, which the test holds bound:
+/// a flight that got as far as opening its link would fail to bind it.
+fn fly_holding_the_port(mission: &Path, out: &Path, extra: &[&str]) -> (i32, String, String) {
+    let held = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let port = held.local_addr().unwrap().port();
+    let o = support::qipp_command()
+        .args(["fly", "--mavlink", &format!("udpin:127.0.0.1:{port}")])
+        .args(["--mission", mission.to_str().unwrap()])
+        .args(["--out", out.to_str().unwrap()])
+        .args(extra)
+        .output()
+        .unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn settings_only_the_drone_checks_are_refused_before_a_socket_or_the_journal_is_touched() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = mission(dir.path(), 0, 1, &[], false, &[]);
+    let text = std::fs::read_to_string(&m).unwrap();
+    let out = dir.path().join("fly.json");
+    let journal = dir.path().join("fly.json.frames");
+    // A crashed flight's journal: it must survive every refusal.
+    std::fs::write(&journal, "own 0102\n").unwrap();
+    for (field, bad, want) in [
+        (
+            "[planner]\n",
+            "[planner]\nlengthscale = 0.0001\n",
+            "planner.lengthscale is too short",
+        ),
+        (
+            "[planner]\n",
+            "[planner]\nstride = 100000\n",
+            "planner.stride",
+        ),
+        (
+            "[camera]\n",
+            "[workspace]\nwidth_m = 1e30\n[camera]\n",
+            "workspace is too large",
+        ),
+        (
+            "key_file = \"team.key\"",
+            "key_file = \"/dev/zero\"",
+            "larger than 4096 bytes",
+        ),
+    ] {
+        std::fs::write(&m, text.replacen(field, bad, 1)).unwrap();
+        let t0 = std::time::Instant::now();
+        let (code, _, err) = fly_holding_the_port(&m, &out, &[]);
+        assert_ne!(code, 0, "{bad}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{bad}: {err}");
+        assert!(err.contains(want), "{bad}: {err}");
+        assert!(
+            !err.contains("cannot open"),
+            "{bad}: it opened the link: {err}"
+        );
+        assert!(t0.elapsed().as_secs() < 10, "{bad}");
+        assert_eq!(std::fs::read_to_string(&journal).unwrap(), "own 0102\n");
+        assert!(!dir.path().join("fly.json.frames.1").exists());
+    }
+}
+
+#[test]
+fn check_says_what_the_flight_would_do_and_opens_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = mission(dir.path(), 0, 1, &[], false, &[]);
+    let out = dir.path().join("fly.json");
+    let journal = dir.path().join("fly.json.frames");
+    std::fs::write(&journal, "own 0102\n").unwrap();
+    let (code, said, err) = fly_holding_the_port(&m, &out, &["--check"]);
+    assert_eq!(code, 0, "{err}");
+    for want in [
+        "the mission is good",
+        "udpin:127.0.0.1:",
+        "start cell",
+        "budget 8 steps",
+        "simulated: images of synthetic-A",
+        "team.key",
+        "kept as",
+        "fly.json.frames.1",
+    ] {
+        assert!(said.contains(want), "no '{want}' in:\n{said}");
+    }
+    assert_eq!(std::fs::read_to_string(&journal).unwrap(), "own 0102\n");
+    assert!(!out.exists() && !dir.path().join("fly.json.frames.1").exists());
+    // A bad camera source is found by the check too.
+    let text = std::fs::read_to_string(&m)
+        .unwrap()
+        .replace("dataset = \"synthetic-A\"", "dataset = \"no-such-lake\"");
+    std::fs::write(&m, text).unwrap();
+    let (code, _, err) = fly_holding_the_port(&m, &out, &["--check"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("no-such-lake"), "{err}");
+}
+
+#[test]
+fn a_killed_flight_restarted_with_the_same_out_keeps_its_journal() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = qipp_run(dir.path(), 1);
+    let m = mission(dir.path(), 0, 1, &[], false, &[]);
+    let out = dir.path().join("fly.json");
+    let journal = dir.path().join("fly.json.frames");
+    let crashed = "own 0a0b\nteam 0c\n";
+    std::fs::write(&journal, crashed).unwrap();
+    let port = free_port();
+    let v = Vehicle::start(
+        format!("127.0.0.1:{port}").parse().unwrap(),
+        Script::default(),
+    );
+    let o = spawn_fly(&m, port, &out).wait_with_output().unwrap();
+    v.stop();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("kept as") && err.contains("fly.json.frames.1"),
+        "{err}"
+    );
+    let kept = dir.path().join("fly.json.frames.1");
+    assert_eq!(std::fs::read_to_string(&kept).unwrap(), crashed);
+    // The new flight's journal holds its own BUDGET images.
+    assert_eq!(
+        qipp_sim::fly::journal::read(&journal).unwrap().len(),
+        BUDGET as usize
+    );
+    assert_same_mission(&read_json(&out), &run);
 }

@@ -132,11 +132,46 @@ pub struct SetupError(pub DroneError);
 
 impl std::fmt::Display for SetupError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self.0 {
+        use qipp_core::gp::GpError;
+        use qipp_core::ipp::IppError;
+        use qipp_core::objective::ObjectiveError;
+        let gp = |e: &GpError| {
+            match e {
+            GpError::SpacingTooCoarse => {
+                "planner.lengthscale is too short for the workspace: the belief's features lie further apart than it (lengthen it, or shrink the workspace)"
+            }
+            GpError::BadSettings => {
+                "planner.lengthscale, signal_var and noise must be finite and > 0, prior_mean finite (or the workspace is too large to place)"
+            }
+            GpError::NotFinite | GpError::OutOfRange => {
+                "the workspace is too large (its coordinates are out of range)"
+            }
+            _ => "the belief cannot be built with these [planner] and [workspace] settings",
+        }
+        };
+        let objective = |e: &ObjectiveError| {
+            match e {
+            ObjectiveError::TooManyPoints => {
+                "planner.stride leaves no objective raster (or too many points): want 1 to the raster's side".to_string()
+            }
+            ObjectiveError::NoData => "the objective raster holds no water pixel".into(),
+            ObjectiveError::Gp(g) => gp(g).into(),
+            e => format!("the objective cannot be built with these settings ({e:?})"),
+        }
+        };
+        match &self.0 {
             DroneError::Capacity(c) => write!(
                 f,
                 "the settings do not fit the drone's capacity profile: {c} is too small"
             ),
+            DroneError::Gp(g) => write!(f, "{}", gp(g)),
+            DroneError::Objective(o) | DroneError::Ipp(IppError::Objective(o)) => {
+                write!(f, "{}", objective(o))
+            }
+            DroneError::Ipp(IppError::TooDeep) => {
+                write!(f, "planner.depth is 0 or deeper than the drone holds")
+            }
+            DroneError::BadStart => write!(f, "the start cell is outside the grid or on land"),
             e => write!(f, "the drone refused its settings: {e:?}"),
         }
     }
