@@ -930,4 +930,31 @@ mod tests {
         assert_eq!(link.vehicle(), Some((1, 1)));
         assert_eq!(link.counters().others_ignored, 9);
     }
+
+    #[test]
+    fn random_bytes_never_panic_and_are_all_accounted_for() {
+        use rand_core::{RngCore, SeedableRng};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(27);
+        let good = framed(Framing::V1, 1, &px4_heartbeat());
+        for k in 0..2000 {
+            let mut bytes = vec![0u8; (rng.next_u32() % 600) as usize];
+            rng.fill_bytes(&mut bytes);
+            // Plenty of start bytes and lengths, and sometimes a good packet inside.
+            for b in bytes.iter_mut().step_by(7) {
+                *b = if k % 2 == 0 { STX_V2 } else { STX_V1 };
+            }
+            if k % 3 == 0 {
+                let at = bytes.len() / 2;
+                bytes.splice(at..at, good.iter().copied());
+            }
+            let d = split_packets(&bytes, false);
+            assert_eq!(d.consumed, bytes.len());
+            assert!(d.garbage <= bytes.len());
+            let s = split_packets(&bytes, true);
+            assert!(s.consumed <= bytes.len());
+            if k % 3 == 0 {
+                assert!(!d.packets.is_empty(), "the good packet was lost");
+            }
+        }
+    }
 }
