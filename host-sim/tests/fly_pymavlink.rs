@@ -100,6 +100,10 @@ fn against_pymavlink_a_flown_mission_equals_qipp_run() {
     assert_same_mission(&fly, &run);
     let targets = lines.iter().filter(|l| l.starts_with("target ")).count();
     assert_eq!(targets, BUDGET as usize + 1, "{lines:?}");
+    eprintln!(
+        "UDP MAVLink 2: flown in {:.2} s",
+        fly["flight"]["duration_s"].as_f64().unwrap()
+    );
     assert!(
         lines.iter().any(|l| l == "companion_heartbeat 18 2"),
         "no MAV_TYPE_ONBOARD_CONTROLLER heartbeat in MAVLink 2: {lines:?}"
@@ -416,6 +420,12 @@ fn check_dropped_and_resumed(fly: &Value, run: &Value, err: &str) {
     let link = &fly["flight"]["mavlink"];
     assert!(link["drops"].as_u64().unwrap() >= 1, "{link}");
     assert!(link["reopens"].as_u64().unwrap() >= 1, "{link}");
+    eprintln!(
+        "dropped and reopened ({} drops): flown in {:.2} s, held {:.2} s",
+        link["drops"],
+        fly["flight"]["duration_s"].as_f64().unwrap(),
+        holds[0]["to_s"].as_f64().unwrap() - holds[0]["from_s"].as_f64().unwrap()
+    );
 }
 
 #[test]
