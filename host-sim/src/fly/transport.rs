@@ -155,6 +155,8 @@ pub struct Transport {
     /// Bumped on every new stream: bytes of an older one are not part of its packets.
     pub epoch: u64,
     opened_once: bool,
+    /// The read buffer (one largest datagram), kept between polls.
+    buf: Vec<u8>,
 }
 
 /// What one read brought: the bytes and, for UDP, who sent them.
@@ -238,6 +240,7 @@ impl Transport {
             drops: 0,
             reopens: 0,
             epoch: 0,
+            buf: vec![0u8; 65_536],
         })
     }
 
@@ -270,7 +273,7 @@ impl Transport {
     /// Everything waiting to be read; reopens a dropped stream when it is time.
     pub fn poll(&mut self) -> Vec<Chunk> {
         let mut out = Vec::new();
-        let mut buf = vec![0u8; 65_536];
+        let mut buf = std::mem::take(&mut self.buf);
         self.reopen_if_due();
         let mut dropped = false;
         match &mut self.conn {
@@ -323,6 +326,7 @@ impl Transport {
             self.drops += 1;
             self.retry_at = Instant::now() + Duration::from_secs_f64(REOPEN_S);
         }
+        self.buf = buf;
         out
     }
 
