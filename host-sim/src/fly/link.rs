@@ -204,7 +204,7 @@ pub fn split_packets(bytes: &[u8], stream: bool) -> Split {
 
 /// One whole packet of framing `stx`; `None` when its checksum (or payload) is bad.
 fn parse_packet(stx: u8, packet: &[u8]) -> Option<Packet> {
-    let (framing, id, header, payload_ok, version) = if stx == STX_V2 {
+    let (framing, header, msg) = if stx == STX_V2 {
         let mut raw = [0u8; mavlink::consts::MAX_FRAME_SIZE];
         raw[..packet.len()].copy_from_slice(packet);
         let raw = MAVLinkV2MessageRaw::from_bytes_unparsed(raw);
@@ -223,7 +223,7 @@ fn parse_packet(stx: u8, packet: &[u8]) -> Option<Packet> {
             sequence: raw.sequence(),
         };
         let msg = MavMessage::parse(MavlinkVersion::V2, id, raw.payload());
-        (Framing::V2, id, header, msg, MavlinkVersion::V2)
+        (Framing::V2, header, msg)
     } else {
         let mut raw = [0u8; mavlink::consts::v1::FRAME_SIZE];
         raw[..packet.len()].copy_from_slice(packet);
@@ -241,10 +241,9 @@ fn parse_packet(stx: u8, packet: &[u8]) -> Option<Packet> {
             sequence: raw.sequence(),
         };
         let msg = MavMessage::parse(MavlinkVersion::V1, id, raw.payload());
-        (Framing::V1, id, header, msg, MavlinkVersion::V1)
+        (Framing::V1, header, msg)
     };
-    let _ = (id, version);
-    payload_ok.ok().map(|m| Ok((framing, header, m)))
+    msg.ok().map(|m| Ok((framing, header, m)))
 }
 
 /// Whether a HEARTBEAT says the vehicle follows a companion's setpoints: PX4's
