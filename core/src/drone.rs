@@ -39,7 +39,7 @@
 use crate::capacity::{Capacity, CapacityError, Host, Storage};
 use crate::geometry::{Cell, Lake, Mask, Workspace};
 use crate::gp::{GpError, GpSettings, SparseGp, WindowSettings, WindowedGp};
-use crate::ipp::{CellSet, Imagine, IppError, IppProblem, IppView};
+use crate::ipp::{CellSet, Imagine, IppError, IppProblem, IppView, TeamShare};
 use crate::objective::{Objective, ObjectiveError, ObjectiveForm, ObjectiveSettings};
 use crate::pomcpow::{PomcpowSettings, SearchError, SearchTree};
 use crate::probe::{within, NoProbe, Phase, Probe};
@@ -89,6 +89,10 @@ pub struct DroneSettings {
     /// absorbs. Unused by [`Drone::reset`], whose window is the workspace. Default:
     /// 80 m x 60 m (the paper's lake), margin 20 m, halo 6 m.
     pub window: WindowSettings,
+    /// Its share of the lake in its team: imagined images outside the Voronoi region
+    /// of its start weigh less in the planner's reward ([`TeamShare`]). Default
+    /// [`TeamShare::NONE`], the paper's planner.
+    pub share: TeamShare,
 }
 
 impl Default for DroneSettings {
@@ -107,6 +111,7 @@ impl Default for DroneSettings {
             policy: Policy::RequireSigned,
             team: ALL_DRONES,
             window: WindowSettings::DEFAULT,
+            share: TeamShare::NONE,
         }
     }
 }
@@ -296,6 +301,7 @@ impl<C: Capacity> Drone<C> {
             policy: Policy::RequireSigned,
             team: 0,
             window: WindowSettings::ZERO,
+            share: TeamShare::NONE,
         },
         lake: Lake::ZERO,
         window: (0, 0),
@@ -530,6 +536,7 @@ impl<C: Capacity> Drone<C> {
             settings.discount,
             gp,
         )?;
+        self.problem.set_share(settings.share);
         self.ws = *ws;
         Ok(())
     }

@@ -39,7 +39,7 @@
 //! `Imagine::Sample`, draws from the predictive distribution.
 
 use crate::capacity::{Capacity, CapacityError, Host, Storage, Zeroed};
-use crate::config::{MAX_GRID_SIDE, MAX_QUANTILES};
+use crate::config::{MAX_DRONES, MAX_GRID_SIDE, MAX_QUANTILES};
 use crate::geometry::{Cell, Mask, Move, Workspace};
 use crate::gp::{AxisTable, SparseGp, MAX_AXIS};
 use crate::objective::{
@@ -125,6 +125,99 @@ impl CellSet {
     }
 }
 
+/// A drone's share of the lake in a team: the Voronoi region of its start among the
+/// team's starts (cell centres, Euclidean metres; ties to the lower index, as the
+/// partitioned communication mode's regions). Imagined images outside the share have
+/// their reward scaled by `outside_weight`, so drones that rarely hear each other stop
+/// imaging what a teammate will (every drone knows the team's starts: they are the
+/// mission plan). `outside_weight = 1` ([`TeamShare::NONE`], the default) is the paper's
+/// planner, bit for bit. Kept as the starts' centres in lake metres, so it holds on a
+/// window that moves: 136 bytes, whatever the lake.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct TeamShare {
+    centres: [[f32; 2]; MAX_DRONES],
+    n: u8,
+    own: u8,
+    outside_weight: f32,
+}
+
+/// Why a team share was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ShareError {
+    /// No starts, more than [`MAX_DRONES`], `own` not one of them, or a centre that is
+    /// not finite.
+    BadTeam,
+    /// The weight is not in [0, 1].
+    BadWeight,
+}
+
+impl TeamShare {
+    /// No share: every image weighs the same (the paper's planner).
+    pub const NONE: Self = Self {
+        centres: [[0.0; 2]; MAX_DRONES],
+        n: 0,
+        own: 0,
+        outside_weight: 1.0,
+    };
+
+    /// The weight alone, before the team's starts are known (no effect until
+    /// [`TeamShare::with_team`]).
+    pub fn weight_only(outside_weight: f32) -> Result<Self, ShareError> {
+        if !(0.0..=1.0).contains(&outside_weight) {
+            return Err(ShareError::BadWeight);
+        }
+        Ok(Self {
+            outside_weight,
+            ..Self::NONE
+        })
+    }
+
+    /// This weight for drone `own` of a team starting at `centres` (each start cell's
+    /// centre, lake metres, by drone index).
+    pub fn with_team(&self, centres: &[(f64, f64)], own: usize) -> Result<Self, ShareError> {
+        if centres.is_empty() || centres.len() > MAX_DRONES || own >= centres.len() {
+            return Err(ShareError::BadTeam);
+        }
+        let mut s = *self;
+        for (c, &(x, y)) in s.centres.iter_mut().zip(centres) {
+            if !(x.is_finite() && y.is_finite()) {
+                return Err(ShareError::BadTeam);
+            }
+            *c = [x as f32, y as f32];
+        }
+        (s.n, s.own) = (centres.len() as u8, own as u8);
+        Ok(s)
+    }
+
+    /// The weight of images outside the share.
+    pub fn outside_weight(&self) -> f32 {
+        self.outside_weight
+    }
+
+    /// The reward weight of an image whose centre is at `(x, y)` lake metres: 1 inside
+    /// the share (or with no share, or a team of one), `outside_weight` outside.
+    pub fn weight_at(&self, x: f64, y: f64) -> f64 {
+        if self.n < 2 || self.outside_weight == 1.0 {
+            return 1.0;
+        }
+        let mut best = (f64::INFINITY, 0u8);
+        for (k, c) in self.centres[..self.n as usize].iter().enumerate() {
+            let (dx, dy) = (c[0] as f64 - x, c[1] as f64 - y);
+            let d = dx * dx + dy * dy;
+            if d < best.0 {
+                best = (d, k as u8);
+            }
+        }
+        if best.1 == self.own {
+            1.0
+        } else {
+            self.outside_weight as f64
+        }
+    }
+}
+
 /// The IPP problem: the real belief (borrowed), the objective raster and the per-step
 /// cell cache, sized by the profile `C` ([`Capacity::GRID_SIDE`],
 /// [`Capacity::PLAN_CELLS`], [`Capacity::DEPTH`]). Built per planning step by
@@ -132,6 +225,8 @@ impl CellSet {
 pub struct IppProblem<C: Capacity = Host> {
     ws: Workspace,
     allowed: CellSet,
+    /// The drone's share of the lake in its team (reward weights outside it).
+    share: TeamShare,
     imagine: Imagine,
     variance_weight: f64,
     discount: f64,
@@ -185,6 +280,7 @@ impl<C: Capacity> IppProblem<C> {
     pub const EMPTY: Self = Self {
         ws: Workspace::ZERO,
         allowed: CellSet::NONE,
+        share: TeamShare::NONE,
         imagine: Imagine::Sample,
         variance_weight: 0.0,
         discount: 0.0,
@@ -219,6 +315,7 @@ impl<C: Capacity> IppProblem<C> {
         }
         self.ws = *ws;
         self.allowed = allowed.clone();
+        self.share = TeamShare::NONE;
         self.imagine = imagine;
         self.variance_weight = variance_weight;
         self.discount = discount;
@@ -257,6 +354,17 @@ impl<C: Capacity> IppProblem<C> {
     /// The cells the drone may enter.
     pub fn allowed(&self) -> &CellSet {
         &self.allowed
+    }
+
+    /// Sets the drone's share of the lake in its team ([`TeamShare`]); kept until the
+    /// next [`IppProblem::configure`], which clears it.
+    pub fn set_share(&mut self, share: TeamShare) {
+        self.share = share;
+    }
+
+    /// The drone's share of the lake in its team.
+    pub fn share(&self) -> &TeamShare {
+        &self.share
     }
 
     /// Starts a planning step from `root`: forgets the cell cache. The objective raster
@@ -536,7 +644,8 @@ impl<C: Capacity> IppProblem<C> {
             n as f64 * var_mean.to_f64(),
             variance_weight,
         );
-        Some((reward, new_slot))
+        let (x, y) = self.ws.cell_centre_m(cell);
+        Some((reward * self.share.weight_at(x, y), new_slot))
     }
 }
 

@@ -16,7 +16,7 @@ use crate::team::{budgets, partitions, start_cells, BudgetType};
 use qipp_core::capacity::{Capacity, Host};
 use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanTree};
 use qipp_core::geometry::{Cell, Lake, Move, Workspace};
-use qipp_core::ipp::Imagine;
+use qipp_core::ipp::{Imagine, TeamShare};
 use qipp_core::journal::{Journal, JournalError, Mission as JournalMission};
 use qipp_core::objective::ObjectiveForm;
 use qipp_core::observation_log::RamFlashError;
@@ -977,6 +977,20 @@ pub fn core_drone<'a, C: Capacity>(
     }
 }
 
+/// Drone `k`'s share of the lake: `weight`'s outside weight over the Voronoi regions
+/// of the team's `starts` (lake metres).
+fn team_share(
+    weight: &TeamShare,
+    ws: &Lake,
+    starts: &[Cell],
+    k: usize,
+) -> Result<TeamShare, MissionError> {
+    let centres: Vec<(f64, f64)> = starts.iter().map(|&c| ws.cell_centre_m(c)).collect();
+    weight
+        .with_team(&centres, k)
+        .map_err(|e| MissionError::Config(format!("drone {k}'s team share: {e:?}")))
+}
+
 /// The team loop, over any [`Agent`]; `make(k, settings, allowed, start)` builds drone
 /// `k` (its id and budget are set in `settings`). Round 0 images the start cells if
 /// `cfg.start_image`; each
@@ -1026,6 +1040,7 @@ pub fn run_team<A: Agent>(
         s.id = k as u8;
         s.budget = budget[k];
         s.solver = cfg.planner.solver();
+        s.share = team_share(&s.share, ws, &starts, k)?;
         drones.push(make(k, &s, &allowed[k], starts[k])?);
     }
     let mut logs: Vec<RobotLog> = (0..n)

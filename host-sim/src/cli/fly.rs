@@ -61,6 +61,7 @@ pub(super) fn planner_args(p: &PlannerSection, sensor_noise: f64) -> PlannerArgs
         depth: p.depth,
         discount: p.discount,
         variance_weight: p.variance_weight,
+        share_weight: p.share_weight,
         stride: p.stride,
         imagine: p.imagine,
         objective: p.objective,

@@ -11,6 +11,7 @@ use crate::quantile_set::QuantilesError;
 use clap::{Args, Parser, Subcommand};
 use qipp_core::drone::DroneSettings;
 use qipp_core::gp::GpSettings;
+use qipp_core::ipp::TeamShare;
 use qipp_core::objective::ObjectiveSettings;
 use qipp_core::pomcpow::PomcpowSettings;
 use qipp_core::quantile::QuantileSet;
@@ -322,6 +323,11 @@ pub struct PlannerArgs {
     /// means appended; the authors' later code).
     #[arg(long, default_value = "paper")]
     pub objective: ObjectiveMode,
+    /// Team share: the reward weight, in [0, 1], of imagined images outside the
+    /// Voronoi region of the drone's start among the team's starts; 1 (the paper's
+    /// planner) weighs every image the same (README: Teams that share the lake)
+    #[arg(long = "share-weight", default_value_t = 1.0)]
+    pub share_weight: f64,
     /// Measurement noise added to each pixel (normalised units).
     #[arg(long = "sensor-noise", default_value_t = 0.05)]
     pub sensor_noise: f64,
@@ -400,6 +406,12 @@ impl PlannerArgs {
             imagine: self.imagine.imagine(),
             budget: 0,
             quantiles: q,
+            share: TeamShare::weight_only(self.share_weight as f32)
+                .ok()
+                .filter(|_| self.share_weight.is_finite())
+                .ok_or_else(|| {
+                    format!("--share-weight {}: must be in [0, 1]", self.share_weight)
+                })?,
             ..DroneSettings::default()
         })
     }

@@ -158,6 +158,13 @@ impl RunArgs {
                     .into(),
             ));
         }
+        if self.model == Model::Exact && self.planner_args.share_weight != 1.0 {
+            return Err(CliError(
+                "--share-weight runs on the sparse model only (the exact reference plans \
+                 as the paper's drones do): drop --model exact or the flag"
+                    .into(),
+            ));
+        }
         let lake = self.lake.lake()?;
         let mut config = config;
         config.drone.window = self.lake.window(config.drone.window)?;

@@ -186,6 +186,7 @@ impl PlannerArgs {
             ("depth", self.depth.to_string()),
             ("discount", self.discount.to_string()),
             ("variance_weight", self.variance_weight.to_string()),
+            ("share_weight", self.share_weight.to_string()),
             ("stride", self.stride.to_string()),
             ("imagine", self.imagine.name().to_string()),
             ("objective", self.objective.name().to_string()),

@@ -1,0 +1,138 @@
+//! The team share's reward weights: the Voronoi regions of the team's starts, the
+//! weight outside them, the refusals, and that no share plans as the paper's drone.
+
+use qipp_core::config::MAX_DRONES;
+use qipp_core::ipp::{ShareError, TeamShare};
+
+#[test]
+fn inside_the_own_region_weighs_one_outside_the_weight() {
+    let w = TeamShare::weight_only(0.25).unwrap();
+    // Two starts 40 m apart along x: the bisector is x = 30.
+    let s0 = w.with_team(&[(10.0, 30.0), (50.0, 30.0)], 0).unwrap();
+    let s1 = w.with_team(&[(10.0, 30.0), (50.0, 30.0)], 1).unwrap();
+    assert_eq!(s0.weight_at(29.0, 0.0), 1.0);
+    assert_eq!(s0.weight_at(31.0, 59.0), 0.25);
+    assert_eq!(s1.weight_at(29.0, 0.0), 0.25);
+    assert_eq!(s1.weight_at(31.0, 59.0), 1.0);
+    // A tie goes to the lower index, as the partitioned regions' do.
+    assert_eq!(s0.weight_at(30.0, 10.0), 1.0);
+    assert_eq!(s1.weight_at(30.0, 10.0), 0.25);
+}
+
+#[test]
+fn no_team_or_weight_one_weighs_everything_one() {
+    assert_eq!(TeamShare::NONE.weight_at(1e3, -1e3), 1.0);
+    let alone = TeamShare::weight_only(0.0).unwrap();
+    assert_eq!(alone.weight_at(5.0, 5.0), 1.0);
+    let one = alone.with_team(&[(0.0, 0.0)], 0).unwrap();
+    assert_eq!(one.weight_at(70.0, 50.0), 1.0);
+    let full = TeamShare::weight_only(1.0)
+        .unwrap()
+        .with_team(&[(0.0, 0.0), (80.0, 60.0)], 0)
+        .unwrap();
+    assert_eq!(full.weight_at(80.0, 60.0), 1.0);
+}
+
+#[test]
+fn bad_weights_and_teams_are_refused() {
+    for w in [-0.1, 1.5, f32::NAN, f32::INFINITY] {
+        assert_eq!(TeamShare::weight_only(w), Err(ShareError::BadWeight));
+    }
+    let w = TeamShare::weight_only(0.5).unwrap();
+    assert_eq!(w.with_team(&[], 0), Err(ShareError::BadTeam));
+    assert_eq!(w.with_team(&[(0.0, 0.0)], 1), Err(ShareError::BadTeam));
+    assert_eq!(
+        w.with_team(&[(f64::NAN, 0.0), (1.0, 1.0)], 0),
+        Err(ShareError::BadTeam)
+    );
+    let too_many = [(1.0, 1.0); MAX_DRONES + 1];
+    assert_eq!(w.with_team(&too_many, 0), Err(ShareError::BadTeam));
+    // At capacity: a team of MAX_DRONES is taken, its last drone owns its own start.
+    let starts: Vec<(f64, f64)> = (0..MAX_DRONES).map(|k| (5.0 * k as f64, 0.0)).collect();
+    let last = w.with_team(&starts, MAX_DRONES - 1).unwrap();
+    assert_eq!(last.weight_at(5.0 * (MAX_DRONES - 1) as f64, 0.0), 1.0);
+    assert_eq!(last.weight_at(0.0, 0.0), 0.5);
+}
+
+mod flown {
+    use qipp_core::drone::{Drone, DroneSettings, PlanTree, Solver};
+    use qipp_core::geometry::{Cell, Mask, Workspace};
+    use qipp_core::ipp::{CellSet, TeamShare};
+    use qipp_core::pomcpow::SearchTree;
+
+    /// A greedy drone at the lake's centre with a teammate two cells to its right
+    /// (the bisector on the cell between them, which a tie gives to it), images of a
+    /// smooth field;
+    /// the cells it moves to in `steps` steps.
+    fn fly(solver: Solver, outside_weight: f32, steps: usize) -> Vec<Cell> {
+        let ws = Workspace::paper();
+        let (me, mate) = (Cell::new(12, 12), Cell::new(14, 12));
+        let centres = [ws.cell_centre_m(me), ws.cell_centre_m(mate)];
+        let settings = DroneSettings {
+            solver,
+            budget: steps as u16,
+            share: TeamShare::weight_only(outside_weight)
+                .unwrap()
+                .with_team(&centres, 0)
+                .unwrap(),
+            ..DroneSettings::default()
+        };
+        let mut d = Box::new(<Drone>::EMPTY);
+        let mask = Mask::all_data(ws.raster.len());
+        d.reset(&settings, &ws, &mask, &CellSet::ALL, me, 7)
+            .unwrap();
+        let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
+        let mut cells = Vec::new();
+        for _ in 0..steps {
+            let next = d.plan(&mut tree).unwrap().next;
+            d.move_to(next).unwrap();
+            let img: Vec<f64> = ws
+                .footprint(next)
+                .map(|(i, j)| 0.5 + 0.3 * (i as f64 / 9.0).sin() * (j as f64 / 7.0).cos())
+                .collect();
+            d.observe(&img).unwrap();
+            cells.push(next);
+        }
+        cells
+    }
+
+    #[test]
+    fn a_zero_weight_keeps_a_greedy_drone_in_its_share() {
+        let inside = |c: &Cell| c.col <= 13;
+        let shared = fly(Solver::Greedy, 0.0, 10);
+        assert!(shared.iter().all(inside), "left its share: {shared:?}");
+        // Without the share the same drone crosses the bisector (so the test can fail).
+        let free = fly(Solver::Greedy, 1.0, 10);
+        assert!(!free.iter().all(inside), "never crossed: {free:?}");
+    }
+
+    #[test]
+    fn weight_one_plans_as_no_share_bit_for_bit() {
+        for solver in [Solver::Greedy, Solver::Pomcpow] {
+            let with = fly(solver, 1.0, 6);
+            let ws = Workspace::paper();
+            let mut d = Box::new(<Drone>::EMPTY);
+            let s = DroneSettings {
+                solver,
+                budget: 6,
+                ..DroneSettings::default()
+            };
+            let mask = Mask::all_data(ws.raster.len());
+            d.reset(&s, &ws, &mask, &CellSet::ALL, Cell::new(12, 12), 7)
+                .unwrap();
+            let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
+            let mut without = Vec::new();
+            for _ in 0..6 {
+                let next = d.plan(&mut tree).unwrap().next;
+                d.move_to(next).unwrap();
+                let img: Vec<f64> = ws
+                    .footprint(next)
+                    .map(|(i, j)| 0.5 + 0.3 * (i as f64 / 9.0).sin() * (j as f64 / 7.0).cos())
+                    .collect();
+                d.observe(&img).unwrap();
+                without.push(next);
+            }
+            assert_eq!(with, without);
+        }
+    }
+}
