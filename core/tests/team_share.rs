@@ -60,21 +60,25 @@ mod flown {
     use qipp_core::ipp::{CellSet, TeamShare};
     use qipp_core::pomcpow::SearchTree;
 
-    /// A greedy drone at the lake's centre with a teammate two cells to its right
-    /// (the bisector on the cell between them, which a tie gives to it), images of a
-    /// smooth field;
-    /// the cells it moves to in `steps` steps.
-    fn fly(solver: Solver, outside_weight: f32, steps: usize) -> Vec<Cell> {
+    /// A drone of `solver` at the lake's centre with a teammate two cells to its right
+    /// (the bisector on the cell between them, which a tie gives to it), `share`
+    /// weighted `outside_weight` (`None`: no share at all); the cells it moves to in
+    /// `steps` steps over a smooth field.
+    fn fly(solver: Solver, outside_weight: Option<f32>, steps: usize) -> Vec<Cell> {
         let ws = Workspace::paper();
         let (me, mate) = (Cell::new(12, 12), Cell::new(14, 12));
         let centres = [ws.cell_centre_m(me), ws.cell_centre_m(mate)];
-        let settings = DroneSettings {
-            solver,
-            budget: steps as u16,
-            share: TeamShare::weight_only(outside_weight)
+        let share = match outside_weight {
+            Some(w) => TeamShare::weight_only(w)
                 .unwrap()
                 .with_team(&centres, 0)
                 .unwrap(),
+            None => TeamShare::NONE,
+        };
+        let settings = DroneSettings {
+            solver,
+            budget: steps as u16,
+            share,
             ..DroneSettings::default()
         };
         let mut d = Box::new(<Drone>::EMPTY);
@@ -99,40 +103,17 @@ mod flown {
     #[test]
     fn a_zero_weight_keeps_a_greedy_drone_in_its_share() {
         let inside = |c: &Cell| c.col <= 13;
-        let shared = fly(Solver::Greedy, 0.0, 10);
+        let shared = fly(Solver::Greedy, Some(0.0), 10);
         assert!(shared.iter().all(inside), "left its share: {shared:?}");
         // Without the share the same drone crosses the bisector (so the test can fail).
-        let free = fly(Solver::Greedy, 1.0, 10);
+        let free = fly(Solver::Greedy, Some(1.0), 10);
         assert!(!free.iter().all(inside), "never crossed: {free:?}");
     }
 
     #[test]
     fn weight_one_plans_as_no_share_bit_for_bit() {
         for solver in [Solver::Greedy, Solver::Pomcpow] {
-            let with = fly(solver, 1.0, 6);
-            let ws = Workspace::paper();
-            let mut d = Box::new(<Drone>::EMPTY);
-            let s = DroneSettings {
-                solver,
-                budget: 6,
-                ..DroneSettings::default()
-            };
-            let mask = Mask::all_data(ws.raster.len());
-            d.reset(&s, &ws, &mask, &CellSet::ALL, Cell::new(12, 12), 7)
-                .unwrap();
-            let mut tree: Box<PlanTree> = Box::new(SearchTree::EMPTY);
-            let mut without = Vec::new();
-            for _ in 0..6 {
-                let next = d.plan(&mut tree).unwrap().next;
-                d.move_to(next).unwrap();
-                let img: Vec<f64> = ws
-                    .footprint(next)
-                    .map(|(i, j)| 0.5 + 0.3 * (i as f64 / 9.0).sin() * (j as f64 / 7.0).cos())
-                    .collect();
-                d.observe(&img).unwrap();
-                without.push(next);
-            }
-            assert_eq!(with, without);
+            assert_eq!(fly(solver, Some(1.0), 6), fly(solver, None, 6));
         }
     }
 }
