@@ -979,7 +979,7 @@ pub fn core_drone<'a, C: Capacity>(
 
 /// Drone `k`'s share of the lake: `weight`'s outside weight over the Voronoi regions
 /// of the team's `starts` (lake metres).
-fn team_share(
+pub(crate) fn team_share(
     weight: &TeamShare,
     ws: &Lake,
     starts: &[Cell],

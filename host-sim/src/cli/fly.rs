@@ -141,6 +141,9 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
     drone.id = m.drone;
     drone.budget = layout.budget[k];
     drone.team = (1u32 << t.robots) - 1;
+    let lake = qipp_core::geometry::Lake::of_workspace(&ws);
+    drone.share = crate::mission::team_share(&drone.share, &lake, &layout.starts, k)
+        .map_err(|e| format!("{here}: [planner] share_weight: {e}"))?;
     drone.key = Some(match m.key().map_err(|e| CliError(e.to_string()))? {
         Some(key) => key,
         // A lone drone sends no frame; `qipp run`'s key keeps it the same drone.
