@@ -70,6 +70,7 @@ pub(super) fn planner_args(p: &PlannerSection, sensor_noise: f64) -> PlannerArgs
         depth: p.depth,
         discount: p.discount,
         variance_weight: p.variance_weight,
+        share_weight: p.share_weight,
         stride: p.stride,
         imagine: p.imagine,
         objective: p.objective,
@@ -168,6 +169,9 @@ fn prepare(a: &FlyArgs) -> CliResult<Prepared> {
     drone.id = m.drone;
     drone.budget = layout.budget[k];
     drone.team = (1u32 << t.robots) - 1;
+    let lake = qipp_core::geometry::Lake::of_workspace(&ws);
+    drone.share = crate::mission::team_share(&drone.share, &lake, &layout.starts, k)
+        .map_err(|e| format!("{here}: [planner] share_weight: {e}"))?;
     let key = m.key().map_err(|e| CliError(e.to_string()))?;
     let key_words = match (&key, &t.key_file) {
         (Some(_), Some(f)) => format!("frames signed with the 32-byte key of {}", f.display()),
