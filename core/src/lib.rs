@@ -19,6 +19,7 @@
 //! | [`quantile`] | numpy-linear quantiles and Maritz-Jarrett standard errors |
 //! | [`real`] | the scalar of the hot loops: `f64` (host profile) or `f32` (paper profile) |
 //! | [`rng`] | seeded streams, uniforms, indices and normals: one copy for planner, simulator and firmware |
+//! | [`estimate`] | the team's estimate of the quantiles: pooled, declustered, bootstrap intervals over images |
 //! | [`objective`] | the paper's quantile standard-error objective |
 //! | [`pomcpow`] | a bounded POMCPOW solver behind a small generative problem interface |
 //! | [`greedy`] | the one-step-lookahead solver on the same interface (a baseline) |
@@ -49,6 +50,7 @@
 pub mod capacity;
 pub mod config;
 pub mod drone;
+pub mod estimate;
 pub mod geometry;
 pub mod gp;
 pub mod greedy;

@@ -102,13 +102,18 @@ pub fn quantile_sorted<R: Real>(sorted: &[R], p: f64) -> Result<f64, QuantileErr
     let lo = floor(h) as usize;
     let a = at(lo)?;
     let b = at(lo + 1)?;
-    let g = h - lo as f64;
+    Ok(lerp(a, b, h - lo as f64))
+}
+
+/// numpy's `_lerp`: `a + (b - a) g`, computed from the nearer end so that `g = 1` gives
+/// `b` exactly.
+pub(crate) fn lerp(a: f64, b: f64, g: f64) -> f64 {
     let diff = b - a;
-    Ok(if g >= 0.5 {
+    if g >= 0.5 {
         b - diff * (1.0 - g)
     } else {
         a + diff * g
-    })
+    }
 }
 
 /// The regularised incomplete beta function `I_x(a, b)`.
