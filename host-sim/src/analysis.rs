@@ -952,6 +952,7 @@ mod tests {
                 measurements: 1,
                 gp_rmse: 0.0,
                 plan_ms_median: 0.0,
+                estimates: crate::estimates::Columns::NONE,
             },
         }
     }

@@ -17,6 +17,7 @@ pub mod cells;
 pub mod cli;
 pub mod cpu_clock;
 pub mod dataset;
+pub mod estimates;
 pub mod figures;
 pub mod fixture;
 pub mod flash;

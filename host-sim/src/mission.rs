@@ -11,10 +11,12 @@
 
 use crate::cells::Cells;
 use crate::dataset::Field;
+use crate::estimates::{score, Estimates, EstimatorChoice};
 use crate::flash::HeapFlash;
 use crate::team::{budgets, partitions, start_cells, BudgetType};
 use qipp_core::capacity::{Capacity, Host};
 use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanTree};
+use qipp_core::estimate::Sample;
 use qipp_core::geometry::{Cell, Lake, Move, Workspace};
 use qipp_core::ipp::Imagine;
 use qipp_core::journal::{Journal, JournalError, Mission as JournalMission};
@@ -400,10 +402,14 @@ pub struct RobotLog {
 pub struct MissionResult {
     /// Quantiles of the field over the raster's data pixels.
     pub true_values: Vec<f64>,
-    /// Quantiles of the pooled measured values.
+    /// Quantiles of the pooled measured values, or the chosen estimator's
+    /// ([`MissionResult::choose`]).
     pub estimated_values: Vec<f64>,
-    /// RMSE over the quantiles.
+    /// RMSE over the quantiles of [`Self::estimated_values`].
     pub rmse: f64,
+    /// Every estimator's values, intervals and scores (RUN.json `estimates`).
+    #[serde(skip)]
+    pub estimates: Estimates,
     /// Pixel values measured (no-data excluded), all drones.
     pub measurements: usize,
     /// Images taken.
@@ -437,6 +443,22 @@ impl MissionResult {
         own.iter().sum::<f64>() / own.len().max(1) as f64
     }
 
+    /// Makes `estimator`'s values and RMSE the mission's ([`Self::estimated_values`],
+    /// [`Self::rmse`]); an estimator not computed is an error naming it.
+    pub fn choose(&mut self, estimator: EstimatorChoice) -> Result<(), MissionError> {
+        let s = self.estimates.of(estimator.core()).ok_or_else(|| {
+            MissionError::Config(format!(
+                "--estimator {}: not computed for this mission (the {} estimate is not \
+                 available in this build, or nothing was measured)",
+                estimator.name(),
+                estimator.name()
+            ))
+        })?;
+        self.estimated_values = s.estimates.iter().map(|e| e.value).collect();
+        self.rmse = s.rmse;
+        Ok(())
+    }
+
     /// RUN.json (`qipp run --out`, `qipp fly`): `settings` (the command's own), then
     /// the result's fields.
     pub fn run_json(&self, settings: serde_json::Value) -> serde_json::Value {
@@ -445,6 +467,7 @@ impl MissionResult {
             "true_values": self.true_values,
             "estimated_values": self.estimated_values,
             "rmse": self.rmse,
+            "estimates": self.estimates.to_json(),
             "gp_rmse": self.gp_rmse(),
             "own_rmse": self.own_rmse(),
             "measurements": self.measurements,
@@ -602,11 +625,19 @@ pub struct MissionSetup {
     /// The lake (the paper's 80 m x 60 m unless `--workspace`): the field's raster is
     /// its pixels.
     pub lake: Lake,
+    /// The estimate the mission reports (every one is recorded).
+    pub estimator: EstimatorChoice,
 }
 
 /// Flies `setup` with the drones it names (the exact reference, or the core at its
 /// capacity profile) over its lake.
 pub fn fly(field: &Field, setup: &MissionSetup) -> Result<MissionResult, MissionError> {
+    let mut res = fly_team(field, setup)?;
+    res.choose(setup.estimator)?;
+    Ok(res)
+}
+
+fn fly_team(field: &Field, setup: &MissionSetup) -> Result<MissionResult, MissionError> {
     let (cfg, lake) = (&setup.config, &setup.lake);
     match (setup.model, setup.profile) {
         (Model::Exact, _) => {
@@ -1017,6 +1048,8 @@ pub fn run_team<A: Agent>(
         cfg,
         channel: stream(cfg.seed, 3),
         measured: Vec::new(),
+        samples: Vec::new(),
+        oracle: Vec::new(),
         stats: (0, 0, 0),
     };
     let mut walk = stream(cfg.seed, 4);
@@ -1118,16 +1151,26 @@ pub fn run_team<A: Agent>(
     }
     let Flight {
         mut measured,
+        samples,
+        oracle,
         stats,
         ..
     } = flight;
     let true_values = true_quantiles(field, &cfg.drone.quantiles);
     let (estimated_values, rmse) =
         pooled_estimate(&mut measured, &cfg.drone.quantiles, &true_values);
+    let estimates = score(
+        &samples,
+        &oracle,
+        cfg.drone.quantiles.as_slice(),
+        &true_values,
+        cfg.seed,
+    );
     Ok(MissionResult {
         true_values,
         estimated_values,
         rmse,
+        estimates,
         measurements: measured.len(),
         images: stats.0,
         frames_sent: stats.1,
@@ -1201,6 +1244,11 @@ struct Flight<'a> {
     cfg: &'a MissionConfig,
     channel: Xoshiro256PlusPlus,
     measured: Vec<f64>,
+    /// The measured values with their cell and image (the image's number in the
+    /// mission), for the estimators.
+    samples: Vec<Sample>,
+    /// The noise-free field at each sample's pixel, same order.
+    oracle: Vec<f64>,
     /// Images taken, frames sent, frames delivered.
     stats: (usize, usize, usize),
 }
@@ -1223,6 +1271,8 @@ impl Flight<'_> {
             cfg,
             channel,
             measured,
+            samples,
+            oracle,
             stats,
         } = self;
         let (field, ws, cfg) = (*field, *ws, *cfg);
@@ -1238,6 +1288,12 @@ impl Flight<'_> {
         );
         let (frame, msg) = drones[k].observe(&pixels).map_err(|e| A::fail(k, e))?;
         measured.extend(frame.values().flatten());
+        for ((i, j), v) in ws.footprint(cell).zip(frame.values()) {
+            if let Some(v) = v {
+                samples.push(Sample::new(v, cell.col, cell.row, stats.0 as u32));
+                oracle.push(field.value(i, j).unwrap_or(f64::NAN));
+            }
+        }
         stats.0 += 1;
         let blackout = cfg.blackout.is_some_and(|(a, b)| (a..=b).contains(&round));
         for m in 0..drones.len() {

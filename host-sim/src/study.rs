@@ -352,6 +352,8 @@ pub struct Outcome {
     pub gp_rmse: f64,
     /// Median planning wall time, ms (not deterministic).
     pub plan_ms_median: f64,
+    /// Every estimator's score and interval coverage (runs.csv's last columns).
+    pub estimates: crate::estimates::Columns,
 }
 
 /// One row of runs.csv: a mission as an experiment counts it (a mission may serve
@@ -371,6 +373,7 @@ pub fn runs_header(columns: &[String]) -> String {
     let mut fields = vec!["experiment", "dataset", "quantiles"];
     fields.extend(columns.iter().map(String::as_str));
     fields.extend(["seed", "rmse", "measurements", "gp_rmse", "plan_ms_median"]);
+    fields.extend(crate::estimates::Columns::HEADER);
     csv_line(fields)
 }
 
@@ -408,6 +411,7 @@ fn mission_csv(key: &Key, o: &Outcome) -> Vec<String> {
         format!("{:.17e}", o.gp_rmse),
         format!("{:.3}", o.plan_ms_median),
     ]);
+    out.extend(o.estimates.csv());
     out
 }
 
@@ -429,7 +433,7 @@ impl Row {
 fn parse_mission(line: &str, columns: &[String]) -> Option<(Key, Outcome)> {
     let f = split_csv(line)?;
     let n = columns.len();
-    if f.len() != n + 8 {
+    if f.len() != n + 8 + crate::estimates::Columns::LEN {
         return None;
     }
     let key = Key {
@@ -447,6 +451,7 @@ fn parse_mission(line: &str, columns: &[String]) -> Option<(Key, Outcome)> {
         measurements: f[5 + n].parse().ok()?,
         gp_rmse: f[6 + n].parse().ok()?,
         plan_ms_median: f[7 + n].parse().ok()?,
+        estimates: crate::estimates::Columns::parse(f.iter().skip(8 + n))?,
     };
     Some((key, outcome))
 }
@@ -692,6 +697,7 @@ fn run_missions(
                         measurements: r.measurements,
                         gp_rmse: r.gp_rmse(),
                         plan_ms_median: med,
+                        estimates: crate::estimates::Columns::of(&r.estimates),
                     })
                 })();
                 match res {

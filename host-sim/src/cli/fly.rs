@@ -106,6 +106,14 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
     .map_err(|e| format!("{here}: [workspace]: {e:?}"))?;
     let field = mission_field(&m, &ws)?;
     let t = &m.team;
+    if t.estimator != crate::estimates::EstimatorChoice::Pooled {
+        return Err(format!(
+            "{here}: [team] estimator = \"{}\": qipp fly reports the pooled estimate only \
+             (the flight does not keep which image each value came from); use \"pooled\"",
+            t.estimator.name()
+        )
+        .into());
+    }
     let cfg = MissionConfig {
         robots: t.robots,
         budget: t.budget,
@@ -267,10 +275,12 @@ fn mission_result(
         None => vec![f64::NAN; q.len()],
     };
     let (estimated_values, rmse) = pooled_estimate(&mut pooled, q, &true_values);
+    let estimates = crate::estimates::pooled_only(&estimated_values, rmse);
     MissionResult {
         true_values,
         estimated_values,
         rmse,
+        estimates,
         measurements: pooled.len(),
         images: r.images,
         frames_sent: r.frames_sent,

@@ -2,6 +2,7 @@
 
 use super::{split_pair, CliError, CliResult, DatasetArgs, LakeArgs, PlannerArgs};
 use crate::dataset;
+use crate::estimates::EstimatorChoice;
 use crate::mission::{
     fly, CommKind, ConfigError, MissionConfig, MissionSetup, ObjectiveMode, Planner,
 };
@@ -44,6 +45,12 @@ pub struct RunArgs {
     /// pomcpow | random | lawnmower | greedy.
     #[arg(long, default_value = "pomcpow")]
     planner: Planner,
+    /// The estimate reported as `rmse` / `estimated_values`: pooled (the paper's: quantiles
+    /// of every measured pixel) | declustered (pixels weighted by cell declustering over
+    /// 4 x 4-cell blocks) | posterior (quantiles of GP posterior draws). RUN.json's
+    /// `estimates` records every one computed.
+    #[arg(long, default_value = "pooled")]
+    estimator: EstimatorChoice,
     /// sparse (the bounded core) | exact (reference: dense GP, a search tree that never fills).
     #[arg(long, default_value = "sparse")]
     model: Model,
@@ -176,6 +183,7 @@ impl RunArgs {
             model: self.model,
             profile: self.profile,
             lake,
+            estimator: self.estimator,
         })
     }
 }
@@ -198,7 +206,7 @@ pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
             "dataset": a.dataset, "field": field.name, "source": field.source,
             "robots": a.robots, "budget": a.budget, "budget_type": a.budget_type,
             "comm": a.comm, "spread": a.spread, "quantiles": q.as_slice(),
-            "planner": a.planner, "model": a.model, "profile": a.profile, "seed": a.seed,
+            "planner": a.planner, "estimator": a.estimator, "model": a.model, "profile": a.profile, "seed": a.seed,
             "start_image": a.start_image,
             "queries": p.queries, "depth": p.depth,
             "discount": p.discount, "variance_weight": p.variance_weight,

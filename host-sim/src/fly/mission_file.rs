@@ -8,6 +8,7 @@
 use super::pilot::Timing;
 use super::placement::Placement;
 use super::radio::RadioSettings;
+use crate::estimates::EstimatorChoice;
 use crate::mission::{CommKind, ImagineMode, ObjectiveMode};
 use crate::team::BudgetType;
 use qipp_core::wire::MissionKey;
@@ -76,6 +77,10 @@ pub struct TeamSection {
     /// Also image the start cell (`qipp run --start-image`); off (the default): after
     /// each move only, as the paper.
     pub start_image: bool,
+    /// The estimate RUN.json reports as `rmse` / `estimated_values` (`qipp run
+    /// --estimator`): `pooled` (the default, the paper's). The flight keeps bare values,
+    /// not each value's image, so `qipp fly` computes the pooled estimate only.
+    pub estimator: EstimatorChoice,
 }
 
 impl Default for TeamSection {
@@ -90,6 +95,7 @@ impl Default for TeamSection {
             key_file: None,
             lockstep: false,
             start_image: false,
+            estimator: EstimatorChoice::Pooled,
         }
     }
 }
