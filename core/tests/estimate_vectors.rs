@@ -369,3 +369,72 @@ fn errors_are_typed_and_nothing_panics() {
     .expect("one");
     assert_eq!((out[0].value, out[0].lower, out[0].upper), (0.7, 0.7, 0.7));
 }
+
+/// The block bootstrap resamples whole 4 x 4-cell blocks: with every image in one block
+/// there is nothing to resample (a zero-width interval, before calibration), and the
+/// calibrated rule widens the Student-t half-width by the documented factor.
+#[test]
+fn block_units_and_calibration() {
+    use qipp_core::estimate::{inflation, Unit, FEW_UNITS};
+    let mut rng = stream(9, 1);
+    let mut one_block: Vec<Sample> = (0..40)
+        .map(|k| Sample::new(standard_normal(&mut rng), (k % 4) as u8, 0, (k / 4) as u32))
+        .collect();
+    let layout = prepare(&mut one_block, DECLUSTER_BLOCK_CELLS).expect("prepare");
+    assert_eq!((layout.images, layout.blocks), (10, 1));
+    let blocks = Layout {
+        unit: Unit::Block,
+        ..layout
+    };
+    assert_eq!(blocks.units(), 1);
+    let mut buf = Buffers::new(layout, 1);
+    let mut out = [Estimate::NAN];
+    let method = (Estimator::Pooled, Interval::StudentT);
+    bootstrap(
+        &one_block,
+        blocks,
+        method,
+        &[0.5],
+        3,
+        &mut buf.scratch(),
+        &mut out,
+    )
+    .expect("b");
+    assert_eq!(out[0].lower, out[0].upper);
+    // Twelve blocks: the calibrated interval is the Student-t one widened by the factor.
+    let mut many: Vec<Sample> = (0..96)
+        .map(|k| {
+            let cell = (k / 8) as u8;
+            Sample::new(standard_normal(&mut rng), cell * 4, 0, (k / 4) as u32)
+        })
+        .collect();
+    let layout = prepare(&mut many, DECLUSTER_BLOCK_CELLS).expect("prepare");
+    let layout = Layout {
+        unit: Unit::Block,
+        ..layout
+    };
+    assert_eq!(layout.units(), 12);
+    assert!(layout.units() >= FEW_UNITS);
+    let mut buf = Buffers::new(layout, 1);
+    buf.per_image.resize(layout.units(), 0);
+    let (mut t, mut c) = ([Estimate::NAN], [Estimate::NAN]);
+    for (interval, o) in [(Interval::StudentT, &mut t), (Interval::Calibrated, &mut c)] {
+        bootstrap(
+            &many,
+            layout,
+            (Estimator::Declustered, interval),
+            &[0.5],
+            3,
+            &mut buf.scratch(),
+            o,
+        )
+        .expect("bootstrap");
+    }
+    let k = inflation(Estimator::Declustered, 12);
+    assert!(k > 1.0 && inflation(Estimator::Declustered, 9) > k);
+    let (ht, hc) = (t[0].upper - t[0].value, c[0].upper - c[0].value);
+    assert!(
+        ht > 0.0 && (hc - k * ht).abs() < 1e-12 * hc,
+        "{hc} vs {k} x {ht}"
+    );
+}

@@ -7,15 +7,17 @@
 
 use crate::mission::rmse_of;
 use qipp_core::estimate::{
-    bootstrap, prepare, Estimate, EstimateError, Estimator, Interval, Sample, Scratch,
+    bootstrap, prepare, Estimate, EstimateError, Estimator, Interval, Sample, Scratch, Unit,
     BOOTSTRAP_RESAMPLES, DECLUSTER_BLOCK_CELLS,
 };
 
-/// The interval RUN.json's `lower` / `upper` and runs.csv's `cover_*` / `width_*` give.
-pub const DEFAULT_INTERVAL: Interval = Interval::StudentT;
+/// The interval RUN.json's `lower` / `upper` and runs.csv's `cover_*` / `width_*` give,
+/// and what its bootstrap resamples.
+pub const DEFAULT_INTERVAL: (Interval, Unit) = (Interval::Calibrated, Unit::Block);
 
-/// The other interval rule, recorded for comparison (runs.csv `cover_pct_*`).
-pub const OTHER_INTERVAL: Interval = Interval::Percentile;
+/// The other interval rule, recorded for comparison (runs.csv `cover_t_*`): Student-t
+/// over whole images, not calibrated.
+pub const OTHER_INTERVAL: (Interval, Unit) = (Interval::StudentT, Unit::Image);
 
 /// How `--estimator` spells the estimators (the same in RUN.json and runs.csv).
 #[derive(
@@ -99,7 +101,7 @@ impl Estimates {
             };
             m.insert(e.name().to_string(), v);
         }
-        m.insert("interval".into(), DEFAULT_INTERVAL.name().into());
+        m.insert("interval".into(), DEFAULT_INTERVAL.0.name().into());
         m.insert("oracle_rmse".into(), self.oracle_rmse.into());
         serde_json::Value::Object(m)
     }
@@ -138,7 +140,7 @@ fn scored(
 ) -> Result<Scored, EstimateError> {
     let mut s = samples.to_vec();
     let layout = prepare(&mut s, DECLUSTER_BLOCK_CELLS)?;
-    let mut per_image = vec![0u32; layout.images];
+    let mut per_image = vec![0u32; layout.images.max(layout.blocks)];
     let mut per_block = vec![0.0; layout.blocks];
     let mut weights = vec![0.0; layout.samples];
     let mut replicates = vec![0.0; q.len() * BOOTSTRAP_RESAMPLES];
@@ -148,8 +150,9 @@ fn scored(
         weights: &mut weights,
         replicates: &mut replicates,
     };
-    let mut run = |interval| {
+    let mut run = |(interval, unit)| {
         let mut out = vec![Estimate::NAN; q.len()];
+        let layout = qipp_core::estimate::Layout { unit, ..layout };
         bootstrap(
             &s,
             layout,
@@ -187,7 +190,7 @@ impl Columns {
 
     /// runs.csv's names, after the study's own columns. `cover_*` and `width_*` are the
     /// [`DEFAULT_INTERVAL`]'s (the share of the mission's quantiles it holds, and its
-    /// mean width), `cover_pct_*` the [`OTHER_INTERVAL`]'s share. The last is always a
+    /// mean width), `cover_t_*` the [`OTHER_INTERVAL`]'s share. The last is always a
     /// number, so a torn line is still told from a whole one.
     pub const HEADER: [&'static str; Columns::LEN] = [
         "rmse_pooled",
@@ -200,8 +203,8 @@ impl Columns {
         "width_pooled",
         "width_declustered",
         "width_posterior",
-        "cover_pct_pooled",
-        "cover_pct_declustered",
+        "cover_t_pooled",
+        "cover_t_declustered",
     ];
 
     /// None computed.

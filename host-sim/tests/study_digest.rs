@@ -2,7 +2,7 @@
 //! paper's planner settings (the communication experiment on `synthetic-A`, extrema;
 //! the budget-type experiment on `st-clair`, both quantile sets; one seed) must give the
 //! committed `runs.csv` rows bit for bit (`tests/fixtures/study-digest/`, the wall-time
-//! column left out). They exercise the team loop with real signed frames in every
+//! column `plan_ms_median` left out). They exercise the team loop with real signed frames in every
 //! communication mode, Lloyd starts, shared budgets and both quantile sets.
 //!
 //! A change that is meant to move numbers regenerates the fixtures (the command is in the
@@ -48,7 +48,7 @@ fn check(name: &str, args: &[&str]) {
             .collect();
         panic!(
             "{name}: runs differ from {} ({} rows vs {}):\n{}\nregenerate: qipp study {} --seeds 1 \
-             --no-figures --out DIR, then `cut -d, -f1-12 DIR/runs.csv > {}`",
+             --no-figures --out DIR, then DIR/runs.csv without its plan_ms_median column into {}",
             path.display(),
             got.lines().count(),
             want.lines().count(),

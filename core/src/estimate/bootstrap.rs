@@ -22,7 +22,7 @@
 //! samples (plus one declustering pass a resample for the declustered estimator).
 
 use super::decluster::{decluster, weighted_quantile_sorted};
-use super::{need, Estimate, EstimateError, Estimator, Layout, Sample, Scratch};
+use super::{need, Estimate, EstimateError, Estimator, Layout, Sample, Scratch, Unit};
 use crate::config::MAX_QUANTILES;
 use crate::quantile::{betainc, lerp, quantile_sorted};
 use crate::rng::{stream, uniform_index};
@@ -43,17 +43,25 @@ pub enum Interval {
     Percentile,
     /// The estimate +- Student's t times the replicates' small-sample-scaled sd.
     StudentT,
+    /// [`Interval::StudentT`]'s half-width times the estimator's [`inflation`],
+    /// calibrated on the synthetic fields so that 90 % of intervals hold the truth.
+    Calibrated,
 }
 
 impl Interval {
     /// Both rules, in the order reports list them.
-    pub const ALL: [Interval; 2] = [Interval::Percentile, Interval::StudentT];
+    pub const ALL: [Interval; 3] = [
+        Interval::Percentile,
+        Interval::StudentT,
+        Interval::Calibrated,
+    ];
 
     /// Its name in RUN.json, runs.csv and on the command line.
     pub const fn name(self) -> &'static str {
         match self {
             Interval::Percentile => "percentile",
             Interval::StudentT => "student-t",
+            Interval::Calibrated => "calibrated",
         }
     }
 }
@@ -73,9 +81,9 @@ pub fn point(
     scratch: &mut Scratch<'_>,
     out: &mut [f64],
 ) -> Result<(), EstimateError> {
-    need(scratch.per_image, layout.images, "per_image")?;
+    need(scratch.per_image, layout.units(), "per_image")?;
     need(out, q.len(), "out")?;
-    scratch.per_image[..layout.images]
+    scratch.per_image[..layout.units()]
         .iter_mut()
         .for_each(|m| *m = 1);
     counted(samples, layout, estimator, q, scratch, out)
@@ -107,10 +115,11 @@ pub fn bootstrap(
     point(samples, layout, estimator, q, scratch, values)?;
     let mut rng = stream(seed, BOOTSTRAP_STREAM);
     for b in 0..BOOTSTRAP_RESAMPLES {
-        let counts = &mut scratch.per_image[..layout.images];
+        let units = layout.units();
+        let counts = &mut scratch.per_image[..units];
         counts.iter_mut().for_each(|m| *m = 0);
-        for _ in 0..layout.images {
-            if let Some(m) = counts.get_mut(uniform_index(&mut rng, layout.images)) {
+        for _ in 0..units {
+            if let Some(m) = counts.get_mut(uniform_index(&mut rng, units)) {
                 *m += 1;
             }
         }
@@ -133,8 +142,13 @@ pub fn bootstrap(
                     upper: at(1.0 - tail)?,
                 }
             }
-            Interval::StudentT => {
-                let half = student_t_half_width(reps, layout.images);
+            Interval::StudentT | Interval::Calibrated => {
+                let scale = if interval == Interval::Calibrated {
+                    inflation(estimator, layout.units())
+                } else {
+                    1.0
+                };
+                let half = scale * student_t_half_width(reps, layout.units());
                 Estimate {
                     value: v,
                     lower: v - half,
@@ -144,6 +158,33 @@ pub fn bootstrap(
         };
     }
     Ok(())
+}
+
+/// Below this many resampling units an interval is "few-unit" and widened by the larger
+/// factor of [`inflation`].
+pub const FEW_UNITS: usize = 10;
+
+/// The factor [`Interval::Calibrated`] widens [`Interval::StudentT`] by, for `estimator`
+/// over `units` resampling units (1 for the posterior, whose draws give their own
+/// interval).
+///
+/// A path's images are a selective sample of a spatially correlated lake, and most of the
+/// lake is never seen, so a bootstrap of what was seen is too narrow; more so when the
+/// path covers few blocks (one drone's 15 images span 3 to 9 blocks of 4 x 4 cells). The
+/// factors are the 90 % quantiles of `|estimate - truth| / half-width` of the Student-t
+/// block bootstrap over 240 missions on the synthetic fields (synthetic-A and -B, seeds
+/// 100 to 104, teams of 1, 4 and 8, the four planners, both quantile sets, noise sd
+/// 0.05; `docs/results/estimators/calibrate.sh`), split at [`FEW_UNITS`] blocks; they
+/// are checked on St. Clair and the Baltic days, which took no part in the fit.
+pub const fn inflation(estimator: Estimator, units: usize) -> f64 {
+    let few = units < FEW_UNITS;
+    match estimator {
+        Estimator::Pooled if few => 15.3,
+        Estimator::Pooled => 1.70,
+        Estimator::Declustered if few => 18.7,
+        Estimator::Declustered => 2.00,
+        Estimator::Posterior => 1.0,
+    }
 }
 
 /// `t(1 - tail; images - 1) sqrt(images / (images - 1)) sd(reps)`; 0 for one image
@@ -198,7 +239,7 @@ pub fn counted(
     match estimator {
         Estimator::Pooled => {
             for (o, &p) in out.iter_mut().zip(q) {
-                *o = pooled_quantile(samples, scratch.per_image, p)?;
+                *o = pooled_quantile(samples, layout.unit, scratch.per_image, p)?;
             }
         }
         Estimator::Declustered => {
@@ -223,13 +264,18 @@ pub fn counted(
 /// `numpy.quantile(x, p)` of the value-sorted samples with image `i` repeated
 /// `per_image[i]` times, without building that array: bit for bit
 /// [`quantile_sorted`] of it (the same index and interpolation).
-fn pooled_quantile(samples: &[Sample], per_image: &[u32], p: f64) -> Result<f64, EstimateError> {
+fn pooled_quantile(
+    samples: &[Sample],
+    unit: Unit,
+    per_image: &[u32],
+    p: f64,
+) -> Result<f64, EstimateError> {
     if !(0.0..=1.0).contains(&p) {
         return Err(EstimateError::BadProbability);
     }
     let count = |s: &Sample| {
         per_image
-            .get(s.image_ix as usize)
+            .get(s.unit(unit))
             .map(|&m| u64::from(m))
             .ok_or(EstimateError::NotPrepared)
     };

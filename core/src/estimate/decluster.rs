@@ -30,13 +30,13 @@ pub fn decluster(
     per_block: &mut [f64],
     weights: &mut [f64],
 ) -> Result<(), EstimateError> {
-    need(per_image, layout.images, "per_image")?;
+    need(per_image, layout.units(), "per_image")?;
     need(per_block, layout.blocks, "per_block")?;
     need(weights, samples.len(), "weights")?;
     per_block.iter_mut().for_each(|b| *b = 0.0);
     for s in samples {
         let m = per_image
-            .get(s.image_ix as usize)
+            .get(s.unit(layout.unit))
             .ok_or(EstimateError::NotPrepared)?;
         let b = per_block
             .get_mut(s.block_ix as usize)
@@ -44,7 +44,7 @@ pub fn decluster(
         *b += f64::from(*m);
     }
     for (s, w) in samples.iter().zip(weights.iter_mut()) {
-        let m = f64::from(per_image.get(s.image_ix as usize).copied().unwrap_or(0));
+        let m = f64::from(per_image.get(s.unit(layout.unit)).copied().unwrap_or(0));
         let total = per_block.get(s.block_ix as usize).copied().unwrap_or(0.0);
         *w = if m > 0.0 && total > 0.0 {
             m / total

@@ -41,8 +41,8 @@ mod bootstrap;
 mod decluster;
 
 pub use bootstrap::{
-    bootstrap, counted, point, student_t_quantile, Interval, BOOTSTRAP_RESAMPLES, BOOTSTRAP_STREAM,
-    INTERVAL_LEVEL,
+    bootstrap, counted, inflation, point, student_t_quantile, Interval, BOOTSTRAP_RESAMPLES,
+    BOOTSTRAP_STREAM, FEW_UNITS, INTERVAL_LEVEL,
 };
 pub use decluster::{decluster, weighted_quantile_sorted, DECLUSTER_BLOCK_CELLS};
 
@@ -121,6 +121,14 @@ pub struct Sample {
 }
 
 impl Sample {
+    /// The index of its resampling unit under `unit`.
+    pub(crate) const fn unit(&self, unit: Unit) -> usize {
+        match unit {
+            Unit::Image => self.image_ix as usize,
+            Unit::Block => self.block_ix as usize,
+        }
+    }
+
     /// A pixel value measured in the image `image` (any id, one per image) taken over
     /// the grid cell (`col`, `row`).
     pub const fn new(value: f64, col: u8, row: u8, image: u32) -> Self {
@@ -145,8 +153,20 @@ impl Sample {
     }
 }
 
+/// What the bootstrap resamples: whole images, or whole declustering blocks (every
+/// image in a block of [`DECLUSTER_BLOCK_CELLS`] x [`DECLUSTER_BLOCK_CELLS`] cells together:
+/// a spatial block bootstrap, for paths whose neighbouring images are alike).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Unit {
+    /// Each image is a unit.
+    Image,
+    /// Each occupied declustering block is a unit.
+    Block,
+}
+
 /// What [`prepare`] found: the number of distinct images and occupied declustering
-/// blocks, the lengths [`Scratch::per_image`] and [`Scratch::per_block`] need.
+/// blocks, and the resampling unit ([`Unit::Image`] unless changed).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Layout {
     /// Distinct images among the samples.
@@ -155,11 +175,23 @@ pub struct Layout {
     pub blocks: usize,
     /// Samples.
     pub samples: usize,
+    /// What the bootstrap resamples.
+    pub unit: Unit,
+}
+
+impl Layout {
+    /// Resampling units: [`Scratch::per_image`]'s length needed.
+    pub const fn units(&self) -> usize {
+        match self.unit {
+            Unit::Image => self.images,
+            Unit::Block => self.blocks,
+        }
+    }
 }
 
 /// The caller's working memory for [`point`] and [`bootstrap`].
 pub struct Scratch<'a> {
-    /// One count per image: at least [`Layout::images`].
+    /// One count per resampling unit: at least [`Layout::units`].
     pub per_image: &'a mut [u32],
     /// One total per declustering block: at least [`Layout::blocks`].
     pub per_block: &'a mut [f64],
@@ -242,6 +274,7 @@ pub fn prepare(samples: &mut [Sample], block_cells: u8) -> Result<Layout, Estima
         images,
         blocks,
         samples: samples.len(),
+        unit: Unit::Image,
     })
 }
 

@@ -39,11 +39,22 @@ pub fn vectors(name: &str, make: &str) -> serde_json::Value {
     serde_json::from_str(&text).expect("valid JSON")
 }
 
-/// The lines of `DIR/runs.csv` without the last (wall-time) column: what a study must
-/// reproduce bit for bit.
+/// The lines of `DIR/runs.csv` without the wall-time column (`plan_ms_median`): what a
+/// study must reproduce bit for bit.
 pub fn runs_without_wall_time(dir: &Path) -> Vec<String> {
     let text = std::fs::read_to_string(dir.join("runs.csv")).expect("runs.csv");
+    let wall = text
+        .lines()
+        .next()
+        .and_then(|h| h.split(',').position(|c| c == "plan_ms_median"));
     text.lines()
-        .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
+        .map(|l| {
+            l.split(',')
+                .enumerate()
+                .filter(|(i, _)| Some(*i) != wall)
+                .map(|(_, f)| f)
+                .collect::<Vec<_>>()
+                .join(",")
+        })
         .collect()
 }
