@@ -574,14 +574,60 @@ fn sig(c: Option<&Comparison>) -> bool {
     c.is_some_and(|c| c.p_value <= 0.05)
 }
 
-/// report.md text: the settings, the paper's findings one by one, the figures and the
-/// medians by setting.
-pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, flight: &FlightSettings) -> String {
+/// report.md text: the settings, the paper's findings one by one (under the pooled
+/// estimate, the paper's, and under the default estimator), the estimates' intervals,
+/// the figures and the medians by setting.
+pub fn report(
+    rows: &[Row],
+    cs: &[Comparison],
+    specs: &[CompareSpec],
+    figs: &Figures,
+    flight: &FlightSettings,
+) -> String {
     let mut s = settings_section(rows, flight);
     let _ = writeln!(s, "## Findings of the paper, one by one\n");
+    s.push_str(&findings_table(rows, cs));
+    let default = crate::estimates::DEFAULT_ESTIMATOR;
     let _ = writeln!(
         s,
-        "| # | paper's finding | our statistics | reproduced? |\n| --- | --- | --- | --- |"
+        "\n### Under the default estimator ({})\n",
+        default.name()
+    );
+    if default == crate::estimates::EstimatorChoice::Pooled {
+        let _ = writeln!(
+            s,
+            "The default estimator of `qipp run` is the pooled estimate, the paper's: the \
+             findings above are its findings.\n"
+        );
+    } else {
+        let column = format!("rmse_{}", default.name());
+        let under: Vec<Row> = rows
+            .iter()
+            .map(|r| {
+                let mut r = r.clone();
+                r.outcome.rmse = r.outcome.estimates.get(&column).unwrap_or(f64::NAN);
+                r
+            })
+            .collect();
+        s.push_str(&findings_table(&under, &compare(&under, specs)));
+    }
+    s.push_str(&interval_section(rows));
+    let _ = writeln!(s, "## Figures\n");
+    let _ = writeln!(s, "## Figures\n");
+    for (stem, caption) in figs {
+        let _ = writeln!(
+            s,
+            "### {caption}\n\n![{caption}]({stem}.png)\n\n([SVG]({stem}.svg))\n"
+        );
+    }
+    s.push_str(&medians_section(rows));
+    s
+}
+
+/// The table of the paper's findings over `rows` (their `rmse`) and its legend.
+fn findings_table(rows: &[Row], cs: &[Comparison]) -> String {
+    let mut s = String::from(
+        "| # | paper's finding | our statistics | reproduced? |\n| --- | --- | --- | --- |\n",
     );
     for row in [
         finding_1(rows, cs),
@@ -593,14 +639,49 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, flight: &FlightSe
         s.push_str(&row);
     }
     let _ = writeln!(s, "\n'yes' = every part of the finding holds here, 'partly' = some, 'no' = none. Stars: *** p <= 1e-3, ** p <= 1e-2, * p <= 5e-2, ns otherwise.\n");
-    let _ = writeln!(s, "## Figures\n");
-    for (stem, caption) in figs {
+    s
+}
+
+/// Per experiment: every estimator's mean RMSE, the oracle's, and the default interval's
+/// coverage and median width.
+fn interval_section(rows: &[Row]) -> String {
+    let mut s = format!(
+        "## The estimates and their 90 % intervals\n\nEvery mission is scored by every \
+         estimator (runs.csv `rmse_*`); `oracle` is the pooled estimate of the noise-free \
+         field at the pixels imaged (sampling error alone). Coverage: the share of (mission, \
+         quantile) pairs whose interval ({}, `cover_*`) holds the true quantile; width: the \
+         median over missions of the mean width over the quantiles.\n\n\
+         | experiment | missions | mean RMSE pooled | declustered | oracle | coverage pooled | \
+         coverage declustered | median width pooled | declustered |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        crate::estimates::DEFAULT_INTERVAL.0.name()
+    );
+    let mut experiments: Vec<&str> = rows.iter().map(|r| r.experiment.as_str()).collect();
+    experiments.dedup();
+    for e in experiments {
+        let of: Vec<&Row> = rows.iter().filter(|r| r.experiment == e).collect();
+        let col = |name: &str| -> Vec<f64> {
+            of.iter()
+                .filter_map(|r| r.outcome.estimates.get(name))
+                .filter(|v| v.is_finite())
+                .collect()
+        };
+        let mean = |v: Vec<f64>| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let med = |v: Vec<f64>| crate::stats::median(&v).unwrap_or(f64::NAN);
         let _ = writeln!(
             s,
-            "### {caption}\n\n![{caption}]({stem}.png)\n\n([SVG]({stem}.svg))\n"
+            "| {e} | {} | {:.4} | {:.4} | {:.4} | {:.3} | {:.3} | {:.4} | {:.4} |",
+            of.len(),
+            mean(col("rmse_pooled")),
+            mean(col("rmse_declustered")),
+            mean(col("oracle_rmse")),
+            mean(col("cover_pooled")),
+            mean(col("cover_declustered")),
+            med(col("width_pooled")),
+            med(col("width_declustered")),
         );
     }
-    s.push_str(&medians_section(rows));
+    s.push('\n');
     s
 }
 

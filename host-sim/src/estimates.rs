@@ -11,6 +11,10 @@ use qipp_core::estimate::{
     BOOTSTRAP_RESAMPLES, DECLUSTER_BLOCK_CELLS,
 };
 
+/// The estimator `qipp run`, `qipp fly` and the report take by default (the lowest
+/// RMSE never worse than pooled for a planner: docs/results/estimators).
+pub const DEFAULT_ESTIMATOR: EstimatorChoice = EstimatorChoice::Pooled;
+
 /// The interval RUN.json's `lower` / `upper` and runs.csv's `cover_*` / `width_*` give,
 /// and what its bootstrap resamples.
 pub const DEFAULT_INTERVAL: (Interval, Unit) = (Interval::Calibrated, Unit::Block);

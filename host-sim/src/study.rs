@@ -781,7 +781,7 @@ fn finish(
     if figures {
         let report = if plan.findings {
             let figs = crate::analysis::figures(out, &full, &comparisons, fields, plan)?;
-            crate::analysis::report(&full, &comparisons, &figs, &plan.flight)
+            crate::analysis::report(&full, &comparisons, &plan.compares, &figs, &plan.flight)
         } else {
             crate::axis_report::write(out, &full, &comparisons, plan)?
         };

@@ -423,7 +423,9 @@ pairs = [["random", "pomcpow"], ["lawnmower", "pomcpow"]]
     let runs = runs_without_wall_time(&out);
     assert_eq!(
         runs[0],
-        "experiment,dataset,quantiles,robots,budget,planner,queries,depth,seed,rmse,measurements,gp_rmse"
+        "experiment,dataset,quantiles,robots,budget,planner,queries,depth,seed,rmse,measurements,gp_rmse,\
+         rmse_pooled,rmse_declustered,rmse_posterior,oracle_rmse,cover_pooled,cover_declustered,\
+         cover_posterior,width_pooled,width_declustered,width_posterior,cover_t_pooled,cover_t_declustered"
     );
     assert_eq!(runs.len(), 1 + 4 + 6);
     assert!(runs[1].starts_with("depth-sweep,synthetic-B,quartiles,1,3,pomcpow,4,2,0,"));

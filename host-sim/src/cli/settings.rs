@@ -356,6 +356,17 @@ mod tests {
         }
     }
 
+    /// `--estimator`'s default is the one the report calls the default.
+    #[test]
+    fn estimator_default_is_the_reports() {
+        let e = settings()
+            .into_iter()
+            .find(|s| s.name == "estimator")
+            .unwrap();
+        assert_eq!(e.default, crate::estimates::DEFAULT_ESTIMATOR.name());
+        assert_eq!(e.values, ["pooled", "declustered", "posterior"]);
+    }
+
     /// Names with - or _ are the same setting; study-level and unknown names are not.
     #[test]
     fn names_are_run_flags() {
