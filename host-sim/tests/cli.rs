@@ -289,13 +289,8 @@ fn a_study_flies_lakes_of_two_sizes_the_same_with_any_thread_count() {
             "--no-figures",
         ]);
         assert_eq!(code, 0, "{err}");
-        // Everything but the plan times (the last column), bit for bit.
-        let text = std::fs::read_to_string(out.join("runs.csv")).unwrap();
-        let rows: Vec<String> = text
-            .lines()
-            .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
-            .collect();
-        csv.push(rows.join("\n"));
+        // Everything but the plan times (`plan_ms_median`), bit for bit.
+        csv.push(support::runs_without_wall_time(&out).join("\n"));
     }
     assert_eq!(csv[0], csv[1]);
     assert_eq!(
