@@ -8,8 +8,13 @@
 //! - [`Estimator::Posterior`]: quantiles of draws from the GP posterior; computed by the
 //!   belief's own module, not here ([`EstimateError::NotHere`]).
 //!
-//! The interval is a bootstrap over whole images ([`bootstrap`]): an image's pixels share
-//! their place and the drone's choice to go there, so they are resampled together.
+//! The interval is a bootstrap over whole images or whole 4 x 4-cell blocks
+//! ([`bootstrap`], [`Unit`]): an image's pixels share their place and the drone's choice to
+//! go there, so they are resampled together, and neighbouring images are alike, so a
+//! block is the safer unit. The default interval ([`Interval::Calibrated`]) is the
+//! Student-t block interval widened by a factor measured on synthetic fields
+//! ([`inflation`]): what the team never flew over is most of the error, and no
+//! resampling of what it saw can show it.
 //!
 //! Everything is `no_std`, allocation-free and panic-free: the caller owns the samples
 //! and the [`Scratch`] buffers, whose sizes are checked ([`EstimateError::BufferTooSmall`]).
