@@ -37,6 +37,9 @@
 //! [`DroneError::Capacity`].
 
 use crate::capacity::{Capacity, CapacityError, Host, Storage};
+use crate::estimate::posterior::{
+    posterior_estimate, DrawBuffer, Estimate, PosteriorError, PosteriorSettings, PriorFit,
+};
 use crate::geometry::{Cell, Lake, Mask, Workspace};
 use crate::gp::{GpError, GpSettings, SparseGp, WindowSettings, WindowedGp};
 use crate::ipp::{CellSet, Imagine, IppError, IppProblem, IppView};
@@ -163,6 +166,14 @@ pub enum DroneError {
     /// [`Drone::reset_lake`]: the window's raster (its cells times the camera's pixels)
     /// is past [`crate::config::MAX_RASTER_SIDE`] a side: a smaller window or camera.
     WindowTooLarge,
+    /// From the posterior estimate ([`Drone::posterior_estimate`]).
+    Posterior(PosteriorError),
+}
+
+impl From<PosteriorError> for DroneError {
+    fn from(e: PosteriorError) -> Self {
+        Self::Posterior(e)
+    }
 }
 
 impl From<GpError> for DroneError {
@@ -944,5 +955,25 @@ impl<C: Capacity> Drone<C> {
         self.refresh_base(&mut NoProbe)?;
         self.objective.mean_quantiles(self.belief.gp(), out)?;
         Ok(self.settings.quantiles.len().min(out.len()))
+    }
+
+    /// The drone's posterior estimate with its interval: draws of its belief over the
+    /// objective raster ([`crate::estimate::posterior`]), into `out[..|Q|]`; returns the
+    /// prior the draws used. `buf` is the caller's (on the firmware: stack the planner no
+    /// longer needs at mission end). Changes nothing the planner reads.
+    pub fn posterior_estimate<const K: usize, const Q: usize>(
+        &mut self,
+        settings: &PosteriorSettings,
+        buf: &mut DrawBuffer<C::Real, K, Q>,
+        out: &mut [Estimate],
+    ) -> Result<PriorFit, DroneError> {
+        self.refresh_base(&mut NoProbe)?;
+        Ok(posterior_estimate(
+            self.belief.gp(),
+            &mut self.objective,
+            settings,
+            buf,
+            out,
+        )?)
     }
 }

@@ -27,6 +27,7 @@
 //! | [`observation_log`] | a power-fail-safe, fixed-capacity log of records on NOR flash (`embedded-storage`) |
 //! | [`wire`] | observation frames exchanged between drones (postcard + CRC + MAC) |
 //! | [`journal`] | a drone's calls written to an observation log as they happen, replayed after a reboot |
+//! | [`estimate`] | the team's estimate of the quantiles with an interval: posterior draws of the belief |
 //! | [`drone`] | the onboard agent: belief, budget, plan, ingest, estimate |
 #![no_std]
 // One `unsafe` block in all of core, on bare-metal hard-float ARM only, allowed where it
@@ -49,6 +50,7 @@
 pub mod capacity;
 pub mod config;
 pub mod drone;
+pub mod estimate;
 pub mod geometry;
 pub mod gp;
 pub mod greedy;

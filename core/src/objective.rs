@@ -734,12 +734,35 @@ impl<C: Capacity> Objective<C> {
         if self.form == ObjectiveForm::GpMean {
             return self.base_quantiles(out);
         }
+        // The measured form evaluates by rows: the weights need no transposing.
+        let base = C::Real::from_f64(gp.settings().prior_mean);
+        self.quantiles_of_weights(gp, gp.mean_weights(), base, &mut [], out)
+    }
+
+    /// The quantiles over the objective raster's data points of the field
+    /// `base + (fx (x) fy)^T w` (`w` in [`SparseGp::mean_weights`]' order: a posterior
+    /// draw's weights, say), into `out[..|Q|]`. When the raster is evaluated by columns
+    /// the weights are transposed into `scratch` (D long; else unused). Uses the
+    /// raster's scratch grid and sort keys only: the planner's state is unchanged.
+    pub fn quantiles_of_weights(
+        &mut self,
+        gp: &SparseGp<C>,
+        w: &[C::Real],
+        base: C::Real,
+        scratch: &mut [C::Real],
+        out: &mut [f64],
+    ) -> Result<(), ObjectiveError> {
         let n = self.n_data;
-        self.eval_grid(
-            gp,
-            gp.mean_weights(),
-            C::Real::from_f64(gp.settings().prior_mean),
-        )?;
+        if self.by_columns {
+            let (dx, dy) = (gp.axis_x().len(), gp.axis_y().len());
+            let wt = scratch
+                .get_mut(..dx * dy)
+                .ok_or(ObjectiveError::Gp(GpError::BufferTooSmall))?;
+            transpose_weights(w, dx, dy, wt);
+            self.eval_grid(gp, wt, base)?;
+        } else {
+            self.eval_grid(gp, w, base)?;
+        }
         let grid = self.grid.as_mut_slice();
         let keys = &mut self.keys.as_mut_slice()[..n];
         for (k, &g) in keys.iter_mut().zip(self.data.as_slice()) {

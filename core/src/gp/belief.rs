@@ -184,7 +184,61 @@ pub struct SparseGp<C: Capacity = Host> {
     b: C::Features,
     /// Mean weights `sqrt(s2) A^-1 b`: the mean is `m0 + (fx (x) fy)^T w`.
     w: C::Features,
+    /// `g = sigma^-2 Phi^T n` (each point's feature vector times its weight `n`): what
+    /// `b` changes by per unit of prior mean, so that a caller can move the prior mean
+    /// after the data ([`SparseGp::ones_vector`]). Kept beside `b`, read by nothing the
+    /// planner runs: D multiply-adds a pixel (0.4 % of its rank-1 update).
+    ones: C::Features,
+    /// The values absorbed: weighted count, sum, squares, least and largest.
+    moments: ValueMoments,
     absorbed: u64,
+}
+
+/// What a belief has absorbed, summed over its (pseudo-)observations with their
+/// weights: enough for the values' mean and spread without keeping them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValueMoments {
+    /// Sum of the weights (measurements).
+    pub weight: f64,
+    /// Weighted sum of the values.
+    pub sum: f64,
+    /// Weighted sum of the values squared.
+    pub sum_sq: f64,
+    /// Least value (`+inf` before any).
+    pub min: f64,
+    /// Largest value (`-inf` before any).
+    pub max: f64,
+}
+
+impl ValueMoments {
+    /// Nothing absorbed.
+    pub const EMPTY: Self = Self {
+        weight: 0.0,
+        sum: 0.0,
+        sum_sq: 0.0,
+        min: f64::INFINITY,
+        max: f64::NEG_INFINITY,
+    };
+
+    /// Adds `weight` measurements averaging `value`.
+    pub fn add(&mut self, value: f64, weight: f64) {
+        self.weight += weight;
+        self.sum += weight * value;
+        self.sum_sq += weight * value * value;
+        self.min = self.min.min(value);
+        self.max = self.max.max(value);
+    }
+
+    /// The weighted mean (`None` before any value).
+    pub fn mean(&self) -> Option<f64> {
+        (self.weight > 0.0).then(|| self.sum / self.weight)
+    }
+
+    /// The weighted variance about the mean, at least 0 (`None` before any value).
+    pub fn variance(&self) -> Option<f64> {
+        let m = self.mean()?;
+        Some((self.sum_sq / self.weight - m * m).max(0.0))
+    }
 }
 
 impl<C: Capacity> SparseGp<C> {
@@ -203,6 +257,8 @@ impl<C: Capacity> SparseGp<C> {
         chol: PackedCholesky::EMPTY,
         b: C::Features::ZERO,
         w: C::Features::ZERO,
+        ones: C::Features::ZERO,
+        moments: ValueMoments::EMPTY,
         absorbed: 0,
     };
 
@@ -259,6 +315,8 @@ impl<C: Capacity> SparseGp<C> {
             .set_identity(settings.features_x * settings.features_y);
         self.b = C::Features::ZERO;
         self.w = C::Features::ZERO;
+        self.ones = C::Features::ZERO;
+        self.moments = ValueMoments::EMPTY;
         self.absorbed = 0;
         Ok(())
     }
@@ -277,6 +335,8 @@ impl<C: Capacity> SparseGp<C> {
         self.chol.set_identity(self.features());
         self.b = C::Features::ZERO;
         self.w = C::Features::ZERO;
+        self.ones = C::Features::ZERO;
+        self.moments = ValueMoments::EMPTY;
         self.absorbed = 0;
     }
 
@@ -413,6 +473,7 @@ impl<C: Capacity> SparseGp<C> {
             self.settings.noise_sd * self.settings.noise_sd,
         );
         let inv_sd = C::Real::from_f64(1.0 / self.settings.noise_sd);
+        let inv_var = C::Real::from_f64(1.0 / var_n);
         // The points' feature vectors, RANK_BLOCK at a time into one block update of
         // the factor (the same result as one rank-1 update each, in order).
         let mut phis: [C::Features; RANK_BLOCK] = core::array::from_fn(|_| C::Features::ZERO);
@@ -433,18 +494,22 @@ impl<C: Capacity> SparseGp<C> {
             // can come after the first point changed the belief.
             let phi = &mut phis[filled % RANK_BLOCK].as_mut_slice()[..d];
             outer(&fx[..dx], &fy[..dy], s, phi);
-            let (r, scale) = if weight == 1.0 {
-                (C::Real::from_f64((v - m0) / var_n), inv_sd)
+            let (r, scale, unit) = if weight == 1.0 {
+                (C::Real::from_f64((v - m0) / var_n), inv_sd, inv_var)
             } else {
                 let n = weight;
                 (
                     C::Real::from_f64(n * (v - m0) / var_n),
                     C::Real::from_f64(libm::sqrt(n) / self.settings.noise_sd),
+                    C::Real::from_f64(n / var_n),
                 )
             };
-            for (bj, pj) in self.b.as_mut_slice()[..d].iter_mut().zip(phi.iter()) {
+            let b = self.b.as_mut_slice()[..d].iter_mut();
+            for ((bj, gj), pj) in b.zip(self.ones.as_mut_slice()).zip(phi.iter()) {
                 *bj += *pj * r;
+                *gj += *pj * unit;
             }
+            self.moments.add(v, weight);
             phi.iter_mut().for_each(|p| *p *= scale);
             filled += 1;
             if filled == RANK_BLOCK {
@@ -481,6 +546,35 @@ impl<C: Capacity> SparseGp<C> {
     /// `v <- L^-1 v`, so that `|L^-1 phi|^2 = phi^T A^-1 phi`.
     pub fn solve_lower(&self, v: &mut [C::Real]) {
         self.chol.solve_lower(v);
+    }
+
+    /// `v <- L^-T v`: with `z ~ N(0, I)`, `L^-T z ~ N(0, A^-1)`, a draw of the
+    /// whitened weights' posterior deviation.
+    pub fn solve_upper(&self, v: &mut [C::Real]) {
+        self.chol.solve_upper(v);
+    }
+
+    /// [`SparseGp::solve_lower`] in `f64` against the factor's entries (for sums that
+    /// cancel, e.g. `n / sigma^2 - |L^-1 g|^2`; software `f64` on a single-precision FPU).
+    pub fn solve_lower_f64(&self, v: &mut [f64]) {
+        self.chol.solve_lower_f64(v);
+    }
+
+    /// `b = sigma^-2 Phi^T (y - m0)`, the information vector (`D` values).
+    pub fn information_vector(&self) -> &[C::Real] {
+        &self.b.as_slice()[..self.features()]
+    }
+
+    /// `g = sigma^-2 Phi^T n`, each absorbed point's feature vector times its weight:
+    /// the information vector of data all equal to 1 at prior mean 0. A prior mean `m`
+    /// instead of `m0` makes the information vector `b - (m - m0) g`.
+    pub fn ones_vector(&self) -> &[C::Real] {
+        &self.ones.as_slice()[..self.features()]
+    }
+
+    /// The values absorbed (weighted count, sum, squares, range).
+    pub fn moments(&self) -> &ValueMoments {
+        &self.moments
     }
 
     /// Posterior mean at `(x, y)` metres.

@@ -183,6 +183,24 @@ impl<R: Real, P: Storage<R>> PackedCholesky<P, R> {
         }
     }
 
+    /// [`PackedCholesky::solve_lower`] in `f64`, the factor's entries widened (column by
+    /// column, plainly: for the few solves whose sums cancel).
+    pub fn solve_lower_f64(&self, v: &mut [f64]) {
+        let n = self.n;
+        let Some(v) = v.get_mut(..n) else {
+            return;
+        };
+        let l = self.l.as_slice();
+        for k in 0..n {
+            let c = self.col(k);
+            let zk = v[k] / l[c].to_f64();
+            v[k] = zk;
+            for (vi, a) in v[k + 1..].iter_mut().zip(&l[c + 1..c + n - k]) {
+                *vi -= a.to_f64() * zk;
+            }
+        }
+    }
+
     /// Solve `L^T w = z` in place.
     pub fn solve_upper(&self, v: &mut [R]) {
         let n = self.n;

@@ -51,7 +51,7 @@ pub mod summary;
 pub mod window;
 
 pub use belief::{outer, GRID_BLOCK, MAX_ABS_INPUT, MAX_WEIGHT};
-pub use belief::{AxisTable, GridOrder, SparseGp};
+pub use belief::{AxisTable, GridOrder, SparseGp, ValueMoments};
 pub use cholesky::{PackedCholesky, RANK_BLOCK};
 pub use features::{AxisFactor, MAX_AXIS};
 pub use summary::{ObservationSummary, SummaryPoint, MAX_COARSENINGS};
