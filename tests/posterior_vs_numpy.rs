@@ -7,9 +7,10 @@
 
 use qipp_core::capacity::{Capacity, Host, Paper, Zeroed};
 use qipp_core::estimate::posterior::{
-    posterior_estimate, DrawBuffer, Estimate, PosteriorDraws, PosteriorError, PosteriorSettings,
-    Prior, DRAWS, DRAW_STREAM,
+    posterior_estimate, DrawBuffer, PosteriorDraws, PosteriorError, PosteriorSettings, Prior,
+    DRAWS, DRAW_STREAM,
 };
+use qipp_core::estimate::Estimate;
 use qipp_core::geometry::{Mask, Raster};
 use qipp_core::gp::{GpSettings, SparseGp};
 use qipp_core::objective::{Objective, ObjectiveForm};
@@ -198,8 +199,8 @@ fn estimate_is_deterministic_and_ordered() {
     let mut obj = raster(&gp, &q);
     let settings = PosteriorSettings::with_seed(11);
     let mut buf: Box<DrawBuffer<f32>> = Box::new(DrawBuffer::EMPTY);
-    let mut a = [Estimate::ZERO; 3];
-    let mut b = [Estimate::ZERO; 3];
+    let mut a = [Estimate::NAN; 3];
+    let mut b = [Estimate::NAN; 3];
     posterior_estimate(&gp, &mut obj, &settings, &mut buf, &mut a).unwrap();
     posterior_estimate(&gp, &mut obj, &settings, &mut buf, &mut b).unwrap();
     for (x, y) in a.iter().zip(&b) {
@@ -231,7 +232,7 @@ fn estimate_at_its_capacities() {
     let q = QuantileSet::quartiles();
     let mut obj = raster(&gp, &q);
     let mut small: Box<DrawBuffer<f64, 8, 3>> = Box::new(DrawBuffer::EMPTY);
-    let mut out = [Estimate::ZERO; 3];
+    let mut out = [Estimate::NAN; 3];
     let at = |draws| PosteriorSettings {
         draws,
         ..PosteriorSettings::with_seed(1)

@@ -38,8 +38,9 @@
 
 use crate::capacity::{Capacity, CapacityError, Host, Storage};
 use crate::estimate::posterior::{
-    posterior_estimate, DrawBuffer, Estimate, PosteriorError, PosteriorSettings, PriorFit,
+    posterior_estimate, DrawBuffer, PosteriorError, PosteriorSettings, PriorFit,
 };
+use crate::estimate::Estimate;
 use crate::geometry::{Cell, Lake, Mask, Workspace};
 use crate::gp::{GpError, GpSettings, SparseGp, WindowSettings, WindowedGp};
 use crate::ipp::{CellSet, Imagine, IppError, IppProblem, IppView};

@@ -19,6 +19,7 @@
 //! | [`quantile`] | numpy-linear quantiles and Maritz-Jarrett standard errors |
 //! | [`real`] | the scalar of the hot loops: `f64` (host profile) or `f32` (paper profile) |
 //! | [`rng`] | seeded streams, uniforms, indices and normals: one copy for planner, simulator and firmware |
+//! | [`estimate`] | the team's estimate of the quantiles: pooled, declustered, bootstrap intervals over images; posterior draws of the belief |
 //! | [`objective`] | the paper's quantile standard-error objective |
 //! | [`pomcpow`] | a bounded POMCPOW solver behind a small generative problem interface |
 //! | [`greedy`] | the one-step-lookahead solver on the same interface (a baseline) |
@@ -27,7 +28,6 @@
 //! | [`observation_log`] | a power-fail-safe, fixed-capacity log of records on NOR flash (`embedded-storage`) |
 //! | [`wire`] | observation frames exchanged between drones (postcard + CRC + MAC) |
 //! | [`journal`] | a drone's calls written to an observation log as they happen, replayed after a reboot |
-//! | [`estimate`] | the team's estimate of the quantiles with an interval: posterior draws of the belief |
 //! | [`drone`] | the onboard agent: belief, budget, plan, ingest, estimate |
 #![no_std]
 // One `unsafe` block in all of core, on bare-metal hard-float ARM only, allowed where it

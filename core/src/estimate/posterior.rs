@@ -33,6 +33,7 @@
 //! multiply-adds at the paper's 25 x 25 points and 14 x 11 features) and its sort
 //! (radix, `n` = 625); then `Q` sorts of `K` values. The firmware logs what it costs.
 
+use super::{Estimate, INTERVAL_LEVEL};
 use crate::capacity::{Capacity, Storage};
 use crate::gp::{GpError, SparseGp};
 use crate::objective::{Objective, ObjectiveError};
@@ -45,8 +46,9 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 /// draws each).
 pub const DRAWS: usize = 200;
 
-/// The interval's coverage: from the draws' 5th to their 95th percentile.
-pub const LEVEL: f64 = 0.9;
+/// The interval's coverage ([`INTERVAL_LEVEL`], 0.9): from the draws' 5th to their
+/// 95th percentile.
+pub const LEVEL: f64 = INTERVAL_LEVEL;
 
 /// The stream purpose of the draws ([`crate::rng::stream`] of the caller's seed).
 pub const DRAW_STREAM: u64 = 0x706f_7374; // "post"
@@ -97,27 +99,6 @@ impl PosteriorSettings {
             center: Center::Median,
         }
     }
-}
-
-/// One quantile's estimate and its [`LEVEL`] interval, normalised units.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct Estimate {
-    /// The estimate.
-    pub value: f64,
-    /// Lower end of the interval.
-    pub lower: f64,
-    /// Upper end of the interval.
-    pub upper: f64,
-}
-
-impl Estimate {
-    /// Placeholder.
-    pub const ZERO: Self = Self {
-        value: 0.0,
-        lower: 0.0,
-        upper: 0.0,
-    };
 }
 
 /// The prior the draws used.
