@@ -68,6 +68,10 @@ fn missing_prerequisites() -> Vec<&'static str> {
 struct FirmwareLog {
     path: Vec<(u8, u8)>,
     estimate_bits: Vec<u64>,
+    /// The posterior estimate: value, lower and upper bits of each quantile in turn.
+    posterior_bits: Vec<u64>,
+    /// Instructions the posterior estimate took.
+    posterior_cost: u64,
     q_bits: Vec<u64>,
     tree_full: Vec<bool>,
     plan_counts: Vec<u64>,
@@ -114,6 +118,13 @@ fn parse_log(log: &str) -> Result<FirmwareLog, String> {
                 c.trim().parse().map_err(|_| bad())?,
                 r.trim().parse().map_err(|_| bad())?,
             ));
+        } else if l.starts_with("@posterior ") {
+            for key in ["bits", "lower bits", "upper bits"] {
+                f.posterior_bits
+                    .push(field(l, key).and_then(hex).ok_or_else(bad)?);
+            }
+        } else if l.starts_with("@posterior-prior ") {
+            f.posterior_cost = num(l, "cost").ok_or_else(bad)?;
         } else if l.starts_with("@estimate ") {
             f.estimate_bits
                 .push(field(l, "bits").and_then(hex).ok_or_else(bad)?);
@@ -653,17 +664,28 @@ fn fly_and_check(board: &Board) {
         host.estimate
     );
 
+    assert_eq!(
+        fw.posterior_bits,
+        fixture::posterior_bits(&host.posterior),
+        "posterior estimate and interval (f64 bits): firmware vs host-sim {:?}",
+        host.posterior
+    );
+
     // The committed record: what host-sim computed when the fixture was made.
-    let host_bits: Vec<String> = fixture::bits(&host.estimate)
-        .iter()
-        .map(|b| format!("{b:#018x}"))
-        .collect();
+    let hex = |v: Vec<u64>| -> Vec<String> { v.iter().map(|b| format!("{b:#018x}")).collect() };
+    let host_bits = hex(fixture::bits(&host.estimate));
+    let host_posterior = hex(fixture::posterior_bits(&host.posterior));
     let host_path: Vec<[u8; 2]> = host.path.iter().map(|c| [c.col, c.row]).collect();
     assert_eq!(
-        (serde_json::json!(host_path), serde_json::json!(host_bits)),
+        (
+            serde_json::json!(host_path),
+            serde_json::json!(host_bits),
+            serde_json::json!(host_posterior)
+        ),
         (
             expected["path"].clone(),
-            expected["own_estimate_bits"].clone()
+            expected["own_estimate_bits"].clone(),
+            expected["posterior_bits"].clone()
         ),
         "firmware-example/fixtures/expected.json is stale for this host-sim: regenerate with \
          `cargo run --release -p qipp-sim --bin make-firmware-fixture`"
@@ -713,11 +735,12 @@ fn fly_and_check(board: &Board) {
         ),
     ];
     say(&format!(
-        "firmware_qemu {}: path and estimate equal host-sim bit for bit ({} steps); plan instructions median {} max {}",
+        "firmware_qemu {}: path, estimate and posterior estimate equal host-sim bit for bit ({} steps); plan instructions median {} max {}; posterior estimate {} instructions",
         board.name,
         fw.plan_counts.len(),
         fw.median,
-        fw.max
+        fw.max,
+        fw.posterior_cost
     ));
     let mut checks = checks.to_vec();
     if let Some((sram, ccm)) = board.sram_ccm {

@@ -108,6 +108,12 @@ fn draws_match_reference<C: Capacity>(gls_tol: f64) {
             "{name}: scale {} against numpy {want_scale}",
             fit.scale
         );
+        let want_sd = r["mean_sd"].as_f64().unwrap();
+        assert!(
+            (fit.mean_sd - want_sd).abs() <= 2e-3 * want_sd.max(1e-3),
+            "{name}: mean sd {} against numpy {want_sd}",
+            fit.mean_sd
+        );
         let mu = floats(&r["mean"]);
         let cov: Vec<Vec<f64>> = r["cov"].as_array().unwrap().iter().map(floats).collect();
         let mut rng = qipp_core::rng::stream(7, DRAW_STREAM);
@@ -115,9 +121,9 @@ fn draws_match_reference<C: Capacity>(gls_tol: f64) {
         let base = draws.base().to_f64();
         let mut samples = vec![vec![0.0; tests.len()]; N];
         for s in samples.iter_mut() {
-            draws.draw(&gp, &mut rng, &mut w);
+            let dm = draws.draw(&gp, &mut rng, &mut w).to_f64();
             for (o, &(x, y)) in s.iter_mut().zip(&tests) {
-                *o = field_at(&gp, base, &w, x, y);
+                *o = field_at(&gp, base + dm, &w, x, y);
             }
         }
         let t = tests.len();

@@ -20,8 +20,8 @@
 //! * `frames.bin`: drone 0's received frames, records `[tag u16][len u16][bytes]`
 //!   (little-endian; `tag` = own images drone 0 had taken when it arrived);
 //! * `mission.txt`: `key = value` lines (seed, start, budget, noise, planner seed, ...);
-//! * `expected.json`: drone 0's path, per-step Q values and own estimate, with the
-//!   exact f64 bits.
+//! * `expected.json`: drone 0's path, per-step Q values, own estimate and posterior
+//!   estimate (value and 90 % interval), with the exact f64 bits.
 
 use crate::dataset::{load, Field, LoadOptions};
 use crate::mission::{
@@ -29,9 +29,11 @@ use crate::mission::{
     Planner,
 };
 use crate::team::BudgetType;
-use qipp_core::capacity::Paper;
+use qipp_core::capacity::{Capacity, Paper};
 use qipp_core::config::MAX_QUANTILES;
 use qipp_core::drone::{Drone, DroneSettings, PlanTree};
+use qipp_core::estimate::posterior::{DrawBuffer, PosteriorSettings, DRAWS};
+use qipp_core::estimate::Estimate;
 use qipp_core::geometry::{Cell, Workspace};
 use qipp_core::ipp::CellSet;
 use qipp_core::pomcpow::SearchTree;
@@ -121,6 +123,9 @@ pub struct DroneRun {
     pub tree_full: Vec<bool>,
     /// Quantile estimate of its GP mean at the end.
     pub estimate: Vec<f64>,
+    /// Its posterior estimate at the end ([`Drone::posterior_estimate`], the defaults
+    /// and the mission's seed), with 90 % intervals.
+    pub posterior: Vec<Estimate>,
 }
 
 /// The fixture: the field codes, the decoded field the mission ran on, the drone's
@@ -288,6 +293,7 @@ pub fn replay(
         plan_q: vec![],
         tree_full: vec![],
         estimate: vec![],
+        posterior: vec![],
     };
     let mut next_frame = 0;
     let mut images: u16 = 0;
@@ -335,7 +341,20 @@ pub fn replay(
     let mut est = [0.0; MAX_QUANTILES];
     let n = d.estimate(&mut est).map_err(|e| err("estimate", e))?;
     run.estimate = est[..n].to_vec();
+    let mut buf: Box<DrawBuffer<f32, DRAWS, { Paper::QUANTILES }>> = Box::new(DrawBuffer::EMPTY);
+    let mut post = [Estimate::NAN; Paper::QUANTILES];
+    d.posterior_estimate(&PosteriorSettings::with_seed(cfg.seed), &mut buf, &mut post)
+        .map_err(|e| err("posterior estimate", e))?;
+    run.posterior = post[..n].to_vec();
     Ok(run)
+}
+
+/// The exact bits of each posterior estimate's value, lower and upper end, in turn.
+pub fn posterior_bits(v: &[Estimate]) -> Vec<u64> {
+    v.iter()
+        .flat_map(|e| [e.value, e.lower, e.upper])
+        .map(f64::to_bits)
+        .collect()
 }
 
 /// The exact bits of each value.
@@ -478,6 +497,8 @@ pub fn expected_json(fx: &Fixture) -> serde_json::Value {
         "quantiles": DroneSettings::default().quantiles.as_slice(),
         "own_estimate": fx.replay.estimate,
         "own_estimate_bits": bits(&fx.replay.estimate).into_iter().map(hex).collect::<Vec<_>>(),
+        "posterior": fx.replay.posterior.iter().map(|e| [e.value, e.lower, e.upper]).collect::<Vec<_>>(),
+        "posterior_bits": posterior_bits(&fx.replay.posterior).into_iter().map(hex).collect::<Vec<_>>(),
         "host_plan_ms": own.plan_ms,
     })
 }

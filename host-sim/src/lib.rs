@@ -24,6 +24,7 @@ pub mod fly;
 pub mod mission;
 pub mod mission_key;
 pub mod output;
+pub mod posterior_check;
 pub mod quantile_set;
 pub mod reference;
 pub mod scale;

@@ -14,6 +14,8 @@ A = I + Phi^T Phi / sigma^2 formed and solved densely. For each prior:
   S = Phi Phi^T + sigma^2 I solved as an n x n system (not by Woodbury, as Rust does);
 - "bounded": that mean, and the covariance times lambda^2 = min(1, r / s2),
   r = max(mean((y - m)^2) - sigma^2, sigma^2).
+For "gls" and "bounded" the mean is unknown (flat prior): the covariance gains the
+universal-kriging term lambda^2 h h^T / (1^T S^-1 1), h = 1 - Phi_T A^-1 Phi^T 1 / sigma^2.
 
 It gives the posterior mean and covariance of the latent field at the test points:
 mean = m + Phi_T A^-1 Phi^T (y - m) / sigma^2, cov = lambda^2 Phi_T A^-1 Phi_T^T.
@@ -71,13 +73,22 @@ gls = min(max(gls, y.min()), y.max())
 spread = float(np.mean((y - gls) ** 2))
 lam2 = min(1.0, max(spread - SIGMA**2, SIGMA**2) / S2)
 
+info = float(ones @ np.linalg.solve(s, ones))
+# The field's change per unit of the mean: 1 - Phi_T A^-1 Phi^T 1 / sigma^2.
+h = 1.0 - pt @ np.linalg.solve(a, phi.T @ ones) / SIGMA**2
+
 cases = {}
-for name, m, scale2 in [("as_built", M0, 1.0), ("gls", gls, 1.0), ("bounded", gls, lam2)]:
+for name, m, scale2, unknown in [("as_built", M0, 1.0, False), ("gls", gls, 1.0, True),
+                                 ("bounded", gls, lam2, True)]:
     mu = m + pt @ np.linalg.solve(a, phi.T @ (y - m) / SIGMA**2)
     cov = scale2 * pt @ np.linalg.solve(a, pt.T)
+    if unknown:
+        # Universal kriging: the mean unknown under a flat prior adds h h^T / info.
+        cov = cov + scale2 * np.outer(h, h) / info
     cases[name] = {
         "prior_mean": m,
         "scale": float(np.sqrt(scale2)),
+        "mean_sd": float(np.sqrt(scale2 / info)) if unknown else 0.0,
         "mean": mu.tolist(),
         "cov": cov.tolist(),
     }

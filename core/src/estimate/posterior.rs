@@ -27,8 +27,8 @@
 //!
 //! # Memory and instructions
 //! Caller-owned: a [`DrawBuffer`] of `K x Q` scalars (`Paper`, `K` = [`DRAWS`] = 200,
-//! `Q` = 3, `f32`: 2,400 B), and on the stack three `D`-vectors of the profile's scalar
-//! and two of `f64` (`Paper`, D = 154: 1,848 + 2,464 B). Per draw: `D` normals, one
+//! `Q` = 3, `f32`: 2,400 B), and on the stack four `D`-vectors of the profile's scalar
+//! (`Paper`: 4 x 616 B) and, while the prior is fitted, one of 196 `f64` (1,568 B). Per draw: `D` normals, one
 //! triangular solve (`D^2 / 2`), the raster's grid (`ny Dx Dy + nx ny Dx`, 13 k
 //! multiply-adds at the paper's 25 x 25 points and 14 x 11 features) and its sort
 //! (radix, `n` = 625); then `Q` sorts of `K` values. The firmware logs what it costs.
@@ -109,6 +109,10 @@ pub struct PriorFit {
     pub mean: f64,
     /// `lambda`: the draws' deviations scaled by it (1: the belief's signal variance).
     pub scale: f64,
+    /// Standard deviation of the mean's posterior, `lambda / sqrt(1^T S^-1 1)` (the
+    /// mean unknown, flat prior): each draw draws its mean too. 0 when the mean is the
+    /// belief's own or the data do not determine it.
+    pub mean_sd: f64,
 }
 
 /// Why no posterior estimate was made.
@@ -169,6 +173,7 @@ pub fn fit_prior<C: Capacity>(gp: &SparseGp<C>, prior: Prior) -> PriorFit {
     let as_built = PriorFit {
         mean: s.prior_mean,
         scale: 1.0,
+        mean_sd: 0.0,
     };
     let m = gp.moments();
     let (Some(sample_mean), Some(_)) = (m.mean(), m.variance()) else {
@@ -177,9 +182,15 @@ pub fn fit_prior<C: Capacity>(gp: &SparseGp<C>, prior: Prior) -> PriorFit {
     if prior == Prior::AsBuilt {
         return as_built;
     }
-    let mean = gls_mean(gp).unwrap_or(sample_mean).max(m.min).min(m.max);
+    let (mean, info) = gls_mean(gp).unwrap_or((sample_mean, f64::INFINITY));
+    let mean = mean.max(m.min).min(m.max);
+    let sd = |scale: f64| scale / libm::sqrt(info);
     if prior == Prior::Gls {
-        return PriorFit { mean, scale: 1.0 };
+        return PriorFit {
+            mean,
+            scale: 1.0,
+            mean_sd: sd(1.0),
+        };
     }
     // Spread about the chosen mean, beyond the noise (at least the noise's, so that a
     // flat field still has an amplitude).
@@ -187,35 +198,41 @@ pub fn fit_prior<C: Capacity>(gp: &SparseGp<C>, prior: Prior) -> PriorFit {
     let spread = m.sum_sq / m.weight - 2.0 * mean * m.sum / m.weight + mean * mean;
     let r = (spread - noise).max(noise);
     let scale = libm::sqrt((r / s.signal_var).min(1.0));
-    PriorFit { mean, scale }
+    PriorFit {
+        mean,
+        scale,
+        mean_sd: sd(scale),
+    }
 }
 
-/// The generalised least squares constant mean of the belief's data, `None` when the
-/// data do not determine it (no data, or the information about it cancels to noise).
+/// The generalised least squares constant mean of the belief's data and the information
+/// about it, `1^T S^-1 1`; `None` when the data do not determine it (no data, or the
+/// information cancels to rounding).
 #[inline(never)]
-fn gls_mean<C: Capacity>(gp: &SparseGp<C>) -> Option<f64> {
+fn gls_mean<C: Capacity>(gp: &SparseGp<C>) -> Option<(f64, f64)> {
     let d = gp.features();
     let s = gp.settings();
     let var_n = s.noise_sd * s.noise_sd;
     let m = gp.moments();
+    // One f64 vector: u = L^-1 g gives |L^-1 g|^2, then L^-T u = A^-1 g gives b^T A^-1 g.
     let mut u = [0.0f64; crate::gp::MAX_AXIS * crate::gp::MAX_AXIS];
-    let mut t = [0.0f64; crate::gp::MAX_AXIS * crate::gp::MAX_AXIS];
-    let (u, t) = (u.get_mut(..d)?, t.get_mut(..d)?);
+    let u = u.get_mut(..d)?;
     for (u, g) in u.iter_mut().zip(gp.ones_vector()) {
         *u = g.to_f64();
     }
-    for (t, b) in t.iter_mut().zip(gp.information_vector()) {
-        *t = b.to_f64();
-    }
     gp.solve_lower_f64(u);
-    gp.solve_lower_f64(t);
     let uu: f64 = u.iter().map(|a| a * a).sum();
-    let ut: f64 = u.iter().zip(t.iter()).map(|(a, b)| a * b).sum();
+    gp.solve_upper_f64(u);
+    let ut: f64 = u
+        .iter()
+        .zip(gp.information_vector())
+        .map(|(a, b)| a * b.to_f64())
+        .sum();
     let raw = m.weight / var_n;
     let den = raw - uu;
     let num = m.sum / var_n - ut - s.prior_mean * uu;
     // Below 1e-9 of the raw information the difference is rounding, not information.
-    (den > 1e-9 * raw && num.is_finite()).then(|| num / den)
+    (den > 1e-9 * raw && num.is_finite()).then(|| (num / den, den))
 }
 
 /// The posterior estimate of the raster's quantiles ([`Objective::quantiles`]) from
@@ -228,6 +245,24 @@ pub fn posterior_estimate<C: Capacity, const K: usize, const Q: usize>(
     gp: &SparseGp<C>,
     raster: &mut Objective<C>,
     settings: &PosteriorSettings,
+    buf: &mut DrawBuffer<C::Real, K, Q>,
+    out: &mut [Estimate],
+) -> Result<PriorFit, PosteriorError> {
+    posterior_estimate_mapped(gp, raster, settings, |v| v, buf, out)
+}
+
+/// [`posterior_estimate`] of a belief over transformed values: each draw's quantiles
+/// go through the increasing `map` back to the field's units before they are
+/// summarised (a quantile of an increasing transform of a field is that transform of
+/// its quantile, so this is the draws of the field itself). With a belief over the
+/// normal scores of the measured values, `map` the measured values' quantile function
+/// of the normal CDF, the draws take the measured values' marginal (Gaussian
+/// anamorphosis, as geostatistics simulates skewed fields). `map` must be increasing.
+pub fn posterior_estimate_mapped<C: Capacity, const K: usize, const Q: usize>(
+    gp: &SparseGp<C>,
+    raster: &mut Objective<C>,
+    settings: &PosteriorSettings,
+    map: impl Fn(f64) -> f64,
     buf: &mut DrawBuffer<C::Real, K, Q>,
     out: &mut [Estimate],
 ) -> Result<PriorFit, PosteriorError> {
@@ -255,11 +290,12 @@ pub fn posterior_estimate<C: Capacity, const K: usize, const Q: usize>(
     let mut q = [0.0; crate::config::MAX_QUANTILES];
     for k in 0..settings.draws {
         let w = &mut w.as_mut_slice()[..d];
-        draws.draw(gp, &mut rng, w);
-        raster.quantiles_of_weights(gp, w, draws.base(), scratch.as_mut_slice(), &mut q[..nq])?;
+        let dm = draws.draw(gp, &mut rng, w);
+        let base = draws.base() + dm;
+        raster.quantiles_of_weights(gp, w, base, scratch.as_mut_slice(), &mut q[..nq])?;
         for (col, v) in buf.q.iter_mut().zip(&q[..nq]) {
             if let Some(slot) = col.get_mut(k) {
-                *slot = C::Real::from_f64(*v);
+                *slot = C::Real::from_f64(map(*v));
             }
         }
     }
@@ -280,12 +316,15 @@ pub fn posterior_estimate<C: Capacity, const K: usize, const Q: usize>(
     Ok(draws.fit())
 }
 
-/// Draws of a belief's posterior under a fitted prior: the field `base + (fx (x) fy)^T
-/// w` of weights `w = w_m + lambda sqrt(s2) L^-T z` (`w_m` the mean weights under the
-/// fitted mean). Holds one `D`-vector.
+/// Draws of a belief's posterior under a fitted prior: a mean `c = m + mean_sd z0`
+/// (universal kriging: the mean unknown under a flat prior, `m` its GLS estimate), then
+/// the field `c + (fx (x) fy)^T w` of weights `w = w_m - (c - m) sqrt(s2) A^-1 g +
+/// lambda sqrt(s2) L^-T z` (`w_m` the mean weights under `m`). Holds two `D`-vectors.
 pub struct PosteriorDraws<C: Capacity> {
     fit: PriorFit,
     mean_w: C::Features,
+    /// `sqrt(s2) A^-1 g`: the mean weights' change per unit of prior mean (negated).
+    per_mean: C::Features,
 }
 
 impl<C: Capacity> PosteriorDraws<C> {
@@ -294,26 +333,26 @@ impl<C: Capacity> PosteriorDraws<C> {
         let fit = fit_prior(gp, prior);
         let s = gp.settings();
         let d = gp.features().min(C::Features::LEN);
+        let mut per_mean = C::Features::ZERO;
+        let ag = &mut per_mean.as_mut_slice()[..d];
+        let root = C::Real::from_f64(libm::sqrt(s.signal_var));
+        ag.iter_mut()
+            .zip(gp.ones_vector())
+            .for_each(|(a, g)| *a = *g);
+        gp.solve(ag);
+        ag.iter_mut().for_each(|a| *a *= root);
         // The mean weights under the prior mean `fit.mean`: w - (m - m0) sqrt(s2) A^-1 g.
         let mut mean_w = C::Features::ZERO;
         let w = &mut mean_w.as_mut_slice()[..d];
-        w.iter_mut()
-            .zip(gp.mean_weights())
-            .for_each(|(w, m)| *w = *m);
-        let shift = fit.mean - s.prior_mean;
-        if shift != 0.0 {
-            let mut ag = C::Features::ZERO;
-            let ag = &mut ag.as_mut_slice()[..d];
-            ag.iter_mut()
-                .zip(gp.ones_vector())
-                .for_each(|(a, g)| *a = *g);
-            gp.solve(ag);
-            let k = C::Real::from_f64(shift * libm::sqrt(s.signal_var));
-            for (w, a) in w.iter_mut().zip(ag.iter()) {
-                *w -= k * *a;
-            }
+        let shift = C::Real::from_f64(fit.mean - s.prior_mean);
+        for ((w, m), a) in w.iter_mut().zip(gp.mean_weights()).zip(ag.iter()) {
+            *w = *m - shift * *a;
         }
-        Self { fit, mean_w }
+        Self {
+            fit,
+            mean_w,
+            per_mean,
+        }
     }
 
     /// The prior fitted.
@@ -332,21 +371,36 @@ impl<C: Capacity> PosteriorDraws<C> {
     }
 
     /// One draw's weights into `w[..D]` (`D` standard normals from `rng`, one triangular
-    /// solve); a shorter `w` gets its first entries of the mean only.
-    pub fn draw(&self, gp: &SparseGp<C>, rng: &mut Xoshiro256PlusPlus, w: &mut [C::Real]) {
+    /// solve, and one normal more for the mean when [`PriorFit::mean_sd`] > 0); returns
+    /// the draw's mean less [`Self::base`] (its field is `base + dm + (fx (x) fy)^T w`).
+    /// A shorter `w` gets its first entries of the mean only (and 0).
+    pub fn draw(
+        &self,
+        gp: &SparseGp<C>,
+        rng: &mut Xoshiro256PlusPlus,
+        w: &mut [C::Real],
+    ) -> C::Real {
         let d = gp.features();
         let Some(z) = w.get_mut(..d) else {
             w.iter_mut()
                 .zip(self.mean_w.as_slice())
                 .for_each(|(w, m)| *w = *m);
-            return;
+            return C::Real::from_f64(0.0);
+        };
+        // The mean first (when it is unknown), then the weights given it.
+        let dm = if self.fit.mean_sd > 0.0 {
+            C::Real::from_f64(self.fit.mean_sd) * standard_normal_in::<C::Real>(rng)
+        } else {
+            C::Real::from_f64(0.0)
         };
         z.iter_mut()
             .for_each(|z| *z = standard_normal_in::<C::Real>(rng));
         gp.solve_upper(z);
         let dev = C::Real::from_f64(self.fit.scale * libm::sqrt(gp.settings().signal_var));
-        for (z, m) in z.iter_mut().zip(self.mean_w.as_slice()) {
-            *z = *m + dev * *z;
+        let means = self.mean_w.as_slice().iter().zip(self.per_mean.as_slice());
+        for (z, (m, a)) in z.iter_mut().zip(means) {
+            *z = *m - dm * *a + dev * *z;
         }
+        dm
     }
 }

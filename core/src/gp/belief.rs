@@ -560,6 +560,11 @@ impl<C: Capacity> SparseGp<C> {
         self.chol.solve_lower_f64(v);
     }
 
+    /// [`SparseGp::solve_upper`] in `f64` against the factor's entries.
+    pub fn solve_upper_f64(&self, v: &mut [f64]) {
+        self.chol.solve_upper_f64(v);
+    }
+
     /// `b = sigma^-2 Phi^T (y - m0)`, the information vector (`D` values).
     pub fn information_vector(&self) -> &[C::Real] {
         &self.b.as_slice()[..self.features()]

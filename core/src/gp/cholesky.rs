@@ -201,6 +201,24 @@ impl<R: Real, P: Storage<R>> PackedCholesky<P, R> {
         }
     }
 
+    /// [`PackedCholesky::solve_upper`] in `f64`, the factor's entries widened.
+    pub fn solve_upper_f64(&self, v: &mut [f64]) {
+        let n = self.n;
+        let Some(v) = v.get_mut(..n) else {
+            return;
+        };
+        let l = self.l.as_slice();
+        for k in (0..n).rev() {
+            let c = self.col(k);
+            let dot: f64 = v[k + 1..]
+                .iter()
+                .zip(&l[c + 1..c + n - k])
+                .map(|(a, b)| *a * b.to_f64())
+                .sum();
+            v[k] = (v[k] - dot) / l[c].to_f64();
+        }
+    }
+
     /// Solve `L^T w = z` in place.
     pub fn solve_upper(&self, v: &mut [R]) {
         let n = self.n;

@@ -14,6 +14,8 @@
 use qipp_core::capacity::{Capacity, Paper};
 use qipp_core::config::MAX_IMAGE_PIXELS;
 use qipp_core::drone::{DroneError, DroneSettings, PlanOutcome, PlanTree};
+use qipp_core::estimate::posterior::{DrawBuffer, PosteriorSettings, PriorFit, DRAWS};
+use qipp_core::estimate::Estimate;
 use qipp_core::geometry::{Cell, Mask, Workspace};
 use qipp_core::gp::SparseGp;
 use qipp_core::ipp::{CellSet, IppProblem};
@@ -335,6 +337,12 @@ fn main() -> ! {
         Ok(q) => q,
         Err(e) => defmt::panic!("estimate: {}", e),
     };
+    let t0 = counter.read();
+    let (posterior, fit) = match posterior(drone) {
+        Ok(p) => p,
+        Err(e) => defmt::panic!("posterior estimate: {}", e),
+    };
+    let posterior_cost = counter.read() - t0;
 
     // Results, for the host test.
     defmt::info!(
@@ -361,6 +369,35 @@ fn main() -> ! {
             v.to_bits()
         );
     }
+
+    for (k, (p, e)) in drone
+        .settings()
+        .quantiles
+        .as_slice()
+        .iter()
+        .zip(&posterior[..q])
+        .enumerate()
+    {
+        defmt::info!(
+            "@posterior {=usize} p {=f64} value {=f64} bits {=u64:#018x} lower bits {=u64:#018x} upper bits {=u64:#018x}",
+            k,
+            *p,
+            e.value,
+            e.value.to_bits(),
+            e.lower.to_bits(),
+            e.upper.to_bits()
+        );
+    }
+    defmt::info!(
+        "@posterior-prior mean {=f64} bits {=u64:#018x} scale bits {=u64:#018x} mean-sd bits {=u64:#018x}, draws {=usize}, cost {=u64} {=str}",
+        fit.mean,
+        fit.mean.to_bits(),
+        fit.scale.to_bits(),
+        fit.mean_sd.to_bits(),
+        DRAWS,
+        posterior_cost,
+        Counter::UNIT
+    );
 
     // Timing.
     let counts = &mut plan_counts[..plans.min(MAX_PATH)];
@@ -512,6 +549,22 @@ fn log_phases(step: u16, (spent, calls): ([u64; 6], [u32; 6])) {
 #[inline(never)]
 fn estimate(drone: &mut Drone, out: &mut [f64], calls: &mut Calls) -> Result<usize, DroneError> {
     calls.estimate(drone, out)
+}
+
+/// The drone's posterior estimate with its 90 % intervals ([`DRAWS`] draws of its
+/// belief, the mission's seed). Out of line, at mission end: its draw buffer
+/// (`DRAWS x 3` `f32`) and vectors take stack the planning steps used and no longer
+/// need, so the estimate adds no RAM.
+#[inline(never)]
+fn posterior(drone: &mut Drone) -> Result<([Estimate; Paper::QUANTILES], PriorFit), DroneError> {
+    let mut buf: DrawBuffer<f32, DRAWS, { Paper::QUANTILES }> = DrawBuffer::EMPTY;
+    let mut out = [Estimate::NAN; Paper::QUANTILES];
+    let fit = drone.posterior_estimate(
+        &PosteriorSettings::with_seed(fixture::SEED),
+        &mut buf,
+        &mut out,
+    )?;
+    Ok((out, fit))
 }
 
 /// Takes the drone's own image at its cell and absorbs it (the frame it returns is what

@@ -46,6 +46,7 @@ fn main() -> ExitCode {
                     run.estimate,
                     fixture::bits(&run.estimate)
                 );
+                println!("posterior {:?}", run.posterior);
                 ExitCode::SUCCESS
             }
             Err(e) => {
@@ -97,6 +98,7 @@ fn main() -> ExitCode {
         "estimate {:?} (replay of drone {} alone equals the team mission bit for bit)",
         fx.replay.estimate, cfg.drone
     );
+    eprintln!("posterior estimate {:?}", fx.replay.posterior);
     if a.check {
         let dir = tempdir_for_check();
         if let Err(e) = fixture::write(&dir, &fx) {
