@@ -204,24 +204,28 @@ pub struct ValueMoments {
     pub sum: f64,
     /// Weighted sum of the values squared.
     pub sum_sq: f64,
-    /// Least value (`+inf` before any).
+    /// Least value (0 before any).
     pub min: f64,
-    /// Largest value (`-inf` before any).
+    /// Largest value (0 before any).
     pub max: f64,
 }
 
 impl ValueMoments {
-    /// Nothing absorbed.
+    /// Nothing absorbed. All zero, so that a drone's `EMPTY` stays all zero bytes (a
+    /// `static` of it in `.bss`, not in flash).
     pub const EMPTY: Self = Self {
         weight: 0.0,
         sum: 0.0,
         sum_sq: 0.0,
-        min: f64::INFINITY,
-        max: f64::NEG_INFINITY,
+        min: 0.0,
+        max: 0.0,
     };
 
-    /// Adds `weight` measurements averaging `value`.
+    /// Adds `weight` measurements averaging `value` (`weight` positive).
     pub fn add(&mut self, value: f64, weight: f64) {
+        if self.weight == 0.0 {
+            (self.min, self.max) = (value, value);
+        }
         self.weight += weight;
         self.sum += weight * value;
         self.sum_sq += weight * value * value;
