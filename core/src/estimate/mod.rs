@@ -44,6 +44,7 @@
 
 mod bootstrap;
 mod decluster;
+pub mod posterior;
 
 pub use bootstrap::{
     bootstrap, counted, inflation, point, student_t_quantile, Interval, BOOTSTRAP_RESAMPLES,
