@@ -22,6 +22,7 @@ use qipp_core::drone::DroneSettings;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// What every mission of a study shares besides its [`Key`] (for the report).
@@ -148,6 +149,13 @@ pub enum StudyError {
     },
     /// Figures could not be made.
     Figures(FiguresError),
+    /// The caller stopped the study ([`Control::stop`]); `done` missions are journaled.
+    Stopped {
+        /// The journal.
+        journal: PathBuf,
+        /// Missions in the journal.
+        done: usize,
+    },
 }
 
 impl std::fmt::Display for StudyError {
@@ -175,6 +183,11 @@ impl std::fmt::Display for StudyError {
                 path.display()
             ),
             Self::Figures(e) => write!(f, "{e}"),
+            Self::Stopped { journal, done } => write!(
+                f,
+                "stopped: {done} missions kept in {}; run the same study again to finish it",
+                journal.display()
+            ),
         }
     }
 }
@@ -519,9 +532,25 @@ fn check_same_study(out: &Path, manifest: &serde_json::Value) -> Result<(), Stud
     }
 }
 
+/// How a caller watches and stops a running study (the CLI does neither).
+#[derive(Debug, Clone, Default)]
+pub struct Control {
+    /// Set it to stop: workers start no new mission, those in flight finish and are
+    /// journaled, and the study returns [`StudyError::Stopped`] without writing runs.csv.
+    pub stop: Arc<AtomicBool>,
+    /// Missions to run in this call, then missions finished (set as they finish).
+    pub progress: Option<Arc<(AtomicUsize, AtomicUsize)>>,
+}
+
 /// Runs a study: the missions not yet in its journal, then runs.csv, stats.csv and
 /// (unless a shard or asked not to) the figures and report.
 pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
+    run_with(a, &Control::default())
+}
+
+/// [`run`], watched and stoppable by `control` (which, when it takes the progress,
+/// draws no progress bar of its own).
+pub fn run_with(a: &StudyConfig, control: &Control) -> Result<(), StudyError> {
     let plan = &a.plan;
     let mut unique: Vec<Key> = Vec::new();
     let mut seen = HashSet::new();
@@ -570,8 +599,21 @@ pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
         todo.len()
     );
     let lake_fields = lake_fields(&todo, &a.fields, &a.load)?;
-    run_missions(&todo, &a.fields, &lake_fields, &journal_path, a.jobs)?;
+    run_missions(
+        &todo,
+        &a.fields,
+        &lake_fields,
+        &journal_path,
+        a.jobs,
+        control,
+    )?;
     let done = read_journal(&journal_path, &plan.columns);
+    if control.stop.load(Ordering::SeqCst) && mine.iter().any(|k| !done.contains_key(k)) {
+        return Err(StudyError::Stopped {
+            journal: journal_path,
+            done: done.len(),
+        });
+    }
     let mine: HashSet<&Key> = mine.iter().collect();
     let my_rows: Vec<(String, Key)> = plan
         .rows
@@ -619,7 +661,11 @@ fn run_missions(
     lake_fields: &BTreeMap<LakeField, Field>,
     journal: &Path,
     jobs: Option<usize>,
+    control: &Control,
 ) -> Result<(), StudyError> {
+    if let Some(p) = &control.progress {
+        p.0.store(todo.len(), Ordering::SeqCst);
+    }
     if todo.is_empty() {
         return Ok(());
     }
@@ -640,7 +686,8 @@ fn run_missions(
     if needs_newline {
         let _ = file.lock().map(|mut f| f.write_all(b"\n"));
     }
-    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+    let bar = if control.progress.is_none() && std::io::IsTerminal::is_terminal(&std::io::stderr())
+    {
         let b = indicatif::ProgressBar::new(todo.len() as u64);
         b.set_style(
             indicatif::ProgressStyle::with_template(
@@ -660,16 +707,18 @@ fn run_missions(
     let failure: Mutex<Option<StudyError>> = Mutex::new(None);
     // Workers take the next mission in `todo` order (a shared counter rather than rayon's
     // splitting, so that the longest-first order holds).
-    let next = std::sync::atomic::AtomicUsize::new(0);
+    let next = AtomicUsize::new(0);
     let workers = pool.current_num_threads();
     pool.scope(|scope| {
         for _ in 0..workers {
             scope.spawn(|_| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some((key, setup)) = todo.get(i) else {
                     break;
                 };
-                if failure.lock().map(|f| f.is_some()).unwrap_or(true) {
+                if failure.lock().map(|f| f.is_some()).unwrap_or(true)
+                    || control.stop.load(Ordering::SeqCst)
+                {
                     break;
                 }
                 let res = (|| -> Result<Outcome, StudyError> {
@@ -711,6 +760,9 @@ fn run_missions(
                         }
                         if let Some(b) = &bar {
                             b.inc(1);
+                        }
+                        if let Some(p) = &control.progress {
+                            p.1.fetch_add(1, Ordering::SeqCst);
                         }
                     }
                     Err(e) => {

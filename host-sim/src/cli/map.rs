@@ -24,6 +24,16 @@ pub(super) struct MapArgs {
     /// Observations: CSV with header x,y,value (metres; value nan = no-data).
     #[arg(long)]
     obs: PathBuf,
+    #[command(flatten)]
+    settings: MapSettings,
+    /// Output CSV: x,y,mean,variance, one row per pixel centre.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// The map's settings: its workspace, raster and GP.
+#[derive(Args, Debug)]
+pub struct MapSettings {
     /// Workspace size in metres, WxH.
     #[arg(long, default_value = "80x60")]
     workspace: String,
@@ -41,9 +51,17 @@ pub(super) struct MapArgs {
     model: Model,
     #[command(flatten)]
     gp: GpArgs,
-    /// Output CSV: x,y,mean,variance, one row per pixel centre.
-    #[arg(long)]
-    out: PathBuf,
+}
+
+/// A map: the raster's size and, per pixel centre (`x` fastest, `y` from 0 up), its
+/// `(x, y)` in metres and the GP's `(mean, variance)` there.
+pub struct GpMap {
+    /// Raster columns and rows.
+    pub raster: (usize, usize),
+    /// Pixel centres, metres.
+    pub pixels: Vec<(f64, f64)>,
+    /// Posterior mean and variance at each pixel centre.
+    pub mean_var: Vec<(f64, f64)>,
 }
 
 /// `WxH` pair parser.
@@ -110,6 +128,26 @@ const MAX_MAP_SIDE: usize = 4096;
 const PAPER_PIXEL_M: (f64, f64) = (0.64, 0.48);
 
 pub(super) fn map_cmd(a: &MapArgs) -> CliResult {
+    let obs = read_obs_csv(&a.obs)?;
+    let place = |k: usize| format!("{}:{}", a.obs.display(), k + 2);
+    let map = map_values(&a.settings, &obs, &place, || Ok(check_writable(&a.out)?))?;
+    let mut text = String::with_capacity(map.pixels.len() * 48);
+    text.push_str("x,y,mean,variance\n");
+    for (&(x, y), &(m, v)) in map.pixels.iter().zip(&map.mean_var) {
+        text.push_str(&format!("{x},{y},{m},{v}\n"));
+    }
+    Ok(write_atomic(&a.out, text.as_bytes())?)
+}
+
+/// The GP map of observations `obs` (`x, y, value`, metres; value NaN = no-data) under
+/// `a`; `place(k)` names observation `k` in errors, and `ready` runs once the settings
+/// and observations are checked, before the GP's work (the CLI checks its output there).
+pub(crate) fn map_values(
+    a: &MapSettings,
+    obs: &[(f64, f64, f64)],
+    place: &dyn Fn(usize) -> String,
+    ready: impl FnOnce() -> CliResult<()>,
+) -> CliResult<GpMap> {
     let (w, h) = parse_pair::<f64>(&a.workspace, "workspace")?;
     if !(w.is_finite() && w > 0.0 && h.is_finite() && h > 0.0) {
         return err(format!("--workspace {}: sizes must be > 0", a.workspace));
@@ -137,17 +175,15 @@ pub(super) fn map_cmd(a: &MapArgs) -> CliResult {
             a.window, gs.lengthscale_m
         ));
     }
-    let obs = read_obs_csv(&a.obs)?;
     for (k, &(x, y, _)) in obs.iter().enumerate() {
         if x < 0.0 || y < 0.0 || x > w || y > h {
             return err(format!(
-                "{}:{}: point ({x}, {y}) is outside the {w} x {h} m workspace",
-                a.obs.display(),
-                k + 2
+                "{}: point ({x}, {y}) is outside the {w} x {h} m workspace",
+                place(k)
             ));
         }
     }
-    check_writable(&a.out)?;
+    ready()?;
     let x_m = |i: usize| (i as f64 + 0.5) * w / nx as f64;
     let y_m = |j: usize| (j as f64 + 0.5) * h / ny as f64;
     let pixels: Vec<(f64, f64)> = (0..ny)
@@ -222,10 +258,9 @@ pub(super) fn map_cmd(a: &MapArgs) -> CliResult {
         }
         mv
     };
-    let mut text = String::with_capacity(pixels.len() * 48);
-    text.push_str("x,y,mean,variance\n");
-    for (&(x, y), &(m, v)) in pixels.iter().zip(&mv) {
-        text.push_str(&format!("{x},{y},{m},{v}\n"));
-    }
-    Ok(write_atomic(&a.out, text.as_bytes())?)
+    Ok(GpMap {
+        raster: (nx, ny),
+        pixels,
+        mean_var: mv,
+    })
 }

@@ -17,6 +17,7 @@ use qipp_core::quantile::QuantileSet;
 
 mod bench;
 mod compare;
+pub mod embed;
 mod fly;
 mod key_page;
 mod map;
@@ -407,10 +408,9 @@ impl PlannerArgs {
 
 fn datasets_cmd() -> CliResult {
     println!("name,description");
-    for (name, desc) in dataset::builtin_names() {
+    for (name, desc) in embed::datasets() {
         println!("{name},\"{desc}\"");
     }
-    println!("synthetic:SEED,\"a seeded synthetic lake for any u64 SEED\"");
     Ok(())
 }
 

@@ -49,16 +49,31 @@ fn read_values(path: &Path) -> CliResult<Vec<f64>> {
 }
 
 pub(super) fn quantiles_cmd(a: &QuantilesArgs) -> CliResult {
-    let q = parse_quantiles(&a.q)?;
-    let mut v = read_values(&a.values)?;
-    v.sort_by(f64::total_cmp);
+    let v = read_values(&a.values)?;
     println!("q,value,se");
-    for &p in q.as_slice() {
-        let val = quantile_sorted(&v, p)
-            .map_err(|e| CliError(format!("{}: {e:?}", a.values.display())))?;
-        let se =
-            mj_se_sorted(&v, p).map_err(|e| CliError(format!("{}: {e:?}", a.values.display())))?;
+    for (p, val, se) in quantile_table(v, &a.q, &a.values.display().to_string())? {
         println!("{p},{val},{se}");
     }
     Ok(())
+}
+
+/// `(q, value, standard error)` for each probability of `--q` text `q` over `values`
+/// (no NaN): the linear quantile and its Maritz-Jarrett standard error. `name` names
+/// the values in errors.
+pub(crate) fn quantile_table(
+    mut values: Vec<f64>,
+    q: &str,
+    name: &str,
+) -> CliResult<Vec<(f64, f64, f64)>> {
+    let q = parse_quantiles(q)?;
+    values.sort_by(f64::total_cmp);
+    q.as_slice()
+        .iter()
+        .map(|&p| {
+            let val =
+                quantile_sorted(&values, p).map_err(|e| CliError(format!("{name}: {e:?}")))?;
+            let se = mj_se_sorted(&values, p).map_err(|e| CliError(format!("{name}: {e:?}")))?;
+            Ok((p, val, se))
+        })
+        .collect()
 }

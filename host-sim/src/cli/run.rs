@@ -1,7 +1,7 @@
 //! `qipp run`: fly one mission, print its RMSE, optionally write it all as JSON.
 
 use super::{split_pair, CliError, CliResult, DatasetArgs, LakeArgs, PlannerArgs};
-use crate::dataset;
+use crate::dataset::{self, Field};
 use crate::mission::{
     fly, CommKind, ConfigError, MissionConfig, MissionSetup, ObjectiveMode, Planner,
 };
@@ -180,45 +180,87 @@ impl RunArgs {
     }
 }
 
+impl RunArgs {
+    /// The field of `--dataset`, or `grid` when given, on a raster of `pixels`.
+    pub(crate) fn field(&self, grid: Option<Grid>, pixels: (usize, usize)) -> CliResult<Field> {
+        let opts = self.data.options()?;
+        Ok(match grid {
+            None => dataset::load(&self.dataset, &opts, pixels.0, pixels.1)?,
+            Some(g) => {
+                let (v, r, c) = (g.values, g.rows, g.cols);
+                dataset::load_grid(v, r, c, g.stored_f32, &g.name, &opts, pixels)?
+            }
+        })
+    }
+
+    /// The raster of the lake of `--workspace`, `--grid` and `--raster`.
+    pub(crate) fn pixels(&self) -> CliResult<(usize, usize)> {
+        Ok(self.lake.lake()?.pixels())
+    }
+}
+
 pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
+    let (rmse, _) = run_value(a, None)?;
+    println!("rmse,{rmse}");
+    Ok(())
+}
+
+/// A grid held in memory to fly over instead of `--dataset` (see [`dataset::load_grid`]).
+#[derive(Debug, Clone)]
+pub struct Grid {
+    /// Values, `rows x cols` row-major, row 0 at the top; non-finite = no-data.
+    pub values: Vec<f64>,
+    /// Rows.
+    pub rows: usize,
+    /// Columns.
+    pub cols: usize,
+    /// The values were `f32` (so `--nodata` matches in `f32` too).
+    pub stored_f32: bool,
+    /// Its name in RUN.json's `dataset` and `field`, and in errors.
+    pub name: String,
+}
+
+/// Flies the mission of `a` over `--dataset`, or over `grid` when given: its RMSE and
+/// RUN.json, written to `--out` if given (checked writable before the flight).
+pub(crate) fn run_value(a: &RunArgs, grid: Option<Grid>) -> CliResult<(f64, serde_json::Value)> {
     let setup = a.setup()?;
     let lake = setup.lake;
     let windowed = crate::mission::windowed(&lake, &setup.config.drone);
     let q = setup.config.drone.quantiles.clone();
     let (nx, ny) = lake.pixels();
-    let field = dataset::load(&a.dataset, &a.data.options()?, nx, ny)?;
+    let dataset = grid.as_ref().map_or(a.dataset.clone(), |g| g.name.clone());
+    let field = a.field(grid, (nx, ny))?;
     if let Some(out) = &a.out {
         check_writable(out)?;
     }
     let res = fly(&field, &setup).map_err(|e| CliError(format!("mission failed: {e}")))?;
-    println!("rmse,{}", res.rmse);
+    let p = &a.planner_args;
+    let settings = serde_json::json!({
+        "dataset": dataset, "field": field.name, "source": field.source,
+        "robots": a.robots, "budget": a.budget, "budget_type": a.budget_type,
+        "comm": a.comm, "spread": a.spread, "quantiles": q.as_slice(),
+        "planner": a.planner, "model": a.model, "profile": a.profile, "seed": a.seed,
+        "start_image": a.start_image,
+        "queries": p.queries, "depth": p.depth,
+        "discount": p.discount, "variance_weight": p.variance_weight,
+        "stride": p.stride, "imagine": p.imagine, "objective": p.objective,
+        "ucb_c": p.ucb_c, "k_action": p.k_action, "alpha_action": p.alpha_action,
+        "k_observation": p.k_observation, "alpha_observation": p.alpha_observation,
+        "eager_rewards": p.eager_rewards,
+        "lengthscale": p.gp.lengthscale, "signal_var": p.gp.signal_var,
+        "noise": p.gp.noise, "prior_mean": p.gp.prior_mean,
+        "sensor_noise": p.sensor_noise,
+        "dropouts": setup.config.dropouts, "blackout": setup.config.blackout,
+        "reboots": setup.config.reboots,
+        "workspace_m": [lake.width_m, lake.height_m], "grid": [lake.cols, lake.rows],
+        "camera": [lake.cam_x, lake.cam_y], "raster": [nx, ny],
+        "window_m": [setup.config.drone.window.width_m, setup.config.drone.window.height_m],
+        "windowed": windowed,
+    });
+    let json = res.run_json(settings);
     if let Some(out) = &a.out {
-        let p = &a.planner_args;
-        let settings = serde_json::json!({
-            "dataset": a.dataset, "field": field.name, "source": field.source,
-            "robots": a.robots, "budget": a.budget, "budget_type": a.budget_type,
-            "comm": a.comm, "spread": a.spread, "quantiles": q.as_slice(),
-            "planner": a.planner, "model": a.model, "profile": a.profile, "seed": a.seed,
-            "start_image": a.start_image,
-            "queries": p.queries, "depth": p.depth,
-            "discount": p.discount, "variance_weight": p.variance_weight,
-            "stride": p.stride, "imagine": p.imagine, "objective": p.objective,
-            "ucb_c": p.ucb_c, "k_action": p.k_action, "alpha_action": p.alpha_action,
-            "k_observation": p.k_observation, "alpha_observation": p.alpha_observation,
-            "eager_rewards": p.eager_rewards,
-            "lengthscale": p.gp.lengthscale, "signal_var": p.gp.signal_var,
-            "noise": p.gp.noise, "prior_mean": p.gp.prior_mean,
-            "sensor_noise": p.sensor_noise,
-            "dropouts": setup.config.dropouts, "blackout": setup.config.blackout,
-            "reboots": setup.config.reboots,
-            "workspace_m": [lake.width_m, lake.height_m], "grid": [lake.cols, lake.rows],
-            "camera": [lake.cam_x, lake.cam_y], "raster": [nx, ny],
-            "window_m": [setup.config.drone.window.width_m, setup.config.drone.window.height_m],
-            "windowed": windowed,
-        });
-        let json = res.run_json(settings);
         let text = serde_json::to_string_pretty(&json).map_err(|e| CliError(e.to_string()))?;
         write_atomic(out, text.as_bytes())?;
     }
-    Ok(())
+    Ok((res.rmse, json))
 }

@@ -273,6 +273,16 @@ pub(super) fn study_cmd(a: &StudyArgs) -> CliResult {
         print!("{}", settings_table());
         return Ok(());
     }
+    study_with(a, None, &study::Control::default())
+}
+
+/// Runs the study of `a`, its spec read from `--spec` or, when given, `spec` (its name in
+/// errors and its TOML text), watched and stoppable by `control`.
+pub(crate) fn study_with(
+    a: &StudyArgs,
+    spec: Option<(String, String)>,
+    control: &study::Control,
+) -> CliResult {
     if a.seeds == Some(0) {
         return Err(CliError("--seeds 0: at least one seed".into()));
     }
@@ -281,12 +291,13 @@ pub(super) fn study_cmd(a: &StudyArgs) -> CliResult {
     }
     let shard = a.shard.as_deref().map(parse_shard).transpose()?;
     flight(&a.planner)?;
-    let (file, text) = match &a.spec {
-        Some(p) => (
+    let (file, text) = match (spec, &a.spec) {
+        (Some(given), _) => given,
+        (None, Some(p)) => (
             p.display().to_string(),
             std::fs::read_to_string(p).map_err(|e| CliError(format!("{}: {e}", p.display())))?,
         ),
-        None => (
+        (None, None) => (
             format!("{PAPER_TABLE_1_FILE} (built in)"),
             PAPER_TABLE_1.to_string(),
         ),
@@ -315,7 +326,7 @@ pub(super) fn study_cmd(a: &StudyArgs) -> CliResult {
         shard,
         figures: !a.no_figures,
     };
-    Ok(study::run(&cfg)?)
+    Ok(study::run_with(&cfg, control)?)
 }
 
 /// The strings of a manifest's array `key`.

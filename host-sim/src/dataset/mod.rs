@@ -394,7 +394,7 @@ pub fn load_raw(path: &Path, opts: &LoadOptions) -> Result<RawGrid> {
 /// `.png`. Reads, fits and normalises as `opts` says (see the module docs).
 pub fn load(spec: &str, opts: &LoadOptions, nx: usize, ny: usize) -> Result<Field> {
     check_raster(nx, ny)?;
-    let mut field = match builtin::lookup(spec)? {
+    let field = match builtin::lookup(spec)? {
         Some(b) => {
             for (set, what) in [
                 (opts.band.is_some(), "band"),
@@ -423,6 +423,56 @@ pub fn load(spec: &str, opts: &LoadOptions, nx: usize, ny: usize) -> Result<Fiel
             field
         }
     };
+    normalised(field, opts)
+}
+
+/// A grid held in memory (`rows x cols` values, row-major, row 0 at the top, as a file's)
+/// onto an `nx x ny` raster, as [`load`] does a file: non-finite values and `opts.nodata`
+/// are no-data (`stored_f32`: the values were `f32`, so `nodata` matches in `f32` too),
+/// then fitted and normalised. `name` names it in errors and [`Field::name`].
+pub fn load_grid(
+    values: Vec<f64>,
+    rows: usize,
+    cols: usize,
+    stored_f32: bool,
+    name: &str,
+    opts: &LoadOptions,
+    (nx, ny): (usize, usize),
+) -> Result<Field> {
+    check_raster(nx, ny)?;
+    for (set, what) in [
+        (opts.band.is_some(), "band"),
+        (opts.channel.is_some(), "channel"),
+    ] {
+        if set {
+            return Err(reject(name, what, "files"));
+        }
+    }
+    if rows.checked_mul(cols).is_none_or(|n| n > MAX_GRID_CELLS) {
+        return Err(DatasetError::Format {
+            file: name.to_string(),
+            message: format!("{rows} x {cols} is more than the {MAX_GRID_CELLS}-cell limit"),
+        });
+    }
+    let raw = RawGrid {
+        rows,
+        cols,
+        values: values
+            .into_iter()
+            .map(|v| match is_nodata(v, opts.nodata, stored_f32) {
+                true => f64::NAN,
+                false => v,
+            })
+            .collect(),
+        source: name.to_string(),
+    };
+    let mut field = fit(&raw, nx, ny, opts.fit)?;
+    field.name = name.to_string();
+    normalised(field, opts)
+}
+
+/// A fitted field checked for data and normalised as `opts` says.
+fn normalised(mut field: Field, opts: &LoadOptions) -> Result<Field> {
     if field.data_count() == 0 {
         return Err(DatasetError::NoData { file: field.name });
     }
