@@ -464,6 +464,28 @@ fn parse_mission(line: &str, columns: &[String]) -> Option<(Key, Outcome)> {
     Some((key, outcome))
 }
 
+/// The rows of a runs.csv text (header first) of a study with these columns; `Err(k)`
+/// names the first line (1-based) that is not a row.
+pub fn parse_runs(text: &str, columns: &[String]) -> Result<Vec<Row>, usize> {
+    let mut out = Vec::new();
+    for (k, line) in text.lines().enumerate().skip(1) {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let row = split_csv(line).and_then(|f| {
+            let (key, outcome) = parse_mission(line, columns)?;
+            let experiment = f.get(0)?.to_string();
+            Some(Row {
+                experiment,
+                key,
+                outcome,
+            })
+        });
+        out.push(row.ok_or(k + 1)?);
+    }
+    Ok(out)
+}
+
 /// Reads the journal (or runs.csv) of a study folder with these columns: finished
 /// missions by key. Lines that do not parse (a torn last line after a kill) are dropped.
 pub fn read_journal(path: &Path, columns: &[String]) -> HashMap<Key, Outcome> {

@@ -16,6 +16,7 @@ top, the lake's north, as in a dataset file and ``matplotlib.pyplot.imshow``).
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import sys
@@ -41,8 +42,6 @@ def _flag_value(v: Any) -> str:
     """A setting's value as the flag's text."""
     if isinstance(v, (str, os.PathLike)):
         return os.fspath(v)
-    if isinstance(v, (bool, np.bool_)):
-        raise TypeError("a switch takes True or False")
     if isinstance(v, (list, tuple, np.ndarray)):
         return ",".join(_flag_value(x) for x in v)
     if isinstance(v, (float, np.floating)):
@@ -60,13 +59,9 @@ def _flags(settings: Dict[str, Any]) -> List[str]:
         if v is True:
             out.append(flag)
         elif name in _REPEATED and isinstance(v, (list, tuple)):
-            for x in v:
-                out += [flag, _flag_value(x)]
+            out += [f"{flag}={_flag_value(x)}" for x in v]
         else:
-            try:
-                out += [flag, _flag_value(v)]
-            except TypeError:
-                raise ValueError(f"{name}={v!r}: want a value, not a switch") from None
+            out.append(f"{flag}={_flag_value(v)}")
     return out
 
 
@@ -90,7 +85,7 @@ def _source(
         raise ValueError("give dataset or field, not both")
     flags = _flags(settings)
     if dataset is not None:
-        flags = ["--dataset", os.fspath(dataset)] + flags
+        flags = [f"--dataset={os.fspath(dataset)}"] + flags
     return flags, None if field is None else _grid(field)
 
 
@@ -136,7 +131,7 @@ def load(
     125 x 125). Shape ``(ny, nx)``, row 0 at the top.
     """
     flags, grid = _source(dataset, field, settings)
-    values, nx, ny, _name, _source = _qipp.load(flags, grid)
+    values, nx, ny, _, _ = _qipp.load(flags, grid)
     return _image(values, nx, ny)
 
 
@@ -255,9 +250,55 @@ def study(
     flags = _flags(dict(overrides, seeds=seeds, jobs=jobs))
     report = _Progress() if progress is True else (progress or None)
     if out is not None:
-        folder = _qipp.study(flags + ["--out", os.fspath(out)], given, report)
+        folder = _qipp.study(flags + [f"--out={os.fspath(out)}"], given, report)
         return _read_runs(Path(folder) / "runs.csv")
     with tempfile.TemporaryDirectory(prefix="qipp-study-") as tmp:
         flags = [f for f in flags if f != "--no-figures"] + ["--no-figures"]
-        folder = _qipp.study(flags + ["--out", tmp], given, report)
+        folder = _qipp.study(flags + [f"--out={tmp}"], given, report)
         return _read_runs(Path(folder) / "runs.csv")
+
+
+def stats(
+    runs: pd.DataFrame,
+    axis: str,
+    pairs: Sequence[Tuple[Any, Any]],
+    by: Sequence[str] = (),
+    where: Optional[Dict[str, Any]] = None,
+    cells: bool = False,
+    experiment: Optional[str] = None,
+    name: Optional[str] = None,
+) -> pd.DataFrame:
+    """One-sided Wilcoxon signed-rank comparisons of a study's rows, as stats.csv.
+
+    ``runs``: rows of ``study()`` (its columns unchanged; rows may be filtered).
+    ``axis``: the compared setting; ``pairs``: ``(a, b)`` values of it, H1: the error
+    (``rmse``) under ``b`` is lower than under ``a``; a pair is two rows that share
+    every other setting, dataset, quantile set and seed. ``by``: settings also tested
+    per value; ``where``: ``{setting: value or list}``, only those rows; ``cells``: also
+    per dataset x quantile set; ``experiment``: whose rows (default: the only one in
+    ``runs``); ``name``: the result's ``experiment`` column. p-values as
+    ``scipy.stats.wilcoxon(a, b, alternative="greater")``; the same tests as the
+    study's ``[[compare]]`` tables make.
+    """
+    if experiment is None:
+        names = list(dict.fromkeys(runs["experiment"])) if "experiment" in runs else []
+        if len(names) != 1:
+            raise ValueError(
+                f"experiment: the rows hold experiments {', '.join(map(str, names)) or 'none'}; name one"
+            )
+        experiment = str(names[0])
+    keep = [
+        (k, [_flag_value(x) for x in (v if isinstance(v, (list, tuple)) else [v])])
+        for k, v in (where or {}).items()
+    ]
+    text = _qipp.stats(
+        runs.to_csv(index=False, lineterminator="\n"),
+        experiment,
+        axis,
+        [(_flag_value(a), _flag_value(b)) for a, b in pairs],
+        list(by),
+        keep,
+        cells,
+        name,
+    )
+    return pd.read_csv(io.StringIO(text), float_precision="round_trip", keep_default_na=False, na_values=[""])

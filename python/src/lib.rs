@@ -207,6 +207,34 @@ fn study(
     }
 }
 
+/// stats.csv's text of one comparison over a runs.csv text: `pairs` of the axis'
+/// values, `by` settings, `filter` (setting, kept values), per cell or not.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (runs, experiment, axis, pairs, by, filter, cells, name=None))]
+fn stats(
+    py: Python<'_>,
+    runs: String,
+    experiment: String,
+    axis: String,
+    pairs: Vec<(String, String)>,
+    by: Vec<String>,
+    filter: Vec<(String, Vec<String>)>,
+    cells: bool,
+    name: Option<String>,
+) -> PyResult<String> {
+    let c = embed::CompareRequest {
+        experiment,
+        name,
+        axis,
+        pairs,
+        by,
+        filter,
+        cells,
+    };
+    py.detach(|| embed::stats(&runs, &c)).map_err(value_error)
+}
+
 /// The native module.
 #[pymodule]
 fn _qipp(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -216,6 +244,7 @@ fn _qipp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(quantiles, m)?)?;
     m.add_function(wrap_pyfunction!(datasets, m)?)?;
     m.add_function(wrap_pyfunction!(study, m)?)?;
+    m.add_function(wrap_pyfunction!(stats, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -11,7 +11,7 @@ use super::run::{run_value, RunArgs};
 use super::study::{study_with, StudyArgs};
 use super::{one_line, CliError, CliResult};
 use crate::dataset::{self, Field};
-use crate::study::Control;
+use crate::study::{parse_runs, runs_header, CompareSpec, Control, SettingValue};
 use clap::{Args, FromArgMatches};
 use std::path::PathBuf;
 
@@ -46,33 +46,39 @@ pub fn load(flags: &[String], grid: Option<Grid>) -> CliResult<Field> {
 /// (`obs[3]: ...`).
 pub fn map(flags: &[String], obs: &[(f64, f64, f64)], what: &str) -> CliResult<GpMap> {
     let a: MapSettings = parse("qipp map", flags)?;
-    for (k, &(x, y, v)) in obs.iter().enumerate() {
-        if !x.is_finite() || !y.is_finite() {
-            return Err(CliError(format!("{what}[{k}]: x and y must be finite")));
+    let checked = || {
+        for (k, &(x, y, v)) in obs.iter().enumerate() {
+            if !x.is_finite() || !y.is_finite() {
+                return Err(CliError(format!("{what}[{k}]: x and y must be finite")));
+            }
+            if v.is_infinite() {
+                return Err(CliError(format!(
+                    "{what}[{k}]: value is infinite (use nan for no-data)"
+                )));
+            }
         }
-        if v.is_infinite() {
-            return Err(CliError(format!(
-                "{what}[{k}]: value is infinite (use nan for no-data)"
-            )));
-        }
-    }
-    map_values(&a, obs, &|k| format!("{what}[{k}]"), || Ok(()))
+        Ok(obs.to_vec())
+    };
+    map_values(&a, checked, &|k| format!("{what}[{k}]"), || Ok(()))
 }
 
 /// `qipp quantiles`' rows `(q, value, standard error)` of `values` (NaN = no-data,
 /// skipped) at the probabilities of `--q` text `q`; `what` names the values in errors.
 pub fn quantiles(values: &[f64], q: &str, what: &str) -> CliResult<Vec<(f64, f64, f64)>> {
-    if let Some(k) = values.iter().position(|v| v.is_infinite()) {
-        return Err(CliError(format!("{what}[{k}]: value is infinite")));
-    }
-    if values.is_empty() {
-        return Err(CliError(format!("{what}: no values")));
-    }
-    let data: Vec<f64> = values.iter().copied().filter(|v| !v.is_nan()).collect();
-    if data.is_empty() {
-        return Err(CliError(format!("{what}: every value is nan (no data)")));
-    }
-    quantile_table(data, q, what)
+    let checked = || {
+        if let Some(k) = values.iter().position(|v| v.is_infinite()) {
+            return Err(CliError(format!("{what}[{k}]: value is infinite")));
+        }
+        if values.is_empty() {
+            return Err(CliError(format!("{what}: no values")));
+        }
+        let data: Vec<f64> = values.iter().copied().filter(|v| !v.is_nan()).collect();
+        if data.is_empty() {
+            return Err(CliError(format!("{what}: every value is nan (no data)")));
+        }
+        Ok(data)
+    };
+    quantile_table(checked, q, what)
 }
 
 /// Runs `qipp study FLAGS`, its spec from `--spec` or, when given, `spec` (its name in
@@ -103,4 +109,98 @@ pub fn datasets() -> Vec<(String, String)> {
         "a seeded synthetic lake for any u64 SEED".into(),
     ));
     out
+}
+
+/// A comparison of rows already run, as a spec's `[[compare]]` gives it.
+#[derive(Debug, Clone, Default)]
+pub struct CompareRequest {
+    /// The experiment whose rows it reads.
+    pub experiment: String,
+    /// Its name in the result (default: the experiment's).
+    pub name: Option<String>,
+    /// The compared setting.
+    pub axis: String,
+    /// `(a, b)` pairs of its values: H1, the error under `b` is lower than under `a`.
+    pub pairs: Vec<(String, String)>,
+    /// Settings also tested per value.
+    pub by: Vec<String>,
+    /// Only rows whose settings have one of these values.
+    pub filter: Vec<(String, Vec<String>)>,
+    /// Also tested in each dataset x quantile-set cell.
+    pub cells: bool,
+}
+
+/// The stats.csv text of comparison `c` over the rows of `runs` (a runs.csv text): the
+/// study's own one-sided Wilcoxon signed-rank tests of `rmse`, pooled, then per value of
+/// each `by` setting (and per cell).
+pub fn stats(runs: &str, c: &CompareRequest) -> CliResult<String> {
+    const WANT: &str = "want runs.csv's: experiment, dataset, quantiles, the settings, seed, \
+                        rmse, measurements, gp_rmse, plan_ms_median";
+    let header = runs.lines().next().unwrap_or_default();
+    let names: Vec<String> = header.split(',').map(str::to_string).collect();
+    let n = names.len();
+    let columns: Vec<String> = names
+        .get(3..n.saturating_sub(5))
+        .unwrap_or_default()
+        .to_vec();
+    if n < 8 || runs_header(&columns) != header {
+        return Err(CliError(format!("runs: columns {header}: {WANT}")));
+    }
+    let rows = parse_runs(runs, &columns)
+        .map_err(|k| CliError(format!("runs: line {k} is not a row of runs.csv")))?;
+    for s in std::iter::once(&c.axis)
+        .chain(&c.by)
+        .chain(c.filter.iter().map(|(s, _)| s))
+    {
+        if !columns.contains(s) {
+            return Err(CliError(format!(
+                "no setting {s} in the runs (settings: {})",
+                columns.join(", ")
+            )));
+        }
+    }
+    if c.pairs.is_empty() {
+        return Err(CliError("pairs: no pair to compare".into()));
+    }
+    let ours: Vec<&crate::study::Row> = rows
+        .iter()
+        .filter(|r| r.experiment == c.experiment)
+        .collect();
+    if ours.is_empty() {
+        return Err(CliError(format!("no rows of experiment {}", c.experiment)));
+    }
+    let values_of = |s: &str| {
+        let mut v: Vec<SettingValue> = ours
+            .iter()
+            .filter_map(|r| r.key.get(s).map(|x| SettingValue(x.to_string())))
+            .collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    let spec = CompareSpec {
+        name: c.name.clone().unwrap_or_else(|| c.experiment.clone()),
+        experiment: c.experiment.clone(),
+        axis: c.axis.clone(),
+        values: values_of(&c.axis),
+        pairs: c
+            .pairs
+            .iter()
+            .map(|(a, b)| (SettingValue(a.clone()), SettingValue(b.clone())))
+            .collect(),
+        by: c.by.iter().map(|b| (b.clone(), values_of(b))).collect(),
+        cells: c.cells,
+        filter: c
+            .filter
+            .iter()
+            .map(|(s, v)| (s.clone(), v.iter().cloned().map(SettingValue).collect()))
+            .collect(),
+        ignore: vec![c.axis.clone()],
+    };
+    let specs = [spec];
+    let comparisons = crate::analysis::compare(&rows, &specs);
+    Ok(crate::analysis::stats_csv(
+        &comparisons,
+        &crate::analysis::scope_columns(&specs),
+    ))
 }

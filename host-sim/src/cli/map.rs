@@ -128,9 +128,13 @@ const MAX_MAP_SIDE: usize = 4096;
 const PAPER_PIXEL_M: (f64, f64) = (0.64, 0.48);
 
 pub(super) fn map_cmd(a: &MapArgs) -> CliResult {
-    let obs = read_obs_csv(&a.obs)?;
     let place = |k: usize| format!("{}:{}", a.obs.display(), k + 2);
-    let map = map_values(&a.settings, &obs, &place, || Ok(check_writable(&a.out)?))?;
+    let map = map_values(
+        &a.settings,
+        || read_obs_csv(&a.obs),
+        &place,
+        || Ok(check_writable(&a.out)?),
+    )?;
     let mut text = String::with_capacity(map.pixels.len() * 48);
     text.push_str("x,y,mean,variance\n");
     for (&(x, y), &(m, v)) in map.pixels.iter().zip(&map.mean_var) {
@@ -139,12 +143,13 @@ pub(super) fn map_cmd(a: &MapArgs) -> CliResult {
     Ok(write_atomic(&a.out, text.as_bytes())?)
 }
 
-/// The GP map of observations `obs` (`x, y, value`, metres; value NaN = no-data) under
-/// `a`; `place(k)` names observation `k` in errors, and `ready` runs once the settings
-/// and observations are checked, before the GP's work (the CLI checks its output there).
+/// The GP map under `a` of the observations `obs` gives once the settings are checked
+/// (`x, y, value`, metres; value NaN = no-data); `place(k)` names observation `k` in
+/// errors, and `ready` runs once they are checked, before the GP's work (the CLI checks
+/// its output there).
 pub(crate) fn map_values(
     a: &MapSettings,
-    obs: &[(f64, f64, f64)],
+    obs: impl FnOnce() -> CliResult<Vec<(f64, f64, f64)>>,
     place: &dyn Fn(usize) -> String,
     ready: impl FnOnce() -> CliResult<()>,
 ) -> CliResult<GpMap> {
@@ -175,6 +180,7 @@ pub(crate) fn map_values(
             a.window, gs.lengthscale_m
         ));
     }
+    let obs = obs()?;
     for (k, &(x, y, _)) in obs.iter().enumerate() {
         if x < 0.0 || y < 0.0 || x > w || y > h {
             return err(format!(

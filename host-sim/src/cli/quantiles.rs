@@ -49,23 +49,25 @@ fn read_values(path: &Path) -> CliResult<Vec<f64>> {
 }
 
 pub(super) fn quantiles_cmd(a: &QuantilesArgs) -> CliResult {
-    let v = read_values(&a.values)?;
+    let name = a.values.display().to_string();
+    let rows = quantile_table(|| read_values(&a.values), &a.q, &name)?;
     println!("q,value,se");
-    for (p, val, se) in quantile_table(v, &a.q, &a.values.display().to_string())? {
+    for (p, val, se) in rows {
         println!("{p},{val},{se}");
     }
     Ok(())
 }
 
-/// `(q, value, standard error)` for each probability of `--q` text `q` over `values`
-/// (no NaN): the linear quantile and its Maritz-Jarrett standard error. `name` names
-/// the values in errors.
+/// `(q, value, standard error)` for each probability of `--q` text `q` over the values
+/// `values` gives once `q` is checked (no NaN): the linear quantile and its
+/// Maritz-Jarrett standard error. `name` names the values in errors.
 pub(crate) fn quantile_table(
-    mut values: Vec<f64>,
+    values: impl FnOnce() -> CliResult<Vec<f64>>,
     q: &str,
     name: &str,
 ) -> CliResult<Vec<(f64, f64, f64)>> {
     let q = parse_quantiles(q)?;
+    let mut values = values()?;
     values.sort_by(f64::total_cmp);
     q.as_slice()
         .iter()
