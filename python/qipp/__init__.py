@@ -167,7 +167,9 @@ def quantiles(
     ``values``: numbers of any shape (NaN = no data, skipped; inf is an error). ``q``:
     probabilities in (0, 1), a list or the CLI's text (``"0.1,0.5"``, ``"quartiles"``,
     ``"extrema"``). The quantiles are numpy's ``linear`` ones (``numpy.quantile``), the
-    errors ``scipy.stats.mstats.mjci``'s; as ``qipp quantiles`` prints them.
+    errors ``scipy.stats.mstats.mjci``'s (0 where scipy gives NaN: the rank
+    ``m = floor(p n + 0.5)`` is 1 or less, or n or more); as ``qipp quantiles`` prints
+    them.
     """
     a = np.asarray(values, dtype=np.float64).ravel()
     text = q if isinstance(q, str) else _flag_value(list(q))
@@ -183,9 +185,15 @@ def datasets() -> pd.DataFrame:
     return pd.DataFrame(_qipp.datasets(), columns=["name", "description"])
 
 
+def _read_csv(source: Any, **options: Any) -> pd.DataFrame:
+    """A CSV of qipp's read back to the bits it wrote (pandas before 3 needs asking)."""
+    if int(pd.__version__.split(".")[0]) < 3:
+        options["float_precision"] = "round_trip"
+    return pd.read_csv(source, keep_default_na=False, **options)
+
+
 def _read_runs(path: Path) -> pd.DataFrame:
-    # round_trip: the scores read back to the bits the study wrote.
-    return pd.read_csv(path, float_precision="round_trip", keep_default_na=False, na_values=["NaN", "nan"])
+    return _read_csv(path, na_values=["NaN", "nan"])
 
 
 class _Progress:
@@ -301,4 +309,4 @@ def stats(
         cells,
         name,
     )
-    return pd.read_csv(io.StringIO(text), float_precision="round_trip", keep_default_na=False, na_values=[""])
+    return _read_csv(io.StringIO(text), na_values=[""])

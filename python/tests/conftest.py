@@ -7,6 +7,7 @@ import os
 import subprocess
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
@@ -54,3 +55,10 @@ def cli_error(p: subprocess.CompletedProcess) -> str:
         if line.startswith(prefix):
             return line[len(prefix):]
     return line
+
+
+def read_csv(source, **options) -> pd.DataFrame:
+    """A CSV read back to the bits written (pandas before 3 needs asking)."""
+    if int(pd.__version__.split(".")[0]) < 3:
+        options["float_precision"] = "round_trip"
+    return pd.read_csv(source, **options)
