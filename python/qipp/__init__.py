@@ -210,8 +210,8 @@ class _Progress:
             return
         elapsed = time.monotonic() - self.start
         frac = done / total
-        eta = elapsed / done * (total - done) if done else float("nan")
-        text = f"{done}/{total} missions, {elapsed:.0f} s elapsed, eta {eta:.0f} s"
+        eta = f"{elapsed / done * (total - done):.0f} s" if done else "?"
+        text = f"{done}/{total} missions, {elapsed:.0f} s elapsed, eta {eta}"
         if self.tty:
             bar = "#" * int(40 * frac)
             sys.stderr.write(f"\r[{bar:<40}] {text}" + ("\n" if done == total else ""))

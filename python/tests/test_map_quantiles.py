@@ -135,3 +135,17 @@ def test_datasets_are_the_cli_list(cli):
     names = [line.split(",")[0] for line in cli("datasets").stdout.splitlines()[1:]]
     assert list(qipp.datasets()["name"]) == names
     assert "st-clair" in names
+
+
+def test_the_quickstart_example_runs_in_under_a_minute():
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "quickstart.py"
+    start = time.monotonic()
+    p = subprocess.run([sys.executable, str(example)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert time.monotonic() - start < 60
+    assert "rmse" in p.stdout and "p_value" in p.stdout

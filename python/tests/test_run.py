@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -153,3 +154,18 @@ def test_bad_fields_raise_value_error():
         qipp.run(robots=True)
     with pytest.raises(ValueError, match="unexpected value '3' for '--start-image'"):
         qipp.run(start_image=3)
+
+
+def test_run_releases_the_gil():
+    import threading
+
+    done = threading.Event()
+    t = threading.Thread(target=lambda: (qipp.run(robots=4, dataset="st-clair"), done.set()))
+    ticks = 0
+    t.start()
+    # Python code runs here while the mission flies in the other thread.
+    while not done.is_set():
+        ticks += 1
+        time.sleep(0.001)
+    t.join()
+    assert ticks >= 20, ticks
