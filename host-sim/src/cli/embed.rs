@@ -204,3 +204,79 @@ pub fn stats(runs: &str, c: &CompareRequest) -> CliResult<String> {
         &crate::analysis::scope_columns(&specs),
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::Ordering;
+    use std::sync::Arc;
+
+    fn flags(f: &[&str]) -> Vec<String> {
+        f.iter().map(|s| s.to_string()).collect()
+    }
+
+    /// A grid in memory loads as the same grid in a .npy file does (NaN no-data kept).
+    #[test]
+    fn a_grid_loads_as_its_npy_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let (rows, cols) = (3usize, 4usize);
+        let values: Vec<f64> = (0..12)
+            .map(|k| if k == 5 { f64::NAN } else { k as f64 })
+            .collect();
+        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+        let mut header =
+            format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({rows}, {cols}), }}");
+        while (10 + header.len() + 1) % 64 != 0 {
+            header.push(' ');
+        }
+        header.push('\n');
+        npy.extend((header.len() as u16).to_le_bytes());
+        npy.extend(header.as_bytes());
+        npy.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+        let path = dir.path().join("g.npy");
+        std::fs::write(&path, npy).unwrap();
+        let f = ["--raster=50x25", "--grid=25x25"];
+        let from_file = load(
+            &flags(&[&f[..], &[&format!("--dataset={}", path.display())]].concat()),
+            None,
+        )
+        .unwrap();
+        let grid = Grid {
+            values,
+            rows,
+            cols,
+            stored_f32: false,
+            name: "g.npy".into(),
+        };
+        let from_grid = load(&flags(&f), Some(grid)).unwrap();
+        assert_eq!((from_grid.nx, from_grid.ny), (50, 25));
+        let mut same = from_file.values.iter().zip(&from_grid.values);
+        assert!(same.clone().any(|(a, _)| a.is_nan()));
+        assert!(same.all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
+
+    /// A stopped study keeps its journal, writes no runs.csv and names what it kept; run
+    /// again unstopped, it finishes.
+    #[test]
+    fn a_stopped_study_resumes() {
+        let dir = tempfile::tempdir().unwrap();
+        let spec = "name = \"s\"\nseeds = 1\ndatasets = [\"synthetic-A\"]\n[fixed]\nbudget = 2\n\
+                    queries = 5\n[axes]\nrobots = [1, 2]\n";
+        let out = dir.path().join("out");
+        let f = flags(&["--jobs=1", &format!("--out={}", out.display())]);
+        let stopped = Control::default();
+        stopped.stop.store(true, Ordering::SeqCst);
+        let given = Some(("spec".to_string(), spec.to_string()));
+        let e = study(&f, given.clone(), &stopped).unwrap_err().0;
+        assert!(e.starts_with("stopped: 0 missions kept in"), "{e}");
+        assert!(out.join("journal.csv").exists() && !out.join("runs.csv").exists());
+        let counts = Arc::new((Default::default(), Default::default()));
+        let watched = Control {
+            progress: Some(counts.clone()),
+            ..Control::default()
+        };
+        assert_eq!(study(&f, given, &watched).unwrap(), out);
+        assert_eq!(counts.1.load(Ordering::SeqCst), 2);
+        assert!(out.join("runs.csv").exists());
+    }
+}
