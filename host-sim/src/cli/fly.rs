@@ -380,6 +380,7 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
         "planner": Planner::Pomcpow, "model": "sparse", "profile": "host", "seed": t.seed,
         "queries": p.queries, "depth": p.depth,
         "discount": p.discount, "variance_weight": p.variance_weight,
+        "share_weight": p.share_weight,
         "stride": p.stride, "imagine": p.imagine, "objective": p.objective,
             "ucb_c": p.ucb_c, "k_action": p.k_action, "alpha_action": p.alpha_action,
             "k_observation": p.k_observation, "alpha_observation": p.alpha_observation,
