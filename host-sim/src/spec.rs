@@ -40,6 +40,15 @@ use toml::Spanned;
 /// The paper's Table I as a spec (`studies/paper-table-1.toml`), built into the binary.
 pub const PAPER_TABLE_1: &str = include_str!("../../studies/paper-table-1.toml");
 
+/// Most bytes a spec file may hold.
+pub const MAX_SPEC_BYTES: u64 = 16 << 20;
+
+/// Most rows (experiment x dataset x quantile set x seed x axis combination) a study
+/// may have: about 1 KB of memory each before a mission runs, and far more missions
+/// than one machine flies (Table I has 3,600). A larger study is refused before
+/// anything is built.
+pub const MAX_ROWS: u64 = 250_000;
+
 /// How [`PAPER_TABLE_1`] is named in errors and study.json.
 pub const PAPER_TABLE_1_FILE: &str = "studies/paper-table-1.toml";
 
@@ -350,6 +359,8 @@ impl<'a> Parser<'a> {
                 return Err(self.error(v.span(), &key, "an axis with no values"));
             }
             let mut values: Vec<AxisValue> = Vec::new();
+            // Values seen, hashed: the duplicate check is linear in the axis' length.
+            let mut seen = std::collections::HashSet::new();
             for item in items {
                 let value = match item.get_ref() {
                     DeValue::Table(t) => self.carrying_value(t, item, &key, &setting)?,
@@ -359,7 +370,7 @@ impl<'a> Parser<'a> {
                         line: self.line(item.span()),
                     },
                 };
-                if values.iter().any(|x| x.value == value.value) {
+                if !seen.insert(value.value.clone()) {
                     return Err(self.error(
                         item.span(),
                         &key,
@@ -786,8 +797,61 @@ impl Spec {
             quantiles,
             experiments,
         };
+        spec.check_size()?;
         spec.check_values(catalog)?;
         Ok(spec)
+    }
+
+    /// The study's rows (experiment x dataset x quantile set x seed x axis
+    /// combination), or `None` if they overflow a u64; counted, nothing built.
+    pub fn rows(&self) -> Option<u64> {
+        let cell = (self.datasets.len() as u64)
+            .checked_mul(self.quantiles.len() as u64)?
+            .checked_mul(self.seeds)?;
+        let mut total: u64 = 0;
+        for e in &self.experiments {
+            let combos = e
+                .axes
+                .iter()
+                .try_fold(1u64, |p, a| p.checked_mul(a.values.len() as u64))?;
+            total = total.checked_add(combos.checked_mul(cell)?)?;
+        }
+        Some(total)
+    }
+
+    /// Refuses a study of more than [`MAX_ROWS`] rows, naming the product, before
+    /// anything is built.
+    pub fn check_size(&self) -> Result<(), SpecError> {
+        let rows = self.rows();
+        if rows.is_some_and(|r| r <= MAX_ROWS) {
+            return Ok(());
+        }
+        let per: Vec<String> = self
+            .experiments
+            .iter()
+            .map(|e| {
+                let axes: Vec<String> = e.axes.iter().map(|a| a.values.len().to_string()).collect();
+                let axes = if axes.is_empty() {
+                    "1".into()
+                } else {
+                    axes.join(" x ")
+                };
+                format!("{} ({axes} settings)", e.name)
+            })
+            .collect();
+        Err(SpecError {
+            file: self.file.clone(),
+            line: 1,
+            key: "seeds".into(),
+            message: format!(
+                "{} rows ({} datasets x {} quantile sets x {} seeds x the settings of {}), more than a study may have ({MAX_ROWS}): fewer seeds, values or datasets, or several studies",
+                rows.map_or("more than 2^64".to_string(), |r| r.to_string()),
+                self.datasets.len(),
+                self.quantiles.len(),
+                self.seeds,
+                per.join(" + ")
+            ),
+        })
     }
 
     /// Every value the spec gives, each over its experiment's fixed settings and the

@@ -4,19 +4,25 @@
 //!
 //! # Durability and determinism
 //! Every finished mission is appended at once, as one line, to `DIR/journal.csv`
-//! (flushed and synced), so a study killed at any moment loses no finished mission; a
-//! torn last line is dropped on the next start. Rerunning the same command reads the
-//! journal, keeps the finished missions and runs only the rest. `DIR/runs.csv` is then
+//! (flushed and synced), so a study killed at any moment loses no finished mission. The
+//! next start reads it as bytes ([`crate::journal`]): every whole, readable row is
+//! kept, a torn or unreadable line is moved to `DIR/journal.bad` (and said) and its
+//! mission runs again. Rerunning the same command keeps the finished missions and runs
+//! only the rest. One process at a time writes a folder ([`crate::folder_lock`]). `DIR/runs.csv` is then
 //! written (atomically) in the canonical order of the study's enumeration, so it is
 //! byte-identical whatever `--jobs` or interruptions, wall-time columns aside.
 //! `--shard I/N` runs only the missions whose index in the enumeration is `I - 1`
-//! modulo `N`; `qipp merge` joins shards' journals.
+//! modulo `N` (study.json records `I/N`); `qipp merge` joins shards' journals and
+//! refuses unless every mission of the study is there (or `--partial`).
 
 use crate::analysis::FiguresError;
 use crate::dataset::{DatasetError, Field};
+use crate::folder_lock::{self, FolderLock, LockError};
+use crate::journal::{self, Journal};
 use crate::mission::{fly, MissionError, MissionSetup};
 use crate::output::{create_dir_writable, write_atomic, OutputError};
 use crate::quantile_set::NamedQuantiles;
+use crate::read_capped::{read_capped, read_capped_text, ReadError};
 use crate::team::BudgetType;
 use qipp_core::drone::DroneSettings;
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -107,6 +113,9 @@ pub struct MergeConfig {
     pub dirs: Vec<PathBuf>,
     /// Write figures and report.
     pub figures: bool,
+    /// Merge what there is when missions are missing (the report says which), instead
+    /// of refusing.
+    pub partial: bool,
 }
 
 /// Why a study or merge failed.
@@ -148,6 +157,57 @@ pub enum StudyError {
     },
     /// Figures could not be made.
     Figures(FiguresError),
+    /// A file could not be read whole.
+    Read(ReadError),
+    /// The folder is another process's.
+    Lock(LockError),
+    /// The folder holds finished rows but no study.json.
+    NoManifest(PathBuf),
+    /// The folder holds another shard of the study.
+    OtherShard {
+        /// The manifest.
+        path: PathBuf,
+        /// The shard it holds.
+        held: String,
+        /// The shard this run is.
+        this: String,
+    },
+    /// runs.csv holds more rows than this run would write.
+    FewerRows {
+        /// runs.csv.
+        path: PathBuf,
+        /// Its rows.
+        held: usize,
+        /// This run's rows.
+        this: usize,
+    },
+    /// Two folders hold different results for one mission.
+    Conflict {
+        /// The mission.
+        key: Box<Key>,
+        /// One folder.
+        a: PathBuf,
+        /// The other.
+        b: PathBuf,
+    },
+    /// One shard index given in two folders.
+    ShardTwice {
+        /// `I/N`.
+        shard: String,
+        /// The first folder.
+        a: PathBuf,
+        /// The second.
+        b: PathBuf,
+    },
+    /// Shards of two splits (`--shard I/N` with different N).
+    ShardCounts {
+        /// A folder and its N.
+        a: (PathBuf, usize),
+        /// Another and its N.
+        b: (PathBuf, usize),
+    },
+    /// A merge lacks missions (what, in words).
+    Incomplete(String),
 }
 
 impl std::fmt::Display for StudyError {
@@ -175,6 +235,48 @@ impl std::fmt::Display for StudyError {
                 path.display()
             ),
             Self::Figures(e) => write!(f, "{e}"),
+            Self::Read(e) => write!(f, "{e}"),
+            Self::Lock(e) => write!(f, "{e}"),
+            Self::NoManifest(d) => write!(
+                f,
+                "{}: finished rows but no study.json, so the settings they flew are unknown: put study.json back, or use another folder",
+                d.display()
+            ),
+            Self::OtherShard { path, held, this } => write!(
+                f,
+                "{}: holds {held} of this study, this run is {this}: give each shard its own folder",
+                path.display()
+            ),
+            Self::FewerRows { path, held, this } => write!(
+                f,
+                "{}: holds {held} rows, this run has only {this}: kept as it is (were finished rows lost from journal.csv?)",
+                path.display()
+            ),
+            Self::Conflict { key, a, b } => write!(
+                f,
+                "{} and {} hold different results for one mission ({}): shards of different qipp builds?",
+                a.display(),
+                b.display(),
+                key.describe()
+            ),
+            Self::ShardTwice { shard, a, b } => write!(
+                f,
+                "shard {shard} given twice: {} and {}",
+                a.display(),
+                b.display()
+            ),
+            Self::ShardCounts { a, b } => write!(
+                f,
+                "{} is a shard of {} and {} of {}: merge the shards of one split",
+                a.0.display(),
+                a.1,
+                b.0.display(),
+                b.1
+            ),
+            Self::Incomplete(what) => write!(
+                f,
+                "{what}: give every shard's folder (an unfinished shard: rerun its command), or --partial to merge what there is"
+            ),
         }
     }
 }
@@ -412,7 +514,7 @@ fn mission_csv(key: &Key, o: &Outcome) -> Vec<String> {
 }
 
 /// A journal line: the mission, with `mission` in the experiment's column.
-fn journal_line(key: &Key, o: &Outcome) -> String {
+pub(crate) fn journal_line(key: &Key, o: &Outcome) -> String {
     csv_line(std::iter::once("mission".to_string()).chain(mission_csv(key, o)))
 }
 
@@ -426,7 +528,7 @@ impl Row {
 
 /// Parses a runs.csv or journal line's mission (its experiment column not read) of a
 /// study with these columns.
-fn parse_mission(line: &str, columns: &[String]) -> Option<(Key, Outcome)> {
+pub(crate) fn parse_mission(line: &str, columns: &[String]) -> Option<(Key, Outcome)> {
     let f = split_csv(line)?;
     let n = columns.len();
     if f.len() != n + 8 {
@@ -451,34 +553,91 @@ fn parse_mission(line: &str, columns: &[String]) -> Option<(Key, Outcome)> {
     Some((key, outcome))
 }
 
-/// Reads the journal (or runs.csv) of a study folder with these columns: finished
-/// missions by key. Lines that do not parse (a torn last line after a kill) are dropped.
-pub fn read_journal(path: &Path, columns: &[String]) -> HashMap<Key, Outcome> {
-    let mut out = HashMap::new();
-    let Ok(text) = std::fs::read_to_string(path) else {
-        return out;
-    };
-    for line in text.lines() {
-        if line.starts_with("experiment,") || !line.ends_with(|c: char| c.is_ascii_digit()) {
-            continue;
+/// Most bytes a journal or runs.csv may hold (at about 150 bytes a line, several times
+/// [`crate::spec::MAX_ROWS`] missions).
+pub const MAX_JOURNAL_BYTES: u64 = 1 << 30;
+
+/// Reads the journal (or runs.csv) at `path` of a study with these columns; a missing
+/// file holds nothing.
+pub fn read_journal(path: &Path, columns: &[String]) -> Result<Journal, StudyError> {
+    match read_capped(path, MAX_JOURNAL_BYTES, "study journal") {
+        Ok(bytes) => Ok(journal::parse(&bytes, columns)),
+        Err(ReadError::Io { source, .. }) if source.kind() == std::io::ErrorKind::NotFound => {
+            Ok(Journal::default())
         }
-        if let Some((key, outcome)) = parse_mission(line, columns) {
-            out.insert(key, outcome);
-        }
+        Err(e) => Err(StudyError::Read(e)),
     }
-    out
 }
+
+/// The journal of the study folder `out`, made whole before a run: unreadable lines
+/// are appended to `journal.bad` (and said), rows of runs.csv the journal lacks are
+/// taken back into it, and the journal is rewritten with only its readable rows.
+fn recover_journal(out: &Path, columns: &[String]) -> Result<Journal, StudyError> {
+    let path = out.join("journal.csv");
+    let mut j = read_journal(&path, columns)?;
+    let runs = read_journal(&out.join("runs.csv"), columns)?;
+    let mut taken = 0;
+    let mut runs_done: Vec<(&Key, &Outcome)> = runs.done.iter().collect();
+    runs_done.sort_by(|a, b| a.0.cmp(b.0));
+    for (k, o) in runs_done {
+        taken += usize::from(j.add(k, o));
+    }
+    if j.bad.is_empty() && taken == 0 {
+        return Ok(j);
+    }
+    if !j.bad.is_empty() {
+        let bad_path = out.join("journal.bad");
+        let mut set_aside = Vec::new();
+        for (_, line) in &j.bad {
+            set_aside.extend_from_slice(line);
+            set_aside.push(b'\n');
+        }
+        let appended = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&bad_path)
+            .and_then(|mut f| f.write_all(&set_aside).and_then(|_| f.sync_all()));
+        appended.map_err(|source| StudyError::Journal {
+            path: bad_path.clone(),
+            action: "append",
+            source,
+        })?;
+        let n = j.bad.len();
+        eprintln!(
+            "qipp study: {}: {n} line{} not readable (line {}) set aside in {}; any mission they held runs again",
+            path.display(),
+            if n == 1 { "" } else { "s" },
+            j.bad_lines(8),
+            bad_path.display()
+        );
+    }
+    if taken > 0 {
+        eprintln!(
+            "qipp study: {}: {taken} finished mission{} taken back from runs.csv",
+            path.display(),
+            if taken == 1 { "" } else { "s" }
+        );
+    }
+    write_atomic(&path, &j.kept)?;
+    j.bad.clear();
+    Ok(j)
+}
+
+/// Most bytes a study.json may hold (it holds its spec: [`crate::spec::MAX_SPEC_BYTES`]).
+pub const MAX_MANIFEST_BYTES: u64 = 2 * crate::spec::MAX_SPEC_BYTES;
 
 /// Reads a folder's study.json.
 pub fn read_manifest(dir: &Path) -> Result<serde_json::Value, StudyError> {
     let path = dir.join("study.json");
-    let text =
-        std::fs::read_to_string(&path).map_err(|e| StudyError::ManifestRead(path.clone(), e))?;
+    let text = read_capped_text(&path, MAX_MANIFEST_BYTES, "study.json").map_err(|e| match e {
+        ReadError::Io { source, .. } => StudyError::ManifestRead(path.clone(), source),
+        other => StudyError::Read(other),
+    })?;
     serde_json::from_str(&text).map_err(|e| StudyError::Manifest(path, e))
 }
 
 /// The manifest field by which two differ (`spec_file`, where the spec was read
-/// from, aside), or `None` if they describe the same study. A study.json of a qipp
+/// from, and `shard`, the slice a folder ran, aside), or `None` if they describe the same study. A study.json of a qipp
 /// before specs (no `spec` field) is always another study: that qipp imaged the start
 /// cells, so its rows are not this qipp's (`start_image` is what differs).
 pub fn manifest_difference(a: &serde_json::Value, b: &serde_json::Value) -> Option<String> {
@@ -490,7 +649,7 @@ pub fn manifest_difference(a: &serde_json::Value, b: &serde_json::Value) -> Opti
         m.as_object()
             .map(|o| {
                 o.iter()
-                    .filter(|(k, _)| k.as_str() != "spec_file")
+                    .filter(|(k, _)| !matches!(k.as_str(), "spec_file" | "shard"))
                     .map(|(k, v)| (k.clone(), v.clone()))
                     .collect()
             })
@@ -505,31 +664,97 @@ pub fn manifest_difference(a: &serde_json::Value, b: &serde_json::Value) -> Opti
     differs
 }
 
+/// `manifest` with the shard it runs (`"I/N"`, or null for the whole study).
+fn with_shard(manifest: &serde_json::Value, shard: Option<(usize, usize)>) -> serde_json::Value {
+    let mut m = manifest.clone();
+    if let Some(o) = m.as_object_mut() {
+        let s = shard.map_or(serde_json::Value::Null, |(i, n)| format!("{i}/{n}").into());
+        o.insert("shard".into(), s);
+    }
+    m
+}
+
+/// The shard a study.json records: `Some(None)` for a whole study, `None` if it
+/// records none (a qipp before shards were recorded) or one that does not read.
+fn shard_of(manifest: &serde_json::Value) -> Option<Option<(usize, usize)>> {
+    match manifest.get("shard")? {
+        serde_json::Value::Null => Some(None),
+        serde_json::Value::String(s) => {
+            let (i, n) = s.split_once('/')?;
+            let (i, n) = (i.parse().ok()?, n.parse().ok()?);
+            (1 <= i && i <= n).then_some(Some((i, n)))
+        }
+        _ => None,
+    }
+}
+
+/// A shard as a user reads it.
+fn shard_text(shard: Option<(usize, usize)>) -> String {
+    shard.map_or("the whole study".into(), |(i, n)| format!("shard {i}/{n}"))
+}
+
 /// Refuses a folder whose study.json describes another study (an earlier run of
-/// another spec or other settings): resuming it would mix two studies' rows.
+/// another spec or other settings) or another shard of it: resuming it would mix two
+/// studies' rows. A folder with finished rows but no study.json is refused too: what
+/// its rows flew is unknown.
 fn check_same_study(out: &Path, manifest: &serde_json::Value) -> Result<(), StudyError> {
     let path = out.join("study.json");
     if !path.exists() {
-        return Ok(());
+        let has_rows = ["journal.csv", "runs.csv"]
+            .iter()
+            .any(|f| std::fs::metadata(out.join(f)).is_ok_and(|m| m.len() > 0));
+        return match has_rows {
+            true => Err(StudyError::NoManifest(out.to_path_buf())),
+            false => Ok(()),
+        };
     }
     let old = read_manifest(out)?;
-    match manifest_difference(&old, manifest) {
-        Some(what) => Err(StudyError::OtherStudy { path, what }),
-        None => Ok(()),
+    if let Some(what) = manifest_difference(&old, manifest) {
+        return Err(StudyError::OtherStudy { path, what });
     }
+    match (shard_of(&old), shard_of(manifest)) {
+        (Some(a), Some(b)) if a != b => Err(StudyError::OtherShard {
+            path,
+            held: shard_text(a),
+            this: shard_text(b),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// The study's missions (each key once), in the order of its rows: mission `i` is in
+/// shard `i % N + 1` of `N`.
+fn missions(plan: &StudyPlan) -> Vec<Key> {
+    let mut unique: Vec<Key> = Vec::new();
+    let mut seen = HashSet::new();
+    for (_, k) in &plan.rows {
+        if seen.insert(k) {
+            unique.push(k.clone());
+        }
+    }
+    unique
+}
+
+/// Creates and locks the output folder for this process, refusing a folder in use or
+/// another study's (checked before anything is created in it, and again under the
+/// lock), and writes its study.json.
+fn claim_folder(out: &Path, manifest: &serde_json::Value) -> Result<FolderLock, StudyError> {
+    if out.is_dir() {
+        folder_lock::check_free(out).map_err(StudyError::Lock)?;
+    }
+    check_same_study(out, manifest)?;
+    create_dir_writable(out)?;
+    let lock = folder_lock::lock(out).map_err(StudyError::Lock)?;
+    check_same_study(out, manifest)?;
+    write_atomic(&out.join("study.json"), manifest.to_string().as_bytes())?;
+    Ok(lock)
 }
 
 /// Runs a study: the missions not yet in its journal, then runs.csv, stats.csv and
 /// (unless a shard or asked not to) the figures and report.
 pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
     let plan = &a.plan;
-    let mut unique: Vec<Key> = Vec::new();
-    let mut seen = HashSet::new();
-    for (_, k) in &plan.rows {
-        if seen.insert(k.clone()) {
-            unique.push(k.clone());
-        }
-    }
+    let unique = missions(plan);
     let mine: Vec<Key> = match a.shard {
         Some((i, n)) => unique
             .iter()
@@ -545,14 +770,9 @@ pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
         let s = (plan.resolve)(k).map_err(|e| StudyError::Setting(Box::new(k.clone()), e))?;
         setups.insert(k.clone(), s);
     }
-    check_same_study(&a.out, &plan.manifest)?;
-    create_dir_writable(&a.out)?;
-    write_atomic(
-        &a.out.join("study.json"),
-        plan.manifest.to_string().as_bytes(),
-    )?;
+    let _lock = claim_folder(&a.out, &with_shard(&plan.manifest, a.shard))?;
     let journal_path = a.out.join("journal.csv");
-    let done = read_journal(&journal_path, &plan.columns);
+    let done = recover_journal(&a.out, &plan.columns)?.done;
     let mut todo: Vec<(Key, MissionSetup)> = mine
         .iter()
         .filter(|k| !done.contains_key(k))
@@ -571,7 +791,7 @@ pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
     );
     let lake_fields = lake_fields(&todo, &a.fields, &a.load)?;
     run_missions(&todo, &a.fields, &lake_fields, &journal_path, a.jobs)?;
-    let done = read_journal(&journal_path, &plan.columns);
+    let done = read_journal(&journal_path, &plan.columns)?.done;
     let mine: HashSet<&Key> = mine.iter().collect();
     let my_rows: Vec<(String, Key)> = plan
         .rows
@@ -586,6 +806,7 @@ pub fn run(a: &StudyConfig) -> Result<(), StudyError> {
         &done,
         &a.fields,
         a.figures && a.shard.is_none(),
+        None,
     )
 }
 
@@ -632,14 +853,8 @@ fn run_missions(
             action: "open",
             source,
         })?;
-    // Start on a fresh line after a torn one.
-    let needs_newline = std::fs::read(journal)
-        .map(|b| !b.is_empty() && !b.ends_with(b"\n"))
-        .unwrap_or(false);
+    // The journal ends in a line end: `recover_journal` left only whole lines.
     let file = Mutex::new(file);
-    if needs_newline {
-        let _ = file.lock().map(|mut f| f.write_all(b"\n"));
-    }
     let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         let b = indicatif::ProgressBar::new(todo.len() as u64);
         b.set_style(
@@ -731,7 +946,8 @@ fn run_missions(
     }
 }
 
-/// Writes runs.csv (canonical order), stats.csv, figures and the report.
+/// Writes runs.csv (canonical order), stats.csv, figures and the report (`note`, if
+/// any, at its top). A runs.csv with more rows than this one is never written over.
 fn finish(
     out: &Path,
     plan: &StudyPlan,
@@ -739,6 +955,7 @@ fn finish(
     done: &HashMap<Key, Outcome>,
     fields: &BTreeMap<String, Field>,
     figures: bool,
+    note: Option<&str>,
 ) -> Result<(), StudyError> {
     let mut text = runs_header(&plan.columns);
     text.push('\n');
@@ -759,8 +976,17 @@ fn finish(
             None => missing += 1,
         }
     }
-    write_atomic(&out.join("runs.csv"), text.as_bytes())?;
-    if missing > 0 {
+    let runs_path = out.join("runs.csv");
+    let held = read_journal(&runs_path, &plan.columns)?.rows;
+    if held > full.len() {
+        return Err(StudyError::FewerRows {
+            path: runs_path,
+            held,
+            this: full.len(),
+        });
+    }
+    write_atomic(&runs_path, text.as_bytes())?;
+    if missing > 0 && note.is_none() {
         eprintln!("qipp study: {missing} rows not in this folder (other shards): stats are for what is here");
     }
     let comparisons = crate::analysis::compare(&full, &plan.compares);
@@ -779,35 +1005,163 @@ fn finish(
         } else {
             crate::axis_report::write(out, &full, &comparisons, plan)?
         };
+        let report = match note {
+            Some(n) => format!("> **{n}**\n\n{report}"),
+            None => report,
+        };
         write_atomic(&out.join("report.md"), report.as_bytes())?;
     }
     eprintln!("qipp study: wrote {}", out.display());
     Ok(())
 }
 
+/// Whether two runs of one mission gave the same result (wall time aside).
+fn same_outcome(a: &Outcome, b: &Outcome) -> bool {
+    a.rmse.to_bits() == b.rmse.to_bits()
+        && a.measurements == b.measurements
+        && a.gp_rmse.to_bits() == b.gp_rmse.to_bits()
+}
+
+/// What a merge lacks, in words: how many missions, and which shards (not given, or
+/// given but unfinished) they belong to. `n` is the shards' count, if they record one;
+/// `given` the folder of each shard index given.
+fn describe_missing(
+    missing: &[usize],
+    total: usize,
+    n: Option<usize>,
+    given: &BTreeMap<usize, PathBuf>,
+) -> String {
+    let mut s = format!("{} of {total} missions missing", missing.len());
+    let Some(n) = n else {
+        return s;
+    };
+    let mut per_shard: BTreeMap<usize, usize> = BTreeMap::new();
+    for &i in missing {
+        *per_shard.entry(i % n + 1).or_default() += 1;
+    }
+    let parts: Vec<String> = per_shard
+        .iter()
+        .map(|(&i, &k)| match given.get(&i) {
+            Some(d) => format!("shard {i}/{n} ({}) is unfinished, {k} missing", d.display()),
+            None => format!("shard {i}/{n} not given ({k} missions)"),
+        })
+        .collect();
+    s.push_str(": ");
+    s.push_str(&parts.join("; "));
+    s
+}
+
 /// Joins the journals of shard folders of one study and writes the merged runs, stats
-/// and (if asked) figures and report.
+/// and (if asked) figures and report. Every mission of the study must be there, exactly
+/// once, unless `partial`.
 pub fn merge(a: &MergeConfig) -> Result<(), StudyError> {
     let plan = &a.plan;
-    let mut done: HashMap<Key, Outcome> = HashMap::new();
-    for d in &a.dirs {
+    let manifest = with_shard(&plan.manifest, None);
+    let out_canon = a.out.canonicalize().ok();
+    let mut done: HashMap<Key, (Outcome, usize)> = HashMap::new();
+    let mut counts: BTreeMap<usize, PathBuf> = BTreeMap::new();
+    let mut given: BTreeMap<usize, PathBuf> = BTreeMap::new();
+    for (di, d) in a.dirs.iter().enumerate() {
         let j = d.join("journal.csv");
         if !j.exists() {
             return Err(StudyError::NotAStudyFolder(d.clone()));
         }
-        done.extend(read_journal(&j, &plan.columns));
+        if d.canonicalize().ok() != out_canon || out_canon.is_none() {
+            folder_lock::check_free(d).map_err(StudyError::Lock)?;
+        }
+        if let Some(Some((i, n))) = shard_of(&read_manifest(d)?) {
+            counts.entry(n).or_insert_with(|| d.clone());
+            if let Some(first) = given.insert(i, d.clone()) {
+                return Err(StudyError::ShardTwice {
+                    shard: format!("{i}/{n}"),
+                    a: first,
+                    b: d.clone(),
+                });
+            }
+        }
+        let journal = read_journal(&j, &plan.columns)?;
+        if !journal.bad.is_empty() {
+            eprintln!(
+                "qipp merge: {}: {} lines not readable (line {}), not merged",
+                j.display(),
+                journal.bad.len(),
+                journal.bad_lines(8)
+            );
+        }
+        for (k, o) in journal.done {
+            match done.get(&k) {
+                Some((prev, pi)) if !same_outcome(prev, &o) => {
+                    return Err(StudyError::Conflict {
+                        key: Box::new(k),
+                        a: a.dirs[*pi].clone(),
+                        b: d.clone(),
+                    })
+                }
+                Some(_) => {}
+                None => {
+                    done.insert(k, (o, di));
+                }
+            }
+        }
     }
-    create_dir_writable(&a.out)?;
+    if counts.len() > 1 {
+        let mut it = counts.iter();
+        let ((n1, d1), (n2, d2)) = (it.next().expect("2"), it.next().expect("2"));
+        return Err(StudyError::ShardCounts {
+            a: (d1.clone(), *n1),
+            b: (d2.clone(), *n2),
+        });
+    }
+    let n = counts.keys().next().copied();
+    let unique = missions(plan);
+    let missing: Vec<usize> = (0..unique.len())
+        .filter(|&i| !done.contains_key(&unique[i]))
+        .collect();
+    let note = if missing.is_empty() {
+        None
+    } else {
+        let what = describe_missing(&missing, unique.len(), n, &given);
+        if !a.partial {
+            return Err(StudyError::Incomplete(what));
+        }
+        eprintln!("qipp merge: partial: {what}");
+        Some(format!(
+            "Partial merge: {what}. The statistics and figures are for the rows here; missing.csv lists the rows missing."
+        ))
+    };
+    let _lock = claim_folder(&a.out, &manifest)?;
+    let done: HashMap<Key, Outcome> = done.into_iter().map(|(k, (o, _))| (k, o)).collect();
+    let missing_path = a.out.join("missing.csv");
+    if note.is_some() {
+        let mut m = csv_line(
+            ["experiment", "dataset", "quantiles"]
+                .into_iter()
+                .map(String::from)
+                .chain(plan.columns.iter().cloned())
+                .chain(["seed".to_string()]),
+        );
+        m.push('\n');
+        for (e, k) in plan.rows.iter().filter(|(_, k)| !done.contains_key(k)) {
+            let fields = [e.clone(), k.dataset.clone(), k.quantiles.name().to_string()];
+            m.push_str(&csv_line(
+                fields
+                    .into_iter()
+                    .chain(k.settings.iter().map(|(_, v)| v.0.clone()))
+                    .chain([k.seed.to_string()]),
+            ));
+            m.push('\n');
+        }
+        write_atomic(&missing_path, m.as_bytes())?;
+    } else if missing_path.exists() {
+        std::fs::remove_file(&missing_path)
+            .map_err(|e| StudyError::Output(OutputError::Write(missing_path.clone(), e)))?;
+    }
     let rows: Vec<(String, Key)> = plan
         .rows
         .iter()
         .filter(|(_, k)| done.contains_key(k))
         .cloned()
         .collect();
-    write_atomic(
-        &a.out.join("study.json"),
-        plan.manifest.to_string().as_bytes(),
-    )?;
     // A merged journal, so the merged folder can itself be resumed or merged again.
     let mut j = String::new();
     let mut keys: Vec<&Key> = done.keys().collect();
@@ -817,5 +1171,13 @@ pub fn merge(a: &MergeConfig) -> Result<(), StudyError> {
         j.push('\n');
     }
     write_atomic(&a.out.join("journal.csv"), j.as_bytes())?;
-    finish(&a.out, plan, &rows, &done, &a.fields, a.figures)
+    finish(
+        &a.out,
+        plan,
+        &rows,
+        &done,
+        &a.fields,
+        a.figures,
+        note.as_deref(),
+    )
 }

@@ -141,12 +141,14 @@ fn a_spec_study_is_deterministic_and_resumes() {
     let report = text(&two.join("report.md"));
     assert!(report.contains("| pooled | 0.01 | 0.001 |"), "{report}");
 
-    // Keep 10 finished missions and a torn eleventh, then rerun.
+    // Keep 10 finished missions and a torn eleventh, as a study killed before it wrote
+    // runs.csv leaves them, then rerun.
     let journal = text(&one.join("journal.csv"));
     let lines: Vec<&str> = journal.lines().collect();
     let mut cut: String = lines[..10].iter().map(|l| format!("{l}\n")).collect();
     cut.push_str(&lines[10][..lines[10].len() / 2]);
     std::fs::write(one.join("journal.csv"), cut).unwrap();
+    std::fs::remove_file(one.join("runs.csv")).unwrap();
     let o = qipp_command()
         .args([
             "study",
@@ -162,7 +164,10 @@ fn a_spec_study_is_deterministic_and_resumes() {
         .unwrap();
     assert!(o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("10 already done, 14 to run"), "{err}");
+    assert!(
+        err.contains("10 already done, 14 to run") && err.contains("1 line not readable (line 11)"),
+        "{err}"
+    );
     assert_eq!(runs_without_wall_time(&one), want);
 }
 

@@ -4,7 +4,10 @@
 use super::settings::{settings_table, RunCatalog};
 use super::{split_pair, CliError, CliResult, DatasetArgs, PlannerArgs};
 use crate::quantile_set::{parse_quantiles, NamedQuantiles};
-use crate::spec::{Catalog, ExperimentSpec, Spec, SpecError, PAPER_TABLE_1, PAPER_TABLE_1_FILE};
+use crate::read_capped::read_capped_text;
+use crate::spec::{
+    Catalog, ExperimentSpec, Spec, SpecError, MAX_SPEC_BYTES, PAPER_TABLE_1, PAPER_TABLE_1_FILE,
+};
 use crate::study::{
     self, FlightSettings, Key, MergeConfig, Resolver, SettingValue, StudyConfig, StudyError,
     StudyPlan,
@@ -69,6 +72,10 @@ pub struct MergeArgs {
     /// Skip figures and report.
     #[arg(long)]
     pub no_figures: bool,
+    /// Merge what there is when shards or missions are missing (the report and
+    /// missing.csv say which rows), instead of refusing.
+    #[arg(long)]
+    pub partial: bool,
     #[command(
         flatten,
         next_help_heading = "Mission settings of shards of an older qipp (others record theirs in study.json)"
@@ -210,6 +217,7 @@ fn plan_of(
     if let Some(n) = ov.seeds {
         spec.seeds = n;
     }
+    spec.check_size()?;
     let rows = spec.enumerate(&columns, catalog.as_ref());
     let findings = is_paper(&spec, &catalog);
     let flight = {
@@ -284,7 +292,8 @@ pub(super) fn study_cmd(a: &StudyArgs) -> CliResult {
     let (file, text) = match &a.spec {
         Some(p) => (
             p.display().to_string(),
-            std::fs::read_to_string(p).map_err(|e| CliError(format!("{}: {e}", p.display())))?,
+            read_capped_text(p, MAX_SPEC_BYTES, "study spec")
+                .map_err(|e| CliError(e.to_string()))?,
         ),
         None => (
             format!("{PAPER_TABLE_1_FILE} (built in)"),
@@ -462,6 +471,7 @@ pub(super) fn merge_cmd(a: &MergeArgs) -> CliResult {
         out: a.out.clone(),
         dirs: a.dirs.clone(),
         figures: !a.no_figures,
+        partial: a.partial,
     };
     Ok(study::merge(&cfg)?)
 }
