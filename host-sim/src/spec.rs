@@ -218,6 +218,9 @@ struct Parser<'a> {
     file: &'a str,
     text: &'a str,
     catalog: &'a dyn Catalog,
+    /// The byte offset of every line end of `text`, so that a span's line is a binary
+    /// search (an axis of 10^5 values is not a quadratic count).
+    line_ends: Vec<usize>,
 }
 
 /// A fixed setting as parsed: name, value, line, dotted key.
@@ -231,7 +234,7 @@ type Entry<'i> = (
 impl<'a> Parser<'a> {
     fn line(&self, span: std::ops::Range<usize>) -> usize {
         let end = span.start.min(self.text.len());
-        self.text[..end].bytes().filter(|&b| b == b'\n').count() + 1
+        self.line_ends.partition_point(|&p| p < end) + 1
     }
 
     fn error(
@@ -677,6 +680,12 @@ impl Spec {
             file,
             text,
             catalog,
+            line_ends: text
+                .bytes()
+                .enumerate()
+                .filter(|&(_, b)| b == b'\n')
+                .map(|(i, _)| i)
+                .collect(),
         };
         let doc = DeTable::parse(text).map_err(|e| {
             let span = e.span().unwrap_or(0..0);
@@ -797,7 +806,12 @@ impl Spec {
             quantiles,
             experiments,
         };
-        spec.check_size()?;
+        spec.check_size().map_err(|message| SpecError {
+            file: file.into(),
+            line: 1,
+            key: "seeds".into(),
+            message,
+        })?;
         spec.check_values(catalog)?;
         Ok(spec)
     }
@@ -821,7 +835,7 @@ impl Spec {
 
     /// Refuses a study of more than [`MAX_ROWS`] rows, naming the product, before
     /// anything is built.
-    pub fn check_size(&self) -> Result<(), SpecError> {
+    pub fn check_size(&self) -> Result<(), String> {
         let rows = self.rows();
         if rows.is_some_and(|r| r <= MAX_ROWS) {
             return Ok(());
@@ -839,19 +853,14 @@ impl Spec {
                 format!("{} ({axes} settings)", e.name)
             })
             .collect();
-        Err(SpecError {
-            file: self.file.clone(),
-            line: 1,
-            key: "seeds".into(),
-            message: format!(
-                "{} rows ({} datasets x {} quantile sets x {} seeds x the settings of {}), more than a study may have ({MAX_ROWS}): fewer seeds, values or datasets, or several studies",
-                rows.map_or("more than 2^64".to_string(), |r| r.to_string()),
-                self.datasets.len(),
-                self.quantiles.len(),
-                self.seeds,
-                per.join(" + ")
-            ),
-        })
+        Err(format!(
+            "{} rows ({} datasets x {} quantile sets x {} seeds x the settings of {}), more than a study may have ({MAX_ROWS}): fewer seeds, values or datasets, or several studies",
+            rows.map_or("more than 2^64".to_string(), |r| r.to_string()),
+            self.datasets.len(),
+            self.quantiles.len(),
+            self.seeds,
+            per.join(" + ")
+        ))
     }
 
     /// Every value the spec gives, each over its experiment's fixed settings and the

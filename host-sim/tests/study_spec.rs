@@ -610,3 +610,62 @@ fn folders_of_a_qipp_before_specs_resume_and_merge() {
         "{err}"
     );
 }
+
+/// Work too large to build is refused before anything is built, naming the product:
+/// a spec of 10^12 seeds, `--seeds 100000000` over Table I, an axis of 300,000 values
+/// (its duplicate check is linear); a spec read from an endless device is refused at
+/// its size limit.
+#[test]
+fn huge_studies_are_refused_before_anything_is_built() {
+    let tmp = tempfile::tempdir().unwrap();
+    let err = study_error(
+        tmp.path(),
+        &SMALL_SPEC.replace("seeds = 2", "seeds = 1000000000000"),
+    );
+    assert!(
+        err.contains("bad.toml:1: seeds: 12000000000000 rows (1 datasets x 2 quantile sets x 1000000000000 seeds x the settings of c-sweep (2 x 3 settings)), more than a study may have (250000)"),
+        "{err}"
+    );
+    let fresh = tmp.path().join("fresh");
+    let (code, _, err) = qipp(&[
+        "study",
+        "--seeds",
+        "100000000",
+        "--out",
+        fresh.to_str().unwrap(),
+    ]);
+    assert!(
+        code == 1
+            && err.contains("(built in) with --seeds/--datasets/--quantiles: 36000000000 rows (3 datasets x 2 quantile sets x 100000000 seeds"),
+        "{err}"
+    );
+    assert!(!fresh.exists());
+    let values: Vec<String> = (0..300_000)
+        .map(|i| format!("{}", 1.0 + i as f64))
+        .collect();
+    let wide = SMALL_SPEC.replace(
+        "variance-weight = [0.001, 0.01, 0.1]",
+        &format!("lengthscale = [{}]", values.join(", ")),
+    );
+    let wide = wide.replace("axis = \"variance_weight\"", "axis = \"lengthscale\"");
+    let wide = wide.replace("[[0.01, 0.001], [0.01, 0.1]]", "[[1, 2]]");
+    let err = study_error(tmp.path(), &wide);
+    assert!(
+        err.contains("2400000 rows") && err.contains("(2 x 300000 settings)"),
+        "{err}"
+    );
+    if Path::new("/dev/zero").exists() {
+        let (code, _, err) = qipp(&[
+            "study",
+            "--spec",
+            "/dev/zero",
+            "--out",
+            fresh.to_str().unwrap(),
+        ]);
+        assert!(
+            code == 1
+                && err.contains("/dev/zero: larger than a study spec can be (16 MiB at most)"),
+            "{err}"
+        );
+    }
+}

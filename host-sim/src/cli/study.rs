@@ -217,7 +217,8 @@ fn plan_of(
     if let Some(n) = ov.seeds {
         spec.seeds = n;
     }
-    spec.check_size()?;
+    spec.check_size()
+        .map_err(|e| CliError(format!("{file} with --seeds/--datasets/--quantiles: {e}")))?;
     let rows = spec.enumerate(&columns, catalog.as_ref());
     let findings = is_paper(&spec, &catalog);
     let flight = {
