@@ -13,7 +13,7 @@ pub enum ReadError {
     Io {
         /// The file.
         path: PathBuf,
-        /// What it was meant to be (`spec`, `key file`).
+        /// What it was meant to be, with its article (`a study spec`, `a key file`).
         what: String,
         /// Why.
         source: std::io::Error,
@@ -52,18 +52,16 @@ fn bytes_text(n: u64) -> String {
 impl std::fmt::Display for ReadError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::Io { path, what, source } => {
-                write!(f, "{}: cannot read {what}: {source}", path.display())
-            }
+            Self::Io { path, source, .. } => write!(f, "{}: cannot read: {source}", path.display()),
             Self::TooLarge { path, what, limit } => write!(
                 f,
-                "{}: larger than a {what} can be ({} at most)",
+                "{}: larger than {what} can be ({} at most)",
                 path.display(),
                 bytes_text(*limit)
             ),
             Self::NotText { path, what, at } => write!(
                 f,
-                "{}: not a {what}: byte {at} is not UTF-8 text",
+                "{}: not {what}: byte {at} is not UTF-8 text",
                 path.display()
             ),
         }
@@ -113,8 +111,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("f");
         std::fs::write(&p, b"12345").unwrap();
-        assert_eq!(read_capped(&p, 5, "spec").unwrap(), b"12345");
-        let e = read_capped(&p, 4, "spec").unwrap_err().to_string();
+        assert_eq!(read_capped(&p, 5, "a spec").unwrap(), b"12345");
+        let e = read_capped(&p, 4, "a spec").unwrap_err().to_string();
         assert!(
             e.ends_with("larger than a spec can be (4 bytes at most)"),
             "{e}"
@@ -124,7 +122,7 @@ mod tests {
     #[cfg(unix)]
     #[test]
     fn an_endless_device_is_refused_at_the_limit() {
-        let e = read_capped(Path::new("/dev/zero"), 1 << 20, "key file")
+        let e = read_capped(Path::new("/dev/zero"), 1 << 20, "a key file")
             .unwrap_err()
             .to_string();
         assert_eq!(
@@ -138,7 +136,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("f");
         std::fs::write(&p, b"ab\xffc").unwrap();
-        let e = read_capped_text(&p, 10, "spec").unwrap_err().to_string();
+        let e = read_capped_text(&p, 10, "a spec").unwrap_err().to_string();
         assert!(e.ends_with("not a spec: byte 2 is not UTF-8 text"), "{e}");
     }
 }

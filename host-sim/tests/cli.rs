@@ -707,3 +707,34 @@ fn objective_form_is_a_flag_recorded_and_refused_on_the_reference() {
     rejects(&["run", "--objective", "gp"], "--objective");
     rejects(&["run", "--k-observation", "0"], "KObservation");
 }
+
+/// Files that never end (`/dev/zero`) are read no further than their limit and refused
+/// in one line naming the file and the limit (the datasets' 1 GiB limit holds for a
+/// device too: `read_capped`'s unit test reads `/dev/zero` through the same path).
+#[test]
+fn endless_files_are_refused_at_their_limit() {
+    if !Path::new("/dev/zero").exists() {
+        eprintln!("no /dev/zero: skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x");
+    let out = out.to_str().unwrap();
+    rejects(
+        &["key-page", "--key-file", "/dev/zero", "--out", out],
+        "/dev/zero: larger than a key file can be (4 KiB at most)",
+    );
+    rejects(
+        &["quantiles", "--values", "/dev/zero"],
+        "/dev/zero: larger than a values file can be (64 MiB at most)",
+    );
+    rejects(
+        &["map", "--obs", "/dev/zero", "--out", out],
+        "/dev/zero: larger than an observations file can be (64 MiB at most)",
+    );
+    rejects(
+        &["study", "--spec", "/dev/zero", "--out", out],
+        "/dev/zero: larger than a study spec can be (16 MiB at most)",
+    );
+    assert!(!Path::new(out).exists());
+}

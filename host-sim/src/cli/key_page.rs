@@ -3,8 +3,13 @@
 
 use super::{err, CliResult};
 use crate::mission_key::{parse_key_hex, random_key, write_key_page};
+use crate::read_capped::read_capped_text;
 use clap::Args;
 use std::path::PathBuf;
+
+/// Most bytes a key file may hold (64 hex digits and a line end, with room for
+/// spaces).
+const MAX_KEY_FILE_BYTES: u64 = 4096;
 
 #[derive(Args, Debug)]
 pub(super) struct KeyPageArgs {
@@ -25,8 +30,8 @@ pub(super) struct KeyPageArgs {
 pub(super) fn key_page_cmd(a: &KeyPageArgs) -> CliResult {
     let key = match (&a.key_file, a.random) {
         (Some(path), false) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+            let text = read_capped_text(path, MAX_KEY_FILE_BYTES, "a key file")
+                .map_err(|e| e.to_string())?;
             parse_key_hex(&text).map_err(|e| format!("{}: {e}", path.display()))?
         }
         (None, true) => {

@@ -15,6 +15,7 @@
 use super::run::Model;
 use super::{err, split_pair, CliError, CliResult, GpArgs};
 use crate::output::{check_writable, write_atomic};
+use crate::read_capped::read_capped_text;
 use clap::Args;
 use qipp_core::gp::{SparseGp, WindowSettings};
 use std::path::{Path, PathBuf};
@@ -55,8 +56,8 @@ fn parse_pair<T: std::str::FromStr>(s: &str, what: &str) -> CliResult<(T, T)> {
 /// would unquote fields (`"1"` a number there, an error here) and not skip lines of blanks.
 fn read_obs_csv(path: &Path) -> CliResult<Vec<(f64, f64, f64)>> {
     let name = path.display();
-    let text =
-        std::fs::read_to_string(path).map_err(|e| CliError(format!("{name}: cannot read: {e}")))?;
+    let text = read_capped_text(path, MAX_OBS_BYTES, "an observations file")
+        .map_err(|e| CliError(e.to_string()))?;
     let mut lines = text.lines().enumerate();
     let header = loop {
         match lines.next() {
@@ -105,6 +106,9 @@ fn read_obs_csv(path: &Path) -> CliResult<Vec<(f64, f64, f64)>> {
 
 /// Most pixels along a side of a map.
 const MAX_MAP_SIDE: usize = 4096;
+
+/// Most bytes an `--obs` file may hold (some 2 million observations).
+const MAX_OBS_BYTES: u64 = 64 << 20;
 
 /// The paper's pixel: 80 m / 125 by 60 m / 125.
 const PAPER_PIXEL_M: (f64, f64) = (0.64, 0.48);

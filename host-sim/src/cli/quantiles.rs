@@ -2,9 +2,13 @@
 
 use super::{err, CliError, CliResult};
 use crate::quantile_set::parse_quantiles;
+use crate::read_capped::read_capped_text;
 use clap::Args;
 use qipp_core::quantile::{mj_se_sorted, quantile_sorted};
 use std::path::{Path, PathBuf};
+
+/// Most bytes a `--values` file may hold (some 6 million numbers).
+const MAX_VALUES_BYTES: u64 = 64 << 20;
 
 #[derive(Args, Debug)]
 pub(super) struct QuantilesArgs {
@@ -19,8 +23,8 @@ pub(super) struct QuantilesArgs {
 /// Reads one number a line (`nan` = no-data); errors name the file and line.
 fn read_values(path: &Path) -> CliResult<Vec<f64>> {
     let name = path.display();
-    let text =
-        std::fs::read_to_string(path).map_err(|e| CliError(format!("{name}: cannot read: {e}")))?;
+    let text = read_capped_text(path, MAX_VALUES_BYTES, "a values file")
+        .map_err(|e| CliError(e.to_string()))?;
     let mut out = Vec::new();
     let mut lines = 0;
     for (k, line) in text.lines().enumerate() {

@@ -293,7 +293,7 @@ pub(super) fn study_cmd(a: &StudyArgs) -> CliResult {
     let (file, text) = match &a.spec {
         Some(p) => (
             p.display().to_string(),
-            read_capped_text(p, MAX_SPEC_BYTES, "study spec")
+            read_capped_text(p, MAX_SPEC_BYTES, "a study spec")
                 .map_err(|e| CliError(e.to_string()))?,
         ),
         None => (

@@ -68,6 +68,7 @@ mod png_file;
 pub mod synthetic;
 mod tiff_file;
 
+use crate::read_capped::{read_capped, ReadError};
 use std::fmt;
 use std::path::Path;
 
@@ -381,7 +382,18 @@ pub fn load_raw(path: &Path, opts: &LoadOptions) -> Result<RawGrid> {
             message: format!("{len} bytes is more than the {MAX_FILE_BYTES}-byte limit"),
         });
     }
-    let bytes = std::fs::read(path).map_err(io)?;
+    // Read capped whatever the file is (a symlink to a device reports no size).
+    let bytes = read_capped(path, MAX_FILE_BYTES, "a dataset").map_err(|e| match e {
+        ReadError::TooLarge { .. } => DatasetError::Format {
+            file: file.clone(),
+            message: format!("more than the {MAX_FILE_BYTES}-byte limit"),
+        },
+        ReadError::Io { source, .. } => io(source),
+        other => DatasetError::Io {
+            file: file.clone(),
+            message: other.to_string(),
+        },
+    })?;
     match format {
         Format::Npy => read_npy(&bytes, &file, opts.nodata),
         Format::Tiff => read_tiff(&bytes, &file, opts.band, opts.nodata),
