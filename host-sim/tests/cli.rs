@@ -738,3 +738,33 @@ fn endless_files_are_refused_at_their_limit() {
     );
     assert!(!Path::new(out).exists());
 }
+
+/// A closed stdout (`qipp datasets | (exec 0<&-; true)`) ends the command quietly:
+/// exit 0, nothing on stderr, and `run` still writes its RUN.json.
+#[test]
+fn a_closed_stdout_ends_quietly() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_json = dir.path().join("RUN.json");
+    let run_json = run_json.to_str().unwrap();
+    for args in [
+        vec!["datasets"],
+        vec!["study", "--list-settings"],
+        vec!["--help"],
+        vec!["run", "--budget", "2", "--queries", "4", "--out", run_json],
+    ] {
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let o = support::qipp_command()
+            .args(&args)
+            .stdout(writer)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            o.status.success() && err.is_empty(),
+            "{args:?}: {:?} {err}",
+            o.status
+        );
+    }
+    assert!(Path::new(run_json).exists());
+}

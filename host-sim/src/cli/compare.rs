@@ -1,7 +1,7 @@
 //! `qipp compare-reference`: the flags of a comparison of the bounded core with the
 //! exact reference, its tables on stdout and optionally every pair as JSON.
 
-use super::{CliError, CliResult, DatasetArgs, LakeArgs, PlannerArgs};
+use super::{say, CliError, CliResult, DatasetArgs, LakeArgs, PlannerArgs};
 use crate::mission::CommKind;
 use crate::output::{check_writable, write_atomic};
 use crate::quantile_set::parse_quantiles;
@@ -126,9 +126,12 @@ pub(super) fn compare_cmd(a: &CompareArgs) -> CliResult {
     .map_err(|e| CliError(e.to_string()))?;
     let groups = summarise(&runs);
     let v = verdict(&runs, &groups);
-    print!("{}", markdown(&groups));
-    print!("{}", verdict_markdown(&v, &groups));
-    println!("total {:.0} s", t0.elapsed().as_secs_f64());
+    say(&format!(
+        "{}{}total {:.0} s\n",
+        markdown(&groups),
+        verdict_markdown(&v, &groups),
+        t0.elapsed().as_secs_f64()
+    ))?;
     if let Some(out) = &a.out {
         let json = serde_json::json!({ "groups": groups, "verdict": v, "runs": runs });
         let text = serde_json::to_string_pretty(&json).map_err(|e| CliError(e.to_string()))?;

@@ -77,6 +77,20 @@ fn err<T>(msg: impl Into<String>) -> CliResult<T> {
     Err(CliError(msg.into()))
 }
 
+/// Writes `text` to stdout. A closed stdout (`qipp datasets | head -1`) is not an
+/// error: the rest is dropped and the command goes on (its files still written) and
+/// ends quietly, as Unix tools do; any other write error is one.
+pub(crate) fn say(text: &str) -> CliResult {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            err(format!("cannot write to stdout: {e}"))
+        }
+        _ => Ok(()),
+    }
+}
+
 /// Splits `s` at the first `sep` and parses both sides (trimmed): the flags' `WxH`,
 /// `D@S`, `A-B` and `I/N`. `None` when either side does not parse.
 fn split_pair<A: std::str::FromStr, B: std::str::FromStr>(s: &str, sep: char) -> Option<(A, B)> {
@@ -406,12 +420,12 @@ impl PlannerArgs {
 }
 
 fn datasets_cmd() -> CliResult {
-    println!("name,description");
+    let mut text = String::from("name,description\n");
     for (name, desc) in dataset::builtin_names() {
-        println!("{name},\"{desc}\"");
+        text.push_str(&format!("{name},\"{desc}\"\n"));
     }
-    println!("synthetic:SEED,\"a seeded synthetic lake for any u64 SEED\"");
-    Ok(())
+    text.push_str("synthetic:SEED,\"a seeded synthetic lake for any u64 SEED\"\n");
+    say(&text)
 }
 
 /// A clap error as one line: its first, and the values a flag takes when clap lists
@@ -437,8 +451,13 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         Err(e) => {
             use clap::error::ErrorKind;
             if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
-                print!("{e}");
-                return 0;
+                return match say(&e.to_string()) {
+                    Ok(()) => 0,
+                    Err(e) => {
+                        eprintln!("qipp: error: {e}");
+                        1
+                    }
+                };
             }
             if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
                 eprint!("{e}");

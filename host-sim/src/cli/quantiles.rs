@@ -1,6 +1,6 @@
 //! `qipp quantiles`: quantiles and Maritz-Jarrett standard errors of a file's numbers.
 
-use super::{err, CliError, CliResult};
+use super::{err, say, CliError, CliResult};
 use crate::quantile_set::parse_quantiles;
 use crate::read_capped::read_capped_text;
 use clap::Args;
@@ -56,13 +56,13 @@ pub(super) fn quantiles_cmd(a: &QuantilesArgs) -> CliResult {
     let q = parse_quantiles(&a.q)?;
     let mut v = read_values(&a.values)?;
     v.sort_by(f64::total_cmp);
-    println!("q,value,se");
+    let mut text = String::from("q,value,se\n");
     for &p in q.as_slice() {
         let val = quantile_sorted(&v, p)
             .map_err(|e| CliError(format!("{}: {e:?}", a.values.display())))?;
         let se =
             mj_se_sorted(&v, p).map_err(|e| CliError(format!("{}: {e:?}", a.values.display())))?;
-        println!("{p},{val},{se}");
+        text.push_str(&format!("{p},{val},{se}\n"));
     }
-    Ok(())
+    say(&text)
 }

@@ -1,6 +1,6 @@
 //! `qipp run`: fly one mission, print its RMSE, optionally write it all as JSON.
 
-use super::{split_pair, CliError, CliResult, DatasetArgs, LakeArgs, PlannerArgs};
+use super::{say, split_pair, CliError, CliResult, DatasetArgs, LakeArgs, PlannerArgs};
 use crate::dataset;
 use crate::mission::{
     fly, CommKind, ConfigError, MissionConfig, MissionSetup, ObjectiveMode, Planner,
@@ -191,7 +191,7 @@ pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
         check_writable(out)?;
     }
     let res = fly(&field, &setup).map_err(|e| CliError(format!("mission failed: {e}")))?;
-    println!("rmse,{}", res.rmse);
+    say(&format!("rmse,{}\n", res.rmse))?;
     if let Some(out) = &a.out {
         let p = &a.planner_args;
         let settings = serde_json::json!({

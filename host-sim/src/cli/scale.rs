@@ -1,6 +1,6 @@
 //! `qipp scale`: the scale table (`crate::scale`).
 
-use super::{CliError, CliResult, DatasetArgs, LakeArgs, PlannerArgs};
+use super::{say, CliError, CliResult, DatasetArgs, LakeArgs, PlannerArgs};
 use crate::mission::{Comm, MissionConfig, Planner};
 use crate::output::{check_writable, write_atomic};
 use crate::quantile_set::parse_quantiles;
@@ -117,7 +117,7 @@ pub(super) fn scale_cmd(a: &ScaleArgs) -> CliResult {
     };
     let rows = scale::run(&cfg).map_err(|e| CliError(format!("scale: {e}")))?;
     let table = scale::markdown(&rows, &datasets, a.seeds);
-    print!("{table}");
+    say(&table)?;
     if let Some(out) = &a.out {
         write_atomic(out, table.as_bytes())?;
     }

@@ -2,7 +2,7 @@
 //! Table I unless `--spec`), parsed into a [`StudyConfig`] or [`MergeConfig`].
 
 use super::settings::{settings_table, RunCatalog};
-use super::{split_pair, CliError, CliResult, DatasetArgs, PlannerArgs};
+use super::{say, split_pair, CliError, CliResult, DatasetArgs, PlannerArgs};
 use crate::quantile_set::{parse_quantiles, NamedQuantiles};
 use crate::read_capped::read_capped_text;
 use crate::spec::{
@@ -279,8 +279,7 @@ fn plan_of(
 
 pub(super) fn study_cmd(a: &StudyArgs) -> CliResult {
     if a.list_settings {
-        print!("{}", settings_table());
-        return Ok(());
+        return say(&settings_table());
     }
     if a.seeds == Some(0) {
         return Err(CliError("--seeds 0: at least one seed".into()));
