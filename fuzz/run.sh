@@ -2,7 +2,7 @@
 # Runs each fuzz target for a bounded time with libFuzzer on the stable toolchain
 # (cargo-fuzz needs nightly, which this project's machines cannot fetch): the same
 # SanitizerCoverage instrumentation cargo-fuzz enables, through RUSTFLAGS.
-# Usage: bash fuzz/run.sh [SECONDS per target, default 60] [TARGET...] (default: all four);
+# Usage: bash fuzz/run.sh [SECONDS per target, default 60] [TARGET...] (default: all five);
 # 600 is the 10-minute campaign. Measured on a shared 2-core machine, 600 s each:
 # frame_decode 361.8 M runs, drone_receive 34.5 M, log_recover 74.1 M, dataset_decode
 # 10.9 M, no crash. To keep what a campaign found (the committed min-* files), from fuzz/:
@@ -13,7 +13,7 @@ set -euo pipefail
 cd "$(dirname "$0")"
 secs=${1:-60}
 shift $(( $# > 0 ? 1 : 0 ))
-targets=${*:-frame_decode drone_receive log_recover dataset_decode}
+targets=${*:-frame_decode drone_receive log_recover dataset_decode journal_read}
 export RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
  -Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \
  -Cllvm-args=-sanitizer-coverage-trace-compares -Cdebug-assertions -Coverflow-checks"

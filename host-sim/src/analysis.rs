@@ -583,16 +583,30 @@ pub fn report(rows: &[Row], cs: &[Comparison], figs: &Figures, flight: &FlightSe
         s,
         "| # | paper's finding | our statistics | reproduced? |\n| --- | --- | --- | --- |"
     );
-    for row in [
-        finding_1(rows, cs),
-        finding_2(rows),
-        finding_3(rows, cs),
-        finding_4(rows, cs),
-        finding_5(rows, cs),
-    ] {
-        s.push_str(&row);
+    // Each finding with the experiment it reads: one whose experiment has no rows here
+    // (left out with --experiment, or a merge without its shards) is "not run", not
+    // "no" with NaN statistics.
+    let findings: [(&str, &dyn Fn() -> String); 5] = [
+        ("spread", &|| finding_1(rows, cs)),
+        ("spread", &|| finding_2(rows)),
+        ("budget", &|| finding_3(rows, cs)),
+        ("budget-type", &|| finding_4(rows, cs)),
+        ("comm", &|| finding_5(rows, cs)),
+    ];
+    let mut not_run = "";
+    for (i, (experiment, finding)) in findings.iter().enumerate() {
+        if rows.iter().any(|r| r.experiment == *experiment) {
+            s.push_str(&finding());
+        } else {
+            not_run = ", 'not run' = its experiment is not in this study";
+            let _ = writeln!(
+                s,
+                "| {} | (experiment {experiment}) | no rows of experiment {experiment} in this study | not run |",
+                i + 1
+            );
+        }
     }
-    let _ = writeln!(s, "\n'yes' = every part of the finding holds here, 'partly' = some, 'no' = none. Stars: *** p <= 1e-3, ** p <= 1e-2, * p <= 5e-2, ns otherwise.\n");
+    let _ = writeln!(s, "\n'yes' = every part of the finding holds here, 'partly' = some, 'no' = none{not_run}. Stars: *** p <= 1e-3, ** p <= 1e-2, * p <= 5e-2, ns otherwise.\n");
     let _ = writeln!(s, "## Figures\n");
     for (stem, caption) in figs {
         let _ = writeln!(

@@ -393,3 +393,31 @@ fn merges_that_cannot_lie() {
         "{err}"
     );
 }
+
+/// The findings report of a study without some of the paper's experiments marks their
+/// findings "not run", not "no" with NaN statistics.
+#[test]
+fn findings_of_experiments_not_run_say_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let args: Vec<&str> = SMALL
+        .iter()
+        .copied()
+        .filter(|a| *a != "--no-figures")
+        .collect();
+    let o = qipp_command()
+        .args(args)
+        .args(["--jobs", "2", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    for (n, e) in [(1, "spread"), (2, "spread"), (3, "budget"), (5, "comm")] {
+        let row = format!(
+            "| {n} | (experiment {e}) | no rows of experiment {e} in this study | not run |"
+        );
+        assert!(report.contains(&row), "{report}");
+    }
+    let four = report.lines().find(|l| l.starts_with("| 4 |")).unwrap();
+    assert!(!four.contains("not run") && !four.contains("NaN"), "{four}");
+}
