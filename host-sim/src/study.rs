@@ -628,7 +628,7 @@ pub const MAX_MANIFEST_BYTES: u64 = 2 * crate::spec::MAX_SPEC_BYTES;
 
 /// Reads a folder's study.json.
 pub fn read_manifest(dir: &Path) -> Result<serde_json::Value, StudyError> {
-    let path = dir.join("a study.json");
+    let path = dir.join("study.json");
     let text =
         read_capped_text(&path, MAX_MANIFEST_BYTES, "a study.json").map_err(|e| match e {
             ReadError::Io { source, .. } => StudyError::ManifestRead(path.clone(), source),
@@ -699,7 +699,7 @@ fn shard_text(shard: Option<(usize, usize)>) -> String {
 /// studies' rows. A folder with finished rows but no study.json is refused too: what
 /// its rows flew is unknown.
 fn check_same_study(out: &Path, manifest: &serde_json::Value) -> Result<(), StudyError> {
-    let path = out.join("a study.json");
+    let path = out.join("study.json");
     if !path.exists() {
         let has_rows = ["journal.csv", "runs.csv"]
             .iter()
@@ -747,7 +747,7 @@ fn claim_folder(out: &Path, manifest: &serde_json::Value) -> Result<FolderLock, 
     create_dir_writable(out)?;
     let lock = folder_lock::lock(out).map_err(StudyError::Lock)?;
     check_same_study(out, manifest)?;
-    write_atomic(&out.join("a study.json"), manifest.to_string().as_bytes())?;
+    write_atomic(&out.join("study.json"), manifest.to_string().as_bytes())?;
     Ok(lock)
 }
 

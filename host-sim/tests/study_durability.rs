@@ -311,6 +311,8 @@ fn merges_that_cannot_lie() {
         let s = format!("{i}/4");
         assert_eq!(small_study(&shard(i), &["--shard", &s]).0, 0);
     }
+    let manifest = std::fs::read_to_string(shard(2).join("study.json")).unwrap();
+    assert!(manifest.contains(r#""shard":"2/4""#), "{manifest}");
     let dir = |i: usize| shard(i).to_str().unwrap().to_string();
     let out = tmp.path().join("merged");
     let o = out.to_str().unwrap();
