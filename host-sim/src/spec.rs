@@ -883,8 +883,14 @@ impl Spec {
                         message,
                     })
             };
+            // Each fixed value alone, so that a bad one is named at its line; one that
+            // needs another fixed setting (`reboot = "1@2"` needs `robots = 2`) is
+            // checked with them all.
             for ((n, v), (line, key)) in e.fixed.iter().zip(&e.fixed_at) {
-                check(vec![(n.clone(), v.clone())], *line, key)?;
+                let alone = check(vec![(n.clone(), v.clone())], *line, key);
+                if alone.is_err() && check(e.fixed.clone(), *line, key).is_err() {
+                    return alone;
+                }
             }
             // Each value alone over the fixed settings first, so that a bad value is
             // named at its own line and key, not at another axis checked with it.

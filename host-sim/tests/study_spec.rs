@@ -669,3 +669,33 @@ fn huge_studies_are_refused_before_anything_is_built() {
         );
     }
 }
+
+/// A fixed setting that needs another (`reboot = "1@2"` needs `robots = 2`) is checked
+/// with the other fixed settings: a valid spec runs; without the team it is refused at
+/// the reboot's line.
+#[test]
+fn fixed_settings_are_checked_together() {
+    let spec = r#"name = "reboots"
+seeds = 1
+datasets = ["synthetic-A"]
+[fixed]
+robots = 2
+reboot = "1@2"
+budget = 3
+queries = 4
+[axes]
+comm = ["none", "full"]
+"#;
+    let tmp = tempfile::tempdir().unwrap();
+    let path = write_spec(tmp.path(), "rb.toml", spec);
+    study(
+        &tmp.path().join("out"),
+        &["--spec", path.to_str().unwrap(), "--no-figures"],
+    );
+    assert_eq!(runs_without_wall_time(&tmp.path().join("out")).len(), 3);
+    let err = study_error(tmp.path(), &spec.replace("robots = 2", "robots = 1"));
+    assert!(
+        err.contains("bad.toml:6: fixed.reboot: --reboot 1@2: drone 1 is not in a team of 1"),
+        "{err}"
+    );
+}
