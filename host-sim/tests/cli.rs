@@ -768,3 +768,13 @@ fn a_closed_stdout_ends_quietly() {
     }
     assert!(Path::new(run_json).exists());
 }
+
+/// A mission that measures nothing (`--grid 1x1`: no cell to fly to) is an error, not
+/// `rmse,NaN` with exit 0.
+#[test]
+fn a_mission_that_measures_nothing_is_an_error() {
+    rejects(
+        &["run", "--grid", "1x1"],
+        "the mission measured no pixel (grid 1x1, camera 5x5 px): its RMSE is not defined",
+    );
+}

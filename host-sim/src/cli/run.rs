@@ -191,6 +191,12 @@ pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
         check_writable(out)?;
     }
     let res = fly(&field, &setup).map_err(|e| CliError(format!("mission failed: {e}")))?;
+    if res.measurements == 0 {
+        return Err(CliError(format!(
+            "the mission measured no pixel (grid {}x{}, camera {}x{} px): its RMSE is not defined; give a finer --grid or a larger --budget",
+            lake.cols, lake.rows, lake.cam_x, lake.cam_y
+        )));
+    }
     say(&format!("rmse,{}\n", res.rmse))?;
     if let Some(out) = &a.out {
         let p = &a.planner_args;
