@@ -40,6 +40,15 @@ use toml::Spanned;
 /// The paper's Table I as a spec (`studies/paper-table-1.toml`), built into the binary.
 pub const PAPER_TABLE_1: &str = include_str!("../../studies/paper-table-1.toml");
 
+/// Most bytes a spec file may hold.
+pub const MAX_SPEC_BYTES: u64 = 16 << 20;
+
+/// Most rows (experiment x dataset x quantile set x seed x axis combination) a study
+/// may have: about 1 KB of memory each before a mission runs, and far more missions
+/// than one machine flies (Table I has 3,600). A larger study is refused before
+/// anything is built.
+pub const MAX_ROWS: u64 = 250_000;
+
 /// How [`PAPER_TABLE_1`] is named in errors and study.json.
 pub const PAPER_TABLE_1_FILE: &str = "studies/paper-table-1.toml";
 
@@ -209,6 +218,9 @@ struct Parser<'a> {
     file: &'a str,
     text: &'a str,
     catalog: &'a dyn Catalog,
+    /// The byte offset of every line end of `text`, so that a span's line is a binary
+    /// search (an axis of 10^5 values is not a quadratic count).
+    line_ends: Vec<usize>,
 }
 
 /// A fixed setting as parsed: name, value, line, dotted key.
@@ -222,7 +234,7 @@ type Entry<'i> = (
 impl<'a> Parser<'a> {
     fn line(&self, span: std::ops::Range<usize>) -> usize {
         let end = span.start.min(self.text.len());
-        self.text[..end].bytes().filter(|&b| b == b'\n').count() + 1
+        self.line_ends.partition_point(|&p| p < end) + 1
     }
 
     fn error(
@@ -350,6 +362,8 @@ impl<'a> Parser<'a> {
                 return Err(self.error(v.span(), &key, "an axis with no values"));
             }
             let mut values: Vec<AxisValue> = Vec::new();
+            // Values seen, hashed: the duplicate check is linear in the axis' length.
+            let mut seen = std::collections::HashSet::new();
             for item in items {
                 let value = match item.get_ref() {
                     DeValue::Table(t) => self.carrying_value(t, item, &key, &setting)?,
@@ -359,7 +373,7 @@ impl<'a> Parser<'a> {
                         line: self.line(item.span()),
                     },
                 };
-                if values.iter().any(|x| x.value == value.value) {
+                if !seen.insert(value.value.clone()) {
                     return Err(self.error(
                         item.span(),
                         &key,
@@ -666,6 +680,12 @@ impl Spec {
             file,
             text,
             catalog,
+            line_ends: text
+                .bytes()
+                .enumerate()
+                .filter(|&(_, b)| b == b'\n')
+                .map(|(i, _)| i)
+                .collect(),
         };
         let doc = DeTable::parse(text).map_err(|e| {
             let span = e.span().unwrap_or(0..0);
@@ -786,8 +806,61 @@ impl Spec {
             quantiles,
             experiments,
         };
+        spec.check_size().map_err(|message| SpecError {
+            file: file.into(),
+            line: 1,
+            key: "seeds".into(),
+            message,
+        })?;
         spec.check_values(catalog)?;
         Ok(spec)
+    }
+
+    /// The study's rows (experiment x dataset x quantile set x seed x axis
+    /// combination), or `None` if they overflow a u64; counted, nothing built.
+    pub fn rows(&self) -> Option<u64> {
+        let cell = (self.datasets.len() as u64)
+            .checked_mul(self.quantiles.len() as u64)?
+            .checked_mul(self.seeds)?;
+        let mut total: u64 = 0;
+        for e in &self.experiments {
+            let combos = e
+                .axes
+                .iter()
+                .try_fold(1u64, |p, a| p.checked_mul(a.values.len() as u64))?;
+            total = total.checked_add(combos.checked_mul(cell)?)?;
+        }
+        Some(total)
+    }
+
+    /// Refuses a study of more than [`MAX_ROWS`] rows, naming the product, before
+    /// anything is built.
+    pub fn check_size(&self) -> Result<(), String> {
+        let rows = self.rows();
+        if rows.is_some_and(|r| r <= MAX_ROWS) {
+            return Ok(());
+        }
+        let per: Vec<String> = self
+            .experiments
+            .iter()
+            .map(|e| {
+                let axes: Vec<String> = e.axes.iter().map(|a| a.values.len().to_string()).collect();
+                let axes = if axes.is_empty() {
+                    "1".into()
+                } else {
+                    axes.join(" x ")
+                };
+                format!("{} ({axes} settings)", e.name)
+            })
+            .collect();
+        Err(format!(
+            "{} rows ({} datasets x {} quantile sets x {} seeds x the settings of {}), more than a study may have ({MAX_ROWS}): fewer seeds, values or datasets, or several studies",
+            rows.map_or("more than 2^64".to_string(), |r| r.to_string()),
+            self.datasets.len(),
+            self.quantiles.len(),
+            self.seeds,
+            per.join(" + ")
+        ))
     }
 
     /// Every value the spec gives, each over its experiment's fixed settings and the
@@ -810,8 +883,14 @@ impl Spec {
                         message,
                     })
             };
+            // Each fixed value alone, so that a bad one is named at its line; one that
+            // needs another fixed setting (`reboot = "1@2"` needs `robots = 2`) is
+            // checked with them all.
             for ((n, v), (line, key)) in e.fixed.iter().zip(&e.fixed_at) {
-                check(vec![(n.clone(), v.clone())], *line, key)?;
+                let alone = check(vec![(n.clone(), v.clone())], *line, key);
+                if alone.is_err() && check(e.fixed.clone(), *line, key).is_err() {
+                    return alone;
+                }
             }
             // Each value alone over the fixed settings first, so that a bad value is
             // named at its own line and key, not at another axis checked with it.

@@ -702,3 +702,74 @@ fn objective_form_is_a_flag_recorded_and_refused_on_the_reference() {
     rejects(&["run", "--objective", "gp"], "--objective");
     rejects(&["run", "--k-observation", "0"], "KObservation");
 }
+
+/// Files that never end (`/dev/zero`) are read no further than their limit and refused
+/// in one line naming the file and the limit (the datasets' 1 GiB limit holds for a
+/// device too: `read_capped`'s unit test reads `/dev/zero` through the same path).
+#[test]
+fn endless_files_are_refused_at_their_limit() {
+    if !Path::new("/dev/zero").exists() {
+        eprintln!("no /dev/zero: skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x");
+    let out = out.to_str().unwrap();
+    rejects(
+        &["key-page", "--key-file", "/dev/zero", "--out", out],
+        "/dev/zero: larger than a key file can be (4 KiB at most)",
+    );
+    rejects(
+        &["quantiles", "--values", "/dev/zero"],
+        "/dev/zero: larger than a values file can be (64 MiB at most)",
+    );
+    rejects(
+        &["map", "--obs", "/dev/zero", "--out", out],
+        "/dev/zero: larger than an observations file can be (64 MiB at most)",
+    );
+    rejects(
+        &["study", "--spec", "/dev/zero", "--out", out],
+        "/dev/zero: larger than a study spec can be (16 MiB at most)",
+    );
+    assert!(!Path::new(out).exists());
+}
+
+/// A closed stdout (`qipp datasets | (exec 0<&-; true)`) ends the command quietly:
+/// exit 0, nothing on stderr, and `run` still writes its RUN.json.
+#[test]
+fn a_closed_stdout_ends_quietly() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_json = dir.path().join("RUN.json");
+    let run_json = run_json.to_str().unwrap();
+    for args in [
+        vec!["datasets"],
+        vec!["study", "--list-settings"],
+        vec!["--help"],
+        vec!["run", "--budget", "2", "--queries", "4", "--out", run_json],
+    ] {
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let o = support::qipp_command()
+            .args(&args)
+            .stdout(writer)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            o.status.success() && err.is_empty(),
+            "{args:?}: {:?} {err}",
+            o.status
+        );
+    }
+    assert!(Path::new(run_json).exists());
+}
+
+/// A mission that measures nothing (`--grid 1x1`: no cell to fly to) is an error, not
+/// `rmse,NaN` with exit 0.
+#[test]
+fn a_mission_that_measures_nothing_is_an_error() {
+    rejects(
+        &["run", "--grid", "1x1"],
+        "the mission measured no pixel (grid 1x1, camera 5x5 px): its RMSE is not defined",
+    );
+}

@@ -141,12 +141,14 @@ fn a_spec_study_is_deterministic_and_resumes() {
     let report = text(&two.join("report.md"));
     assert!(report.contains("| pooled | 0.01 | 0.001 |"), "{report}");
 
-    // Keep 10 finished missions and a torn eleventh, then rerun.
+    // Keep 10 finished missions and a torn eleventh, as a study killed before it wrote
+    // runs.csv leaves them, then rerun.
     let journal = text(&one.join("journal.csv"));
     let lines: Vec<&str> = journal.lines().collect();
     let mut cut: String = lines[..10].iter().map(|l| format!("{l}\n")).collect();
     cut.push_str(&lines[10][..lines[10].len() / 2]);
     std::fs::write(one.join("journal.csv"), cut).unwrap();
+    std::fs::remove_file(one.join("runs.csv")).unwrap();
     let o = qipp_command()
         .args([
             "study",
@@ -162,7 +164,10 @@ fn a_spec_study_is_deterministic_and_resumes() {
         .unwrap();
     assert!(o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("10 already done, 14 to run"), "{err}");
+    assert!(
+        err.contains("10 already done, 14 to run") && err.contains("1 line not readable (line 11)"),
+        "{err}"
+    );
     assert_eq!(runs_without_wall_time(&one), want);
 }
 
@@ -604,6 +609,95 @@ fn folders_of_a_qipp_before_specs_resume_and_merge() {
     assert!(
         code == 1
             && err.contains("shards of an older qipp (no spec in study.json) and of this one"),
+        "{err}"
+    );
+}
+
+/// Work too large to build is refused before anything is built, naming the product:
+/// a spec of 10^12 seeds, `--seeds 100000000` over Table I, an axis of 300,000 values
+/// (its duplicate check is linear); a spec read from an endless device is refused at
+/// its size limit.
+#[test]
+fn huge_studies_are_refused_before_anything_is_built() {
+    let tmp = tempfile::tempdir().unwrap();
+    let err = study_error(
+        tmp.path(),
+        &SMALL_SPEC.replace("seeds = 2", "seeds = 1000000000000"),
+    );
+    assert!(
+        err.contains("bad.toml:1: seeds: 12000000000000 rows (1 datasets x 2 quantile sets x 1000000000000 seeds x the settings of c-sweep (2 x 3 settings)), more than a study may have (250000)"),
+        "{err}"
+    );
+    let fresh = tmp.path().join("fresh");
+    let (code, _, err) = qipp(&[
+        "study",
+        "--seeds",
+        "100000000",
+        "--out",
+        fresh.to_str().unwrap(),
+    ]);
+    assert!(
+        code == 1
+            && err.contains("(built in) with --seeds/--datasets/--quantiles: 36000000000 rows (3 datasets x 2 quantile sets x 100000000 seeds"),
+        "{err}"
+    );
+    assert!(!fresh.exists());
+    let values: Vec<String> = (0..300_000)
+        .map(|i| format!("{}", 1.0 + i as f64))
+        .collect();
+    let wide = SMALL_SPEC.replace(
+        "variance-weight = [0.001, 0.01, 0.1]",
+        &format!("lengthscale = [{}]", values.join(", ")),
+    );
+    let wide = wide.replace("axis = \"variance_weight\"", "axis = \"lengthscale\"");
+    let wide = wide.replace("[[0.01, 0.001], [0.01, 0.1]]", "[[1, 2]]");
+    let err = study_error(tmp.path(), &wide);
+    assert!(
+        err.contains("2400000 rows") && err.contains("(2 x 300000 settings)"),
+        "{err}"
+    );
+    if Path::new("/dev/zero").exists() {
+        let (code, _, err) = qipp(&[
+            "study",
+            "--spec",
+            "/dev/zero",
+            "--out",
+            fresh.to_str().unwrap(),
+        ]);
+        assert!(
+            code == 1
+                && err.contains("/dev/zero: larger than a study spec can be (16 MiB at most)"),
+            "{err}"
+        );
+    }
+}
+
+/// A fixed setting that needs another (`reboot = "1@2"` needs `robots = 2`) is checked
+/// with the other fixed settings: a valid spec runs; without the team it is refused at
+/// the reboot's line.
+#[test]
+fn fixed_settings_are_checked_together() {
+    let spec = r#"name = "reboots"
+seeds = 1
+datasets = ["synthetic-A"]
+[fixed]
+robots = 2
+reboot = "1@2"
+budget = 3
+queries = 4
+[axes]
+comm = ["none", "full"]
+"#;
+    let tmp = tempfile::tempdir().unwrap();
+    let path = write_spec(tmp.path(), "rb.toml", spec);
+    study(
+        &tmp.path().join("out"),
+        &["--spec", path.to_str().unwrap(), "--no-figures"],
+    );
+    assert_eq!(runs_without_wall_time(&tmp.path().join("out")).len(), 3);
+    let err = study_error(tmp.path(), &spec.replace("robots = 2", "robots = 1"));
+    assert!(
+        err.contains("bad.toml:6: fixed.reboot: --reboot 1@2: drone 1 is not in a team of 1"),
         "{err}"
     );
 }

@@ -1,10 +1,14 @@
 //! `qipp quantiles`: quantiles and Maritz-Jarrett standard errors of a file's numbers.
 
-use super::{err, CliError, CliResult};
+use super::{err, say, CliError, CliResult};
 use crate::quantile_set::parse_quantiles;
+use crate::read_capped::read_capped_text;
 use clap::Args;
 use qipp_core::quantile::{mj_se_sorted, quantile_sorted};
 use std::path::{Path, PathBuf};
+
+/// Most bytes a `--values` file may hold (some 6 million numbers).
+const MAX_VALUES_BYTES: u64 = 64 << 20;
 
 #[derive(Args, Debug)]
 pub(super) struct QuantilesArgs {
@@ -19,8 +23,8 @@ pub(super) struct QuantilesArgs {
 /// Reads one number a line (`nan` = no-data); errors name the file and line.
 fn read_values(path: &Path) -> CliResult<Vec<f64>> {
     let name = path.display();
-    let text =
-        std::fs::read_to_string(path).map_err(|e| CliError(format!("{name}: cannot read: {e}")))?;
+    let text = read_capped_text(path, MAX_VALUES_BYTES, "a values file")
+        .map_err(|e| CliError(e.to_string()))?;
     let mut out = Vec::new();
     let mut lines = 0;
     for (k, line) in text.lines().enumerate() {
@@ -51,11 +55,11 @@ fn read_values(path: &Path) -> CliResult<Vec<f64>> {
 pub(super) fn quantiles_cmd(a: &QuantilesArgs) -> CliResult {
     let name = a.values.display().to_string();
     let rows = quantile_table(|| read_values(&a.values), &a.q, &name)?;
-    println!("q,value,se");
+    let mut text = String::from("q,value,se\n");
     for (p, val, se) in rows {
-        println!("{p},{val},{se}");
+        text.push_str(&format!("{p},{val},{se}\n"));
     }
-    Ok(())
+    say(&text)
 }
 
 /// `(q, value, standard error)` for each probability of `--q` text `q` over the values

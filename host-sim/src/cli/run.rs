@@ -1,6 +1,6 @@
 //! `qipp run`: fly one mission, print its RMSE, optionally write it all as JSON.
 
-use super::{split_pair, CliError, CliResult, DatasetArgs, LakeArgs, PlannerArgs};
+use super::{say, split_pair, CliError, CliResult, DatasetArgs, LakeArgs, PlannerArgs};
 use crate::dataset::{self, Field};
 use crate::estimates::EstimatorChoice;
 use crate::mission::{
@@ -216,8 +216,7 @@ impl RunArgs {
 
 pub(super) fn run_cmd(a: &RunArgs) -> CliResult {
     let (rmse, _) = run_value(a, None)?;
-    println!("rmse,{rmse}");
-    Ok(())
+    say(&format!("rmse,{rmse}\n"))
 }
 
 /// A grid held in memory to fly over instead of `--dataset` (see [`dataset::load_grid`]).
@@ -249,6 +248,12 @@ pub(crate) fn run_value(a: &RunArgs, grid: Option<Grid>) -> CliResult<(f64, serd
         check_writable(out)?;
     }
     let res = fly(&field, &setup).map_err(|e| CliError(format!("mission failed: {e}")))?;
+    if res.measurements == 0 {
+        return Err(CliError(format!(
+            "the mission measured no pixel (grid {}x{}, camera {}x{} px): its RMSE is not defined; give a finer --grid or a larger --budget",
+            lake.cols, lake.rows, lake.cam_x, lake.cam_y
+        )));
+    }
     let p = &a.planner_args;
     let settings = serde_json::json!({
         "dataset": dataset, "field": field.name, "source": field.source,

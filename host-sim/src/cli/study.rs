@@ -2,9 +2,12 @@
 //! Table I unless `--spec`), parsed into a [`StudyConfig`] or [`MergeConfig`].
 
 use super::settings::{settings_table, RunCatalog};
-use super::{split_pair, CliError, CliResult, DatasetArgs, PlannerArgs};
+use super::{say, split_pair, CliError, CliResult, DatasetArgs, PlannerArgs};
 use crate::quantile_set::{parse_quantiles, NamedQuantiles};
-use crate::spec::{Catalog, ExperimentSpec, Spec, SpecError, PAPER_TABLE_1, PAPER_TABLE_1_FILE};
+use crate::read_capped::read_capped_text;
+use crate::spec::{
+    Catalog, ExperimentSpec, Spec, SpecError, MAX_SPEC_BYTES, PAPER_TABLE_1, PAPER_TABLE_1_FILE,
+};
 use crate::study::{
     self, FlightSettings, Key, MergeConfig, Resolver, SettingValue, StudyConfig, StudyError,
     StudyPlan,
@@ -69,6 +72,10 @@ pub struct MergeArgs {
     /// Skip figures and report.
     #[arg(long)]
     pub no_figures: bool,
+    /// Merge what there is when shards or missions are missing (the report and
+    /// missing.csv say which rows), instead of refusing.
+    #[arg(long)]
+    pub partial: bool,
     #[command(
         flatten,
         next_help_heading = "Mission settings of shards of an older qipp (others record theirs in study.json)"
@@ -210,6 +217,8 @@ fn plan_of(
     if let Some(n) = ov.seeds {
         spec.seeds = n;
     }
+    spec.check_size()
+        .map_err(|e| CliError(format!("{file} with --seeds/--datasets/--quantiles: {e}")))?;
     let rows = spec.enumerate(&columns, catalog.as_ref());
     let findings = is_paper(&spec, &catalog);
     let flight = {
@@ -270,8 +279,7 @@ fn plan_of(
 
 pub(super) fn study_cmd(a: &StudyArgs) -> CliResult {
     if a.list_settings {
-        print!("{}", settings_table());
-        return Ok(());
+        return say(&settings_table());
     }
     study_with(a, None, &study::Control::default())
 }
@@ -295,7 +303,8 @@ pub(crate) fn study_with(
         (Some(given), _) => given,
         (None, Some(p)) => (
             p.display().to_string(),
-            std::fs::read_to_string(p).map_err(|e| CliError(format!("{}: {e}", p.display())))?,
+            read_capped_text(p, MAX_SPEC_BYTES, "a study spec")
+                .map_err(|e| CliError(e.to_string()))?,
         ),
         (None, None) => (
             format!("{PAPER_TABLE_1_FILE} (built in)"),
@@ -473,6 +482,7 @@ pub(super) fn merge_cmd(a: &MergeArgs) -> CliResult {
         out: a.out.clone(),
         dirs: a.dirs.clone(),
         figures: !a.no_figures,
+        partial: a.partial,
     };
     Ok(study::merge(&cfg)?)
 }
