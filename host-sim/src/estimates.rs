@@ -81,6 +81,15 @@ pub struct Estimates {
 }
 
 impl Estimates {
+    /// Records `scored` as `estimator`'s answer.
+    pub fn set(&mut self, estimator: Estimator, scored: Scored) {
+        if let Some(i) = Estimator::ALL.iter().position(|&e| e == estimator) {
+            if let Some(slot) = self.by.get_mut(i) {
+                *slot = Some(scored);
+            }
+        }
+    }
+
     /// `estimator`'s answer, if computed.
     pub fn of(&self, estimator: Estimator) -> Option<&Scored> {
         let i = Estimator::ALL.iter().position(|&e| e == estimator)?;
@@ -113,8 +122,9 @@ impl Estimates {
 
 /// Scores every estimator computed from samples on the mission's `samples` (their
 /// noise-free values in `oracle`, same order) for the probabilities `q` against
-/// `truth`; the bootstrap draws from the mission `seed`. The posterior is not computed
-/// here (`None`). No samples: every estimate is `None` and the oracle NaN.
+/// `truth`; the bootstrap draws from the mission `seed`. The posterior needs the team's
+/// GP, not the samples alone: the mission sets it ([`posterior_scored`]; here `None`).
+/// No samples: every estimate is `None` and the oracle NaN.
 pub fn score(samples: &[Sample], oracle: &[f64], q: &[f64], truth: &[f64], seed: u64) -> Estimates {
     let oracle_rmse = {
         let mut o = oracle.to_vec();
@@ -132,6 +142,20 @@ pub fn score(samples: &[Sample], oracle: &[f64], q: &[f64], truth: &[f64], seed:
         }
     }
     Estimates { by, oracle_rmse }
+}
+
+/// The team's posterior estimate (values and its own 90 % interval per quantile)
+/// scored against `truth`. It has no other interval rule: `cover_other` is NaN.
+pub fn posterior_scored(estimates: Vec<Estimate>, truth: &[f64]) -> Scored {
+    let (rmse, covered, widths) = crate::posterior_check::score(&estimates, truth);
+    let n = estimates.len().max(1) as f64;
+    Scored {
+        rmse,
+        cover: covered.iter().filter(|&&c| c).count() as f64 / n,
+        width: widths.iter().sum::<f64>() / n,
+        cover_other: f64::NAN,
+        estimates,
+    }
 }
 
 /// One estimator under both interval rules.

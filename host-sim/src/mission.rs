@@ -11,12 +11,13 @@
 
 use crate::cells::Cells;
 use crate::dataset::Field;
-use crate::estimates::{score, Estimates, EstimatorChoice};
+use crate::estimates::{posterior_scored, score, Estimates, EstimatorChoice, Scored};
 use crate::flash::HeapFlash;
 use crate::team::{budgets, partitions, start_cells, BudgetType};
 use qipp_core::capacity::{Capacity, Host};
 use qipp_core::drone::{Drone, DroneError, DroneSettings, PlanTree};
-use qipp_core::estimate::Sample;
+use qipp_core::estimate::posterior::PosteriorSettings;
+use qipp_core::estimate::{Estimator, Sample};
 use qipp_core::geometry::{Cell, Lake, Move, Workspace};
 use qipp_core::ipp::{Imagine, TeamShare};
 use qipp_core::journal::{Journal, JournalError, Mission as JournalMission};
@@ -1064,6 +1065,7 @@ pub fn run_team<A: Agent>(
         measured: Vec::new(),
         samples: Vec::new(),
         oracle: Vec::new(),
+        points: Vec::new(),
         stats: (0, 0, 0),
     };
     let mut walk = stream(cfg.seed, 4);
@@ -1168,19 +1170,23 @@ pub fn run_team<A: Agent>(
         mut measured,
         samples,
         oracle,
+        points,
         stats,
         ..
     } = flight;
     let true_values = true_quantiles(field, &cfg.drone.quantiles);
     let (estimated_values, rmse) =
         pooled_estimate(&mut measured, &cfg.drone.quantiles, &true_values);
-    let estimates = score(
+    let mut estimates = score(
         &samples,
         &oracle,
         cfg.drone.quantiles.as_slice(),
         &true_values,
         cfg.seed,
     );
+    if let Some(s) = team_posterior_of(field, ws, cfg, &points, &true_values) {
+        estimates.set(Estimator::Posterior, s);
+    }
     Ok(MissionResult {
         true_values,
         estimated_values,
@@ -1193,6 +1199,37 @@ pub fn run_team<A: Agent>(
         robots: logs,
         regions,
     })
+}
+
+/// The team's posterior estimate, scored against `true_values`: the team's GP (the
+/// drones' settings) over every value measured by every drone (`points`, lake metres),
+/// drawn with the defaults ([`PosteriorSettings::with_seed`] of the mission seed: `K`
+/// draws from the seed's stream `DRAW_STREAM`, the `Bounded` prior, the draws' median)
+/// over the objective raster. `None` when nothing was measured, on a lake flown in a
+/// window (no one objective raster covers it), or when the estimate fails.
+fn team_posterior_of(
+    field: &Field,
+    lake: &Lake,
+    cfg: &MissionConfig,
+    points: &[(f64, f64, f64)],
+    true_values: &[f64],
+) -> Option<Scored> {
+    if points.is_empty() || windowed(lake, &cfg.drone) {
+        return None;
+    }
+    let ws = lake_workspace(lake).ok()?;
+    let mask = field.mask();
+    let (est, _) = crate::posterior_check::team_posterior(
+        cfg.drone.gp,
+        (ws.raster.width_m, ws.raster.height_m),
+        points,
+        (&ws.raster, &mask, cfg.drone.objective.stride),
+        &cfg.drone.quantiles,
+        &PosteriorSettings::with_seed(cfg.seed),
+        false,
+    )
+    .ok()?;
+    Some(posterior_scored(est, true_values))
 }
 
 /// The team's estimate, the quantiles (numpy linear) of every measured value pooled
@@ -1264,6 +1301,9 @@ struct Flight<'a> {
     samples: Vec<Sample>,
     /// The noise-free field at each sample's pixel, same order.
     oracle: Vec<f64>,
+    /// The measured values at their pixels, `(x m, y m, value)`, same order: the
+    /// team's GP absorbs them for the posterior estimate.
+    points: Vec<(f64, f64, f64)>,
     /// Images taken, frames sent, frames delivered.
     stats: (usize, usize, usize),
 }
@@ -1288,6 +1328,7 @@ impl Flight<'_> {
             measured,
             samples,
             oracle,
+            points,
             stats,
         } = self;
         let (field, ws, cfg) = (*field, *ws, *cfg);
@@ -1307,6 +1348,7 @@ impl Flight<'_> {
             if let Some(v) = v {
                 samples.push(Sample::new(v, cell.col, cell.row, stats.0 as u32));
                 oracle.push(field.value(i, j).unwrap_or(f64::NAN));
+                points.push((ws.x_m(i), ws.y_m(j), v));
             }
         }
         stats.0 += 1;
