@@ -449,9 +449,8 @@ impl MissionResult {
     pub fn choose(&mut self, estimator: EstimatorChoice) -> Result<(), MissionError> {
         let s = self.estimates.of(estimator.core()).ok_or_else(|| {
             MissionError::Config(format!(
-                "--estimator {}: not computed for this mission (the {} estimate is not \
-                 available in this build, or nothing was measured)",
-                estimator.name(),
+                "--estimator {}: not computed for this mission (nothing was measured; the \
+                 posterior estimate is not made on a lake flown in a window)",
                 estimator.name()
             ))
         })?;

@@ -702,3 +702,56 @@ fn objective_form_is_a_flag_recorded_and_refused_on_the_reference() {
     rejects(&["run", "--objective", "gp"], "--objective");
     rejects(&["run", "--k-observation", "0"], "KObservation");
 }
+
+/// `--estimator posterior` reports the team's posterior estimate: RUN.json's
+/// `estimates.posterior` has finite values inside their intervals, and the top-level
+/// `rmse` is its RMSE; the default mission records the same posterior, bit for bit, and
+/// keeps the pooled estimate on top.
+#[test]
+fn run_reports_the_posterior_estimate() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |estimator: &str| {
+        let out = dir.path().join(format!("{estimator}.json"));
+        let (code, _, err) = qipp(&[
+            "run",
+            "--robots",
+            "2",
+            "--seed",
+            "3",
+            "--estimator",
+            estimator,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let text = std::fs::read_to_string(&out).unwrap();
+        serde_json::from_str::<serde_json::Value>(&text).unwrap()
+    };
+    let post = run("posterior");
+    let p = &post["estimates"]["posterior"];
+    let list = |v: &serde_json::Value| -> Vec<f64> {
+        v.as_array()
+            .unwrap_or_else(|| panic!("not a list: {v}"))
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let (values, lower, upper) = (list(&p["values"]), list(&p["lower"]), list(&p["upper"]));
+    assert_eq!(values.len(), 3, "{p}");
+    for ((v, l), u) in values.iter().zip(&lower).zip(&upper) {
+        assert!(v.is_finite() && l.is_finite() && u.is_finite(), "{p}");
+        assert!(l <= v && v <= u, "{l} <= {v} <= {u}");
+    }
+    assert!(lower.iter().zip(&upper).any(|(l, u)| l < u), "{p}");
+    let rmse = p["rmse"].as_f64().unwrap();
+    assert!(rmse.is_finite());
+    assert_eq!(post["rmse"].as_f64().unwrap(), rmse);
+    assert_eq!(list(&post["estimated_values"]), values);
+    let pooled = run("pooled");
+    assert_eq!(&pooled["estimates"]["posterior"], p);
+    assert_eq!(
+        pooled["rmse"].as_f64(),
+        pooled["estimates"]["pooled"]["rmse"].as_f64()
+    );
+    assert_ne!(pooled["rmse"].as_f64(), Some(rmse));
+}
