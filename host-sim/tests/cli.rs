@@ -772,6 +772,7 @@ fn a_mission_that_measures_nothing_is_an_error() {
         &["run", "--grid", "1x1"],
         "the mission measured no pixel (grid 1x1, camera 5x5 px): its RMSE is not defined",
     );
+}
 
 /// `--estimator posterior` reports the team's posterior estimate: RUN.json's
 /// `estimates.posterior` has finite values inside their intervals, and the top-level
