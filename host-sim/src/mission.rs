@@ -446,11 +446,16 @@ impl MissionResult {
 
     /// Makes `estimator`'s values and RMSE the mission's ([`Self::estimated_values`],
     /// [`Self::rmse`]); an estimator not computed is an error naming it.
+    /// A mission that measured nothing keeps no estimate (its callers say so in their
+    /// own words: `qipp run` names the grid and the camera).
     pub fn choose(&mut self, estimator: EstimatorChoice) -> Result<(), MissionError> {
+        if self.measurements == 0 {
+            return Ok(());
+        }
         let s = self.estimates.of(estimator.core()).ok_or_else(|| {
             MissionError::Config(format!(
-                "--estimator {}: not computed for this mission (nothing was measured; the \
-                 posterior estimate is not made on a lake flown in a window)",
+                "--estimator {}: not computed for this mission (the posterior estimate is \
+                 not made on a lake flown in a window)",
                 estimator.name()
             ))
         })?;
