@@ -273,7 +273,9 @@ pub fn replay(
 ) -> Result<DroneRun, String> {
     let mut d = Box::new(Drone::<Paper>::EMPTY);
     let mut tree: Box<PlanTree<Paper>> = Box::new(SearchTree::EMPTY);
-    let err = |what: &str, e: qipp_core::drone::DroneError| format!("replay: {what}: {e:?}");
+    let err = |what: &str, e: qipp_core::drone::DroneError| {
+        format!("replay: {what}: {}", crate::core_words::drone(e))
+    };
     d.reset(
         &drone_settings(cfg.drone, cfg.budget, cfg.robots, key),
         ws,

@@ -15,6 +15,7 @@ pub mod axis_report;
 pub mod bench;
 pub mod cells;
 pub mod cli;
+pub mod core_words;
 pub mod cpu_clock;
 pub mod dataset;
 pub mod figures;

@@ -477,7 +477,7 @@ impl std::fmt::Display for MissionError {
                 f,
                 "drone {id}: the settings do not fit the drone's capacity profile: {c} is too small"
             ),
-            MissionError::Drone(id, e) => write!(f, "drone {id}: {e:?}"),
+            MissionError::Drone(id, e) => write!(f, "drone {id}: {}", crate::core_words::drone(*e)),
         }
     }
 }

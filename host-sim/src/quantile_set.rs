@@ -54,7 +54,7 @@ pub fn parse_quantiles(s: &str) -> Result<QuantileSet, QuantilesError> {
             }
             QuantileSet::from_slice(&ps).map_err(|e| QuantilesError::Set {
                 spec: s.to_string(),
-                reason: format!("{e:?}"),
+                reason: crate::core_words::quantile(e),
             })
         }
     }

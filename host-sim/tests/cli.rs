@@ -135,7 +135,7 @@ fn map_covers_a_lake_larger_than_the_window() {
     let (code, _, err) = map(&["--window", "200x150"]);
     assert_eq!(code, 1, "{err}");
     assert!(
-        err.contains("--window 200x150") && err.contains("SpacingTooCoarse"),
+        err.contains("--window 200x150") && err.contains("the lengthscale is shorter"),
         "{err}"
     );
 }
@@ -777,4 +777,65 @@ fn a_mission_that_measures_nothing_is_an_error() {
         &["run", "--grid", "1x1"],
         "the mission measured no pixel (grid 1x1, camera 5x5 px): its RMSE is not defined",
     );
+}
+
+/// The core's errors reach a user as words naming the flag or key, never as the core's
+/// type names; `--reboot` and `--dropout` take the comma list a spec writes.
+#[test]
+fn core_errors_are_words_naming_the_setting() {
+    let fast = ["run", "--budget", "2", "--queries", "4"];
+    let with = |extra: &[&'static str]| -> Vec<&'static str> {
+        fast.iter().chain(extra).copied().collect()
+    };
+    rejects(
+        &with(&["--lengthscale", "0.5"]),
+        "the lengthscale is shorter than the inducing features' spacing",
+    );
+    rejects(
+        &with(&["--reboot", "0@999999"]),
+        "--reboot '0@999999': the drone must be 0 to 15 and the round 0 to 65535",
+    );
+    rejects(
+        &with(&["--dropout", "1@"]),
+        "--dropout '1@': want DRONE@ROUND",
+    );
+    for flag in ["--reboot", "--dropout"] {
+        let (code, out, err) = support::qipp(&with(&["--robots", "2", flag, "0@1,1@2"]));
+        assert_eq!(code, 0, "{flag}: {err}");
+        assert!(out.starts_with("rmse,"), "{flag}: {out}");
+    }
+    let (_, _, err) = support::qipp(&with(&["--lengthscale", "0.5"]));
+    assert!(
+        !err.contains("Gp(") && !err.contains("SpacingTooCoarse"),
+        "{err}"
+    );
+
+    let dir = tempfile::tempdir().unwrap();
+    let cam = "[camera]\nkind = \"simulated\"\ndataset = \"synthetic-A\"\n";
+    for (body, want) in [
+        (
+            "[workspace]\ncamera = [0, 0]\n",
+            "workspace.camera = [0, 0]: the camera must have 1 to 8 pixels a side",
+        ),
+        (
+            "[workspace]\ngrid = [0, 25]\n",
+            "workspace.grid = [0, 25]: the grid must have 1 to 64 cells a side",
+        ),
+        ("[team]\nrobots = 0\n", "team.robots = 0: must be 1 to 16"),
+    ] {
+        let m = write(dir.path(), "m.toml", &format!("drone = 0\n{body}{cam}"));
+        let out = dir.path().join("RUN.json");
+        rejects(
+            &[
+                "fly",
+                "--mavlink",
+                "udpin:127.0.0.1:0",
+                "--mission",
+                &m,
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            want,
+        );
+    }
 }

@@ -103,7 +103,19 @@ pub(super) fn fly_cmd(a: &FlyArgs) -> CliResult {
         w.camera[0],
         w.camera[1],
     )
-    .map_err(|e| format!("{here}: [workspace]: {e:?}"))?;
+    .map_err(|e| {
+        use qipp_core::geometry::GeometryError as G;
+        let key = match e {
+            G::BadSize => format!("width_m = {}, height_m = {}", w.width_m, w.height_m),
+            G::CameraTooLarge => format!("camera = {:?}", w.camera),
+            G::GridTooLarge | G::LakeTooLarge => format!("grid = {:?}", w.grid),
+            G::RasterTooLarge => format!("grid = {:?}, camera = {:?}", w.grid, w.camera),
+        };
+        format!(
+            "{here}: workspace.{key}: {}",
+            crate::core_words::geometry(e)
+        )
+    })?;
     let field = mission_field(&m, &ws)?;
     let t = &m.team;
     let cfg = MissionConfig {

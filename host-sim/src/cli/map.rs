@@ -171,10 +171,10 @@ pub(super) fn map_cmd(a: &MapArgs) -> CliResult {
         let build = |gp: &mut SparseGp, origin: (f64, f64)| -> CliResult {
             gp.reset_window(gs, origin, window).map_err(|e| {
                 CliError(format!(
-                    "sparse GP over the --window {}: {e:?} (the inducing grid must be finer \
-                     than the lengthscale: a window of at most about 85x66 m at 14 x 11 \
-                     features and l = 12 m)",
-                    a.window
+                    "sparse GP over the --window {}: {} (a window of at most about 85x66 m at \
+                     14 x 11 features and l = 12 m)",
+                    a.window,
+                    crate::core_words::gp(e)
                 ))
             })?;
             // The drone's halo: data far outside would be fitted by the edge features
@@ -187,7 +187,7 @@ pub(super) fn map_cmd(a: &MapArgs) -> CliResult {
                     && y <= origin.1 + window.1 + halo
             });
             gp.absorb_iter(near)
-                .map_err(|e| CliError(format!("sparse GP: {e:?}")))?;
+                .map_err(|e| CliError(format!("sparse GP: {}", crate::core_words::gp(e))))?;
             Ok(())
         };
         let mut mv = vec![(0.0, 0.0); pixels.len()];

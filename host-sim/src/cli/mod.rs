@@ -179,8 +179,13 @@ impl LakeArgs {
             }
             None => (5, 5),
         };
-        qipp_core::geometry::Lake::new(w, h, cols, rows, cam_x, cam_y)
-            .map_err(|e| CliError(format!("--workspace {}: {e:?}", self.workspace)))
+        qipp_core::geometry::Lake::new(w, h, cols, rows, cam_x, cam_y).map_err(|e| {
+            CliError(format!(
+                "--workspace {} --grid/--raster: {}",
+                self.workspace,
+                crate::core_words::geometry(e)
+            ))
+        })
     }
 
     /// The planning window these flags give, over `settings`' defaults.

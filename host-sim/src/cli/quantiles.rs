@@ -57,11 +57,16 @@ pub(super) fn quantiles_cmd(a: &QuantilesArgs) -> CliResult {
     let mut v = read_values(&a.values)?;
     v.sort_by(f64::total_cmp);
     let mut text = String::from("q,value,se\n");
+    let fail = |e| {
+        CliError(format!(
+            "{}: {}",
+            a.values.display(),
+            crate::core_words::quantile(e)
+        ))
+    };
     for &p in q.as_slice() {
-        let val = quantile_sorted(&v, p)
-            .map_err(|e| CliError(format!("{}: {e:?}", a.values.display())))?;
-        let se =
-            mj_se_sorted(&v, p).map_err(|e| CliError(format!("{}: {e:?}", a.values.display())))?;
+        let val = quantile_sorted(&v, p).map_err(fail)?;
+        let se = mj_se_sorted(&v, p).map_err(fail)?;
         text.push_str(&format!("{p},{val},{se}\n"));
     }
     say(&text)

@@ -56,11 +56,12 @@ pub struct RunArgs {
     /// Mission seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Lose drone D from round S on (repeatable), e.g. --dropout 1@5.
+    /// Lose drone D from round S on (repeatable, or a comma list), e.g. --dropout 1@5.
     #[arg(long)]
     dropout: Vec<String>,
     /// Drone D loses its RAM at the start of its turn in round R and is rebuilt from its
-    /// journal (repeatable), e.g. --reboot 1@5: the mission is the one without it.
+    /// journal (repeatable, or a comma list), e.g. --reboot 1@5: the mission is the one
+    /// without it.
     #[arg(long)]
     reboot: Vec<String>,
     /// No frame gets through in rounds A..=B, e.g. --blackout 3-8.
@@ -77,16 +78,31 @@ pub struct RunArgs {
     out: Option<PathBuf>,
 }
 
-/// Parses `D@S` (drone D lost from round S).
-fn parse_dropout(s: &str) -> CliResult<(u8, u16)> {
-    split_pair(s, '@')
-        .ok_or_else(|| CliError(format!("--dropout '{s}': want DRONE@ROUND, e.g. 1@5")))
-}
-
-/// Parses `D@R` (drone D reboots in round R).
-fn parse_reboot(s: &str) -> CliResult<(u8, u16)> {
-    split_pair(s, '@')
-        .ok_or_else(|| CliError(format!("--reboot '{s}': want DRONE@ROUND, e.g. 1@5")))
+/// Parses each `D@R` of `--FLAG` values, each value one or a comma-separated list
+/// (`1@5,2@7`, as a spec writes it): drone D from round R (`--dropout`) or in round R
+/// (`--reboot`). A number too large is named as such, not as a bad form.
+fn parse_drone_rounds(flag: &str, values: &[String]) -> CliResult<Vec<(u8, u16)>> {
+    let mut out = Vec::new();
+    for s in values.iter().flat_map(|v| v.split(',')) {
+        let pair = s.split_once('@').and_then(|(d, r)| {
+            let all_digits = |t: &str| !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit());
+            (all_digits(d.trim()) && all_digits(r.trim())).then(|| (d.trim(), r.trim()))
+        });
+        let Some((d, r)) = pair else {
+            return Err(CliError(format!(
+                "--{flag} '{s}': want DRONE@ROUND (whole numbers), e.g. 1@5; several as 1@5,2@7"
+            )));
+        };
+        let (Ok(d), Ok(r)) = (d.parse::<u8>(), r.parse::<u16>()) else {
+            return Err(CliError(format!(
+                "--{flag} '{s}': the drone must be 0 to {} and the round 0 to {}",
+                qipp_core::config::MAX_DRONES - 1,
+                u16::MAX
+            )));
+        };
+        out.push((d, r));
+    }
+    Ok(out)
 }
 
 /// Parses `A-B` (rounds A to B inclusive).
@@ -137,17 +153,9 @@ impl RunArgs {
             seed: self.seed,
             drone: self.planner_args.drone(q)?,
             noise_sd: self.planner_args.sensor_noise,
-            dropouts: self
-                .dropout
-                .iter()
-                .map(|d| parse_dropout(d))
-                .collect::<CliResult<_>>()?,
+            dropouts: parse_drone_rounds("dropout", &self.dropout)?,
             blackout: self.blackout.as_deref().map(parse_blackout).transpose()?,
-            reboots: self
-                .reboot
-                .iter()
-                .map(|r| parse_reboot(r))
-                .collect::<CliResult<_>>()?,
+            reboots: parse_drone_rounds("reboot", &self.reboot)?,
             start_image: self.start_image,
         };
         config.validate().map_err(|e| CliError(flag_error(&e)))?;

@@ -137,7 +137,11 @@ impl std::fmt::Display for SetupError {
                 f,
                 "the settings do not fit the drone's capacity profile: {c} is too small"
             ),
-            e => write!(f, "the drone refused its settings: {e:?}"),
+            e => write!(
+                f,
+                "the drone refused its settings: {}",
+                crate::core_words::drone(e)
+            ),
         }
     }
 }
@@ -236,17 +240,19 @@ impl Crew<'_> {
         radio: Option<&mut UdpRadio>,
         journal: &mut Option<&mut Journal>,
     ) -> Result<(), String> {
-        let frame = self
-            .drone
-            .observe(pixels)
-            .map_err(|e| format!("the drone refused the image: {e:?}"))?;
+        let frame = self.drone.observe(pixels).map_err(|e| {
+            format!(
+                "the drone refused the image: {}",
+                crate::core_words::drone(e)
+            )
+        })?;
         self.report.own_values.extend(frame.values().flatten());
         self.report.images += 1;
         let mut buf = [0u8; MAX_FRAME_LEN];
         let n = self
             .drone
             .encode(&frame, &mut buf)
-            .map_err(|e| format!("cannot encode the frame: {e:?}"))?;
+            .map_err(|e| format!("cannot encode the frame: {}", crate::core_words::drone(e)))?;
         self.journal(journal, Whose::Own, &buf[..n]);
         if let (true, Some(radio)) = (self.setup.talk, radio) {
             radio.send(&buf[..n]);
@@ -560,12 +566,18 @@ pub fn fly(
                                     break;
                                 }
                                 Err(e) => {
-                                    crew.report.outcome = Outcome::Failed(format!("plan: {e:?}"));
+                                    crew.report.outcome = Outcome::Failed(format!(
+                                        "plan: {}",
+                                        crate::core_words::drone(e)
+                                    ));
                                     break;
                                 }
                             };
                             if let Err(e) = crew.drone.move_to(next) {
-                                crew.report.outcome = Outcome::Failed(format!("move: {e:?}"));
+                                crew.report.outcome = Outcome::Failed(format!(
+                                    "move: {}",
+                                    crate::core_words::drone(e)
+                                ));
                                 break;
                             }
                             crew.report.log.path.push([next.col, next.row]);
@@ -580,7 +592,10 @@ pub fn fly(
     let mut est = [0.0; qipp_core::config::MAX_QUANTILES];
     match crew.drone.estimate(&mut est) {
         Ok(q) => crew.report.log.own_estimate = est[..q].to_vec(),
-        Err(e) => say(format!("drone {me}: no estimate of its own: {e:?}")),
+        Err(e) => say(format!(
+            "drone {me}: no estimate of its own: {}",
+            crate::core_words::drone(e)
+        )),
     }
     crew.report.holds = pilot.holds().to_vec();
     crew.report.link = link.counters();

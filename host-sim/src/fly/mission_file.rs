@@ -313,6 +313,10 @@ impl MissionFile {
                     .into(),
             );
         }
+        let most = qipp_core::config::MAX_DRONES;
+        if !(1..=most).contains(&t.robots) {
+            return Err(format!("team.robots = {}: must be 1 to {most}", t.robots));
+        }
         if (self.drone as usize) >= t.robots {
             return Err(format!(
                 "drone = {}: not in a team of {} (ids are 0 to {})",
@@ -491,6 +495,10 @@ mod tests {
         };
         bad(&format!("drone = 0\nbudgett = 3\n{cam}"), "budgett");
         bad(&format!("drone = 2\n{cam}"), "drone = 2");
+        bad(
+            &format!("drone = 0\n[team]\nrobots = 0\n{cam}"),
+            "team.robots = 0: must be 1 to 16",
+        );
         bad(
             &format!("drone = 0\n[team]\ncomm = \"stochastic\"\n{cam}"),
             "stochastic",
