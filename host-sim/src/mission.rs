@@ -607,6 +607,31 @@ pub struct MissionSetup {
 /// Flies `setup` with the drones it names (the exact reference, or the core at its
 /// capacity profile) over its lake.
 pub fn fly(field: &Field, setup: &MissionSetup) -> Result<MissionResult, MissionError> {
+    let res = fly_unchecked(field, setup)?;
+    finite_score(&res)?;
+    Ok(res)
+}
+
+/// A mission that measured something has a finite RMSE; else its values overflow a
+/// squared difference (`--normalise none` on values near 1e308): an error naming the
+/// cause, never an `inf` or `NaN` score in a table.
+fn finite_score(res: &MissionResult) -> Result<(), MissionError> {
+    if res.measurements == 0 || res.rmse.is_finite() {
+        return Ok(());
+    }
+    let largest = res
+        .true_values
+        .iter()
+        .chain(&res.estimated_values)
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    Err(MissionError::Config(format!(
+        "the RMSE overflows: the field's quantiles reach {largest:e}, too large to square \
+         (values overflow); normalise the dataset (--normalise minmax, the default, or \
+         divide:K)"
+    )))
+}
+
+fn fly_unchecked(field: &Field, setup: &MissionSetup) -> Result<MissionResult, MissionError> {
     let (cfg, lake) = (&setup.config, &setup.lake);
     match (setup.model, setup.profile) {
         (Model::Exact, _) => {

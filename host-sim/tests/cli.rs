@@ -454,19 +454,8 @@ fn bad_input_is_one_line_and_never_a_panic() {
     let corrupt_npy = write(d, "corrupt.npy", "\u{93}NUMPY garbage");
     let land = {
         // A 2 x 2 float64 .npy of NaNs: an all-no-data raster.
-        let mut b = b"\x93NUMPY\x01\x00".to_vec();
-        let mut h = "{'descr': '<f8', 'fortran_order': False, 'shape': (2, 2), }".to_string();
-        while !(10 + h.len() + 1).is_multiple_of(64) {
-            h.push(' ');
-        }
-        h.push('\n');
-        b.extend((h.len() as u16).to_le_bytes());
-        b.extend(h.as_bytes());
-        for _ in 0..4 {
-            b.extend(f64::NAN.to_le_bytes());
-        }
         let p = d.join("land.npy");
-        std::fs::write(&p, b).unwrap();
+        support::write_f8_npy(&p, 2, 2, &[f64::NAN; 4]);
         p.to_string_lossy().into_owned()
     };
     // An IFD whose sizes overflow inside the tiff crate (found by mutating a fixture).
@@ -838,4 +827,27 @@ fn core_errors_are_words_naming_the_setting() {
             want,
         );
     }
+}
+
+/// `--normalise none` on values near 1e308: the RMSE would overflow to inf; it is an
+/// error naming the cause, never `rmse,inf`.
+#[test]
+fn an_overflowing_score_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let npy = dir.path().join("huge.npy");
+    support::write_overflowing_npy(&npy);
+    rejects(
+        &[
+            "run",
+            "--dataset",
+            npy.to_str().unwrap(),
+            "--normalise",
+            "none",
+            "--budget",
+            "2",
+            "--queries",
+            "4",
+        ],
+        "the RMSE overflows: the field's quantiles reach 1e308, too large to square (values overflow)",
+    );
 }

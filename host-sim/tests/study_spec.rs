@@ -699,3 +699,35 @@ comm = ["none", "full"]
         "{err}"
     );
 }
+
+/// A study on values near 1e308 with `--normalise none`: the first mission's RMSE would
+/// be inf; the study stops with the cause, never an `inf` row in runs.csv.
+#[test]
+fn an_overflowing_score_stops_the_study_naming_the_cause() {
+    let tmp = tempfile::tempdir().unwrap();
+    let npy = tmp.path().join("huge.npy");
+    support::write_overflowing_npy(&npy);
+    let spec = format!(
+        "name = \"huge\"\nseeds = 1\ndatasets = [{:?}]\n[fixed]\nbudget = 2\nqueries = 4\n[axes]\nrobots = [1]\n",
+        npy.to_str().unwrap()
+    );
+    let path = write_spec(tmp.path(), "huge.toml", &spec);
+    let out = tmp.path().join("out");
+    let (code, _, err) = qipp(&[
+        "study",
+        "--spec",
+        path.to_str().unwrap(),
+        "--normalise",
+        "none",
+        "--no-figures",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("the RMSE overflows") && err.contains("values overflow"),
+        "{err}"
+    );
+    let runs = std::fs::read_to_string(out.join("runs.csv")).unwrap_or_default();
+    assert!(!runs.contains("inf") && !runs.contains("NaN"), "{runs}");
+}

@@ -47,3 +47,29 @@ pub fn runs_without_wall_time(dir: &Path) -> Vec<String> {
         .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
         .collect()
 }
+
+/// Writes a little-endian float64 `.npy` of `rows x cols` (C order) at `path`.
+pub fn write_f8_npy(path: &Path, rows: usize, cols: usize, values: &[f64]) {
+    assert_eq!(values.len(), rows * cols);
+    let mut b = b"\x93NUMPY\x01\x00".to_vec();
+    let mut h = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({rows}, {cols}), }}");
+    while !(10 + h.len() + 1).is_multiple_of(64) {
+        h.push(' ');
+    }
+    h.push('\n');
+    b.extend((h.len() as u16).to_le_bytes());
+    b.extend(h.as_bytes());
+    for v in values {
+        b.extend(v.to_le_bytes());
+    }
+    std::fs::write(path, b).unwrap();
+}
+
+/// A 60 x 80 field of values near the largest float64 (`1e308`, every third `-1e308`):
+/// any squared difference of two of them overflows.
+pub fn write_overflowing_npy(path: &Path) {
+    let v: Vec<f64> = (0..60 * 80)
+        .map(|i| if i % 3 == 0 { -1e308 } else { 1e308 })
+        .collect();
+    write_f8_npy(path, 60, 80, &v);
+}
