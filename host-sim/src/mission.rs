@@ -635,16 +635,7 @@ fn fly_unchecked(field: &Field, setup: &MissionSetup) -> Result<MissionResult, M
     let (cfg, lake) = (&setup.config, &setup.lake);
     match (setup.model, setup.profile) {
         (Model::Exact, _) => {
-            if windowed(lake, &cfg.drone) {
-                return Err(MissionError::Config(format!(
-                    "--model exact: the dense reference flies lakes up to the planning window \
-                     ({} m x {} m); this one is {} m x {} m",
-                    cfg.drone.window.width_m,
-                    cfg.drone.window.height_m,
-                    lake.width_m,
-                    lake.height_m
-                )));
-            }
+            exact_fits(lake, &cfg.drone)?;
             let ws = lake_workspace(lake)?;
             crate::reference::mission::run_reference_mission(field, &ws, cfg)
         }
@@ -656,6 +647,37 @@ fn fly_unchecked(field: &Field, setup: &MissionSetup) -> Result<MissionResult, M
         }
         (Model::Sparse, Profile::Host) => run_lake_mission_with::<Host>(field, lake, cfg),
     }
+}
+
+/// The exact reference flies only a lake its planning window covers (it has no window
+/// that follows a drone).
+pub fn exact_fits(lake: &Lake, settings: &DroneSettings) -> Result<(), MissionError> {
+    if windowed(lake, settings) {
+        return Err(MissionError::Config(format!(
+            "--model exact: the dense reference flies lakes up to the planning window \
+             ({} m x {} m); this one is {} m x {} m",
+            settings.window.width_m, settings.window.height_m, lake.width_m, lake.height_m
+        )));
+    }
+    Ok(())
+}
+
+/// The GP's inducing features can represent its kernel over the extent they span (the
+/// planning window, or the lake where it is smaller): checked before any mission flies,
+/// so a spec axis of lengthscales fails before the first, not in the middle.
+pub fn features_fit(lake: &Lake, settings: &DroneSettings) -> Result<(), MissionError> {
+    use qipp_core::gp::AxisFactor;
+    let (gp, w) = (&settings.gp, &settings.window);
+    let extent = (w.width_m.min(lake.width_m), w.height_m.min(lake.height_m));
+    AxisFactor::check(gp.features_x, extent.0, gp.lengthscale_m)
+        .and_then(|()| AxisFactor::check(gp.features_y, extent.1, gp.lengthscale_m))
+        .map_err(|e| {
+            MissionError::Config(format!(
+                "--lengthscale {}: {}",
+                gp.lengthscale_m,
+                crate::core_words::gp(e)
+            ))
+        })
 }
 
 /// True when drones with `settings` fly `lake` in a window that follows them

@@ -49,6 +49,9 @@ pub const MAX_SPEC_BYTES: u64 = 16 << 20;
 /// anything is built.
 pub const MAX_ROWS: u64 = 250_000;
 
+/// The longest study or experiment name, in characters (it names files).
+pub const MAX_NAME_LEN: usize = 100;
+
 /// How [`PAPER_TABLE_1`] is named in errors and study.json.
 pub const PAPER_TABLE_1_FILE: &str = "studies/paper-table-1.toml";
 
@@ -223,6 +226,21 @@ struct Parser<'a> {
     line_ends: Vec<usize>,
 }
 
+/// What a value means, for the duplicate check: numbers by value, also each side of a
+/// `WxH` pair (`1` and `"01"`, `80x60` and `80.0x60.0` are one value); other text as
+/// written.
+fn same_value(v: &str) -> String {
+    let parts: Option<Vec<f64>> = v.split('x').map(|p| p.trim().parse().ok()).collect();
+    match parts {
+        Some(nums) if !v.trim().is_empty() => nums
+            .iter()
+            .map(|n| format!("{n}"))
+            .collect::<Vec<_>>()
+            .join("x"),
+        _ => v.to_string(),
+    }
+}
+
 /// A fixed setting as parsed: name, value, line, dotted key.
 type FixedEntry = (String, String, usize, String);
 
@@ -291,6 +309,28 @@ impl<'a> Parser<'a> {
                 format!("want a string, got {}", type_name(other)),
             )),
         }
+    }
+
+    /// A study's or experiment's name: it names files and folders (study.json, a shard's
+    /// folder), so it must be one: 1 to [`MAX_NAME_LEN`] letters, digits, `-`, `_` or `.`,
+    /// not starting with `.`.
+    fn file_name(&self, v: &Spanned<DeValue<'_>>, key: &str) -> Result<String, SpecError> {
+        let s = self.string(v, key)?;
+        let ok = |c: char| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.');
+        if s.is_empty() || s.len() > MAX_NAME_LEN || s.starts_with('.') || !s.chars().all(ok) {
+            let shown: String = s.chars().take(40).collect();
+            let more = if s.chars().count() > 40 { "..." } else { "" };
+            return Err(self.error(
+                v.span(),
+                key,
+                format!(
+                    "\"{shown}{more}\" ({} characters) cannot name a file: use 1 to \
+                     {MAX_NAME_LEN} letters, digits, '-', '_' or '.', not starting with '.'",
+                    s.chars().count()
+                ),
+            ));
+        }
+        Ok(s)
     }
 
     /// A non-empty array of strings.
@@ -363,7 +403,7 @@ impl<'a> Parser<'a> {
             }
             let mut values: Vec<AxisValue> = Vec::new();
             // Values seen, hashed: the duplicate check is linear in the axis' length.
-            let mut seen = std::collections::HashSet::new();
+            let mut seen = std::collections::HashMap::new();
             for item in items {
                 let value = match item.get_ref() {
                     DeValue::Table(t) => self.carrying_value(t, item, &key, &setting)?,
@@ -373,11 +413,16 @@ impl<'a> Parser<'a> {
                         line: self.line(item.span()),
                     },
                 };
-                if !seen.insert(value.value.clone()) {
+                if let Some(first) = seen.insert(same_value(&value.value), value.value.clone()) {
+                    let same = if first == value.value {
+                        String::new()
+                    } else {
+                        format!(" (the same as {first})")
+                    };
                     return Err(self.error(
                         item.span(),
                         &key,
-                        format!("value {} twice", value.value),
+                        format!("value {} twice{same}", value.value),
                     ));
                 }
                 values.push(value);
@@ -599,7 +644,7 @@ impl<'a> Parser<'a> {
         for (k, v) in entries {
             let kk = format!("{path}{}", k.get_ref());
             match k.get_ref().as_ref() {
-                "name" if !path.is_empty() => name = self.string(v, &kk)?,
+                "name" if !path.is_empty() => name = self.file_name(v, &kk)?,
                 "fixed" => {
                     for f in self.fixed(self.table(v, &kk)?, &format!("{kk}."))? {
                         fixed.retain(|(n, _, _, _)| *n != f.0);
@@ -702,7 +747,7 @@ impl Spec {
         for (k, v) in &top {
             let key = k.get_ref().to_string();
             match key.as_str() {
-                "name" => name = Some(p.string(v, &key)?),
+                "name" => name = Some(p.file_name(v, &key)?),
                 "seeds" => {
                     seeds = match v.get_ref() {
                         DeValue::Integer(_) => scalar_text(v.get_ref())

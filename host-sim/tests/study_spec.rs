@@ -731,3 +731,55 @@ fn an_overflowing_score_stops_the_study_naming_the_cause() {
     let runs = std::fs::read_to_string(out.join("runs.csv")).unwrap_or_default();
     assert!(!runs.contains("inf") && !runs.contains("NaN"), "{runs}");
 }
+
+/// A spec is checked whole before its first mission: a combination of axes that cannot
+/// fly (the exact model on a lake past its window) and a lengthscale its features cannot
+/// represent are refused naming the combination or the line; a name that cannot name a
+/// file is refused at its line; duplicates are found by value, not spelling.
+#[test]
+fn specs_are_checked_whole() {
+    let tmp = tempfile::tempdir().unwrap();
+    let head = "name = \"whole\"\nseeds = 1\ndatasets = [\"synthetic-A\"]\n[fixed]\nbudget = 2\nqueries = 4\n[axes]\n";
+    let long = "a".repeat(5000);
+    let cases = [
+        (
+            format!(
+                "{head}workspace = [\"80x60\", \"160x120\"]\nmodel = [\"sparse\", \"exact\"]\n"
+            ),
+            "bad.toml:1: experiment whole: --model exact: the dense reference flies lakes up to \
+             the planning window (80 m x 60 m); this one is 160 m x 120 m (with budget = 2, \
+             queries = 4, workspace = 160x120, model = exact)"
+                .to_string(),
+        ),
+        (
+            format!("{head}lengthscale = [12, 0.5]\n"),
+            "bad.toml:8: axes.lengthscale: --lengthscale 0.5: the lengthscale is shorter than \
+             the inducing features' spacing"
+                .to_string(),
+        ),
+        (
+            head.replace("\"whole\"", &format!("\"{long}\"")) + "robots = [1]\n",
+            format!(
+                "bad.toml:1: name: \"{}...\" (5000 characters) cannot name a file",
+                &long[..40]
+            ),
+        ),
+        (
+            head.replace("\"whole\"", "\"runs/one\"") + "robots = [1]\n",
+            "bad.toml:1: name: \"runs/one\" (8 characters) cannot name a file".to_string(),
+        ),
+        (
+            format!("{head}robots = [1, \"01\"]\n"),
+            "bad.toml:8: axes.robots: value 01 twice (the same as 1)".to_string(),
+        ),
+        (
+            format!("{head}workspace = [\"80x60\", \"80.0x60.0\"]\n"),
+            "bad.toml:8: axes.workspace: value 80.0x60.0 twice (the same as 80x60)".to_string(),
+        ),
+    ];
+    for (text, want) in cases {
+        let err = study_error(tmp.path(), &text);
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains(&want), "{err}\nwant: {want}");
+    }
+}

@@ -179,6 +179,11 @@ impl RunArgs {
                 self.lake.workspace, self.lake.window
             )));
         }
+        match self.model {
+            Model::Exact => crate::mission::exact_fits(&lake, &config.drone),
+            Model::Sparse => crate::mission::features_fit(&lake, &config.drone),
+        }
+        .map_err(|e| e.to_string())?;
         Ok(MissionSetup {
             config,
             model: self.model,
