@@ -198,19 +198,19 @@ fn windowed_error(
     if points > max_points || points == 0 {
         return Ok(None);
     }
+    let gp_words = crate::core_words::gp;
     let gs = mission.drone.gp;
     let mut w: Box<WindowedGp<Host>> = Box::new(WindowedGp::EMPTY);
     w.reset(gs, WindowSettings::default(), (lake.width_m, lake.height_m))
-        .map_err(|e| format!("windowed GP: {e:?}"))?;
+        .map_err(|e| format!("windowed GP: {}", gp_words(e)))?;
     let mut exact = ExactGp::new(ExactGpSettings::from(&gs)).map_err(|e| format!("{e:?}"))?;
     for (img, &c) in images
         .iter()
         .zip(path.iter().skip(usize::from(!mission.start_image)))
     {
         let (x, y) = lake.cell_centre_m(c);
-        w.follow(x, y).map_err(|e| format!("{e:?}"))?;
-        w.absorb_image(img.iter().copied())
-            .map_err(|e| format!("{e:?}"))?;
+        w.follow(x, y).map_err(gp_words)?;
+        w.absorb_image(img.iter().copied()).map_err(gp_words)?;
         exact.add_many(img.iter().copied().filter(|p| !p.2.is_nan()));
     }
     let last = lake.cell_centre_m(*path.last().unwrap_or(&Cell::new(0, 0)));
@@ -241,8 +241,7 @@ fn windowed_error(
     let (ww, wh) = (w.window_m().2, w.window_m().3);
     for &c in path {
         let (x, y) = lake.cell_centre_m(c);
-        w.place((x - ww / 2.0, y - wh / 2.0))
-            .map_err(|e| format!("{e:?}"))?;
+        w.place((x - ww / 2.0, y - wh / 2.0)).map_err(gp_words)?;
         along_err = along_err.max(worst(&mut exact, &[(x, y)], &w)?);
     }
     Ok(Some((near_err, along_err, points)))
