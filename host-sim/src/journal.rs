@@ -103,18 +103,22 @@ mod tests {
         COLUMNS.iter().map(|c| c.to_string()).collect()
     }
 
-    const GOOD: &str = "mission,synthetic-A,quartiles,4,15,0,1.0e-1,3000,5.0e-2,0.661\n";
-    const GOOD2: &str = "mission,synthetic-A,quartiles,4,15,1,2.0e-1,3000,5.0e-2,0.661\n";
+    /// A whole row of seed `seed`: the mission's columns, then every estimator column.
+    fn row(seed: u32) -> String {
+        let estimates = ",1.0e-1".repeat(crate::estimates::Columns::LEN);
+        format!("mission,synthetic-A,quartiles,4,15,{seed},1.0e-1,3000,5.0e-2,0.661{estimates}\n")
+    }
 
     #[test]
     fn whole_rows_are_kept_and_bad_lines_set_aside() {
-        let mut bytes = GOOD.as_bytes().to_vec();
+        let (good, good2) = (row(0), row(1));
+        let mut bytes = good.as_bytes().to_vec();
         bytes.extend_from_slice(b"\xff\xfe not utf-8\n");
-        bytes.extend_from_slice(GOOD2.as_bytes());
+        bytes.extend_from_slice(good2.as_bytes());
         bytes.extend_from_slice(b"mission,synthetic-A,quar");
         let j = parse(&bytes, &columns());
         assert_eq!(j.done.len(), 2);
-        assert_eq!(j.kept, format!("{GOOD}{GOOD2}").as_bytes());
+        assert_eq!(j.kept, format!("{good}{good2}").as_bytes());
         let lines: Vec<usize> = j.bad.iter().map(|(n, _)| *n).collect();
         assert_eq!(lines, [2, 4]);
         assert_eq!(j.bad[1].1, b"mission,synthetic-A,quar");
@@ -123,22 +127,23 @@ mod tests {
     /// A whole row without its line end is torn (its last number may be cut short).
     #[test]
     fn a_last_line_without_its_end_is_torn() {
-        let j = parse(GOOD.trim_end().as_bytes(), &columns());
+        let j = parse(row(0).trim_end().as_bytes(), &columns());
         assert!(j.done.is_empty());
         assert_eq!(j.bad.len(), 1);
     }
 
     #[test]
     fn runs_csv_header_and_blank_lines_are_skipped_and_repeats_kept_once() {
-        let text = format!("experiment,dataset\n\n{GOOD}{GOOD}");
+        let good = row(0);
+        let text = format!("experiment,dataset\n\n{good}{good}");
         let j = parse(text.as_bytes(), &columns());
         assert_eq!((j.done.len(), j.bad.len(), j.rows), (1, 0, 2));
-        assert_eq!(j.kept, GOOD.as_bytes());
+        assert_eq!(j.kept, good.as_bytes());
     }
 
     #[test]
     fn rows_of_other_columns_are_bad() {
-        let j = parse(GOOD.as_bytes(), &["robots".to_string()]);
+        let j = parse(row(0).as_bytes(), &["robots".to_string()]);
         assert_eq!((j.done.len(), j.bad.len()), (0, 1));
     }
 }

@@ -135,7 +135,7 @@ fn map_covers_a_lake_larger_than_the_window() {
     let (code, _, err) = map(&["--window", "200x150"]);
     assert_eq!(code, 1, "{err}");
     assert!(
-        err.contains("--window 200x150") && err.contains("SpacingTooCoarse"),
+        err.contains("--window 200x150") && err.contains("the lengthscale is shorter"),
         "{err}"
     );
 }
@@ -449,19 +449,8 @@ fn bad_input_is_one_line_and_never_a_panic() {
     let corrupt_npy = write(d, "corrupt.npy", "\u{93}NUMPY garbage");
     let land = {
         // A 2 x 2 float64 .npy of NaNs: an all-no-data raster.
-        let mut b = b"\x93NUMPY\x01\x00".to_vec();
-        let mut h = "{'descr': '<f8', 'fortran_order': False, 'shape': (2, 2), }".to_string();
-        while !(10 + h.len() + 1).is_multiple_of(64) {
-            h.push(' ');
-        }
-        h.push('\n');
-        b.extend((h.len() as u16).to_le_bytes());
-        b.extend(h.as_bytes());
-        for _ in 0..4 {
-            b.extend(f64::NAN.to_le_bytes());
-        }
         let p = d.join("land.npy");
-        std::fs::write(&p, b).unwrap();
+        support::write_f8_npy(&p, 2, 2, &[f64::NAN; 4]);
         p.to_string_lossy().into_owned()
     };
     // An IFD whose sizes overflow inside the tiff crate (found by mutating a fixture).
@@ -825,4 +814,88 @@ fn run_reports_the_posterior_estimate() {
         pooled["estimates"]["pooled"]["rmse"].as_f64()
     );
     assert_ne!(pooled["rmse"].as_f64(), Some(rmse));
+}
+
+/// The core's errors reach a user as words naming the flag or key, never as the core's
+/// type names; `--reboot` and `--dropout` take the comma list a spec writes.
+#[test]
+fn core_errors_are_words_naming_the_setting() {
+    let fast = ["run", "--budget", "2", "--queries", "4"];
+    let with = |extra: &[&'static str]| -> Vec<&'static str> {
+        fast.iter().chain(extra).copied().collect()
+    };
+    rejects(
+        &with(&["--lengthscale", "0.5"]),
+        "the lengthscale is shorter than the inducing features' spacing",
+    );
+    rejects(
+        &with(&["--reboot", "0@999999"]),
+        "--reboot '0@999999': the drone must be 0 to 15 and the round 0 to 65535",
+    );
+    rejects(
+        &with(&["--dropout", "1@"]),
+        "--dropout '1@': want DRONE@ROUND",
+    );
+    for flag in ["--reboot", "--dropout"] {
+        let (code, out, err) = support::qipp(&with(&["--robots", "2", flag, "0@1,1@2"]));
+        assert_eq!(code, 0, "{flag}: {err}");
+        assert!(out.starts_with("rmse,"), "{flag}: {out}");
+    }
+    let (_, _, err) = support::qipp(&with(&["--lengthscale", "0.5"]));
+    assert!(
+        !err.contains("Gp(") && !err.contains("SpacingTooCoarse"),
+        "{err}"
+    );
+
+    let dir = tempfile::tempdir().unwrap();
+    let cam = "[camera]\nkind = \"simulated\"\ndataset = \"synthetic-A\"\n";
+    for (body, want) in [
+        (
+            "[workspace]\ncamera = [0, 0]\n",
+            "workspace.camera = [0, 0]: the camera must have 1 to 8 pixels a side",
+        ),
+        (
+            "[workspace]\ngrid = [0, 25]\n",
+            "workspace.grid = [0, 25]: the grid must have 1 to 64 cells a side",
+        ),
+        ("[team]\nrobots = 0\n", "team.robots = 0: must be 1 to 16"),
+    ] {
+        let m = write(dir.path(), "m.toml", &format!("drone = 0\n{body}{cam}"));
+        let out = dir.path().join("RUN.json");
+        rejects(
+            &[
+                "fly",
+                "--mavlink",
+                "udpin:127.0.0.1:0",
+                "--mission",
+                &m,
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            want,
+        );
+    }
+}
+
+/// `--normalise none` on values near 1e308: the RMSE would overflow to inf; it is an
+/// error naming the cause, never `rmse,inf`.
+#[test]
+fn an_overflowing_score_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let npy = dir.path().join("huge.npy");
+    support::write_overflowing_npy(&npy);
+    rejects(
+        &[
+            "run",
+            "--dataset",
+            npy.to_str().unwrap(),
+            "--normalise",
+            "none",
+            "--budget",
+            "2",
+            "--queries",
+            "4",
+        ],
+        "the RMSE overflows: the field's quantiles reach 1e308, too large to square (values overflow)",
+    );
 }

@@ -76,9 +76,9 @@ pub(crate) fn quantile_table(
     q.as_slice()
         .iter()
         .map(|&p| {
-            let val =
-                quantile_sorted(&values, p).map_err(|e| CliError(format!("{name}: {e:?}")))?;
-            let se = mj_se_sorted(&values, p).map_err(|e| CliError(format!("{name}: {e:?}")))?;
+            let fail = |e| CliError(format!("{name}: {}", crate::core_words::quantile(e)));
+            let val = quantile_sorted(&values, p).map_err(fail)?;
+            let se = mj_se_sorted(&values, p).map_err(fail)?;
             Ok((p, val, se))
         })
         .collect()
