@@ -548,7 +548,6 @@ impl<C: Capacity> Drone<C> {
             settings.discount,
             gp,
         )?;
-        self.problem.set_share(settings.share);
         self.ws = *ws;
         Ok(())
     }
@@ -898,6 +897,7 @@ impl<C: Capacity> Drone<C> {
             gp: self.belief.gp(),
             mask: &self.mask,
             objective: &mut self.objective,
+            share: &self.settings.share,
             probe: &mut probe,
         };
         let rng = self.rng.as_mut().ok_or(DroneError::NotReset)?;

@@ -131,23 +131,26 @@ impl CellSet {
 /// their reward scaled by `outside_weight`, so drones that rarely hear each other stop
 /// imaging what a teammate will (every drone knows the team's starts: they are the
 /// mission plan). `outside_weight = 1` ([`TeamShare::NONE`], the default) is the paper's
-/// planner, bit for bit. Kept as the starts' centres in lake metres, so it holds on a
-/// window that moves: 136 bytes, whatever the lake.
+/// planner, bit for bit. Kept as the starts' lake cells, so it holds on a window that
+/// moves: 40 bytes, whatever the lake, held once (in the drone's settings; the planner
+/// borrows it). [`TeamShare::NONE`] is all zero bytes (the weight is kept as its
+/// discount, `1 - outside_weight`), so a drone's empty state stays zero-initialised (in
+/// `.bss` on a chip, not copied from flash).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct TeamShare {
-    centres: [[f32; 2]; MAX_DRONES],
+    starts: [Cell; MAX_DRONES],
     n: u8,
     own: u8,
-    outside_weight: f32,
+    /// `1 - outside_weight`: 0 weighs every image the same.
+    outside_discount: f32,
 }
 
 /// Why a team share was refused.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum ShareError {
-    /// No starts, more than [`MAX_DRONES`], `own` not one of them, or a centre that is
-    /// not finite.
+    /// No starts, more than [`MAX_DRONES`], or `own` not one of them.
     BadTeam,
     /// The weight is not in [0, 1].
     BadWeight,
@@ -156,10 +159,10 @@ pub enum ShareError {
 impl TeamShare {
     /// No share: every image weighs the same (the paper's planner).
     pub const NONE: Self = Self {
-        centres: [[0.0; 2]; MAX_DRONES],
+        starts: [Cell::new(0, 0); MAX_DRONES],
         n: 0,
         own: 0,
-        outside_weight: 1.0,
+        outside_discount: 0.0,
     };
 
     /// The weight alone, before the team's starts are known (no effect until
@@ -169,42 +172,44 @@ impl TeamShare {
             return Err(ShareError::BadWeight);
         }
         Ok(Self {
-            outside_weight,
+            outside_discount: 1.0 - outside_weight,
             ..Self::NONE
         })
     }
 
-    /// This weight for drone `own` of a team starting at `centres` (each start cell's
-    /// centre, lake metres, by drone index).
-    pub fn with_team(&self, centres: &[(f64, f64)], own: usize) -> Result<Self, ShareError> {
-        if centres.is_empty() || centres.len() > MAX_DRONES || own >= centres.len() {
+    /// This weight for drone `own` of a team starting at `starts` (lake cells, by drone
+    /// index).
+    pub fn with_team(&self, starts: &[Cell], own: usize) -> Result<Self, ShareError> {
+        if starts.is_empty() || starts.len() > MAX_DRONES || own >= starts.len() {
             return Err(ShareError::BadTeam);
         }
         let mut s = *self;
-        for (c, &(x, y)) in s.centres.iter_mut().zip(centres) {
-            if !(x.is_finite() && y.is_finite()) {
-                return Err(ShareError::BadTeam);
-            }
-            *c = [x as f32, y as f32];
-        }
-        (s.n, s.own) = (centres.len() as u8, own as u8);
+        s.starts[..starts.len()].copy_from_slice(starts);
+        (s.n, s.own) = (starts.len() as u8, own as u8);
         Ok(s)
     }
 
     /// The weight of images outside the share.
     pub fn outside_weight(&self) -> f32 {
-        self.outside_weight
+        1.0 - self.outside_discount
     }
 
-    /// The reward weight of an image whose centre is at `(x, y)` lake metres: 1 inside
-    /// the share (or with no share, or a team of one), `outside_weight` outside.
-    pub fn weight_at(&self, x: f64, y: f64) -> f64 {
-        if self.n < 2 || self.outside_weight == 1.0 {
+    /// The reward weight of an image at `cell` of the planning window `ws` (whose
+    /// raster's origin is the window's corner in lake metres): 1 inside the share (or
+    /// with no share, or a team of one), `outside_weight` outside.
+    pub fn weight_at(&self, ws: &Workspace, cell: Cell) -> f64 {
+        if self.n < 2 || self.outside_discount == 0.0 {
             return 1.0;
         }
+        let (x, y) = ws.cell_centre_m(cell);
+        let (cw, ch) = (
+            ws.raster.width_m / ws.cols as f64,
+            ws.raster.height_m / ws.rows as f64,
+        );
         let mut best = (f64::INFINITY, 0u8);
-        for (k, c) in self.centres[..self.n as usize].iter().enumerate() {
-            let (dx, dy) = (c[0] as f64 - x, c[1] as f64 - y);
+        for (k, c) in self.starts[..self.n as usize].iter().enumerate() {
+            let dx = (c.col as f64 + 0.5) * cw - x;
+            let dy = (c.row as f64 + 0.5) * ch - y;
             let d = dx * dx + dy * dy;
             if d < best.0 {
                 best = (d, k as u8);
@@ -213,7 +218,7 @@ impl TeamShare {
         if best.1 == self.own {
             1.0
         } else {
-            self.outside_weight as f64
+            1.0 - self.outside_discount as f64
         }
     }
 }
@@ -225,8 +230,6 @@ impl TeamShare {
 pub struct IppProblem<C: Capacity = Host> {
     ws: Workspace,
     allowed: CellSet,
-    /// The drone's share of the lake in its team (reward weights outside it).
-    share: TeamShare,
     imagine: Imagine,
     variance_weight: f64,
     discount: f64,
@@ -280,7 +283,6 @@ impl<C: Capacity> IppProblem<C> {
     pub const EMPTY: Self = Self {
         ws: Workspace::ZERO,
         allowed: CellSet::NONE,
-        share: TeamShare::NONE,
         imagine: Imagine::Sample,
         variance_weight: 0.0,
         discount: 0.0,
@@ -315,7 +317,6 @@ impl<C: Capacity> IppProblem<C> {
         }
         self.ws = *ws;
         self.allowed = allowed.clone();
-        self.share = TeamShare::NONE;
         self.imagine = imagine;
         self.variance_weight = variance_weight;
         self.discount = discount;
@@ -354,17 +355,6 @@ impl<C: Capacity> IppProblem<C> {
     /// The cells the drone may enter.
     pub fn allowed(&self) -> &CellSet {
         &self.allowed
-    }
-
-    /// Sets the drone's share of the lake in its team ([`TeamShare`]); kept until the
-    /// next [`IppProblem::configure`], which clears it.
-    pub fn set_share(&mut self, share: TeamShare) {
-        self.share = share;
-    }
-
-    /// The drone's share of the lake in its team.
-    pub fn share(&self) -> &TeamShare {
-        &self.share
     }
 
     /// Starts a planning step from `root`: forgets the cell cache. The objective raster
@@ -526,6 +516,7 @@ impl<C: Capacity> IppProblem<C> {
         gp: &SparseGp<C>,
         mask: &Mask,
         objective: &mut Objective<C>,
+        share: &TeamShare,
         se_after: &mut [f64; MAX_QUANTILES],
         probe: &mut impl Probe,
     ) -> Option<(f64, u8)> {
@@ -644,8 +635,7 @@ impl<C: Capacity> IppProblem<C> {
             n as f64 * var_mean.to_f64(),
             variance_weight,
         );
-        let (x, y) = self.ws.cell_centre_m(cell);
-        Some((reward * self.share.weight_at(x, y), new_slot))
+        Some((reward * share.weight_at(&self.ws, cell), new_slot))
     }
 }
 
@@ -691,6 +681,7 @@ impl<C: Capacity, P: Probe> IppView<'_, C, P> {
             self.gp,
             self.mask,
             self.objective,
+            self.share,
             se,
             &mut self.probe,
         );
@@ -779,6 +770,8 @@ pub struct IppView<'a, C: Capacity = Host, P: Probe = NoProbe> {
     pub mask: &'a Mask,
     /// The objective raster holding the real belief's base.
     pub objective: &'a mut Objective<C>,
+    /// The drone's share of the lake in its team ([`TeamShare::NONE`]: none).
+    pub share: &'a TeamShare,
     /// Told of [`Phase::Imagine`], [`Phase::CellSolve`] and [`Phase::Objective`].
     pub probe: P,
 }

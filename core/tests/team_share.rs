@@ -2,35 +2,42 @@
 //! weight outside them, the refusals, and that no share plans as the paper's drone.
 
 use qipp_core::config::MAX_DRONES;
+use qipp_core::geometry::{Cell, Workspace};
 use qipp_core::ipp::{ShareError, TeamShare};
+
+/// The weight of an image at `cell` of the paper's lake (3.2 m x 2.4 m cells).
+fn at(share: &TeamShare, col: u8, row: u8) -> f64 {
+    share.weight_at(&Workspace::paper(), Cell::new(col, row))
+}
 
 #[test]
 fn inside_the_own_region_weighs_one_outside_the_weight() {
     let w = TeamShare::weight_only(0.25).unwrap();
-    // Two starts 40 m apart along x: the bisector is x = 30.
-    let s0 = w.with_team(&[(10.0, 30.0), (50.0, 30.0)], 0).unwrap();
-    let s1 = w.with_team(&[(10.0, 30.0), (50.0, 30.0)], 1).unwrap();
-    assert_eq!(s0.weight_at(29.0, 0.0), 1.0);
-    assert_eq!(s0.weight_at(31.0, 59.0), 0.25);
-    assert_eq!(s1.weight_at(29.0, 0.0), 0.25);
-    assert_eq!(s1.weight_at(31.0, 59.0), 1.0);
+    // Two starts 10 cells apart along x: the bisector is the column between, 7.
+    let starts = [Cell::new(2, 12), Cell::new(12, 12)];
+    let s0 = w.with_team(&starts, 0).unwrap();
+    let s1 = w.with_team(&starts, 1).unwrap();
+    assert_eq!(at(&s0, 6, 0), 1.0);
+    assert_eq!(at(&s0, 8, 24), 0.25);
+    assert_eq!(at(&s1, 6, 0), 0.25);
+    assert_eq!(at(&s1, 8, 24), 1.0);
     // A tie goes to the lower index, as the partitioned regions' do.
-    assert_eq!(s0.weight_at(30.0, 10.0), 1.0);
-    assert_eq!(s1.weight_at(30.0, 10.0), 0.25);
+    assert_eq!(at(&s0, 7, 12), 1.0);
+    assert_eq!(at(&s1, 7, 12), 0.25);
 }
 
 #[test]
 fn no_team_or_weight_one_weighs_everything_one() {
-    assert_eq!(TeamShare::NONE.weight_at(1e3, -1e3), 1.0);
+    assert_eq!(at(&TeamShare::NONE, 24, 0), 1.0);
     let alone = TeamShare::weight_only(0.0).unwrap();
-    assert_eq!(alone.weight_at(5.0, 5.0), 1.0);
-    let one = alone.with_team(&[(0.0, 0.0)], 0).unwrap();
-    assert_eq!(one.weight_at(70.0, 50.0), 1.0);
+    assert_eq!(at(&alone, 5, 5), 1.0);
+    let one = alone.with_team(&[Cell::new(0, 0)], 0).unwrap();
+    assert_eq!(at(&one, 24, 24), 1.0);
     let full = TeamShare::weight_only(1.0)
         .unwrap()
-        .with_team(&[(0.0, 0.0), (80.0, 60.0)], 0)
+        .with_team(&[Cell::new(0, 0), Cell::new(24, 24)], 0)
         .unwrap();
-    assert_eq!(full.weight_at(80.0, 60.0), 1.0);
+    assert_eq!(at(&full, 24, 24), 1.0);
 }
 
 #[test]
@@ -40,18 +47,14 @@ fn bad_weights_and_teams_are_refused() {
     }
     let w = TeamShare::weight_only(0.5).unwrap();
     assert_eq!(w.with_team(&[], 0), Err(ShareError::BadTeam));
-    assert_eq!(w.with_team(&[(0.0, 0.0)], 1), Err(ShareError::BadTeam));
-    assert_eq!(
-        w.with_team(&[(f64::NAN, 0.0), (1.0, 1.0)], 0),
-        Err(ShareError::BadTeam)
-    );
-    let too_many = [(1.0, 1.0); MAX_DRONES + 1];
+    assert_eq!(w.with_team(&[Cell::new(0, 0)], 1), Err(ShareError::BadTeam));
+    let too_many = [Cell::new(1, 1); MAX_DRONES + 1];
     assert_eq!(w.with_team(&too_many, 0), Err(ShareError::BadTeam));
     // At capacity: a team of MAX_DRONES is taken, its last drone owns its own start.
-    let starts: Vec<(f64, f64)> = (0..MAX_DRONES).map(|k| (5.0 * k as f64, 0.0)).collect();
+    let starts: Vec<Cell> = (0..MAX_DRONES).map(|k| Cell::new(k as u8, 0)).collect();
     let last = w.with_team(&starts, MAX_DRONES - 1).unwrap();
-    assert_eq!(last.weight_at(5.0 * (MAX_DRONES - 1) as f64, 0.0), 1.0);
-    assert_eq!(last.weight_at(0.0, 0.0), 0.5);
+    assert_eq!(at(&last, (MAX_DRONES - 1) as u8, 0), 1.0);
+    assert_eq!(at(&last, 0, 0), 0.5);
 }
 
 mod flown {
@@ -67,11 +70,10 @@ mod flown {
     fn fly(solver: Solver, outside_weight: Option<f32>, steps: usize) -> Vec<Cell> {
         let ws = Workspace::paper();
         let (me, mate) = (Cell::new(12, 12), Cell::new(14, 12));
-        let centres = [ws.cell_centre_m(me), ws.cell_centre_m(mate)];
         let share = match outside_weight {
             Some(w) => TeamShare::weight_only(w)
                 .unwrap()
-                .with_team(&centres, 0)
+                .with_team(&[me, mate], 0)
                 .unwrap(),
             None => TeamShare::NONE,
         };

@@ -276,6 +276,7 @@ impl Planner {
             gp,
             mask: &w.mask,
             objective: &mut self.objective,
+            share: &qipp_core::ipp::TeamShare::NONE,
             probe: NoProbe,
         }
     }

@@ -1056,17 +1056,15 @@ pub fn core_drone<'a, C: Capacity>(
 }
 
 /// Drone `k`'s share of the lake: `weight`'s outside weight over the Voronoi regions
-/// of the team's `starts` (lake metres).
+/// of the team's `starts`.
 pub(crate) fn team_share(
     weight: &TeamShare,
-    ws: &Lake,
     starts: &[Cell],
     k: usize,
 ) -> Result<TeamShare, MissionError> {
-    let centres: Vec<(f64, f64)> = starts.iter().map(|&c| ws.cell_centre_m(c)).collect();
     weight
-        .with_team(&centres, k)
-        .map_err(|e| MissionError::Config(format!("drone {k}'s team share: {e:?}")))
+        .with_team(starts, k)
+        .map_err(|_| MissionError::Config(format!("drone {k}: a team of 1 to 16 drones")))
 }
 
 /// The team loop, over any [`Agent`]; `make(k, settings, allowed, start)` builds drone
@@ -1121,7 +1119,7 @@ pub fn run_team<A: Agent>(
         s.id = k as u8;
         s.budget = budget[k];
         s.solver = cfg.planner.solver();
-        s.share = team_share(&s.share, ws, &starts, k)?;
+        s.share = team_share(&s.share, &starts, k)?;
         drones.push(make(k, &s, &allowed[k], starts[k])?);
     }
     let mut logs: Vec<RobotLog> = (0..n)

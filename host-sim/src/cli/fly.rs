@@ -189,8 +189,7 @@ fn prepare(a: &FlyArgs) -> CliResult<Prepared> {
     drone.id = m.drone;
     drone.budget = layout.budget[k];
     drone.team = (1u32 << t.robots) - 1;
-    let lake = qipp_core::geometry::Lake::of_workspace(&ws);
-    drone.share = crate::mission::team_share(&drone.share, &lake, &layout.starts, k)
+    drone.share = crate::mission::team_share(&drone.share, &layout.starts, k)
         .map_err(|e| format!("{here}: [planner] share_weight: {e}"))?;
     let key = m.key().map_err(|e| CliError(e.to_string()))?;
     let key_words = match (&key, &t.key_file) {
