@@ -135,15 +135,14 @@ pub struct CompareRequest {
 /// each `by` setting (and per cell).
 pub fn stats(runs: &str, c: &CompareRequest) -> CliResult<String> {
     const WANT: &str = "want runs.csv's: experiment, dataset, quantiles, the settings, seed, \
-                        rmse, measurements, gp_rmse, plan_ms_median";
+                        rmse, measurements, gp_rmse, plan_ms_median, then every estimator's \
+                        columns";
     let header = runs.lines().next().unwrap_or_default();
     let names: Vec<String> = header.split(',').map(str::to_string).collect();
-    let n = names.len();
-    let columns: Vec<String> = names
-        .get(3..n.saturating_sub(5))
-        .unwrap_or_default()
-        .to_vec();
-    if n < 8 || runs_header(&columns) != header {
+    // The settings stand between the quantile set and the seed.
+    let seed = names.iter().position(|c| c == "seed").unwrap_or(0);
+    let columns: Vec<String> = names.get(3..seed).unwrap_or_default().to_vec();
+    if seed < 3 || runs_header(&columns) != header {
         return Err(CliError(format!("runs: columns {header}: {WANT}")));
     }
     let rows = parse_runs(runs, &columns)
