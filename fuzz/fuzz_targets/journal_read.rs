@@ -45,6 +45,7 @@ fuzz_target!(|data: &[u8]| {
         measurements: 3000,
         gp_rmse: 0.25,
         plan_ms_median: 1.5,
+        estimates: qipp_sim::estimates::Columns([0.5; qipp_sim::estimates::Columns::LEN]),
     };
     let mut more = again;
     more.add(&key, &outcome);
